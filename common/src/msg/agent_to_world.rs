@@ -1,0 +1,68 @@
+//! Agent to world: the command answering one sensor reading, with the agent's own
+//! diagnostics (forwarded to the monitor by the world).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Status bits of [`Diagnostics::status`].
+pub mod status {
+    /// The sensed distance violates (6): the distance barrier was not evaluated.
+    pub const DISTANCE_OUTSIDE: u32 = 1 << 0;
+    /// The sensed angle error is outside the precision funnel (14).
+    pub const ANGLE_OUTSIDE_FUNNEL: u32 = 1 << 1;
+    /// The sensed included angle violates (11).
+    pub const ANGLE_OUTSIDE_HARD: u32 = 1 << 2;
+    /// The sensed orbit-to-obstacle distance violates (18).
+    pub const OBSTACLE_INSIDE: u32 = 1 << 3;
+    /// The target is out of sensing range.
+    pub const TARGET_LOST: u32 = 1 << 4;
+    /// The next neighbour is out of sensing range.
+    pub const NEIGHBOUR_LOST: u32 = 1 << 5;
+    /// A bounded fallback law replaced (26)/(27) this step.
+    pub const FALLBACK: u32 = 1 << 6;
+}
+
+/// The agent's view of its own constraints at one step.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct Diagnostics {
+    /// `e_rho` (7) from the sensed distance (m).
+    pub e_rho: f64,
+    /// `e_alpha` (12) from the sensed bearings (rad); NaN for the leader.
+    pub e_alpha: f64,
+    /// `eta_rho` (23); NaN when not evaluated.
+    pub eta_rho: f64,
+    /// `eta_alpha` (23); NaN for the leader or when not evaluated.
+    pub eta_alpha: f64,
+    /// Observer estimate `vhat_0i` (25), m/s.
+    pub vhat: [f64; 2],
+    /// Sensed `rho* - r_c` (18) of the nearest obstacle (m); +inf when none is sensed.
+    pub obstacle_margin: f64,
+    /// Bits of [`status`].
+    pub status: u32,
+    pub reserved: u32,
+    /// Time the agent spent computing this command (ns).
+    pub compute_ns: u64,
+}
+
+/// The command `u_i = [v_i, omega_i]` for step `step`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct Command {
+    pub version: u32,
+    /// Robot number, 1-based.
+    pub robot: u32,
+    /// The step of the sensor reading this command answers.
+    pub step: u64,
+    /// Linear velocity `v_i` (m/s).
+    pub v: f64,
+    /// Angular velocity `omega_i` (rad/s).
+    pub omega: f64,
+    pub diagnostics: Diagnostics,
+}
+
+impl Command {
+    /// Whether both inputs are finite numbers (a NaN command never reaches the integrator).
+    pub fn is_finite(&self) -> bool {
+        self.v.is_finite() && self.omega.is_finite()
+    }
+}

@@ -1,0 +1,17 @@
+//! Messages, grouped by direction (world to agent, agent to world, world to monitor).
+//!
+//! Hot-path payloads are fixed-size `#[repr(C)]` [`ZeroCopySend`] types sent every step;
+//! variable data (the scenario, the end-of-run report) goes through [`codec`].
+//!
+//! [`ZeroCopySend`]: iceoryx2::prelude::ZeroCopySend
+
+pub mod agent_to_world;
+pub mod codec;
+pub mod world_to_agent;
+pub mod world_to_monitor;
+
+/// Version of the message layouts below; a receiver drops any other version.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// Most obstacles one sensor reading (and one frame) can carry.
+pub const MAX_SENSED_OBSTACLES: usize = 16;

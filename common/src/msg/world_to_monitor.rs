@@ -1,0 +1,104 @@
+//! World to monitor: one ground-truth frame per step, and the end-of-run report.
+
+use super::agent_to_world::Diagnostics;
+use super::MAX_SENSED_OBSTACLES;
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+/// Ground truth of one obstacle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+pub struct ObstacleTruth {
+    pub position: [f64; 2],
+    pub radius: f64,
+}
+
+/// Per-frame header (the iceoryx2 user header of a frame).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+pub struct FrameHeader {
+    pub version: u32,
+    pub robot_count: u32,
+    /// Step `k`.
+    pub step: u64,
+    /// `t_k` (s).
+    pub time: f64,
+    /// Target position `p0(t_k)` (m).
+    pub target: [f64; 2],
+    pub obstacle_count: u32,
+    pub reserved: u32,
+    pub obstacles: [ObstacleTruth; MAX_SENSED_OBSTACLES],
+}
+
+/// Ground truth of one robot at step `k`: its pose and the command applied over
+/// `[t_k, t_k+1)`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+pub struct RobotTruth {
+    /// `[x, y, theta]` of (1) at `t_k`.
+    pub pose: [f64; 3],
+    /// Applied `v` (m/s) and `omega` (rad/s).
+    pub v: f64,
+    pub omega: f64,
+    /// 1 if the world applied the safe fallback (stop) because no valid command came.
+    pub fallback: u32,
+    pub reserved: u32,
+    /// What the agent reported with its command (zeroed under fallback).
+    #[serde(with = "diag_serde")]
+    pub diagnostics: Diagnostics,
+}
+
+/// A frame as a plain value (what the monitor consumes; the IPC form is header + slice).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    pub header: FrameHeader,
+    pub robots: Vec<RobotTruth>,
+}
+
+impl Frame {
+    pub fn obstacles(&self) -> &[ObstacleTruth] {
+        &self.header.obstacles[..(self.header.obstacle_count as usize).min(MAX_SENSED_OBSTACLES)]
+    }
+}
+
+/// One stretch of steps in which the world stopped a robot for want of a valid command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Outage {
+    pub robot: u32,
+    pub first_step: u64,
+    pub last_step: u64,
+    /// Why: "timeout", "invalid", ...
+    pub reason: String,
+}
+
+/// Sent once by the world at the end of the run (bincode via [`super::codec`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    pub steps: u64,
+    /// Hash of the full ground-truth trajectory (blake3 over every frame's state, hex).
+    pub fingerprint: String,
+    pub mode: String,
+    pub wall_seconds: f64,
+    /// Robot-steps in which the safe fallback was applied.
+    pub fallback_steps: u64,
+    pub outages: Vec<Outage>,
+    /// Messages dropped by the world, by kind (wrong version, stale step, NaN, ...).
+    pub dropped: Vec<(String, u64)>,
+}
+
+mod diag_serde {
+    use super::Diagnostics;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    struct D(f64, f64, f64, f64, [f64; 2], f64, u32, u64);
+
+    pub fn serialize<S: Serializer>(d: &Diagnostics, s: S) -> Result<S::Ok, S::Error> {
+        D(d.e_rho, d.e_alpha, d.eta_rho, d.eta_alpha, d.vhat, d.obstacle_margin, d.status, d.compute_ns).serialize(s)
+    }
+
+    pub fn deserialize<'de, De: Deserializer<'de>>(de: De) -> Result<Diagnostics, De::Error> {
+        let D(e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, compute_ns) = D::deserialize(de)?;
+        Ok(Diagnostics { e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, reserved: 0, compute_ns })
+    }
+}
