@@ -1,1 +1,144 @@
+//! The monitor: checks every constraint margin of every step from ground truth (not from
+//! what agents claim) and writes the run directory: `record.bin`, `margins.csv`,
+//! `summary.json` and `plots/`. [`Monitor`] is free of IPC; [`transport`] feeds it frames
+//! over iceoryx2, and the world's in-process mode calls it directly.
 
+pub mod checks;
+pub mod margins_csv;
+pub mod plots;
+pub mod record;
+pub mod summary;
+pub mod transport;
+
+use checks::{Checker, RobotMargins};
+use enclose_common::msg::world_to_monitor::{Frame, RunReport};
+use enclose_common::scenario::Scenario;
+use margins_csv::MarginsCsv;
+use plots::PlotData;
+use record::{Entry, RecordWriter};
+use std::path::{Path, PathBuf};
+use summary::{Summary, SummaryBuilder};
+
+/// Sampling intervals of the outputs, in simulated seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutputRates {
+    /// `margins.csv` row interval (0.1 s by default).
+    pub csv: f64,
+    /// `record.bin` frame interval.
+    pub record: f64,
+    /// Plot sample interval.
+    pub plot: f64,
+}
+
+impl Default for OutputRates {
+    fn default() -> Self {
+        Self { csv: 0.1, record: 0.05, plot: 0.05 }
+    }
+}
+
+/// Monitor errors name the file they concern.
+#[derive(Debug, thiserror::Error)]
+pub enum MonitorError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("plots: {0}")]
+    Plot(String),
+}
+
+/// Every step is checked; outputs are written at the [`OutputRates`].
+pub struct Monitor {
+    dir: PathBuf,
+    scenario: Scenario,
+    leader: usize,
+    checker: Checker,
+    margins: Vec<RobotMargins>,
+    summary: SummaryBuilder,
+    csv: MarginsCsv,
+    record: RecordWriter,
+    plot: PlotData,
+    every: (u64, u64, u64),
+}
+
+fn every(interval: f64, dt: f64) -> u64 {
+    ((interval / dt).round() as u64).max(1)
+}
+
+impl Monitor {
+    /// Starts monitoring into the run directory `dir` (created if missing).
+    pub fn create(dir: &Path, scenario: &Scenario, rates: OutputRates) -> Result<Self, MonitorError> {
+        let io = |path: PathBuf| move |source| MonitorError::Io { path: path.clone(), source };
+        std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
+        let dt = scenario.step;
+        let every = (every(rates.csv, dt), every(rates.record, dt), every(rates.plot, dt));
+        let csv_path = dir.join("margins.csv");
+        let record_path = dir.join("record.bin");
+        let csv = MarginsCsv::create(&csv_path).map_err(io(csv_path))?;
+        let mut record = RecordWriter::open(&record_path).map_err(io(record_path.clone()))?;
+        record
+            .append(&Entry::Start { scenario_toml: scenario.to_toml(), step: dt, every: every.1 })
+            .map_err(io(record_path))?;
+        let p1 = scenario.robot_params(1);
+        let (db, ab) = (p1.distance_bounds(), p1.angle_bounds());
+        let leader = scenario.leader_id();
+        let plot = PlotData {
+            title: scenario.name.clone(),
+            leader,
+            distance_bounds: (-db.lower, db.upper),
+            angle_bounds: (-ab.lower, ab.upper),
+            samples: Vec::new(),
+        };
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            checker: Checker::new(scenario),
+            scenario: scenario.clone(),
+            leader,
+            margins: Vec::new(),
+            summary: SummaryBuilder::default(),
+            csv,
+            record,
+            plot,
+            every,
+        })
+    }
+
+    /// Checks one frame; frames must come in step order.
+    pub fn observe(&mut self, frame: &Frame) -> Result<(), MonitorError> {
+        self.checker.check(frame, &mut self.margins);
+        self.summary.add(frame, &self.margins, self.leader);
+        let k = frame.header.step;
+        if k % self.every.0 == 0 {
+            let path = self.dir.join("margins.csv");
+            self.csv.write(frame, &self.margins, self.leader).map_err(|source| MonitorError::Io { path, source })?;
+        }
+        if k % self.every.1 == 0 {
+            let path = self.dir.join("record.bin");
+            self.record.append(&Entry::Frame(frame.clone())).map_err(|source| MonitorError::Io { path, source })?;
+        }
+        if k % self.every.2 == 0 {
+            self.plot.push(frame, &self.margins);
+        }
+        Ok(())
+    }
+
+    /// Margins of the last observed frame.
+    pub fn last_margins(&self) -> &[RobotMargins] {
+        &self.margins
+    }
+
+    /// Ends the run: writes the report into the record, `summary.json` and the plots.
+    pub fn finish(mut self, report: &RunReport) -> Result<Summary, MonitorError> {
+        let csv_path = self.dir.join("margins.csv");
+        self.csv.flush().map_err(|source| MonitorError::Io { path: csv_path, source })?;
+        let record_path = self.dir.join("record.bin");
+        self.record
+            .append(&Entry::End(report.clone()))
+            .map_err(|source| MonitorError::Io { path: record_path, source })?;
+        let s = &self.scenario;
+        let summary = self.summary.build(&s.name, s.robot_count(), s.step, report);
+        let path = self.dir.join("summary.json");
+        let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
+        std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
+        plots::render_all(&self.dir.join("plots"), &self.plot).map_err(|e| MonitorError::Plot(format!("{e:#}")))?;
+        Ok(summary)
+    }
+}

@@ -1,0 +1,206 @@
+//! One robot's controller: the observer (25) and the law (26) or (27), computed from a
+//! [`SensorReading`] only: relative vectors, its own compass heading and its own commands.
+
+use enclose_common::kinematics::sensor_point_change;
+use enclose_common::math::control::{
+    encircling_speed, radial_drive, radial_input, sensor_velocity, tangential_input, TangentialInputs,
+};
+use enclose_common::math::geometry::{bearing, included_angle, inverse_input_map, tangent};
+use enclose_common::math::observer::VelocityObserver;
+use enclose_common::math::potential::PotentialValue;
+use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
+use enclose_common::msg::agent_to_world::{status, Diagnostics};
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::scenario::{Gains, RobotParams, Scenario};
+use enclose_common::Vec2;
+
+/// Largest magnitude of the saturated error used by the bounded fallback laws, in units
+/// of the error (m or rad): the fallback speed is at most `k1` m/s radially and
+/// `k2 rho` m/s tangentially.
+const FALLBACK_SATURATION: f64 = 1.0;
+
+/// The command of one step and what the agent reports about it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub v: f64,
+    pub omega: f64,
+    pub diagnostics: Diagnostics,
+}
+
+/// Dead reckoning of the agent's own sensor point, from its compass and its commands.
+#[derive(Debug, Clone, Copy)]
+struct Odometry {
+    /// Estimated sensor point, in the agent's own frame (offset from truth unknown).
+    position: Vec2,
+    heading: f64,
+    v: f64,
+    omega: f64,
+    time: f64,
+}
+
+/// Per-robot controller state.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    params: RobotParams,
+    direction: Direction,
+    offset: f64,
+    gains: Gains,
+    funnel: PrecisionFunnel,
+    observer: VelocityObserver,
+    odometry: Option<Odometry>,
+    funnel_reseeds: u64,
+}
+
+impl Controller {
+    /// A fresh controller for robot `id` (1-based) of a validated scenario.
+    pub fn new(scenario: &Scenario, id: usize) -> Self {
+        let g = scenario.gains.clone();
+        Self {
+            params: scenario.robot_params(id),
+            direction: scenario.direction,
+            offset: scenario.sensor_offset,
+            funnel: scenario.funnel(id),
+            observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
+            gains: g,
+            odometry: None,
+            funnel_reseeds: 0,
+        }
+    }
+
+    /// How often the precision funnel was re-seeded to hold the current error.
+    pub fn funnel_reseeds(&self) -> u64 {
+        self.funnel_reseeds
+    }
+
+    /// Dead-reckons the sensor point up to the reading's time.
+    fn dead_reckon(&mut self, time: f64) -> Vec2 {
+        match self.odometry {
+            Some(o) => o.position + sensor_point_change(o.heading, o.v, o.omega, time - o.time, self.offset),
+            None => Vec2::zeros(),
+        }
+    }
+
+    /// Computes the command answering `reading`.
+    pub fn step(&mut self, reading: &SensorReading) -> Output {
+        let t = reading.time;
+        let position = self.dead_reckon(t);
+        let mut d = Diagnostics {
+            e_rho: f64::NAN,
+            e_alpha: f64::NAN,
+            eta_rho: f64::NAN,
+            eta_alpha: f64::NAN,
+            obstacle_margin: f64::INFINITY,
+            ..Diagnostics::default()
+        };
+        let Some(to_target) = reading.target_vector() else {
+            // Without the target nothing of (25)-(27) is defined: stop and wait.
+            self.observer.forget_sample();
+            d.status = status::TARGET_LOST | status::FALLBACK;
+            d.vhat = self.observer.estimate().into();
+            self.remember(position, reading, 0.0, 0.0);
+            return Output { v: 0.0, omega: 0.0, diagnostics: d };
+        };
+        let rel = -to_target;
+        let rho = rel.norm();
+        let phi = rel / rho;
+        let phibar = tangent(&phi, self.direction);
+        let target_estimate = position + to_target;
+        let vhat = self.observer.advance(t, target_estimate);
+
+        let (u1, drive) = self.radial(reading, &to_target, rho, &mut d);
+        let tangential = if self.params.leader {
+            encircling_speed(self.gains.encircling_rate, rho)
+        } else {
+            self.tangential(reading, &to_target, rho, t, &mut d)
+        };
+        let velocity = sensor_velocity(&phi, &phibar, u1, tangential, &vhat);
+        let (v, omega) = inverse_input_map(reading.heading, self.offset, &velocity);
+        self.observer.hold(t, target_estimate, phi, drive);
+        self.remember(position, reading, v, omega);
+        if d.status & (status::DISTANCE_OUTSIDE | status::OBSTACLE_INSIDE | status::ANGLE_OUTSIDE_HARD) != 0 {
+            d.status |= status::FALLBACK;
+        }
+        d.vhat = vhat.into();
+        Output { v, omega, diagnostics: d }
+    }
+
+    fn remember(&mut self, position: Vec2, reading: &SensorReading, v: f64, omega: f64) {
+        self.odometry = Some(Odometry { position, heading: reading.heading, v, omega, time: reading.time });
+    }
+
+    /// `u_1i` (26)/(27) and the drive `g_i` it came from, or the bounded radial fallback
+    /// when the sensed state leaves a barrier's domain.
+    fn radial(&self, reading: &SensorReading, to_target: &Vec2, rho: f64, d: &mut Diagnostics) -> (f64, f64) {
+        let p = &self.params;
+        let e_rho = rho - p.desired_radius;
+        d.e_rho = e_rho;
+        let mut potential = Some(PotentialValue { delta: 0.0, d_distance: 0.0 });
+        // Nearest obstacle: smallest margin rho* - r_c (PAPER-NOTES section 2).
+        let nearest = reading
+            .sensed_obstacles()
+            .iter()
+            .map(|o| {
+                let rho_star = (Vec2::from(o.offset) - to_target).norm() - rho; // (19)
+                (rho_star, p.potential(o.radius))
+            })
+            .min_by(|a, b| (a.0 - a.1.safety).total_cmp(&(b.0 - b.1.safety)));
+        if let Some((rho_star, pot)) = nearest {
+            d.obstacle_margin = rho_star - pot.safety;
+            potential = pot.evaluate(rho_star);
+            if potential.is_none() {
+                d.status |= status::OBSTACLE_INSIDE;
+            }
+        }
+        match (p.distance_bounds().evaluate(e_rho), potential) {
+            (Some(distance), Some(obstacle)) => {
+                d.eta_rho = distance.eta;
+                let g = radial_drive(&distance, &obstacle);
+                (radial_input(self.gains.k1, g), g)
+            }
+            (distance, _) => {
+                // Bounded recovery: back towards r_des, or inwards when the orbit cuts an obstacle.
+                let error = match distance {
+                    None => {
+                        d.status |= status::DISTANCE_OUTSIDE;
+                        e_rho.clamp(-FALLBACK_SATURATION, FALLBACK_SATURATION)
+                    }
+                    Some(v) => {
+                        d.eta_rho = v.eta;
+                        FALLBACK_SATURATION
+                    }
+                };
+                (radial_input(self.gains.k1, error), error)
+            }
+        }
+    }
+
+    /// `u_2i` of (26), or the bounded tangential fallback.
+    fn tangential(&mut self, reading: &SensorReading, to_target: &Vec2, rho: f64, t: f64, d: &mut Diagnostics) -> f64 {
+        let Some(to_next) = reading.neighbour_vector() else {
+            d.status |= status::NEIGHBOUR_LOST;
+            return 0.0;
+        };
+        let alpha = included_angle(bearing(&-to_target), bearing(&(to_next - to_target)), self.direction);
+        let e_alpha = alpha - self.params.desired_angle;
+        d.e_alpha = e_alpha;
+        let hard: BarrierBounds = self.params.angle_bounds();
+        if !self.funnel.bounds(t).contains(e_alpha) {
+            d.status |= status::ANGLE_OUTSIDE_FUNNEL;
+            match self.funnel.reseeded(t, e_alpha, hard) {
+                Some(f) => {
+                    self.funnel = f;
+                    self.funnel_reseeds += 1;
+                }
+                None => {
+                    d.status |= status::ANGLE_OUTSIDE_HARD;
+                    let error = e_alpha.clamp(-FALLBACK_SATURATION, FALLBACK_SATURATION);
+                    return -self.gains.k2 * rho * error;
+                }
+            }
+        }
+        let bounds = self.funnel.bounds(t);
+        let angle = bounds.evaluate(e_alpha).expect("error lies inside the (re-seeded) funnel");
+        d.eta_alpha = angle.eta;
+        tangential_input(&TangentialInputs { k2: self.gains.k2, rho, bounds, bound_rates: self.funnel.rates(t), angle })
+    }
+}

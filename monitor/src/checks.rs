@@ -1,0 +1,125 @@
+//! Constraint margins of one frame, computed from ground truth only.
+
+use enclose_common::math::geometry::{bearing, closing_angle, included_angle, sensor_point};
+use enclose_common::msg::world_to_monitor::Frame;
+use enclose_common::scenario::{RobotParams, Scenario};
+use enclose_common::math::PrecisionFunnel;
+use enclose_common::Vec2;
+
+/// Every margin of one robot at one step. Positive margins mean "satisfied".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotMargins {
+    /// Robot number, 1-based.
+    pub robot: usize,
+    /// `rho_i` (4) from the sensor point (m) and `e_rho` (7).
+    pub rho: f64,
+    pub e_rho: f64,
+    /// Margin of (6): `min(rho - rho_lo, rho_hi - rho)` (m).
+    pub distance_margin: f64,
+    /// `alpha_{i,i+}` (9) and `e_alpha` (12) (rad); for the leader, the closing angle
+    /// `alpha_{n,1}` (10) and its error against `2 pi - sum alpha_des`.
+    pub alpha: f64,
+    pub e_alpha: f64,
+    /// Margin of (11) (rad); for the leader, `alpha_{n,1} - alpha_lo_{n,1}`.
+    pub angle_margin: f64,
+    /// Funnel (14) bounds on `e_alpha`: `(-Omega_lo(t), Omega_hi(t))`; NaN for the leader.
+    pub funnel_lo: f64,
+    pub funnel_hi: f64,
+    /// Margin of (14) (rad); +inf for the leader.
+    pub funnel_margin: f64,
+    /// `min over obstacles of rho*_i - r_ci` (18) (m); +inf without obstacles.
+    pub obstacle_margin: f64,
+    /// Smallest `|p_si - p_sj| - r_i - r_j` over the other robots (m).
+    pub clearance_robots: f64,
+    /// Smallest `|p_si - p_ob| - r_i - r_ob` over the obstacles (m); +inf without obstacles.
+    pub clearance_obstacles: f64,
+}
+
+/// Precomputed per-robot parameters for checking frames.
+#[derive(Debug, Clone)]
+pub struct Checker {
+    params: Vec<RobotParams>,
+    funnels: Vec<PrecisionFunnel>,
+    offset: f64,
+    direction: enclose_common::math::Direction,
+    closing_desired: f64,
+    scratch_points: Vec<Vec2>,
+    scratch_bearings: Vec<f64>,
+}
+
+impl Checker {
+    pub fn new(s: &Scenario) -> Self {
+        let n = s.robot_count();
+        let params: Vec<RobotParams> = (1..=n).map(|id| s.robot_params(id)).collect();
+        let closing_desired = closing_angle(params.iter().filter(|p| !p.leader).map(|p| p.desired_angle));
+        Self {
+            funnels: (1..=n).map(|id| s.funnel(id)).collect(),
+            params,
+            offset: s.sensor_offset,
+            direction: s.direction,
+            closing_desired,
+            scratch_points: Vec::with_capacity(n),
+            scratch_bearings: Vec::with_capacity(n),
+        }
+    }
+
+    /// Margins of every robot in `frame`, appended to `out` (cleared first).
+    pub fn check(&mut self, frame: &Frame, out: &mut Vec<RobotMargins>) {
+        out.clear();
+        let t = frame.header.time;
+        let target = Vec2::from(frame.header.target);
+        let n = self.params.len();
+        self.scratch_points.clear();
+        self.scratch_bearings.clear();
+        for r in &frame.robots {
+            let p = sensor_point(&Vec2::new(r.pose[0], r.pose[1]), r.pose[2], self.offset);
+            self.scratch_points.push(p);
+            self.scratch_bearings.push(bearing(&(p - target)));
+        }
+        let angles: Vec<f64> = (0..n)
+            .map(|i| included_angle(self.scratch_bearings[i], self.scratch_bearings[(i + 1) % n], self.direction))
+            .collect();
+        let follower_sum: f64 = (0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]).sum();
+        for i in 0..n {
+            let p = &self.params[i];
+            let me = self.scratch_points[i];
+            let rho = (me - target).norm();
+            let (alpha, e_alpha, angle_margin, funnel_lo, funnel_hi, funnel_margin) = if p.leader {
+                let a = std::f64::consts::TAU - follower_sum;
+                (a, a - self.closing_desired, a - p.angle_min, f64::NAN, f64::NAN, f64::INFINITY)
+            } else {
+                let a = angles[i];
+                let e = a - p.desired_angle;
+                let b = self.funnels[i].bounds(t);
+                (a, e, (a - p.angle_min).min(p.angle_max - a), -b.lower, b.upper, b.margin(e))
+            };
+            let mut obstacle_margin = f64::INFINITY;
+            let mut clearance_obstacles = f64::INFINITY;
+            for o in frame.obstacles() {
+                let c = Vec2::from(o.position);
+                let rc = p.radius + o.radius;
+                obstacle_margin = obstacle_margin.min((c - target).norm() - rho - rc);
+                clearance_obstacles = clearance_obstacles.min((c - me).norm() - rc);
+            }
+            let clearance_robots = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| (self.scratch_points[j] - me).norm() - p.radius - self.params[j].radius)
+                .fold(f64::INFINITY, f64::min);
+            out.push(RobotMargins {
+                robot: i + 1,
+                rho,
+                e_rho: rho - p.desired_radius,
+                distance_margin: (rho - p.rho_min).min(p.rho_max - rho),
+                alpha,
+                e_alpha,
+                angle_margin,
+                funnel_lo,
+                funnel_hi,
+                funnel_margin,
+                obstacle_margin,
+                clearance_robots,
+                clearance_obstacles,
+            });
+        }
+    }
+}

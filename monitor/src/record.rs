@@ -1,0 +1,131 @@
+//! `record.bin`: the run's ground-truth frames, append-only.
+//!
+//! Layout: the 8 magic bytes `ENCLREC1`, then entries, each a little-endian `u32` byte
+//! length followed by that many bytes of one bincode-encoded [`Entry`] (standard config,
+//! see `enclose_common::msg::codec`). The first entry is [`Entry::Start`]. Entries are
+//! flushed as they are written, so a killed monitor loses at most the entry in flight;
+//! [`read_record`] stops cleanly at a truncated tail and says so.
+
+use enclose_common::msg::codec::{self, CodecError};
+use enclose_common::msg::world_to_monitor::{Frame, RunReport};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::Path;
+
+/// File magic of `record.bin`.
+pub const MAGIC: &[u8; 8] = b"ENCLREC1";
+
+/// One entry of `record.bin`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Entry {
+    /// Written when a monitor starts writing: the scenario as TOML, the step and the
+    /// decimation (every `every`-th step is recorded).
+    Start { scenario_toml: String, step: f64, every: u64 },
+    /// A ground-truth frame.
+    Frame(Frame),
+    /// The world's end-of-run report.
+    End(RunReport),
+}
+
+/// Appends entries to `record.bin`.
+pub struct RecordWriter {
+    out: BufWriter<File>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path}: not a record file (bad magic)")]
+    Magic { path: String },
+    #[error("{path}: entry {index}: {source}")]
+    Decode { path: String, index: usize, source: CodecError },
+}
+
+impl RecordWriter {
+    /// Opens `path` for appending, writing the magic into a new file.
+    pub fn open(path: &Path) -> std::io::Result<Self> {
+        let fresh = !path.exists() || std::fs::metadata(path)?.len() == 0;
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let mut out = BufWriter::new(file);
+        if fresh {
+            out.write_all(MAGIC)?;
+        }
+        Ok(Self { out })
+    }
+
+    /// Appends one entry and flushes it to the file.
+    pub fn append(&mut self, entry: &Entry) -> std::io::Result<()> {
+        let bytes = codec::encode("record entry", entry).map_err(std::io::Error::other)?;
+        self.out.write_all(&(bytes.len() as u32).to_le_bytes())?;
+        self.out.write_all(&bytes)?;
+        self.out.flush()
+    }
+}
+
+/// What [`read_record`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    pub entries: Vec<Entry>,
+    /// Bytes at the end that did not form a whole entry (a write cut by a kill).
+    pub truncated_tail: usize,
+}
+
+/// Reads a whole `record.bin`.
+pub fn read_record(path: &Path) -> Result<Record, RecordError> {
+    let io = |source| RecordError::Io { path: path.display().to_string(), source };
+    let mut bytes = Vec::new();
+    File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(io)?;
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(RecordError::Magic { path: path.display().to_string() });
+    }
+    let mut at = MAGIC.len();
+    let mut entries = Vec::new();
+    while at + 4 <= bytes.len() {
+        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
+        if at + 4 + len > bytes.len() {
+            break;
+        }
+        let entry = codec::decode("record entry", &bytes[at + 4..at + 4 + len])
+            .map_err(|source| RecordError::Decode { path: path.display().to_string(), index: entries.len(), source })?;
+        entries.push(entry);
+        at += 4 + len;
+    }
+    Ok(Record { entries, truncated_tail: bytes.len() - at })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_truncated_tail() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("record.bin");
+        let mut w = RecordWriter::open(&path).unwrap();
+        let start = Entry::Start { scenario_toml: "x".into(), step: 1e-4, every: 10 };
+        w.append(&start).unwrap();
+        drop(w);
+        let mut w = RecordWriter::open(&path).unwrap();
+        let end = Entry::End(RunReport {
+            steps: 3,
+            fingerprint: "ab".into(),
+            mode: "test".into(),
+            wall_seconds: 0.0,
+            fallback_steps: 0,
+            outages: vec![],
+            dropped: vec![],
+        });
+        w.append(&end).unwrap();
+        let r = read_record(&path).unwrap();
+        assert_eq!(r.entries, vec![start.clone(), end]);
+        assert_eq!(r.truncated_tail, 0);
+        // A kill in the middle of a write leaves a partial entry: the rest stays readable.
+        let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(&[200, 0, 0, 0, 1, 2]).unwrap();
+        let r = read_record(&path).unwrap();
+        assert_eq!(r.entries.len(), 2);
+        assert_eq!(r.truncated_tail, 6);
+    }
+}

@@ -1,0 +1,225 @@
+//! Accumulates every step's margins into the run summary (`summary.json`).
+
+use crate::checks::RobotMargins;
+use enclose_common::msg::agent_to_world::status;
+use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Where and when a margin was smallest.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Extreme {
+    pub value: f64,
+    pub t: f64,
+    pub robot: usize,
+}
+
+impl Extreme {
+    fn none(sign: f64) -> Self {
+        Extreme { value: sign * f64::INFINITY, t: f64::NAN, robot: 0 }
+    }
+}
+
+/// Violation counts (robot-steps) per constraint, over every step.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Violations {
+    /// (6): `rho_lo < rho_i < rho_hi`.
+    pub distance_6: u64,
+    /// (11): `alpha_lo < alpha_{i,i+} < alpha_hi` for the followers.
+    pub angle_11: u64,
+    /// (10): the closing angle `alpha_{n,1}` above its minimum `alpha_lo_{n,1}`.
+    pub closing_angle_10: u64,
+    /// (14): the precision funnel.
+    pub funnel_14: u64,
+    /// (18): `rho*_i > r_ci` for every obstacle.
+    pub obstacle_18: u64,
+    /// True collisions: sensor-point discs of two robots overlapping.
+    pub collision_robots: u64,
+    /// True collisions: a robot's disc overlapping an obstacle.
+    pub collision_obstacles: u64,
+}
+
+impl Violations {
+    /// Whether none of the paper's constraints (6), (10), (11), (14), (18) was violated.
+    pub fn paper_constraints_hold(&self) -> bool {
+        self.distance_6 == 0 && self.angle_11 == 0 && self.closing_angle_10 == 0 && self.funnel_14 == 0 && self.obstacle_18 == 0
+    }
+}
+
+/// Smallest (or largest) values over the run.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Extremes {
+    pub min_rho: Extreme,
+    pub max_rho: Extreme,
+    pub min_distance_margin_6: Extreme,
+    pub min_angle_margin_11: Extreme,
+    pub min_closing_angle_margin_10: Extreme,
+    pub min_funnel_margin_14: Extreme,
+    pub min_obstacle_margin_18: Extreme,
+    pub min_clearance_robots: Extreme,
+    pub min_clearance_obstacles: Extreme,
+    /// Largest `|e_alpha|` of a follower after t = 10 s (rad).
+    pub max_abs_e_alpha_after_10s: Extreme,
+}
+
+/// State of every robot at the last step.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct FinalErrors {
+    pub t: f64,
+    pub e_rho: Vec<f64>,
+    /// Followers' `e_alpha`; the leader's entry is the closing-angle error `e_alpha_n` of Remark 1.
+    pub e_alpha: Vec<f64>,
+    pub poses: Vec<[f64; 3]>,
+}
+
+/// What the world and the agents did instead of the nominal laws.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Fallbacks {
+    /// Robot-steps in which the world stopped a robot (missing or invalid command).
+    pub world_stop_steps: u64,
+    /// Robot-steps in which an agent reported a fallback law (sensed constraint violation).
+    pub agent_fallback_steps: u64,
+    /// Robot-steps in which an agent reported its sensed angle outside the funnel.
+    pub agent_outside_funnel_steps: u64,
+    pub outages: Vec<Outage>,
+}
+
+/// The whole `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    pub scenario: String,
+    pub mode: String,
+    pub n: usize,
+    pub steps: u64,
+    pub simulated_seconds: f64,
+    pub wall_seconds: f64,
+    pub frames_seen: u64,
+    pub violations: Violations,
+    pub extremes: Extremes,
+    pub final_errors: FinalErrors,
+    pub fallbacks: Fallbacks,
+    pub dropped_messages: BTreeMap<String, u64>,
+    pub fingerprint: String,
+    /// "pass" when no constraint of the paper was violated and no robot stepped in a fallback.
+    pub verdict: String,
+}
+
+/// Builds a [`Summary`] from the frames.
+#[derive(Debug, Clone)]
+pub struct SummaryBuilder {
+    violations: Violations,
+    extremes: Extremes,
+    fallbacks: Fallbacks,
+    final_errors: FinalErrors,
+    frames: u64,
+    last_step: u64,
+    last_time: f64,
+}
+
+fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
+    if value < e.value {
+        *e = Extreme { value, t, robot };
+    }
+}
+
+fn raise(e: &mut Extreme, value: f64, t: f64, robot: usize) {
+    if value > e.value {
+        *e = Extreme { value, t, robot };
+    }
+}
+
+impl Default for SummaryBuilder {
+    fn default() -> Self {
+        let lo = Extreme::none(1.0);
+        Self {
+            violations: Violations::default(),
+            extremes: Extremes {
+                min_rho: lo,
+                max_rho: Extreme::none(-1.0),
+                min_distance_margin_6: lo,
+                min_angle_margin_11: lo,
+                min_closing_angle_margin_10: lo,
+                min_funnel_margin_14: lo,
+                min_obstacle_margin_18: lo,
+                min_clearance_robots: lo,
+                min_clearance_obstacles: lo,
+                max_abs_e_alpha_after_10s: Extreme::none(-1.0),
+            },
+            fallbacks: Fallbacks::default(),
+            final_errors: FinalErrors::default(),
+            frames: 0,
+            last_step: 0,
+            last_time: 0.0,
+        }
+    }
+}
+
+impl SummaryBuilder {
+    /// Folds one frame and its margins in.
+    pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) {
+        let t = frame.header.time;
+        self.frames += 1;
+        self.last_step = frame.header.step;
+        self.last_time = t;
+        let (v, x) = (&mut self.violations, &mut self.extremes);
+        for (m, r) in margins.iter().zip(&frame.robots) {
+            let i = m.robot;
+            v.distance_6 += (m.distance_margin <= 0.0) as u64;
+            v.obstacle_18 += (m.obstacle_margin <= 0.0) as u64;
+            v.collision_robots += (m.clearance_robots < 0.0) as u64;
+            v.collision_obstacles += (m.clearance_obstacles < 0.0) as u64;
+            lower(&mut x.min_rho, m.rho, t, i);
+            raise(&mut x.max_rho, m.rho, t, i);
+            lower(&mut x.min_distance_margin_6, m.distance_margin, t, i);
+            lower(&mut x.min_obstacle_margin_18, m.obstacle_margin, t, i);
+            lower(&mut x.min_clearance_robots, m.clearance_robots, t, i);
+            lower(&mut x.min_clearance_obstacles, m.clearance_obstacles, t, i);
+            if i == leader {
+                v.closing_angle_10 += (m.angle_margin <= 0.0) as u64;
+                lower(&mut x.min_closing_angle_margin_10, m.angle_margin, t, i);
+            } else {
+                v.angle_11 += (m.angle_margin <= 0.0) as u64;
+                v.funnel_14 += (m.funnel_margin <= 0.0) as u64;
+                lower(&mut x.min_angle_margin_11, m.angle_margin, t, i);
+                lower(&mut x.min_funnel_margin_14, m.funnel_margin, t, i);
+                if t > 10.0 {
+                    raise(&mut x.max_abs_e_alpha_after_10s, m.e_alpha.abs(), t, i);
+                }
+            }
+            self.fallbacks.world_stop_steps += (r.fallback != 0) as u64;
+            let s = r.diagnostics.status;
+            self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
+            self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;
+        }
+        let f = &mut self.final_errors;
+        f.t = t;
+        f.e_rho = margins.iter().map(|m| m.e_rho).collect();
+        f.e_alpha = margins.iter().map(|m| m.e_alpha).collect();
+        f.poses = frame.robots.iter().map(|r| r.pose).collect();
+    }
+
+    /// The finished summary.
+    pub fn build(self, scenario: &str, n: usize, dt: f64, report: &RunReport) -> Summary {
+        let mut fallbacks = self.fallbacks;
+        fallbacks.outages = report.outages.clone();
+        let clean = self.violations.paper_constraints_hold()
+            && fallbacks.world_stop_steps == 0
+            && fallbacks.agent_fallback_steps == 0;
+        Summary {
+            scenario: scenario.to_string(),
+            mode: report.mode.clone(),
+            n,
+            steps: report.steps,
+            simulated_seconds: report.steps as f64 * dt,
+            wall_seconds: report.wall_seconds,
+            frames_seen: self.frames,
+            violations: self.violations,
+            extremes: self.extremes,
+            final_errors: self.final_errors,
+            fallbacks,
+            dropped_messages: report.dropped.iter().cloned().collect(),
+            fingerprint: report.fingerprint.clone(),
+            verdict: if clean { "pass".into() } else { "fail".into() },
+        }
+    }
+}

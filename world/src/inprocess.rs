@@ -1,0 +1,69 @@
+//! In-process mode: the same world loop, agent controllers and monitor in one process,
+//! with no IPC. The determinism yardstick for the distributed run.
+
+use crate::lockstep::{Flow, Link};
+use enclose_agent::Controller;
+use enclose_common::msg::agent_to_world::Command;
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::world_to_monitor::{Frame, RunReport};
+use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::scenario::Scenario;
+use enclose_monitor::summary::Summary;
+use enclose_monitor::Monitor;
+
+/// Agents and monitor called directly.
+pub struct InProcessLink {
+    agents: Vec<Controller>,
+    readings: Vec<SensorReading>,
+    monitor: Option<Monitor>,
+    summary: Option<Summary>,
+}
+
+impl InProcessLink {
+    pub fn new(scenario: &Scenario, monitor: Monitor) -> Self {
+        let agents = (1..=scenario.robot_count()).map(|id| Controller::new(scenario, id)).collect();
+        Self { agents, readings: Vec::new(), monitor: Some(monitor), summary: None }
+    }
+
+    /// The monitor's summary, once the run finished.
+    pub fn summary(&self) -> Option<&Summary> {
+        self.summary.as_ref()
+    }
+}
+
+impl Link for InProcessLink {
+    fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
+        self.readings.clear();
+        self.readings.extend_from_slice(readings);
+        Ok(Flow::Continue)
+    }
+
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
+        for ((agent, reading), slot) in self.agents.iter_mut().zip(&self.readings).zip(out.iter_mut()) {
+            let o = agent.step(reading);
+            *slot = Some(Command {
+                version: PROTOCOL_VERSION,
+                robot: reading.robot,
+                step,
+                v: o.v,
+                omega: o.omega,
+                diagnostics: o.diagnostics,
+            });
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow> {
+        if let Some(m) = self.monitor.as_mut() {
+            m.observe(frame)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn finish(&mut self, report: &RunReport) -> anyhow::Result<()> {
+        if let Some(m) = self.monitor.take() {
+            self.summary = Some(m.finish(report)?);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,157 @@
+//! The lockstep loop, the same for every transport: sense, collect commands (bounded),
+//! publish the frame, integrate.
+
+use crate::sim::{Applied, World};
+use enclose_common::msg::agent_to_world::Command;
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_common::msg::PROTOCOL_VERSION;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// Whether the loop goes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    /// Termination requested (SIGINT/SIGTERM): end the run now, writing what was done.
+    Stop,
+}
+
+/// A transport between the world and its agents and monitor.
+pub trait Link {
+    /// Delivers each robot's reading of the current step.
+    fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow>;
+    /// Collects the commands answering `step` into `out` (index = robot - 1), within the
+    /// link's bounded wait. Slots left `None` get the safe fallback. Any message received
+    /// goes into `out` as it came: the loop checks it.
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow>;
+    /// Delivers the ground-truth frame of the current step to the monitor (waiting for the
+    /// monitor if it lags, never dropping a frame).
+    fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow>;
+    /// Announces the end of the run with the world's report.
+    fn finish(&mut self, report: &RunReport) -> anyhow::Result<()>;
+}
+
+/// Why a received command was refused.
+fn refusal(c: &Command, robot: u32, step: u64) -> Option<&'static str> {
+    if c.version != PROTOCOL_VERSION {
+        Some("wrong_version")
+    } else if c.robot != robot {
+        Some("wrong_robot")
+    } else if c.step != step {
+        Some("stale_step")
+    } else if !c.is_finite() {
+        Some("non_finite_command")
+    } else {
+        None
+    }
+}
+
+/// Bookkeeping of fallbacks and dropped messages.
+#[derive(Debug, Default)]
+struct Ledger {
+    open: BTreeMap<u32, Outage>,
+    closed: Vec<Outage>,
+    fallback_steps: u64,
+    dropped: BTreeMap<String, u64>,
+}
+
+impl Ledger {
+    fn stop(&mut self, robot: u32, step: u64, reason: &str) {
+        self.fallback_steps += 1;
+        let o = self.open.entry(robot).or_insert_with(|| {
+            tracing::warn!(robot, step, reason, "robot stopped: no valid command");
+            Outage { robot, first_step: step, last_step: step, reason: reason.to_string() }
+        });
+        o.last_step = step;
+    }
+
+    fn resume(&mut self, robot: u32, step: u64) {
+        if let Some(o) = self.open.remove(&robot) {
+            tracing::info!(robot, step, first = o.first_step, "robot back under its own command");
+            self.closed.push(o);
+        }
+    }
+
+    fn drop_message(&mut self, kind: &str) {
+        let n = self.dropped.entry(kind.to_string()).or_insert(0);
+        if *n == 0 {
+            tracing::warn!(kind, "dropping a command (logged once per kind)");
+        }
+        *n += 1;
+    }
+}
+
+/// Runs the scenario to its end (or a stop request); returns the world's report, which
+/// was also handed to [`Link::finish`].
+pub fn run(world: &mut World, link: &mut dyn Link, mode: &str, trace_every: u64) -> anyhow::Result<RunReport> {
+    let n = world.scenario().robot_count();
+    let last = world.scenario().step_count();
+    let started = Instant::now();
+    let mut ledger = Ledger::default();
+    let mut readings = Vec::with_capacity(n);
+    let mut commands: Vec<Option<Command>> = vec![None; n];
+    let mut applied = vec![Applied::Stop; n];
+    loop {
+        let step = world.step();
+        let traced = trace_every > 0 && step % trace_every == 0;
+        let _span = traced.then(|| tracing::info_span!("step", step).entered());
+        readings.clear();
+        readings.extend((1..=n).map(|id| world.sense(id)));
+        if traced {
+            tracing::info!(step, "sensor_publish");
+        }
+        if link.send_readings(&readings)? == Flow::Stop {
+            break;
+        }
+        commands.iter_mut().for_each(|c| *c = None);
+        let flow = link.collect_commands(step, &mut commands)?;
+        if traced {
+            tracing::info!(step, "commands_received");
+        }
+        for (i, slot) in commands.iter().enumerate() {
+            let robot = (i + 1) as u32;
+            applied[i] = match slot {
+                Some(c) => match refusal(c, robot, step) {
+                    None => {
+                        ledger.resume(robot, step);
+                        Applied::Command(*c)
+                    }
+                    Some(kind) => {
+                        ledger.drop_message(kind);
+                        ledger.stop(robot, step, kind);
+                        Applied::Stop
+                    }
+                },
+                None => {
+                    ledger.stop(robot, step, "timeout");
+                    Applied::Stop
+                }
+            };
+        }
+        if flow == Flow::Stop {
+            break;
+        }
+        let frame = world.frame(&applied);
+        if link.send_frame(&frame)? == Flow::Stop {
+            break;
+        }
+        if step >= last {
+            break;
+        }
+        world.advance(&applied);
+    }
+    let mut outages = ledger.closed;
+    outages.extend(ledger.open.into_values());
+    let report = RunReport {
+        steps: world.step(),
+        fingerprint: world.fingerprint(),
+        mode: mode.to_string(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        fallback_steps: ledger.fallback_steps,
+        outages,
+        dropped: ledger.dropped.into_iter().collect(),
+    };
+    link.finish(&report)?;
+    Ok(report)
+}

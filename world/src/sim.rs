@@ -1,0 +1,158 @@
+//! Ground truth: robots, target and obstacles, advanced by the exact update of (1).
+
+use enclose_common::kinematics::{unicycle_step, Pose};
+use enclose_common::math::geometry::sensor_point;
+use enclose_common::msg::agent_to_world::{Command, Diagnostics};
+use enclose_common::msg::world_to_agent::{SensedObstacle, SensorReading};
+use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
+use enclose_common::msg::{MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
+use enclose_common::scenario::Scenario;
+use enclose_common::Vec2;
+
+/// What the world applies to one robot over a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Applied {
+    /// The agent's command for this step.
+    Command(Command),
+    /// The safe fallback: stop (`v = omega = 0`), for want of a valid command.
+    Stop,
+}
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct World {
+    scenario: Scenario,
+    poses: Vec<Pose>,
+    step: u64,
+    fingerprint: blake3::Hasher,
+}
+
+impl World {
+    /// The world at step 0 of a validated scenario.
+    pub fn new(scenario: Scenario) -> Self {
+        let poses = (1..=scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
+        let mut world = Self { scenario, poses, step: 0, fingerprint: blake3::Hasher::new() };
+        world.hash_state();
+        world
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Current step `k`.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// `t_k = k dt` (s), computed from the step index so no rounding accumulates.
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.scenario.step
+    }
+
+    /// Whether the scenario's duration has been simulated.
+    pub fn finished(&self) -> bool {
+        self.step >= self.scenario.step_count()
+    }
+
+    pub fn poses(&self) -> &[Pose] {
+        &self.poses
+    }
+
+    fn sensor_point(&self, index: usize) -> Vec2 {
+        let p = &self.poses[index];
+        sensor_point(&p.position(), p.theta, self.scenario.sensor_offset)
+    }
+
+    /// Robot `id`'s sensor reading at the current step: compass heading and relative
+    /// vectors to what lies within its sensing range, nothing else.
+    pub fn sense(&self, id: usize) -> SensorReading {
+        let s = &self.scenario;
+        let t = self.time();
+        let me = self.sensor_point(id - 1);
+        let range = s.robot_params(id).rho_max;
+        let mut r = SensorReading::empty(id as u32, self.step, t, self.poses[id - 1].theta);
+        let to_target = s.target.motion.position(t) - me;
+        if to_target.norm() <= range {
+            r.target = to_target.into();
+            r.target_visible = 1;
+        }
+        let to_next = self.sensor_point(s.next_neighbour(id) - 1) - me;
+        if to_next.norm() <= range {
+            r.neighbour = to_next.into();
+            r.neighbour_visible = 1;
+        }
+        let mut count = 0;
+        for o in &s.obstacles {
+            let offset = o.motion.position(t) - me;
+            if offset.norm() <= range && count < MAX_SENSED_OBSTACLES {
+                r.obstacles[count] = SensedObstacle { offset: offset.into(), radius: o.radius };
+                count += 1;
+            }
+        }
+        r.obstacle_count = count as u8;
+        r
+    }
+
+    /// The ground-truth frame of the current step with the inputs applied over it.
+    pub fn frame(&self, applied: &[Applied]) -> Frame {
+        let s = &self.scenario;
+        let t = self.time();
+        let mut obstacles = [ObstacleTruth::default(); MAX_SENSED_OBSTACLES];
+        for (slot, o) in obstacles.iter_mut().zip(&s.obstacles) {
+            *slot = ObstacleTruth { position: o.motion.position(t).into(), radius: o.radius };
+        }
+        let header = FrameHeader {
+            version: PROTOCOL_VERSION,
+            robot_count: self.poses.len() as u32,
+            step: self.step,
+            time: t,
+            target: s.target.motion.position(t).into(),
+            obstacle_count: s.obstacles.len() as u32,
+            reserved: 0,
+            obstacles,
+        };
+        let robots = self
+            .poses
+            .iter()
+            .zip(applied)
+            .map(|(p, a)| {
+                let (v, omega, fallback, diagnostics) = match a {
+                    Applied::Command(c) => (c.v, c.omega, 0, c.diagnostics),
+                    Applied::Stop => (0.0, 0.0, 1, Diagnostics::default()),
+                };
+                RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
+            })
+            .collect();
+        Frame { header, robots }
+    }
+
+    /// Integrates (1) over one step with the applied inputs held, exactly.
+    pub fn advance(&mut self, applied: &[Applied]) {
+        let dt = self.scenario.step;
+        for (pose, a) in self.poses.iter_mut().zip(applied) {
+            let (v, omega) = match a {
+                Applied::Command(c) => (c.v, c.omega),
+                Applied::Stop => (0.0, 0.0),
+            };
+            *pose = unicycle_step(pose, v, omega, dt);
+        }
+        self.step += 1;
+        self.hash_state();
+    }
+
+    /// Folds the current ground truth (step, robot poses) into the fingerprint.
+    fn hash_state(&mut self) {
+        self.fingerprint.update(&self.step.to_le_bytes());
+        for p in &self.poses {
+            for x in [p.x, p.y, p.theta] {
+                self.fingerprint.update(&x.to_le_bytes());
+            }
+        }
+    }
+
+    /// Hash of the full ground-truth trajectory so far (hex).
+    pub fn fingerprint(&self) -> String {
+        self.fingerprint.finalize().to_hex().to_string()
+    }
+}
