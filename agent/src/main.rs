@@ -1,1 +1,66 @@
-fn main() {}
+//! `enclose-agent --robot I --run NAME`: one robot's agent process.
+
+use anyhow::Context;
+use clap::Parser;
+use enclose_agent::transport::{self, AgentTimeouts, Ending};
+use enclose_common::ipc;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Runs one robot's observer (25) and control law (26)/(27) against a running world.
+#[derive(Debug, Parser)]
+#[command(name = "enclose-agent", version)]
+struct Args {
+    /// Robot number, 1..=n as in the paper.
+    #[arg(long)]
+    robot: usize,
+    /// Name of the run to join (the world's --run).
+    #[arg(long)]
+    run: String,
+    /// Run directory, for the log file logs/agent-<I>.jsonl.
+    #[arg(long, default_value = ".")]
+    run_dir: PathBuf,
+    /// Seconds to look for the run before giving up.
+    #[arg(long, default_value_t = 30.0)]
+    connect_timeout: f64,
+    /// Seconds without a reading before the world counts as lost.
+    #[arg(long, default_value_t = 10.0)]
+    world_timeout: f64,
+    /// Log the timing events of every N-th step (0: none).
+    #[arg(long, default_value_t = 10_000)]
+    trace_every: u64,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("enclose-agent (robot {}): error: {e:#}", args.robot);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    ipc::check_run_name(&args.run)?;
+    if args.robot == 0 {
+        anyhow::bail!("--robot 0 is out of range: robots are numbered from 1");
+    }
+    let _guard = enclose_common::logging::init(&args.run_dir, &format!("agent-{}", args.robot))
+        .with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
+    ipc::quiet_iceoryx_logs();
+    ipc::install_signal_handling();
+    let node = ipc::node(&args.run, &format!("agent-{}", args.robot)).context("creating the iceoryx2 node")?;
+    let timeouts = AgentTimeouts {
+        connect: Duration::from_secs_f64(args.connect_timeout),
+        world_silence: Duration::from_secs_f64(args.world_timeout),
+    };
+    match transport::run(&node, &args.run, args.robot, timeouts, args.trace_every)? {
+        Ending::RunEnded => tracing::info!("run ended"),
+        Ending::Terminated => tracing::info!("terminated by signal"),
+    }
+    Ok(())
+}

@@ -1,1 +1,130 @@
-pub fn placeholder() {}
+//! The agent's side of the iceoryx2 transport: find the run, take the scenario, then
+//! answer each sensor reading with a command until the world ends the run.
+
+use crate::Controller;
+use anyhow::{bail, Context};
+use enclose_common::ipc::{self as bus, event, Names};
+use enclose_common::msg::agent_to_world::Command;
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::PROTOCOL_VERSION;
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+
+/// How an agent run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The world announced the end of the run.
+    RunEnded,
+    /// SIGINT or SIGTERM.
+    Terminated,
+}
+
+/// Bounded waits of the agent.
+#[derive(Debug, Clone, Copy)]
+pub struct AgentTimeouts {
+    /// How long to look for the run's world before giving up.
+    pub connect: Duration,
+    /// How long without any reading before the world counts as lost.
+    pub world_silence: Duration,
+}
+
+/// Runs robot `robot` of run `run` until the run ends or a termination signal.
+pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTimeouts, trace_every: u64) -> anyhow::Result<Ending> {
+    let names = Names::new(run);
+    let Some(scenario) = enclose_common::ipc::receive_scenario(node, run, timeouts.connect)? else {
+        return Ok(Ending::Terminated);
+    };
+    let n = scenario.robot_count();
+    if robot < 1 || robot > n {
+        bail!("robot id {robot} is out of range: run {run:?} has robots 1..={n}");
+    }
+    let mut controller = Controller::new(&scenario, robot);
+    let sensor = node
+        .service_builder(&names.sensor(robot))
+        .publish_subscribe::<SensorReading>()
+        .open()
+        .with_context(|| format!("opening service {}", names.sensor(robot)))?
+        .subscriber_builder()
+        .create()?;
+    let wake = node
+        .service_builder(&names.robot_wake(robot))
+        .event()
+        .open()
+        .with_context(|| format!("opening service {}", names.robot_wake(robot)))?
+        .listener_builder()
+        .create()?;
+    let commands = node
+        .service_builder(&names.commands())
+        .publish_subscribe::<Command>()
+        .open()
+        .with_context(|| format!("opening service {}", names.commands()))?
+        .publisher_builder()
+        .create()?;
+    let ready = node
+        .service_builder(&names.commands_ready())
+        .event()
+        .open()
+        .with_context(|| format!("opening service {}", names.commands_ready()))?
+        .notifier_builder()
+        .create()?;
+    tracing::info!(robot, run, n, "agent joined the run");
+    let mut last_reading = Instant::now();
+    loop {
+        if bus::termination_requested() {
+            return Ok(Ending::Terminated);
+        }
+        let mut ended = false;
+        wake.timed_wait(|e| ended |= e.id.as_value() == event::END, Duration::from_millis(200))?;
+        // Only the newest reading matters; older ones are stale.
+        let mut newest = None;
+        while let Some(s) = sensor.receive().with_context(|| format!("receiving on {}", names.sensor(robot)))? {
+            newest = Some(*s.payload());
+        }
+        if let Some(reading) = newest {
+            last_reading = Instant::now();
+            answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;
+        }
+        if ended {
+            return Ok(Ending::RunEnded);
+        }
+        if last_reading.elapsed() > timeouts.world_silence {
+            bail!("no sensor reading for {:?}: the world of run {run:?} is gone", timeouts.world_silence);
+        }
+    }
+}
+
+/// Computes and publishes the command answering `reading`.
+fn answer(
+    controller: &mut Controller,
+    reading: &SensorReading,
+    commands: &iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>,
+    ready: &iceoryx2::port::notifier::Notifier<ipc::Service>,
+    robot: usize,
+    trace_every: u64,
+) -> anyhow::Result<()> {
+    let traced = trace_every > 0 && reading.step % trace_every == 0;
+    if traced {
+        tracing::info!(step = reading.step, "reading_received");
+    }
+    if reading.version != PROTOCOL_VERSION {
+        tracing::warn!(version = reading.version, "dropping a sensor reading of another protocol version");
+        return Ok(());
+    }
+    let started = Instant::now();
+    let out = controller.step(reading);
+    let mut diagnostics = out.diagnostics;
+    diagnostics.compute_ns = started.elapsed().as_nanos() as u64;
+    commands.send_copy(Command {
+        version: PROTOCOL_VERSION,
+        robot: robot as u32,
+        step: reading.step,
+        v: out.v,
+        omega: out.omega,
+        diagnostics,
+    })?;
+    ready.notify_with_custom_event_id(EventId::new(robot))?;
+    if traced {
+        tracing::info!(step = reading.step, "command_published");
+    }
+    Ok(())
+}

@@ -3,7 +3,9 @@
 //!
 //! Nothing in [`math`] or [`scenario`] touches IPC; [`msg`] only defines the payloads.
 
+pub mod ipc;
 pub mod kinematics;
+pub mod logging;
 pub mod math;
 pub mod motion;
 pub mod msg;

@@ -7,6 +7,7 @@ pub mod checks;
 pub mod margins_csv;
 pub mod plots;
 pub mod record;
+pub mod show;
 pub mod summary;
 pub mod transport;
 
@@ -118,6 +119,11 @@ impl Monitor {
             self.plot.push(frame, &self.margins);
         }
         Ok(())
+    }
+
+    /// Number of frames observed so far.
+    pub fn frames_seen(&self) -> u64 {
+        self.summary.frames()
     }
 
     /// Margins of the last observed frame.

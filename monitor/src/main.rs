@@ -1,1 +1,83 @@
-fn main() {}
+//! `enclose-monitor --run NAME --run-dir DIR`: records every constraint margin of a run.
+
+use anyhow::Context;
+use clap::Parser;
+use enclose_common::ipc;
+use enclose_monitor::transport::{self, MonitorEnding, MonitorTimeouts};
+use enclose_monitor::OutputRates;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Checks every step of a run from ground truth and writes record.bin, margins.csv,
+/// summary.json and plots/ into the run directory.
+#[derive(Debug, Parser)]
+#[command(name = "enclose-monitor", version)]
+struct Args {
+    /// Name of the run to monitor (the world's --run).
+    #[arg(long, required_unless_present = "show")]
+    run: Option<String>,
+    /// Run directory to write into.
+    #[arg(long, required_unless_present = "show")]
+    run_dir: Option<PathBuf>,
+    /// Print the one-screen summary of an existing run directory and exit
+    /// (status 0 when its verdict is pass, 1 otherwise).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir"])]
+    show: Option<PathBuf>,
+    /// Seconds to look for the run before giving up.
+    #[arg(long, default_value_t = 30.0)]
+    connect_timeout: f64,
+    /// Seconds without a frame before the world counts as lost.
+    #[arg(long, default_value_t = 10.0)]
+    world_timeout: f64,
+    /// Simulated seconds between rows of margins.csv.
+    #[arg(long, default_value_t = 0.1)]
+    csv_interval: f64,
+    /// Simulated seconds between frames kept in record.bin.
+    #[arg(long, default_value_t = 0.05)]
+    record_interval: f64,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(code) => code,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("enclose-monitor: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if let Some(dir) = &args.show {
+        let (text, pass) = enclose_monitor::show::summary_text(dir)?;
+        print!("{text}");
+        return Ok(if pass { ExitCode::SUCCESS } else { ExitCode::from(1) });
+    }
+    let (Some(run), Some(run_dir)) = (&args.run, &args.run_dir) else { unreachable!("clap requires both") };
+    ipc::check_run_name(run)?;
+    let _guard = enclose_common::logging::init(run_dir, "monitor")
+        .with_context(|| format!("creating the log file in {}", run_dir.display()))?;
+    ipc::quiet_iceoryx_logs();
+    ipc::install_signal_handling();
+    let node = ipc::node(run, "monitor").context("creating the iceoryx2 node")?;
+    let rates = OutputRates { csv: args.csv_interval, record: args.record_interval, plot: OutputRates::default().plot };
+    let timeouts = MonitorTimeouts {
+        connect: Duration::from_secs_f64(args.connect_timeout),
+        world_silence: Duration::from_secs_f64(args.world_timeout),
+        report: Duration::from_secs(5),
+    };
+    match transport::run(&node, run, run_dir, rates, timeouts)? {
+        None => Ok(ExitCode::SUCCESS),
+        Some(MonitorEnding::Complete(s)) => {
+            tracing::info!(verdict = %s.verdict, "summary written");
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(MonitorEnding::Incomplete(_, why)) => {
+            eprintln!("enclose-monitor: run record incomplete: {why}");
+            Ok(ExitCode::from(3))
+        }
+    }
+}

@@ -198,6 +198,11 @@ impl SummaryBuilder {
         f.poses = frame.robots.iter().map(|r| r.pose).collect();
     }
 
+    /// Frames folded in so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
     /// The finished summary.
     pub fn build(self, scenario: &str, n: usize, dt: f64, report: &RunReport) -> Summary {
         let mut fallbacks = self.fallbacks;

@@ -1,1 +1,127 @@
+//! The monitor's side of the iceoryx2 transport: drain every frame the world sends,
+//! tell the world when the buffer was drained, and finish on the world's report.
 
+use crate::summary::Summary;
+use crate::{Monitor, OutputRates};
+use anyhow::Context;
+use enclose_common::ipc::{self as bus, event, Names};
+use enclose_common::msg::codec;
+use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
+use enclose_common::msg::PROTOCOL_VERSION;
+use iceoryx2::prelude::*;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Bounded waits of the monitor.
+#[derive(Debug, Clone, Copy)]
+pub struct MonitorTimeouts {
+    pub connect: Duration,
+    /// How long without a frame before the world counts as lost.
+    pub world_silence: Duration,
+    /// How long to wait for the world's report after its end-of-run event.
+    pub report: Duration,
+}
+
+/// How the monitor's run ended.
+#[derive(Debug)]
+pub enum MonitorEnding {
+    /// The world ended the run and sent its report.
+    Complete(Box<Summary>),
+    /// Signal or lost world: the outputs hold everything received, marked incomplete.
+    Incomplete(Box<Summary>, String),
+}
+
+/// Monitors run `run` into `run_dir`.
+pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
+    let Some(scenario) = bus::receive_scenario(node, run, timeouts.connect)? else { return Ok(None) };
+    let names = Names::new(run);
+    let frames = node
+        .service_builder(&names.frames())
+        .publish_subscribe::<[RobotTruth]>()
+        .user_header::<FrameHeader>()
+        .open()
+        .with_context(|| format!("opening service {}", names.frames()))?
+        .subscriber_builder()
+        .create()?;
+    let ready = node
+        .service_builder(&names.frames_ready())
+        .event()
+        .open()
+        .with_context(|| format!("opening service {}", names.frames_ready()))?
+        .listener_builder()
+        .create()?;
+    let progress = node
+        .service_builder(&names.monitor_progress())
+        .event()
+        .open()
+        .with_context(|| format!("opening service {}", names.monitor_progress()))?
+        .notifier_builder()
+        .create()?;
+    let reports = node
+        .service_builder(&names.report())
+        .publish_subscribe::<[u8]>()
+        .open()
+        .with_context(|| format!("opening service {}", names.report()))?
+        .subscriber_builder()
+        .create()?;
+    let mut monitor = Monitor::create(run_dir, &scenario, rates)?;
+    tracing::info!(run, dir = %run_dir.display(), "monitor joined the run");
+    let mut frame = Frame { header: FrameHeader::default(), robots: Vec::new() };
+    let mut last_frame = Instant::now();
+    let mut ended = false;
+    let mut dropped = 0u64;
+    loop {
+        ready.timed_wait(|e| ended |= e.id.as_value() == event::END, Duration::from_millis(200))?;
+        let mut got = 0u64;
+        while let Some(sample) = frames.receive()? {
+            if sample.user_header().version != PROTOCOL_VERSION {
+                dropped += 1;
+                continue;
+            }
+            frame.header = *sample.user_header();
+            frame.robots.clear();
+            frame.robots.extend_from_slice(sample.payload());
+            monitor.observe(&frame)?;
+            got += 1;
+        }
+        if got > 0 {
+            last_frame = Instant::now();
+            progress.notify_with_custom_event_id(EventId::new(event::DATA))?;
+        }
+        if ended {
+            let report = bus::retry(node, run, "the world's run report", timeouts.report, || match reports.receive() {
+                Ok(Some(s)) => codec::decode::<RunReport>("run report", s.payload()).map_err(|e| e.to_string()),
+                Ok(None) => Err("nothing received yet".to_string()),
+                Err(e) => Err(format!("{e:?}")),
+            })?;
+            return match report {
+                Some(r) => {
+                    progress.notify_with_custom_event_id(EventId::new(event::END))?;
+                    Ok(Some(MonitorEnding::Complete(Box::new(monitor.finish(&r)?))))
+                }
+                None => incomplete(monitor, "terminated by signal while waiting for the report", dropped),
+            };
+        }
+        if bus::termination_requested() {
+            return incomplete(monitor, "terminated by signal", dropped);
+        }
+        if last_frame.elapsed() > timeouts.world_silence {
+            return incomplete(monitor, &format!("no frame for {:?}: world lost", timeouts.world_silence), dropped);
+        }
+    }
+}
+
+/// Writes what was received, with a report saying why it is incomplete.
+fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Option<MonitorEnding>> {
+    tracing::warn!(why, "monitor ends the run record early");
+    let report = RunReport {
+        steps: monitor.frames_seen(),
+        fingerprint: String::new(),
+        mode: format!("distributed (incomplete: {why})"),
+        wall_seconds: f64::NAN,
+        fallback_steps: 0,
+        outages: Vec::new(),
+        dropped: vec![("monitor_wrong_version".to_string(), dropped)],
+    };
+    Ok(Some(MonitorEnding::Incomplete(Box::new(monitor.finish(&report)?), why.to_string())))
+}

@@ -82,12 +82,39 @@ impl Ledger {
     }
 }
 
+/// How [`run`] reports on itself.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// "distributed" or "in-process", recorded in the report.
+    pub mode: String,
+    /// Log the timing events of every N-th step (0: none).
+    pub trace_every: u64,
+    /// Print progress (simulated time, steps/s, time left) to stderr about once a second.
+    pub progress: bool,
+}
+
+/// Prints one progress line, overwriting the previous one.
+fn print_progress(world: &World, last: u64, started: Instant) {
+    let elapsed = started.elapsed().as_secs_f64();
+    let rate = world.step() as f64 / elapsed.max(1e-9);
+    let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
+    eprint!(
+        "\r  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
+        world.time(),
+        last as f64 * world.scenario().step,
+        rate,
+        left
+    );
+}
+
 /// Runs the scenario to its end (or a stop request); returns the world's report, which
 /// was also handed to [`Link::finish`].
-pub fn run(world: &mut World, link: &mut dyn Link, mode: &str, trace_every: u64) -> anyhow::Result<RunReport> {
+pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyhow::Result<RunReport> {
     let n = world.scenario().robot_count();
     let last = world.scenario().step_count();
+    let trace_every = options.trace_every;
     let started = Instant::now();
+    let mut last_print = started;
     let mut ledger = Ledger::default();
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
@@ -140,13 +167,21 @@ pub fn run(world: &mut World, link: &mut dyn Link, mode: &str, trace_every: u64)
             break;
         }
         world.advance(&applied);
+        if options.progress && step % 1024 == 0 && last_print.elapsed().as_secs_f64() >= 1.0 {
+            last_print = Instant::now();
+            print_progress(world, last, started);
+        }
+    }
+    if options.progress {
+        print_progress(world, last, started);
+        eprintln!();
     }
     let mut outages = ledger.closed;
     outages.extend(ledger.open.into_values());
     let report = RunReport {
         steps: world.step(),
         fingerprint: world.fingerprint(),
-        mode: mode.to_string(),
+        mode: options.mode.clone(),
         wall_seconds: started.elapsed().as_secs_f64(),
         fallback_steps: ledger.fallback_steps,
         outages,

@@ -1,17 +1,142 @@
+//! `enclose-world`: owns ground truth and runs the lockstep loop, distributed over
+//! iceoryx2 or with agents and monitor in-process.
+
 use anyhow::Context;
-use enclose_common::scenario::{paper_section4, Scenario};
+use clap::Parser;
+use enclose_common::ipc;
+use enclose_common::msg::world_to_agent::RunAnnouncement;
+use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
+use enclose_monitor::{Monitor, OutputRates};
 use enclose_world::inprocess::InProcessLink;
+use enclose_world::lockstep;
+use enclose_world::transport::{IpcLink, Timeouts};
 use enclose_world::World;
-fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let mut s = paper_section4();
-    if let Some(d) = args.get(1) { s.duration = d.parse()?; }
-    let dir = std::path::PathBuf::from(args.get(2).cloned().unwrap_or("/tmp/run-inproc".into()));
-    let monitor = enclose_monitor::Monitor::create(&dir, &s, Default::default()).context("monitor")?;
-    let mut link = InProcessLink::new(&s, monitor);
-    let mut world = World::new(s);
-    let r = enclose_world::lockstep::run(&mut world, &mut link, "in-process", 0)?;
-    println!("{r:?}");
-    let _ = Scenario::from_toml_str("", "x");
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// The world of an enclose run: integrates (1), moves target and obstacles, senses for
+/// every robot and waits in lockstep for their commands.
+#[derive(Debug, Parser)]
+#[command(name = "enclose-world", version)]
+struct Args {
+    /// Scenario TOML file (default: the paper's Section IV).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Without --scenario: generate a ring scenario for N robots from the paper's parameters.
+    #[arg(long, short = 'n')]
+    robots: Option<usize>,
+    /// Override the scenario's duration (simulated seconds).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Print the default scenario (Section IV) as TOML and exit.
+    #[arg(long)]
+    print_default_scenario: bool,
+    /// Print the scenario that would run (after -n and --duration) as TOML and exit.
+    #[arg(long)]
+    print_scenario: bool,
+    /// Run name: isolates this run's services from any other run on the machine.
+    #[arg(long, default_value = "enclose")]
+    run: String,
+    /// Run directory (logs; in-process mode also writes the monitor's outputs there).
+    #[arg(long, default_value = "runs/latest")]
+    run_dir: PathBuf,
+    /// Run world, agents and monitor in this one process (no IPC).
+    #[arg(long)]
+    in_process: bool,
+    /// Seconds to wait for every agent and the monitor to connect.
+    #[arg(long, default_value_t = 30.0)]
+    connect_timeout: f64,
+    /// Seconds to wait for the commands of one step before stopping missing robots.
+    #[arg(long, default_value_t = 1.0)]
+    command_timeout: f64,
+    /// Seconds to wait for a lagging monitor before giving up.
+    #[arg(long, default_value_t = 30.0)]
+    monitor_timeout: f64,
+    /// Log the timing events of every N-th step (0: none).
+    #[arg(long, default_value_t = 10_000)]
+    trace_every: u64,
+    /// Print progress to stderr while running.
+    #[arg(long)]
+    progress: bool,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let scenario = match load_scenario(&args) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("enclose-world: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if args.print_default_scenario || args.print_scenario {
+        let s = if args.print_default_scenario { paper_section4() } else { scenario };
+        print!("{}", s.to_toml());
+        return ExitCode::SUCCESS;
+    }
+    match run(&args, scenario) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("enclose-world: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The scenario to run: from --scenario, or generated for -n, or Section IV; with
+/// --duration applied and validated again.
+fn load_scenario(args: &Args) -> Result<Scenario, ScenarioError> {
+    let (mut s, origin) = match (&args.scenario, args.robots) {
+        (Some(path), _) => (Scenario::load(path)?, path.display().to_string()),
+        (None, Some(n)) => (ring_scenario(n), format!("generated ring scenario for -n {n}")),
+        (None, None) => (paper_section4(), "built-in Section IV scenario".to_string()),
+    };
+    if let Some(d) = args.duration {
+        s.duration = d;
+    }
+    s.validate().map_err(|violations| ScenarioError::Invalid { path: origin, violations })?;
+    Ok(s)
+}
+
+fn options(mode: &str, args: &Args) -> lockstep::RunOptions {
+    lockstep::RunOptions { mode: mode.to_string(), trace_every: args.trace_every, progress: args.progress }
+}
+
+fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
+    ipc::check_run_name(&args.run)?;
+    std::fs::create_dir_all(&args.run_dir).with_context(|| format!("creating {}", args.run_dir.display()))?;
+    let _guard = enclose_common::logging::init(&args.run_dir, "world")
+        .with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
+    let toml_path = args.run_dir.join("scenario.toml");
+    std::fs::write(&toml_path, scenario.to_toml()).with_context(|| format!("writing {}", toml_path.display()))?;
+    let n = scenario.robot_count();
+    tracing::info!(run = %args.run, n, steps = scenario.step_count(), in_process = args.in_process, "world starting");
+    let mut world = World::new(scenario.clone());
+    if args.in_process {
+        let monitor = Monitor::create(&args.run_dir, &scenario, OutputRates::default())?;
+        let mut link = InProcessLink::new(&scenario, monitor);
+        let report = lockstep::run(&mut world, &mut link, &options("in-process", args))?;
+        tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
+        return Ok(());
+    }
+    ipc::quiet_iceoryx_logs();
+    ipc::install_signal_handling();
+    let node = ipc::node(&args.run, "world").context("creating the iceoryx2 node")?;
+    let timeouts = Timeouts {
+        connect: Duration::from_secs_f64(args.connect_timeout),
+        command: Duration::from_secs_f64(args.command_timeout),
+        monitor: Duration::from_secs_f64(args.monitor_timeout),
+    };
+    let announcement =
+        RunAnnouncement { version: PROTOCOL_VERSION, run: args.run.clone(), scenario_toml: scenario.to_toml() };
+    let mut link = IpcLink::create(node, &args.run, &announcement, n, timeouts)?;
+    if link.wait_for_peers()? == lockstep::Flow::Stop {
+        return Ok(());
+    }
+    let report = lockstep::run(&mut world, &mut link, &options("distributed", args))?;
+    tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
     Ok(())
 }

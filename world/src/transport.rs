@@ -1,1 +1,285 @@
+//! The world's side of the iceoryx2 transport: per-robot sensor topics and wake-ups, one
+//! command topic with a shared "ready" event, and the monitor's frame topic with
+//! back-pressure (the world waits for a lagging monitor; it never drops a frame).
 
+use crate::lockstep::{Flow, Link};
+use anyhow::{bail, Context};
+use enclose_common::ipc::{self as bus, event, Names, FRAME_BUFFER};
+use enclose_common::msg::agent_to_world::Command;
+use enclose_common::msg::codec;
+use enclose_common::msg::world_to_agent::{RunAnnouncement, SensorReading};
+use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+
+type Pub<T> = iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>;
+
+/// Timeouts of the world's bounded waits.
+#[derive(Debug, Clone, Copy)]
+pub struct Timeouts {
+    /// How long to wait for every agent and the monitor to connect.
+    pub connect: Duration,
+    /// How long to wait for the commands of one step before stopping the missing robots.
+    pub command: Duration,
+    /// How long to wait for a lagging monitor before giving up on the run.
+    pub monitor: Duration,
+}
+
+/// How often (in frames) the monitor is woken.
+const FRAME_NOTIFY_EVERY: u64 = 256;
+
+struct RobotPorts {
+    sensor: Pub<SensorReading>,
+    wake: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SensorReading, ()>,
+}
+
+/// The world's iceoryx2 ports.
+pub struct IpcLink {
+    node: Node<ipc::Service>,
+    robots: Vec<RobotPorts>,
+    commands: iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
+    commands_ready: iceoryx2::port::listener::Listener<ipc::Service>,
+    frames: iceoryx2::port::publisher::Publisher<ipc::Service, [RobotTruth], FrameHeader>,
+    frames_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [RobotTruth], FrameHeader>,
+    frames_ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    monitor_progress: iceoryx2::port::listener::Listener<ipc::Service>,
+    report: Pub<[u8]>,
+    announcement: Pub<[u8]>,
+    timeouts: Timeouts,
+    frames_sent: u64,
+}
+
+fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
+    let sample = p.loan_slice_uninit(bytes.len())?;
+    sample.write_from_slice(bytes).send()?;
+    Ok(())
+}
+
+fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) -> anyhow::Result<Pub<[u8]>> {
+    let service = node
+        .service_builder(name)
+        .publish_subscribe::<[u8]>()
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .create()
+        .with_context(|| format!("creating service {name}"))?;
+    Ok(service
+        .publisher_builder()
+        .initial_max_slice_len(max_len)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()?)
+}
+
+impl IpcLink {
+    /// Creates every service of run `run` and publishes the scenario announcement.
+    pub fn create(node: Node<ipc::Service>, run: &str, announcement: &RunAnnouncement, n: usize, timeouts: Timeouts) -> anyhow::Result<Self> {
+        let names = Names::new(run);
+        let mut robots = Vec::with_capacity(n);
+        for id in 1..=n {
+            let sensor_service = node
+                .service_builder(&names.sensor(id))
+                .publish_subscribe::<SensorReading>()
+                .subscriber_max_buffer_size(2)
+                .history_size(0)
+                .create()
+                .with_context(|| format!("creating service {}", names.sensor(id)))?;
+            let sensor = sensor_service.publisher_builder().create()?;
+            let wake = node
+                .service_builder(&names.robot_wake(id))
+                .event()
+                .create()
+                .with_context(|| format!("creating service {}", names.robot_wake(id)))?
+                .notifier_builder()
+                .create()?;
+            robots.push(RobotPorts { sensor, wake, sensor_service });
+        }
+        let commands = node
+            .service_builder(&names.commands())
+            .publish_subscribe::<Command>()
+            .subscriber_max_buffer_size(4 * n.max(2))
+            .history_size(0)
+            .create()
+            .with_context(|| format!("creating service {}", names.commands()))?
+            .subscriber_builder()
+            .buffer_size(4 * n.max(2))
+            .create()?;
+        let commands_ready = node
+            .service_builder(&names.commands_ready())
+            .event()
+            .create()
+            .with_context(|| format!("creating service {}", names.commands_ready()))?
+            .listener_builder()
+            .create()?;
+        let frames_service = node
+            .service_builder(&names.frames())
+            .publish_subscribe::<[RobotTruth]>()
+            .user_header::<FrameHeader>()
+            .subscriber_max_buffer_size(FRAME_BUFFER)
+            .enable_safe_overflow(false)
+            .history_size(0)
+            .create()
+            .with_context(|| format!("creating service {}", names.frames()))?;
+        let frames = frames_service
+            .publisher_builder()
+            .initial_max_slice_len(n)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()?;
+        let frames_ready = node
+            .service_builder(&names.frames_ready())
+            .event()
+            .create()
+            .with_context(|| format!("creating service {}", names.frames_ready()))?
+            .notifier_builder()
+            .create()?;
+        let monitor_progress = node
+            .service_builder(&names.monitor_progress())
+            .event()
+            .create()
+            .with_context(|| format!("creating service {}", names.monitor_progress()))?
+            .listener_builder()
+            .create()?;
+        let report = bytes_service(&node, &names.report(), 4096)?;
+        let announce = bytes_service(&node, &names.announcement(), 16 * 1024)?;
+        publish_bytes(&announce, &codec::encode("run announcement", announcement)?)?;
+        Ok(Self {
+            node,
+            robots,
+            commands,
+            commands_ready,
+            frames,
+            frames_service,
+            frames_ready,
+            monitor_progress,
+            report,
+            announcement: announce,
+            timeouts,
+            frames_sent: 0,
+        })
+    }
+
+    /// Waits (bounded) until every robot's agent and the monitor are subscribed.
+    pub fn wait_for_peers(&self) -> anyhow::Result<Flow> {
+        let deadline = Instant::now() + self.timeouts.connect;
+        loop {
+            // A publisher hands its history (the announcement) to late subscribers when
+            // it updates its connections.
+            self.announcement.update_connections()?;
+            let missing: Vec<usize> = self
+                .robots
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| r.sensor_service.dynamic_config().number_of_subscribers() == 0)
+                .map(|(i, _)| i + 1)
+                .collect();
+            let monitor = self.frames_service.dynamic_config().number_of_subscribers() > 0;
+            if missing.is_empty() && monitor {
+                return Ok(Flow::Continue);
+            }
+            if Instant::now() >= deadline {
+                bail!(
+                    "gave up after {:?} waiting for peers: agents missing for robots {missing:?}{}",
+                    self.timeouts.connect,
+                    if monitor { "" } else { ", monitor missing" }
+                );
+            }
+            if !bus::node_wait(&self.node, Duration::from_millis(20)) {
+                return Ok(Flow::Stop);
+            }
+        }
+    }
+
+    /// Waits up to `timeout` (in slices of at most 50 ms) for a notification on
+    /// `listener`, draining it. `Stop` on a termination signal.
+    fn wait_on(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> anyhow::Result<Flow> {
+        if bus::termination_requested() {
+            return Ok(Flow::Stop);
+        }
+        listener.timed_wait(|_| {}, timeout.min(Duration::from_millis(50)))?;
+        Ok(Flow::Continue)
+    }
+}
+
+impl Link for IpcLink {
+    fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
+        for (r, ports) in readings.iter().zip(&self.robots) {
+            ports.sensor.send_copy(*r)?;
+            ports.wake.notify_with_custom_event_id(EventId::new(event::DATA))?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
+        let deadline = Instant::now() + self.timeouts.command;
+        loop {
+            while let Some(sample) = self.commands.receive()? {
+                let c = *sample.payload();
+                // Keep the first message per robot, replaced by one answering this step:
+                // the lockstep loop refuses (and counts) anything else.
+                if let Some(slot) = (c.robot as usize).checked_sub(1).and_then(|i| out.get_mut(i)) {
+                    if slot.is_none() || c.step == step {
+                        *slot = Some(c);
+                    }
+                }
+            }
+            if out.iter().all(|c| matches!(c, Some(c) if c.step == step)) {
+                return Ok(Flow::Continue);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(Flow::Continue);
+            }
+            if Self::wait_on(&self.commands_ready, deadline - now)? == Flow::Stop {
+                return Ok(Flow::Stop);
+            }
+        }
+    }
+
+    fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow> {
+        let deadline = Instant::now() + self.timeouts.monitor;
+        loop {
+            let mut sample = self.frames.loan_slice_uninit(frame.robots.len())?;
+            *sample.user_header_mut() = frame.header;
+            let delivered = sample.write_from_slice(&frame.robots).send()?;
+            if delivered > 0 {
+                break;
+            }
+            // The monitor's buffer is full (or it is gone): wake it and wait for progress.
+            self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
+            if Instant::now() >= deadline {
+                bail!("monitor did not take frame {} within {:?}", frame.header.step, self.timeouts.monitor);
+            }
+            if Self::wait_on(&self.monitor_progress, Duration::from_millis(100))? == Flow::Stop {
+                return Ok(Flow::Stop);
+            }
+        }
+        self.frames_sent += 1;
+        if self.frames_sent % FRAME_NOTIFY_EVERY == 0 {
+            self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn finish(&mut self, report: &RunReport) -> anyhow::Result<()> {
+        publish_bytes(&self.report, &codec::encode("run report", report)?)?;
+        self.frames_ready.notify_with_custom_event_id(EventId::new(event::END))?;
+        for r in &self.robots {
+            r.wake.notify_with_custom_event_id(EventId::new(event::END))?;
+        }
+        // The report lives in this process's memory: stay until the monitor confirms it
+        // has it (bounded), or the monitor is gone.
+        let deadline = Instant::now() + self.timeouts.monitor;
+        let mut confirmed = false;
+        while !confirmed && Instant::now() < deadline && !bus::termination_requested() {
+            if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
+                break;
+            }
+            self.monitor_progress.timed_wait(|e| confirmed |= e.id.as_value() == event::END, Duration::from_millis(50))?;
+        }
+        if !confirmed {
+            tracing::warn!("the monitor did not confirm the run report");
+        }
+        Ok(())
+    }
+}

@@ -15,7 +15,7 @@ pub struct ObstacleTruth {
 
 /// Per-frame header (the iceoryx2 user header of a frame).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 pub struct FrameHeader {
     pub version: u32,
     pub robot_count: u32,

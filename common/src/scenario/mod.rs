@@ -9,6 +9,7 @@ mod validate;
 pub use error::{ScenarioError, Violation};
 pub use generate::ring_scenario;
 pub use paper::paper_section4;
+pub use validate::{MAX_OBSTACLES, MAX_ROBOTS};
 
 use crate::math::{geometry, BarrierBounds, Direction, ExpFunnel, ObstaclePotential, PrecisionFunnel};
 use crate::motion::Motion;

@@ -1,9 +1,124 @@
-//! Rendering of the figures (placeholder until the plotting work lands).
+//! Rendering of the paper's Figures 2-4, each as SVG and PNG.
+//!
+//! Text in the PNGs needs a font file: plotters' `ab_glyph` feature draws with a
+//! font registered from bytes, DejaVu Sans from the `dejavu` crate: no system fonts,
+//! fontconfig or network needed. The SVGs name
+//! the family `sans-serif` and leave the glyphs to the viewer.
+
+mod chart;
+mod fig2;
+mod fig34;
+mod series;
 
 use super::PlotData;
+use anyhow::{anyhow, Context};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+
+/// One figure, drawn the same way on any backend.
+trait Figure {
+    /// File name without extension.
+    const NAME: &'static str;
+    /// Width and height in pixels.
+    const SIZE: (u32, u32);
+
+    fn draw<DB>(root: &DrawingArea<DB, Shift>, data: &PlotData) -> anyhow::Result<()>
+    where
+        DB: DrawingBackend,
+        DB::ErrorType: 'static;
+}
 
 /// Writes every figure into `dir`; returns the files written.
-pub fn render_all(_dir: &Path, _data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
-    Ok(Vec::new())
+pub fn render_all(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
+    register_font()?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut files = write::<fig2::Trajectories>(dir, data)?;
+    files.extend(write::<fig34::Errors>(dir, data)?);
+    files.extend(write::<fig34::Inputs>(dir, data)?);
+    Ok(files)
+}
+
+/// Registers the embedded font as plotters' `sans-serif` (once per process).
+fn register_font() -> anyhow::Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular()).is_ok());
+    ok.then_some(()).ok_or_else(|| anyhow!("the embedded plot font could not be loaded"))
+}
+
+/// Writes figure `F` as `NAME.svg` and `NAME.png`.
+fn write<F: Figure>(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
+    let svg = dir.join(format!("{}.svg", F::NAME));
+    let png = dir.join(format!("{}.png", F::NAME));
+    draw_on::<F, _>(SVGBackend::new(&svg, F::SIZE), data).with_context(|| format!("writing {}", svg.display()))?;
+    draw_on::<F, _>(BitMapBackend::new(&png, F::SIZE), data).with_context(|| format!("writing {}", png.display()))?;
+    Ok(vec![svg, png])
+}
+
+fn draw_on<F: Figure, DB>(backend: DB, data: &PlotData) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let root = backend.into_drawing_area();
+    root.fill(&WHITE)?;
+    F::draw(&root, data)?;
+    root.present()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plots::data::PlotSample;
+
+    /// Three robots circling a moving target, one obstacle passing by, start-up spikes.
+    fn synthetic() -> PlotData {
+        let samples = (0..=1500)
+            .map(|k| {
+                let t = k as f64 * 0.02;
+                let decay = (-t).exp();
+                let robot = |i: f64| {
+                    let a = 0.4 * t + i * 2.1;
+                    (0.1 * t + (1.0 + decay) * a.cos(), (1.0 + decay) * a.sin())
+                };
+                PlotSample {
+                    t,
+                    robots: vec![robot(0.0), robot(1.0), robot(2.0)],
+                    target: (0.1 * t, 0.0),
+                    obstacles: vec![(-2.0 + 0.2 * t, 1.5, 0.3)],
+                    e_rho: vec![decay, -0.5 * decay, if (10.0..11.0).contains(&t) { f64::NAN } else { 0.2 * decay }],
+                    e_alpha: vec![f64::NAN, 0.5 * decay + 0.002 * t.sin(), -0.4 * decay],
+                    funnel: (-(0.6 * decay + 0.005), 0.6 * decay + 0.005),
+                    v: vec![0.3 + 20.0 * (-20.0 * t).exp(), 0.3, 0.3 + 0.01 * t.sin()],
+                    omega: vec![0.4, 0.4 - 15.0 * (-20.0 * t).exp(), 0.4],
+                }
+            })
+            .collect();
+        PlotData { title: "synthetic".into(), leader: 1, distance_bounds: (-1.5, 1.2), angle_bounds: (-0.8, 0.8), samples }
+    }
+
+    #[test]
+    fn renders_all_figures_as_svg_and_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("plots");
+        let files = render_all(&out, &synthetic()).unwrap();
+        assert_eq!(files.len(), 6);
+        for file in &files {
+            assert!(std::fs::metadata(file).unwrap().len() > 1000, "{} is empty", file.display());
+        }
+        for (name, title) in [("fig2-trajectories", "Fig. 2"), ("fig3-errors", "Fig. 3"), ("fig4-inputs", "Fig. 4")] {
+            let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
+            assert!(svg.contains(title), "{name}.svg lacks its title");
+            assert!(svg.contains("robot 3"), "{name}.svg lacks its legend");
+        }
+        let empty = render_all(&dir.path().join("empty"), &PlotData::default()).unwrap();
+        assert_eq!(empty.len(), 6, "a run without samples still gets (empty) figures");
+        // To look at the figures: ENCLOSE_KEEP_PLOTS=/some/dir cargo test -p enclose-monitor plots
+        if let Ok(keep) = std::env::var("ENCLOSE_KEEP_PLOTS") {
+            render_all(Path::new(&keep), &synthetic()).unwrap();
+        }
+    }
 }

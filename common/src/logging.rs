@@ -1,0 +1,24 @@
+//! Tracing set-up shared by the binaries: JSON lines into `<run dir>/logs/<name>.jsonl`
+//! and human-readable warnings on stderr.
+
+use std::path::Path;
+use tracing_subscriber::prelude::*;
+use tracing_subscriber::{fmt, EnvFilter};
+
+/// Installs the global subscriber. `RUST_LOG` overrides the default level (info) of the
+/// log file. Returns the guard that flushes the file writer on drop.
+pub fn init(run_dir: &Path, name: &str) -> std::io::Result<tracing_appender::non_blocking::WorkerGuard> {
+    let logs = run_dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let file = std::fs::OpenOptions::new().create(true).append(true).open(logs.join(format!("{name}.jsonl")))?;
+    let (writer, guard) = tracing_appender::non_blocking(file);
+    let json = fmt::layer()
+        .json()
+        .with_span_list(false)
+        .with_current_span(true)
+        .with_writer(writer)
+        .with_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")));
+    let stderr = fmt::layer().with_target(false).with_writer(std::io::stderr).with_filter(EnvFilter::new("warn"));
+    tracing_subscriber::registry().with(json).with(stderr).init();
+    Ok(guard)
+}

@@ -1,0 +1,76 @@
+//! The one-screen text summary of a run directory (`enclose-monitor --show DIR`).
+
+use serde_json::Value;
+use std::fmt::Write;
+use std::path::Path;
+
+fn num(v: &Value, path: &[&str]) -> Option<f64> {
+    path.iter().try_fold(v, |v, k| v.get(k)).and_then(Value::as_f64)
+}
+
+fn extreme(v: &Value, key: &str, unit: &str) -> String {
+    let e = &v["extremes"][key];
+    match (e["value"].as_f64(), e["t"].as_f64(), e["robot"].as_u64()) {
+        (Some(x), Some(t), Some(r)) => format!("{x:.4} {unit} at t = {t:.2} s (robot {r})"),
+        _ => "n/a".to_string(),
+    }
+}
+
+/// Renders `summary.json` of `dir` as text; returns it with whether the verdict is "pass".
+pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let mut s = String::new();
+    let vi = &v["violations"];
+    let count = |k: &str| vi[k].as_u64().unwrap_or(0);
+    let _ = writeln!(
+        s,
+        "enclose run '{}' ({}, {} robots): {} steps, {:.1} s simulated in {:.1} s wall",
+        v["scenario"].as_str().unwrap_or("?"),
+        v["mode"].as_str().unwrap_or("?"),
+        v["n"],
+        v["steps"],
+        num(&v, &["simulated_seconds"]).unwrap_or(f64::NAN),
+        num(&v, &["wall_seconds"]).unwrap_or(f64::NAN)
+    );
+    let _ = writeln!(s, "fingerprint {}", v["fingerprint"].as_str().unwrap_or(""));
+    let _ = writeln!(s, "violations (robot-steps; every step checked from ground truth):");
+    for (label, key, min_key, unit) in [
+        ("(6)  distance bounds ", "distance_6", "min_distance_margin_6", "m"),
+        ("(11) included angles ", "angle_11", "min_angle_margin_11", "rad"),
+        ("(10) closing angle   ", "closing_angle_10", "min_closing_angle_margin_10", "rad"),
+        ("(14) precision funnel", "funnel_14", "min_funnel_margin_14", "rad"),
+        ("(18) obstacle margin ", "obstacle_18", "min_obstacle_margin_18", "m"),
+    ] {
+        let _ = writeln!(s, "  {label} {:>8}   min margin {}", count(key), extreme(&v, min_key, unit));
+    }
+    let _ = writeln!(
+        s,
+        "  true collisions: robot-robot {}, robot-obstacle {}   min clearance {} / {}",
+        count("collision_robots"),
+        count("collision_obstacles"),
+        extreme(&v, "min_clearance_robots", "m"),
+        extreme(&v, "min_clearance_obstacles", "m")
+    );
+    let _ = writeln!(s, "min rho {}", extreme(&v, "min_rho", "m"));
+    let _ = writeln!(s, "max |e_alpha| after 10 s {}", extreme(&v, "max_abs_e_alpha_after_10s", "rad"));
+    let fe = &v["final_errors"];
+    let list = |k: &str| {
+        fe[k].as_array().map(|a| a.iter().map(|x| x.as_f64().map_or("-".into(), |x| format!("{x:+.2e}"))).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+    };
+    let _ = writeln!(s, "final (t = {:.2} s): e_rho [{}] m", fe["t"].as_f64().unwrap_or(f64::NAN), list("e_rho"));
+    let _ = writeln!(s, "                    e_alpha [{}] rad (leader: closing-angle error)", list("e_alpha"));
+    let fb = &v["fallbacks"];
+    let _ = writeln!(
+        s,
+        "fallbacks: world stops {} robot-steps ({} outages), agent fallbacks {}; dropped messages {}",
+        fb["world_stop_steps"],
+        fb["outages"].as_array().map_or(0, Vec::len),
+        fb["agent_fallback_steps"],
+        v["dropped_messages"]
+    );
+    let pass = v["verdict"].as_str() == Some("pass");
+    let _ = writeln!(s, "verdict: {}", if pass { "PASS" } else { "FAIL" });
+    Ok((s, pass))
+}

@@ -1,0 +1,124 @@
+#!/usr/bin/env bash
+# Runs an enclose swarm: one world, one monitor and n agent processes over iceoryx2
+# (or everything in one process with --in-process), then prints the run's summary.
+#
+#   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
+#                           [--in-process] [--run NAME]
+#
+# Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
+# Exit status: 0 when the run kept every constraint of the paper, 1 when it did not,
+# 2 on bad input, other non-zero on a failed process.
+set -uo pipefail
+
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
+
+repo=$(cd "$(dirname "$0")/.." && pwd)
+n="" scenario="" duration="" out="" in_process=0 run=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    -n) n="${2:?-n needs a number}"; shift 2 ;;
+    --scenario) scenario="${2:?--scenario needs a file}"; shift 2 ;;
+    --duration) duration="${2:?--duration needs seconds}"; shift 2 ;;
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    --run) run="${2:?--run needs a name}"; shift 2 ;;
+    --in-process) in_process=1; shift ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "launch_swarm.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+  esac
+done
+if [ -n "$n" ] && ! [[ "$n" =~ ^[0-9]+$ ]]; then
+  echo "launch_swarm.sh: -n must be a whole number, got '$n'" >&2; exit 2
+fi
+if [ -n "$scenario" ] && [ ! -f "$scenario" ]; then
+  echo "launch_swarm.sh: scenario file '$scenario' does not exist" >&2; exit 2
+fi
+
+bin="$repo/target/release"
+if ! (cd "$repo" && cargo build --release --quiet --bins); then
+  echo "launch_swarm.sh: build failed" >&2; exit 1
+fi
+
+stamp=$(date +%Y%m%d-%H%M%S)
+run=${run:-enclose-$stamp-$$}
+out=${out:-$repo/runs/$stamp-$run}
+mkdir -p "$out/logs" || exit 1
+out=$(cd "$out" && pwd)
+
+world_args=(--run "$run" --run-dir "$out" --progress)
+[ -n "$scenario" ] && world_args+=(--scenario "$scenario")
+[ -n "$n" ] && [ -z "$scenario" ] && world_args+=(-n "$n")
+[ -n "$duration" ] && world_args+=(--duration "$duration")
+
+# Validate (and learn n) before starting anything: bad input stops here with status 2.
+if ! "$bin/enclose-world" "${world_args[@]}" --print-scenario > "$out/scenario.toml"; then
+  exit 2
+fi
+robots=$(grep -c '^\[\[robots\]\]' "$out/scenario.toml")
+
+pids=()
+stop_all() {
+  # Escalate: SIGTERM (each process ends its iceoryx2 wait and writes what it has),
+  # then SIGKILL after 3 s; reap everything so no zombie keeps a node alive.
+  local pid alive
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
+  for _ in $(seq 30); do
+    alive=0
+    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && break
+    sleep 0.1
+  done
+  for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
+  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null; done
+  pids=()
+}
+interrupted() {
+  echo >&2; echo "launch_swarm.sh: interrupted, stopping every process" >&2
+  stop_all
+  echo "run directory (partial): $out" >&2
+  exit 130
+}
+trap interrupted INT TERM
+
+if [ $in_process = 1 ]; then
+  "$bin/enclose-world" "${world_args[@]}" --in-process &
+  pids+=($!)
+  wait "${pids[0]}"; status=$?
+  pids=()
+else
+  "$bin/enclose-monitor" --run "$run" --run-dir "$out" 2>>"$out/logs/monitor.stderr" &
+  monitor_pid=$!; pids+=($monitor_pid)
+  for i in $(seq 1 "$robots"); do
+    "$bin/enclose-agent" --robot "$i" --run "$run" --run-dir "$out" 2>>"$out/logs/agent-$i.stderr" &
+    pids+=($!)
+  done
+  "$bin/enclose-world" "${world_args[@]}" &
+  world_pid=$!; pids+=($world_pid)
+  wait "$world_pid"; status=$?
+  # The world ended the run: the monitor finishes its outputs, the agents exit on the
+  # world's end event. Give them a bounded time, then escalate.
+  for _ in $(seq 600); do
+    kill -0 "$monitor_pid" 2>/dev/null || break
+    sleep 0.1
+  done
+  wait "$monitor_pid"; monitor_status=$?
+  [ $status = 0 ] && status=$monitor_status
+  for _ in $(seq 50); do
+    alive=0
+    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && break
+    sleep 0.1
+  done
+  stop_all
+fi
+trap - INT TERM
+
+echo
+echo "run directory: $out"
+if [ -f "$out/summary.json" ]; then
+  "$bin/enclose-monitor" --show "$out"; verdict=$?
+  [ $status = 0 ] && status=$verdict
+else
+  echo "no summary.json was written (status $status); see $out/logs/" >&2
+  [ $status = 0 ] && status=1
+fi
+exit $status
