@@ -57,10 +57,12 @@ fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A bincode topic with history 1, readable by every agent and the monitor.
 fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) -> anyhow::Result<Pub<[u8]>> {
     let service = node
         .service_builder(name)
         .publish_subscribe::<[u8]>()
+        .max_subscribers(enclose_common::scenario::MAX_ROBOTS + 8)
         .history_size(1)
         .subscriber_max_buffer_size(1)
         .create()

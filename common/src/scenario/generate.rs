@@ -21,7 +21,9 @@ pub fn ring_scenario(n: usize) -> Scenario {
     s.constraints.angle_min = min;
     s.constraints.angle_max = des + slack;
     // The funnel's final width must stay inside the (narrower, for large n) upper bound.
-    s.funnel.limit = s.funnel.limit.min(slack / 4.0);
+    if slack > 0.0 {
+        s.funnel.limit = s.funnel.limit.min(slack / 4.0);
+    }
     let target = s.target.motion.position(0.0);
     let direction = s.direction.sign();
     let r_des = s.constraints.desired_radius;

@@ -189,7 +189,7 @@ impl Scenario {
 
     /// The scenario as TOML, ready to edit.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a scenario always serializes to TOML")
+        toml::to_string(self).expect("a scenario always serializes to TOML")
     }
 
     /// Checks every rule of the paper; see [`validate`].

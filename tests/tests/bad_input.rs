@@ -1,0 +1,120 @@
+//! Bad scenarios and arguments: each exits non-zero (2 for a scenario) with a message
+//! naming the file, the field and the rule, and never panics.
+
+use enclose_tests::{bin, run_bounded, write_scenario};
+use std::process::Command;
+use std::time::Duration;
+
+fn paper_toml() -> String {
+    let out = run_bounded(Command::new(bin("enclose-world")).arg("--print-default-scenario"), Duration::from_secs(20));
+    assert!(out.status.success());
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Runs the world on `text` and returns (exit code, stderr).
+fn refuse(text: &str) -> (i32, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write_scenario(dir.path(), "bad.toml", text);
+    let out = run_bounded(
+        Command::new(bin("enclose-world")).arg("--scenario").arg(&path).arg("--print-scenario"),
+        Duration::from_secs(20),
+    );
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(err.contains("bad.toml"), "message does not name the file: {err}");
+    (out.status.code().unwrap_or(-1), err)
+}
+
+fn expect(text: &str, needles: &[&str]) {
+    let (code, err) = refuse(text);
+    assert_eq!(code, 2, "exit code for: {err}");
+    for n in needles {
+        assert!(err.contains(n), "expected {n:?} in: {err}");
+    }
+}
+
+fn edit(from: &str, to: &str) -> String {
+    let t = paper_toml();
+    assert!(t.contains(from), "default scenario lacks {from:?}");
+    t.replacen(from, to, 1)
+}
+
+#[test]
+fn default_scenario_prints_and_is_accepted() {
+    let (code, err) = {
+        let dir = tempfile::tempdir().unwrap();
+        let path = write_scenario(dir.path(), "ok.toml", &paper_toml());
+        let out = run_bounded(Command::new(bin("enclose-world")).arg("--scenario").arg(&path).arg("--print-scenario"), Duration::from_secs(20));
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).to_string())
+    };
+    assert_eq!(code, Some(0), "{err}");
+}
+
+#[test]
+fn too_few_robots() {
+    let t = paper_toml();
+    let first = t.find("[[robots]]").unwrap();
+    let second = t[first + 1..].find("[[robots]]").unwrap() + first + 1;
+    let one = format!("{}{}", &t[..second], "");
+    expect(&one, &["robots", "n >= 2"]);
+}
+
+#[test]
+fn inconsistent_distance_bounds() {
+    expect(&edit("desired_radius = 5.0", "desired_radius = 40.0"), &["constraints.desired_radius", "(8)"]);
+}
+
+#[test]
+fn inconsistent_angle_bounds() {
+    expect(&edit("desired_angle = 1.2566370614359172", "desired_angle = 0.3"), &["constraints.desired_angle", "(13)"]);
+}
+
+#[test]
+fn angle_bounds_exceed_two_pi() {
+    expect(&edit("angle_max = 1.4398966328953218", "angle_max = 1.5"), &["constraints.angle_max", "(10)"]);
+}
+
+#[test]
+fn initial_state_violates_assumption_2() {
+    expect(&edit("pose = [9.0, 7.0, 0.0]", "pose = [40.0, 7.0, 0.0]"), &["robots[0].pose", "Assumption 2"]);
+}
+
+#[test]
+fn initial_state_violates_assumption_3() {
+    expect(&edit("pose = [6.0, 12.0", "pose = [9.5, 7.6"), &["Assumption 3"]);
+}
+
+#[test]
+fn obstacle_range_outside_its_interval() {
+    expect(&edit("obstacle_range = 15.0", "obstacle_range = 31.0"), &["constraints.obstacle_range", "(r_c, rho_hi]"]);
+    expect(&edit("obstacle_range = 15.0", "obstacle_range = 3.0"), &["constraints.obstacle_range", "(r_c, rho_hi]"]);
+}
+
+#[test]
+fn non_positive_gain_and_step() {
+    expect(&edit("k1 = 5.0", "k1 = -5.0"), &["gains.k1", "> 0"]);
+    expect(&edit("step = 0.0001", "step = 0.0"), &["step", "> 0"]);
+}
+
+#[test]
+fn unknown_keys_wrong_types_and_malformed_toml() {
+    expect(&edit("k1 = 5.0", "k1 = 5.0\nk9 = 1.0"), &["unknown field", "k9"]);
+    expect(&edit("k1 = 5.0", "k1 = \"five\""), &["k1"]);
+    expect(&edit("k1 = 5.0", "k1 = = 5"), &["not a valid scenario file"]);
+    expect(&edit("k1 = 5.0", "k1 = nan"), &["gains.k1", "finite"]);
+}
+
+#[test]
+fn missing_file_and_bad_arguments() {
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["--scenario", "/nonexistent/x.toml", "--print-scenario"]), Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.toml"));
+    let out = run_bounded(Command::new(bin("enclose-world")).arg("--no-such-flag"), Duration::from_secs(20));
+    assert_ne!(out.status.code(), Some(0));
+    let out = run_bounded(Command::new(bin("enclose-agent")).args(["--robot", "0", "--run", "x"]), Duration::from_secs(20));
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--robot 0"));
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "1", "--print-scenario"]), Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("n >= 2"));
+}

@@ -1,0 +1,97 @@
+//! End-to-end: the real binaries (world, monitor, n agents) on a short scenario, with a
+//! unique run name and bounded waits; and the determinism yardstick: the distributed
+//! run's fingerprint equals the in-process run's, bit for bit.
+
+use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use std::process::Command;
+use std::time::Duration;
+
+fn world_args(cmd: &mut Command, run: &str, dir: &std::path::Path, duration: &str) {
+    cmd.args(["--run", run, "--run-dir"]).arg(dir).args(["--duration", duration, "--connect-timeout", "20"]);
+}
+
+fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+    let run = unique_run("e2e");
+    let n = robots.unwrap_or(5);
+    let mut monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir));
+    let mut agents: Vec<Guarded> = (1..=n)
+        .map(|i| {
+            Guarded::spawn(
+                Command::new(bin("enclose-agent")).args(["--robot", &i.to_string(), "--run", &run, "--run-dir"]).arg(dir),
+            )
+        })
+        .collect();
+    let mut cmd = Command::new(bin("enclose-world"));
+    world_args(&mut cmd, &run, dir, duration);
+    if let Some(n) = robots {
+        cmd.args(["-n", &n.to_string()]);
+    }
+    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    assert!(out.status.success(), "world failed: {}", String::from_utf8_lossy(&out.stderr));
+    let status = monitor.wait_for(Duration::from_secs(30)).expect("monitor exits after the run");
+    assert!(status.success(), "monitor exit {status:?}");
+    for (i, a) in agents.iter_mut().enumerate() {
+        let status = a.wait_for(Duration::from_secs(10)).unwrap_or_else(|| panic!("agent {} did not exit", i + 1));
+        assert!(status.success(), "agent {} exit {status:?}", i + 1);
+    }
+    summary(dir)
+}
+
+fn in_process_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+    let mut cmd = Command::new(bin("enclose-world"));
+    world_args(&mut cmd, &unique_run("inproc"), dir, duration);
+    cmd.arg("--in-process");
+    if let Some(n) = robots {
+        cmd.args(["-n", &n.to_string()]);
+    }
+    let out = run_bounded(&mut cmd, Duration::from_secs(60));
+    assert!(out.status.success(), "in-process world failed: {}", String::from_utf8_lossy(&out.stderr));
+    summary(dir)
+}
+
+#[test]
+fn distributed_paper_scenario_short_run_matches_in_process_fingerprint() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let dist = distributed_run(a.path(), "1.5", None);
+    let local = in_process_run(b.path(), "1.5", None);
+    assert_eq!(dist["mode"], "distributed");
+    assert_eq!(dist["steps"], 15_000);
+    assert_eq!(dist["frames_seen"], 15_001, "the monitor saw every step");
+    assert_eq!(dist["verdict"], "pass", "{dist:#}");
+    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
+    assert!(!dist["fingerprint"].as_str().unwrap().is_empty());
+    assert_eq!(dist["fingerprint"], local["fingerprint"], "distributed and in-process trajectories differ");
+    for f in ["margins.csv", "record.bin", "scenario.toml", "logs/world.jsonl", "logs/agent-3.jsonl", "logs/monitor.jsonl"] {
+        assert!(a.path().join(f).exists(), "{f} missing");
+    }
+    for f in ["fig2-trajectories", "fig3-errors", "fig4-inputs"] {
+        assert!(a.path().join("plots").join(format!("{f}.svg")).exists(), "{f}.svg missing");
+    }
+    let record = enclose_monitor::record::read_record(&a.path().join("record.bin")).unwrap();
+    assert_eq!(record.truncated_tail, 0);
+    assert!(matches!(record.entries.last(), Some(enclose_monitor::record::Entry::End(_))));
+}
+
+#[test]
+fn generated_ring_of_eight_runs_distributed() {
+    let a = tempfile::tempdir().unwrap();
+    let s = distributed_run(a.path(), "0.5", Some(8));
+    assert_eq!(s["n"], 8);
+    assert_eq!(s["steps"], 5_000);
+    assert_eq!(s["violations"]["distance_6"], 0);
+    assert_eq!(s["fallbacks"]["world_stop_steps"], 0);
+}
+
+#[test]
+fn in_process_runs_are_deterministic() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let x = in_process_run(a.path(), "3", None);
+    let y = in_process_run(b.path(), "3", None);
+    assert_eq!(x["fingerprint"], y["fingerprint"]);
+    assert_eq!(x["final_errors"], y["final_errors"]);
+    let c = tempfile::tempdir().unwrap();
+    let z = in_process_run(c.path(), "2.9", None);
+    assert_ne!(x["fingerprint"], z["fingerprint"], "the fingerprint must depend on the trajectory");
+}
