@@ -3,9 +3,11 @@
 # (or everything in one process with --in-process), then prints the run's summary.
 #
 #   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
-#                           [--in-process] [--run NAME]
+#                           [--in-process] [--run NAME] [--cpus LIST|all]
 #
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
+# --cpus: CPUs the processes share (taskset list, default 0). On this 2-core VM a
+# cross-core wake-up costs ~40 us, so the lockstep runs 2-3x faster on one core.
 # Exit status: 0 when the run kept every constraint of the paper, 1 when it did not,
 # 2 on bad input, other non-zero on a failed process.
 set -uo pipefail
@@ -13,7 +15,7 @@ set -uo pipefail
 usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
 
 repo=$(cd "$(dirname "$0")/.." && pwd)
-n="" scenario="" duration="" out="" in_process=0 run=""
+n="" scenario="" duration="" out="" in_process=0 run="" cpus=0
 while [ $# -gt 0 ]; do
   case "$1" in
     -n) n="${2:?-n needs a number}"; shift 2 ;;
@@ -22,6 +24,7 @@ while [ $# -gt 0 ]; do
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --run) run="${2:?--run needs a name}"; shift 2 ;;
     --in-process) in_process=1; shift ;;
+    --cpus) cpus="${2:?--cpus needs a CPU list or 'all'}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "launch_swarm.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
   esac
@@ -34,6 +37,10 @@ if [ -n "$scenario" ] && [ ! -f "$scenario" ]; then
 fi
 
 bin="$repo/target/release"
+pin=()
+if [ "$cpus" != all ] && command -v taskset >/dev/null 2>&1; then
+  pin=(taskset -c "$cpus")
+fi
 if ! (cd "$repo" && cargo build --release --quiet --bins); then
   echo "launch_swarm.sh: build failed" >&2; exit 1
 fi
@@ -85,13 +92,13 @@ if [ $in_process = 1 ]; then
   wait "${pids[0]}"; status=$?
   pids=()
 else
-  "$bin/enclose-monitor" --run "$run" --run-dir "$out" 2>>"$out/logs/monitor.stderr" &
+  "${pin[@]}" "$bin/enclose-monitor" --run "$run" --run-dir "$out" 2>>"$out/logs/monitor.stderr" &
   monitor_pid=$!; pids+=($monitor_pid)
   for i in $(seq 1 "$robots"); do
-    "$bin/enclose-agent" --robot "$i" --run "$run" --run-dir "$out" 2>>"$out/logs/agent-$i.stderr" &
+    "${pin[@]}" "$bin/enclose-agent" --robot "$i" --run "$run" --run-dir "$out" 2>>"$out/logs/agent-$i.stderr" &
     pids+=($!)
   done
-  "$bin/enclose-world" "${world_args[@]}" &
+  "${pin[@]}" "$bin/enclose-world" "${world_args[@]}" &
   world_pid=$!; pids+=($world_pid)
   wait "$world_pid"; status=$?
   # The world ended the run: the monitor finishes its outputs, the agents exit on the
