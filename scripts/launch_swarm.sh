@@ -63,23 +63,35 @@ fi
 robots=$(grep -c '^\[\[robots\]\]' "$out/scenario.toml")
 
 pids=()
-stop_all() {
-  # Escalate: SIGTERM (each process ends its iceoryx2 wait and writes what it has),
-  # then SIGKILL after 3 s; reap everything so no zombie keeps a node alive.
-  local pid alive
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
-  for _ in $(seq 30); do
+# wait_gone TENTHS PID...: waits up to TENTHS tenths of a second for every PID to exit.
+wait_gone() {
+  local tenths=$1 pid alive; shift
+  for _ in $(seq "$tenths"); do
     alive=0
-    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break
+    for pid in "$@"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && return 0
     sleep 0.1
   done
+  return 1
+}
+stop_all() {
+  # Escalate: SIGTERM (each process ends its wait and writes what it has), then SIGKILL
+  # after 2 s; reap everything so no zombie keeps an iceoryx2 node alive.
+  local pid
+  [ ${#pids[@]} = 0 ] && return
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
+  wait_gone 20 "${pids[@]}"
   for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null; done
   pids=()
 }
 interrupted() {
   echo >&2; echo "launch_swarm.sh: interrupted, stopping every process" >&2
+  # The world first: it ends the run, so the monitor writes a summary of what was done.
+  if [ -n "${world_pid:-}" ]; then
+    kill -TERM "$world_pid" 2>/dev/null
+    wait_gone 20 "$world_pid" ${monitor_pid:-}
+  fi
   stop_all
   echo "run directory (partial): $out" >&2
   exit 130
@@ -103,19 +115,14 @@ else
   wait "$world_pid"; status=$?
   # The world ended the run: the monitor finishes its outputs, the agents exit on the
   # world's end event. Give them a bounded time, then escalate.
-  for _ in $(seq 600); do
-    kill -0 "$monitor_pid" 2>/dev/null || break
-    sleep 0.1
-  done
-  wait "$monitor_pid"; monitor_status=$?
-  [ $status = 0 ] && status=$monitor_status
-  for _ in $(seq 50); do
-    alive=0
-    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break
-    sleep 0.1
-  done
+  if wait_gone 600 "$monitor_pid"; then
+    wait "$monitor_pid"; monitor_status=$?
+  else
+    echo "launch_swarm.sh: the monitor did not finish within 60 s" >&2; monitor_status=1
+  fi
+  wait_gone 50 "${pids[@]}"
   stop_all
+  [ $status = 0 ] && status=$monitor_status
 fi
 trap - INT TERM
 

@@ -271,9 +271,11 @@ impl Link for IpcLink {
         }
         // The report lives in this process's memory: stay until the monitor confirms it
         // has it (bounded), or the monitor is gone.
-        let deadline = Instant::now() + self.timeouts.monitor;
+        // After a termination signal the launcher escalates within seconds: be brief.
+        let patience = if bus::termination_requested() { Duration::from_secs(2) } else { self.timeouts.monitor };
+        let deadline = Instant::now() + patience;
         let mut confirmed = false;
-        while !confirmed && Instant::now() < deadline && !bus::termination_requested() {
+        while !confirmed && Instant::now() < deadline {
             if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
                 break;
             }
