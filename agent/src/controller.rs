@@ -204,3 +204,107 @@ impl Controller {
         tangential_input(&TangentialInputs { k2: self.gains.k2, rho, bounds, bound_rates: self.funnel.rates(t), angle })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_common::msg::world_to_agent::SensedObstacle;
+    use enclose_common::scenario::paper_section4;
+
+    /// A reading of robot `id` placed at `rho` from the target at bearing `phi`, with its
+    /// next neighbour at bearing `phi_next` on the same circle.
+    fn reading(id: u32, rho: f64, phi: f64, phi_next: f64) -> SensorReading {
+        let mut r = SensorReading::empty(id, 0, 0.0, 0.3);
+        let me = rho * Vec2::new(phi.cos(), phi.sin());
+        let next = rho * Vec2::new(phi_next.cos(), phi_next.sin());
+        r.target = (-me).into();
+        r.target_visible = 1;
+        r.neighbour = (next - me).into();
+        r.neighbour_visible = 1;
+        r
+    }
+
+    #[test]
+    fn nominal_follower_command_is_finite_and_flags_nothing() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 1);
+        // Clockwise: the next neighbour lies at a larger bearing.
+        let out = c.step(&reading(1, 5.2, 0.2, 0.2 + 1.2));
+        assert!(out.v.is_finite() && out.omega.is_finite());
+        assert_eq!(out.diagnostics.status, 0);
+        assert!((out.diagnostics.e_rho - 0.2).abs() < 1e-12);
+        assert!((out.diagnostics.e_alpha - (1.2 - s.constraints.desired_angle)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn leader_moves_in_the_encircling_direction() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 5);
+        let r = reading(5, 5.0, 0.0, 1.0);
+        let out = c.step(&r);
+        // At bearing 0 and e_rho = 0 the sensor point must move along -y (clockwise).
+        let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
+        assert!(pdot.y < 0.0 && (pdot.y + 0.5 * 5.0).abs() < 1e-9, "{pdot:?}");
+        assert!(out.diagnostics.e_alpha.is_nan());
+    }
+
+    #[test]
+    fn violated_distance_uses_bounded_fallback_never_the_barrier() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 1);
+        let out = c.step(&reading(1, 1.2, 0.2, 1.4)); // rho below rho_lo = 1.5
+        assert_ne!(out.diagnostics.status & status::DISTANCE_OUTSIDE, 0);
+        assert_ne!(out.diagnostics.status & status::FALLBACK, 0);
+        assert!(out.diagnostics.eta_rho.is_nan());
+        // Moves outwards, at a bounded speed.
+        let pdot = enclose_common::math::geometry::input_map(0.3, s.sensor_offset, out.v, out.omega);
+        let phi = Vec2::new(0.2f64.cos(), 0.2f64.sin());
+        assert!(pdot.dot(&phi) > 0.0 && pdot.norm() < 2.0 * s.gains.k1 + 1e-9);
+    }
+
+    #[test]
+    fn angle_outside_funnel_reseeds_and_outside_hard_bounds_falls_back() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 1);
+        let mut r = reading(1, 5.0, 0.2, 0.2 + 1.2);
+        r.time = 50.0; // the funnel has closed to +-0.005 rad
+        let out = c.step(&r);
+        assert_ne!(out.diagnostics.status & status::ANGLE_OUTSIDE_FUNNEL, 0);
+        assert_eq!(out.diagnostics.status & status::FALLBACK, 0);
+        assert_eq!(c.funnel_reseeds(), 1);
+        assert!(out.diagnostics.eta_alpha.is_finite());
+        let mut r = reading(1, 5.0, 0.2, 0.2 + 0.3); // below alpha_lo = pi/6
+        r.time = 50.1;
+        let out = c.step(&r);
+        assert_ne!(out.diagnostics.status & status::ANGLE_OUTSIDE_HARD, 0);
+        assert_ne!(out.diagnostics.status & status::FALLBACK, 0);
+        assert!(out.v.is_finite() && out.omega.is_finite());
+    }
+
+    #[test]
+    fn obstacle_inside_its_safety_distance_falls_back_inwards() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 5);
+        let mut r = reading(5, 5.0, 0.0, 1.0);
+        // Obstacle of radius 2 whose centre is 6.5 m from the target on the robot's ray:
+        // rho* = 1.5 < r_c = 2.5.
+        r.obstacles[0] = SensedObstacle { offset: [1.5, 0.0], radius: 2.0 };
+        r.obstacle_count = 1;
+        let out = c.step(&r);
+        assert_ne!(out.diagnostics.status & status::OBSTACLE_INSIDE, 0);
+        assert!((out.diagnostics.obstacle_margin + 1.0).abs() < 1e-12);
+        let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
+        assert!(pdot.x < 0.0, "moves towards the target: {pdot:?}");
+    }
+
+    #[test]
+    fn lost_target_stops() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 2);
+        let mut r = reading(2, 5.0, 0.0, 1.0);
+        r.target_visible = 0;
+        let out = c.step(&r);
+        assert_eq!((out.v, out.omega), (0.0, 0.0));
+        assert_ne!(out.diagnostics.status & status::TARGET_LOST, 0);
+    }
+}

@@ -102,7 +102,7 @@ fn answer(
     robot: usize,
     trace_every: u64,
 ) -> anyhow::Result<()> {
-    let traced = trace_every > 0 && reading.step % trace_every == 0;
+    let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
         tracing::info!(step = reading.step, "reading_received");
     }

@@ -80,8 +80,7 @@ impl Checker {
             .map(|i| included_angle(self.scratch_bearings[i], self.scratch_bearings[(i + 1) % n], self.direction))
             .collect();
         let follower_sum: f64 = (0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]).sum();
-        for i in 0..n {
-            let p = &self.params[i];
+        for (i, p) in self.params.iter().enumerate() {
             let me = self.scratch_points[i];
             let rho = (me - target).norm();
             let (alpha, e_alpha, angle_margin, funnel_lo, funnel_hi, funnel_margin) = if p.leader {

@@ -107,15 +107,15 @@ impl Monitor {
         self.checker.check(frame, &mut self.margins);
         self.summary.add(frame, &self.margins, self.leader);
         let k = frame.header.step;
-        if k % self.every.0 == 0 {
+        if k.is_multiple_of(self.every.0) {
             let path = self.dir.join("margins.csv");
             self.csv.write(frame, &self.margins, self.leader).map_err(|source| MonitorError::Io { path, source })?;
         }
-        if k % self.every.1 == 0 {
+        if k.is_multiple_of(self.every.1) {
             let path = self.dir.join("record.bin");
-            self.record.append(&Entry::Frame(frame.clone())).map_err(|source| MonitorError::Io { path, source })?;
+            self.record.append(&Entry::Frame(Box::new(frame.clone()))).map_err(|source| MonitorError::Io { path, source })?;
         }
-        if k % self.every.2 == 0 {
+        if k.is_multiple_of(self.every.2) {
             self.plot.push(frame, &self.margins);
         }
         Ok(())

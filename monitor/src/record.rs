@@ -23,7 +23,7 @@ pub enum Entry {
     /// decimation (every `every`-th step is recorded).
     Start { scenario_toml: String, step: f64, every: u64 },
     /// A ground-truth frame.
-    Frame(Frame),
+    Frame(Box<Frame>),
     /// The world's end-of-run report.
     End(RunReport),
 }

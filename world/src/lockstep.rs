@@ -121,7 +121,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     let mut applied = vec![Applied::Stop; n];
     loop {
         let step = world.step();
-        let traced = trace_every > 0 && step % trace_every == 0;
+        let traced = trace_every > 0 && step.is_multiple_of(trace_every);
         let _span = traced.then(|| tracing::info_span!("step", step).entered());
         readings.clear();
         readings.extend((1..=n).map(|id| world.sense(id)));
@@ -167,7 +167,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
             break;
         }
         world.advance(&applied);
-        if options.progress && step % 1024 == 0 && last_print.elapsed().as_secs_f64() >= 1.0 {
+        if options.progress && step.is_multiple_of(1024) && last_print.elapsed().as_secs_f64() >= 1.0 {
             last_print = Instant::now();
             print_progress(world, last, started);
         }
@@ -189,4 +189,82 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     };
     link.finish(&report)?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_common::scenario::paper_section4;
+
+    /// A link whose agents answer with a scripted twist on the nominal command.
+    struct Scripted {
+        inner: crate::inprocess::InProcessLink,
+        twist: fn(u64, &mut Command),
+        frames: Vec<Frame>,
+    }
+
+    impl Link for Scripted {
+        fn send_readings(&mut self, r: &[SensorReading]) -> anyhow::Result<Flow> {
+            self.inner.send_readings(r)
+        }
+        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
+            self.inner.collect_commands(step, out)?;
+            if let Some(c) = out[1].as_mut() {
+                (self.twist)(step, c);
+            }
+            if step == 3 {
+                out[2] = None; // robot 3 misses step 3
+            }
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
+            self.frames.push(f.clone());
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+
+    fn run_with(twist: fn(u64, &mut Command)) -> (RunReport, Vec<Frame>) {
+        let mut s = paper_section4();
+        s.duration = 10.0 * s.step;
+        let dir = tempfile::tempdir().unwrap();
+        let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default()).unwrap();
+        let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
+        let mut world = World::new(s);
+        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false };
+        let report = run(&mut world, &mut link, &options).unwrap();
+        (report, link.frames)
+    }
+
+    #[test]
+    fn invalid_commands_never_reach_the_integrator() {
+        let (report, frames) = run_with(|step, c| match step {
+            2 => c.v = f64::NAN,
+            4 => c.omega = f64::INFINITY,
+            6 => c.step -= 1,
+            8 => c.version += 1,
+            _ => {}
+        });
+        assert_eq!(frames.len(), 11);
+        for f in &frames {
+            for r in &f.robots {
+                assert!(r.v.is_finite() && r.omega.is_finite() && r.pose.iter().all(|x| x.is_finite()));
+            }
+        }
+        for step in [2usize, 4, 6, 8] {
+            assert_eq!(frames[step].robots[1].fallback, 1, "step {step}");
+            assert_eq!((frames[step].robots[1].v, frames[step].robots[1].omega), (0.0, 0.0));
+        }
+        assert_eq!(frames[3].robots[2].fallback, 1);
+        assert_eq!(frames[5].robots[1].fallback, 0);
+        let dropped: BTreeMap<String, u64> = report.dropped.into_iter().collect();
+        assert_eq!(dropped["non_finite_command"], 2);
+        assert_eq!(dropped["stale_step"], 1);
+        assert_eq!(dropped["wrong_version"], 1);
+        assert_eq!(report.fallback_steps, 5);
+        assert_eq!(report.outages.len(), 5);
+        assert!(report.outages.iter().any(|o| o.robot == 3 && o.first_step == 3 && o.reason == "timeout"));
+    }
 }

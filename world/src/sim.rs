@@ -156,3 +156,52 @@ impl World {
         self.fingerprint.finalize().to_hex().to_string()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_common::scenario::paper_section4;
+
+    #[test]
+    fn readings_hold_relative_vectors_within_range_only() {
+        let s = paper_section4();
+        let w = World::new(s.clone());
+        let target = s.target.motion.position(0.0);
+        for id in 1..=5 {
+            let r = w.sense(id);
+            let me = s.initial_sensor_point(id);
+            assert_eq!(r.robot as usize, id);
+            assert_eq!(r.heading, s.initial_pose(id).theta);
+            assert!((Vec2::from(r.target) - (target - me)).norm() < 1e-12);
+            let next = s.initial_sensor_point(s.next_neighbour(id));
+            assert!((Vec2::from(r.neighbour) - (next - me)).norm() < 1e-12);
+            // Exactly the obstacles whose centres lie within the 30 m range, as offsets.
+            let seen: Vec<Vec2> = r.sensed_obstacles().iter().map(|o| Vec2::from(o.offset)).collect();
+            let want: Vec<Vec2> = s
+                .obstacles
+                .iter()
+                .map(|o| o.motion.position(0.0) - me)
+                .filter(|v| v.norm() <= 30.0)
+                .collect();
+            assert_eq!(seen.len(), want.len(), "robot {id}");
+            for (a, b) in seen.iter().zip(&want) {
+                assert!((a - b).norm() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn stop_holds_the_pose_and_steps_advance_time_exactly() {
+        let s = paper_section4();
+        let mut w = World::new(s.clone());
+        let before = w.poses().to_vec();
+        let h0 = w.fingerprint();
+        w.advance(&vec![Applied::Stop; 5]);
+        assert_eq!(w.poses(), &before[..]);
+        assert_eq!(w.time(), s.step);
+        assert_ne!(w.fingerprint(), h0, "the step index is part of the fingerprint");
+        let frame = w.frame(&vec![Applied::Stop; 5]);
+        assert!(frame.robots.iter().all(|r| r.fallback == 1));
+        assert_eq!(frame.header.obstacle_count, 2);
+    }
+}

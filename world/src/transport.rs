@@ -257,7 +257,7 @@ impl Link for IpcLink {
             }
         }
         self.frames_sent += 1;
-        if self.frames_sent % FRAME_NOTIFY_EVERY == 0 {
+        if self.frames_sent.is_multiple_of(FRAME_NOTIFY_EVERY) {
             self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         Ok(Flow::Continue)

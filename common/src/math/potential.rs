@@ -41,7 +41,7 @@ impl ObstaclePotential {
     /// Returns `None` for `rho* <= r_c`, outside the potential's domain.
     pub fn evaluate(&self, distance: f64) -> Option<PotentialValue> {
         let (rc, big_r) = (self.safety, self.range);
-        if !(distance > rc) {
+        if distance.is_nan() || distance <= rc {
             return None;
         }
         if distance >= big_r {

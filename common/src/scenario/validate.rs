@@ -146,7 +146,7 @@ fn check_counts(c: &mut Checker, s: &Scenario) {
         }
     }
     let steps = s.duration / s.step;
-    if steps < 1.0 || steps > 1e10 {
+    if !(1.0..=1e10).contains(&steps) {
         c.fail("duration", s.duration, format!("must hold between 1 and 1e10 steps of {} s", s.step));
     }
 }
