@@ -49,6 +49,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     if args.robot == 0 {
         anyhow::bail!("--robot 0 is out of range: robots are numbered from 1");
     }
+    let _claim = transport::claim_robot(&args.run, args.robot)?;
     let _guard = enclose_common::logging::init(&args.run_dir, &format!("agent-{}", args.robot))
         .with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
     ipc::quiet_iceoryx_logs();

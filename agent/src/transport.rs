@@ -28,6 +28,31 @@ pub struct AgentTimeouts {
     pub world_silence: Duration,
 }
 
+/// Proof that this process is the only agent of one robot of one run: an exclusive
+/// `flock` on a file in the temp directory, released by the kernel when the process
+/// ends in any way (no clean-up by hand, not even after SIGKILL).
+pub struct RobotClaim {
+    _file: std::fs::File,
+}
+
+/// Claims robot `robot` of run `run`, or says which robot already has a live agent.
+pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
+    let path = std::env::temp_dir().join(format!("enclose-{run}-robot-{robot}.lock"));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening the claim file {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(RobotClaim { _file: file }),
+        Err(std::fs::TryLockError::WouldBlock) => {
+            bail!("robot {robot} of run {run:?} already has a live agent (claim {} is held); refusing to start a second one", path.display())
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", path.display())),
+    }
+}
+
 /// Runs robot `robot` of run `run` until the run ends or a termination signal.
 pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTimeouts, trace_every: u64) -> anyhow::Result<Ending> {
     let names = Names::new(run);

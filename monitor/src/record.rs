@@ -116,6 +116,7 @@ mod tests {
             fallback_steps: 0,
             outages: vec![],
             dropped: vec![],
+            unmonitored_frames: 0,
         });
         w.append(&end).unwrap();
         let r = read_record(&path).unwrap();

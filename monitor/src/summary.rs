@@ -99,6 +99,8 @@ pub struct Summary {
     pub final_errors: FinalErrors,
     pub fallbacks: Fallbacks,
     pub dropped_messages: BTreeMap<String, u64>,
+    /// Frames the world sent while no monitor was connected (not checked).
+    pub unmonitored_frames: u64,
     pub fingerprint: String,
     /// "pass" when no constraint of the paper was violated and no robot stepped in a fallback.
     pub verdict: String,
@@ -208,6 +210,7 @@ impl SummaryBuilder {
         let mut fallbacks = self.fallbacks;
         fallbacks.outages = report.outages.clone();
         let clean = self.violations.paper_constraints_hold()
+            && report.unmonitored_frames == 0
             && fallbacks.world_stop_steps == 0
             && fallbacks.agent_fallback_steps == 0;
         Summary {
@@ -223,6 +226,7 @@ impl SummaryBuilder {
             final_errors: self.final_errors,
             fallbacks,
             dropped_messages: report.dropped.iter().cloned().collect(),
+            unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
             verdict: if clean { "pass".into() } else { "fail".into() },
         }

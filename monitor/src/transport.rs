@@ -122,6 +122,7 @@ fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Optio
         fallback_steps: 0,
         outages: Vec::new(),
         dropped: vec![("monitor_wrong_version".to_string(), dropped)],
+        unmonitored_frames: 0,
     };
     Ok(Some(MonitorEnding::Incomplete(Box::new(monitor.finish(&report)?), why.to_string())))
 }

@@ -25,9 +25,18 @@ pub trait Link {
     /// link's bounded wait. Slots left `None` get the safe fallback. Any message received
     /// goes into `out` as it came: the loop checks it.
     fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow>;
+    /// Why robot `robot` (1-based) sent no command in the last collection: "timeout", or
+    /// "agent_absent" when the link knows its agent is gone.
+    fn missing_reason(&self, _robot: usize) -> &'static str {
+        "timeout"
+    }
     /// Delivers the ground-truth frame of the current step to the monitor (waiting for the
     /// monitor if it lags, never dropping a frame).
     fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow>;
+    /// Frames the monitor never got because it was gone.
+    fn unmonitored_frames(&self) -> u64 {
+        0
+    }
     /// Announces the end of the run with the world's report.
     fn finish(&mut self, report: &RunReport) -> anyhow::Result<()>;
 }
@@ -151,7 +160,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
                     }
                 },
                 None => {
-                    ledger.stop(robot, step, "timeout");
+                    ledger.stop(robot, step, link.missing_reason(i + 1));
                     Applied::Stop
                 }
             };
@@ -186,6 +195,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         fallback_steps: ledger.fallback_steps,
         outages,
         dropped: ledger.dropped.into_iter().collect(),
+        unmonitored_frames: link.unmonitored_frames(),
     };
     link.finish(&report)?;
     Ok(report)

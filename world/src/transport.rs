@@ -29,6 +29,13 @@ pub struct Timeouts {
 /// How often (in frames) the monitor is woken.
 const FRAME_NOTIFY_EVERY: u64 = 256;
 
+/// How often (in steps) the world hands its announcement to late joiners.
+const ANNOUNCE_EVERY: u64 = 256;
+
+/// How long a step may wait for a late command before the world checks (with iceoryx2's
+/// dead-node clean-up) whether the late agents are still alive.
+const LIVENESS_CHECK: Duration = Duration::from_millis(20);
+
 struct RobotPorts {
     sensor: Pub<SensorReading>,
     wake: iceoryx2::port::notifier::Notifier<ipc::Service>,
@@ -49,6 +56,11 @@ pub struct IpcLink {
     announcement: Pub<[u8]>,
     timeouts: Timeouts,
     frames_sent: u64,
+    /// Robots whose agent is known to be gone: the world does not wait for them.
+    absent: Vec<bool>,
+    /// Whether the monitor is known to be gone (frames are then not sent).
+    monitor_absent: bool,
+    frames_unmonitored: u64,
 }
 
 fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
@@ -158,6 +170,9 @@ impl IpcLink {
             announcement: announce,
             timeouts,
             frames_sent: 0,
+            absent: vec![false; n],
+            monitor_absent: false,
+            frames_unmonitored: 0,
         })
     }
 
@@ -192,6 +207,29 @@ impl IpcLink {
         }
     }
 
+    /// Marks robots whose agents died as absent (after iceoryx2's dead-node clean-up
+    /// their sensor topic has no subscriber), so later steps do not wait for them.
+    fn notice_gone(&mut self, step: u64, out: &[Option<Command>]) {
+        let _ = self.node.try_cleanup_dead_nodes();
+        for (i, r) in self.robots.iter().enumerate() {
+            let answered = matches!(out[i], Some(c) if c.step == step);
+            if !self.absent[i] && !answered && r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
+                self.absent[i] = true;
+                tracing::warn!(robot = i + 1, step, "agent gone: the robot is stopped until an agent rejoins");
+            }
+        }
+    }
+
+    /// Clears the absence of robots whose (restarted) agent subscribed again.
+    fn notice_rejoined(&mut self, step: u64) {
+        for (i, r) in self.robots.iter().enumerate() {
+            if self.absent[i] && r.sensor_service.dynamic_config().number_of_subscribers() > 0 {
+                self.absent[i] = false;
+                tracing::info!(robot = i + 1, step, "agent rejoined");
+            }
+        }
+    }
+
     /// Waits up to `timeout` (in slices of at most 50 ms) for a notification on
     /// `listener`, draining it. `Stop` on a termination signal.
     fn wait_on(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> anyhow::Result<Flow> {
@@ -213,7 +251,14 @@ impl Link for IpcLink {
     }
 
     fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
-        let deadline = Instant::now() + self.timeouts.command;
+        let started = Instant::now();
+        let deadline = started + self.timeouts.command;
+        if step.is_multiple_of(ANNOUNCE_EVERY) {
+            // Hands the announcement (history) to agents or monitors that joined late.
+            self.announcement.update_connections()?;
+        }
+        self.notice_rejoined(step);
+        let mut next_check = started + LIVENESS_CHECK;
         loop {
             while let Some(sample) = self.commands.receive()? {
                 let c = *sample.payload();
@@ -225,33 +270,63 @@ impl Link for IpcLink {
                     }
                 }
             }
-            if out.iter().all(|c| matches!(c, Some(c) if c.step == step)) {
+            let waiting = |absent: &[bool]| {
+                out.iter().zip(absent).any(|(c, &gone)| !gone && !matches!(c, Some(c) if c.step == step))
+            };
+            if !waiting(&self.absent) {
                 return Ok(Flow::Continue);
             }
             let now = Instant::now();
+            if now >= next_check {
+                self.notice_gone(step, out);
+                next_check = now + LIVENESS_CHECK;
+                if !waiting(&self.absent) {
+                    return Ok(Flow::Continue);
+                }
+            }
             if now >= deadline {
                 return Ok(Flow::Continue);
             }
-            if Self::wait_on(&self.commands_ready, deadline - now)? == Flow::Stop {
+            if Self::wait_on(&self.commands_ready, (deadline - now).min(LIVENESS_CHECK))? == Flow::Stop {
                 return Ok(Flow::Stop);
             }
         }
     }
 
+    fn missing_reason(&self, robot: usize) -> &'static str {
+        if self.absent.get(robot - 1).copied().unwrap_or(false) {
+            "agent_absent"
+        } else {
+            "timeout"
+        }
+    }
+
     fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow> {
+        if self.monitor_absent {
+            if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
+                self.frames_unmonitored += 1;
+                return Ok(Flow::Continue);
+            }
+            self.monitor_absent = false;
+            tracing::info!(step = frame.header.step, "monitor rejoined");
+        }
         let deadline = Instant::now() + self.timeouts.monitor;
         loop {
             let mut sample = self.frames.loan_slice_uninit(frame.robots.len())?;
             *sample.user_header_mut() = frame.header;
-            let delivered = sample.write_from_slice(&frame.robots).send()?;
-            if delivered > 0 {
+            if sample.write_from_slice(&frame.robots).send()? > 0 {
                 break;
             }
-            // The monitor's buffer is full (or it is gone): wake it and wait for progress.
-            self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
-            if Instant::now() >= deadline {
-                bail!("monitor did not take frame {} within {:?}", frame.header.step, self.timeouts.monitor);
+            // The monitor's buffer is full, or the monitor is gone.
+            let _ = self.node.try_cleanup_dead_nodes();
+            let gone = self.frames_service.dynamic_config().number_of_subscribers() == 0;
+            if gone || Instant::now() >= deadline {
+                tracing::warn!(step = frame.header.step, stalled = !gone, "monitor lost: frames go unrecorded until a monitor rejoins");
+                self.monitor_absent = true;
+                self.frames_unmonitored += 1;
+                return Ok(Flow::Continue);
             }
+            self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
             if Self::wait_on(&self.monitor_progress, Duration::from_millis(100))? == Flow::Stop {
                 return Ok(Flow::Stop);
             }
@@ -261,6 +336,10 @@ impl Link for IpcLink {
             self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         Ok(Flow::Continue)
+    }
+
+    fn unmonitored_frames(&self) -> u64 {
+        self.frames_unmonitored
     }
 
     fn finish(&mut self, report: &RunReport) -> anyhow::Result<()> {

@@ -84,6 +84,8 @@ pub struct RunReport {
     pub outages: Vec<Outage>,
     /// Messages dropped by the world, by kind (wrong version, stale step, NaN, ...).
     pub dropped: Vec<(String, u64)>,
+    /// Frames the world could not deliver because no monitor was connected.
+    pub unmonitored_frames: u64,
 }
 
 mod diag_serde {
