@@ -1,0 +1,180 @@
+//! Multi-process fault tests: agent killed and restarted, duplicate agent, parallel runs,
+//! launcher SIGTERM, and a run right after a SIGKILL of everything. Each test uses its
+//! own run name, bounds every wait and kills what it started.
+
+use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Swarm {
+    run: String,
+    monitor: Guarded,
+    agents: Vec<Guarded>,
+    world: Guarded,
+}
+
+fn agent(run: &str, dir: &Path, robot: usize) -> Guarded {
+    Guarded::spawn(
+        Command::new(bin("enclose-agent"))
+            .args(["--robot", &robot.to_string(), "--run", run, "--run-dir"])
+            .arg(dir)
+            .stderr(Stdio::null()),
+    )
+}
+
+fn start(dir: &Path, duration: &str) -> Swarm {
+    let run = unique_run("fault");
+    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir));
+    let agents = (1..=5).map(|i| agent(&run, dir, i)).collect();
+    let world = Guarded::spawn(
+        Command::new(bin("enclose-world"))
+            .args(["--run", &run, "--run-dir"])
+            .arg(dir)
+            .args(["--duration", duration, "--connect-timeout", "20"]),
+    );
+    Swarm { run, monitor, agents, world }
+}
+
+/// Waits until the world's log shows it is stepping (bounded).
+fn wait_until_running(dir: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        if std::fs::read_to_string(dir.join("logs/world.jsonl")).map(|t| t.contains("sensor_publish")).unwrap_or(false) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("the world did not start stepping within 20 s");
+}
+
+fn finish(mut s: Swarm) {
+    let status = s.world.wait_for(Duration::from_secs(120)).expect("world finishes");
+    assert!(status.success(), "world exit {status:?}");
+    assert!(s.monitor.wait_for(Duration::from_secs(30)).expect("monitor finishes").success());
+    for a in &mut s.agents {
+        a.wait_for(Duration::from_secs(10)).expect("agent exits after the run");
+    }
+}
+
+#[test]
+fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = start(dir.path(), "20");
+    wait_until_running(dir.path());
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = s.agents[2].pid();
+    assert!(Command::new("kill").args(["-KILL", &pid.to_string()]).status().unwrap().success());
+    s.agents[2].wait_for(Duration::from_secs(5)).expect("killed agent reaped");
+    std::thread::sleep(Duration::from_millis(150));
+    s.agents[2] = agent(&s.run, dir.path(), 3);
+    finish(s);
+    let v = summary(dir.path());
+    let outages = v["fallbacks"]["outages"].as_array().unwrap();
+    assert_eq!(outages.len(), 1, "{outages:?}");
+    let o = &outages[0];
+    assert_eq!(o["robot"], 3);
+    assert_eq!(o["reason"], "agent_absent", "detected as dead, not as a timeout every step");
+    let steps = o["last_step"].as_u64().unwrap() - o["first_step"].as_u64().unwrap() + 1;
+    assert_eq!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap(), steps);
+    // Had the world waited out its 1 s command timeout on every step of the outage, the
+    // run would have lasted `steps` seconds.
+    assert!(v["wall_seconds"].as_f64().unwrap() < 60.0, "{}", v["wall_seconds"]);
+    assert!(o["last_step"].as_u64().unwrap() < 200_000, "the restarted agent rejoined before the end");
+    assert_eq!(v["frames_seen"], 200_001);
+    // Back in formation by the end: the restarted agent re-seeded its funnel and recovered.
+    let e_alpha = v["final_errors"]["e_alpha"].as_array().unwrap();
+    for e in &e_alpha[..4] {
+        assert!(e.as_f64().unwrap().abs() < 0.01, "{e_alpha:?}");
+    }
+    let log = std::fs::read_to_string(dir.path().join("logs/world.jsonl")).unwrap();
+    assert!(log.contains("agent gone") && log.contains("agent rejoined"));
+}
+
+#[test]
+fn a_second_agent_for_a_robot_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = start(dir.path(), "3");
+    wait_until_running(dir.path());
+    let out = run_bounded(
+        Command::new(bin("enclose-agent")).args(["--robot", "2", "--run", &s.run, "--run-dir"]).arg(dir.path()),
+        Duration::from_secs(20),
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("robot 2") && err.contains("already has a live agent"), "{err}");
+    finish(s);
+    assert_eq!(summary(dir.path())["fallbacks"]["world_stop_steps"], 0, "the running agent was not disturbed");
+}
+
+#[test]
+fn two_runs_at_once_do_not_see_each_other() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let x = start(a.path(), "1");
+    let y = start(b.path(), "1");
+    finish(x);
+    finish(y);
+    let (sx, sy) = (summary(a.path()), summary(b.path()));
+    assert_eq!(sx["fingerprint"], sy["fingerprint"], "same scenario, same trajectory");
+    for s in [&sx, &sy] {
+        assert_eq!(s["frames_seen"], 10_001);
+        assert_eq!(s["fallbacks"]["world_stop_steps"], 0);
+        assert_eq!(s["dropped_messages"], serde_json::json!({}));
+    }
+}
+
+fn launcher() -> Command {
+    let mut c = Command::new(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/launch_swarm.sh"));
+    c.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+    c
+}
+
+/// Processes whose command line mentions `run`.
+fn processes_of(run: &str) -> Vec<String> {
+    let out = Command::new("pgrep").args(["-af", run]).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).lines().filter(|l| !l.contains("pgrep")).map(String::from).collect()
+}
+
+#[test]
+fn launcher_sigterm_stops_everything_within_five_seconds() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("term");
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "200", "--out"]).arg(dir.path()));
+    wait_until_running(dir.path());
+    assert!(processes_of(&run).len() >= 7, "world, monitor and 5 agents run: {:?}", processes_of(&run));
+    let t = Instant::now();
+    assert!(Command::new("kill").args(["-TERM", &l.pid().to_string()]).status().unwrap().success());
+    let status = l.wait_for(Duration::from_secs(10)).expect("launcher exits");
+    assert!(t.elapsed() < Duration::from_secs(5), "took {:?}", t.elapsed());
+    assert!(!status.success());
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    // What was done is on disk: the monitor wrote a (partial) summary and a readable record.
+    let s = summary(dir.path());
+    assert!(s["frames_seen"].as_u64().unwrap() > 0);
+    enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
+}
+
+#[test]
+fn a_run_right_after_sigkill_of_everything_needs_no_cleanup() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = start(dir.path(), "200");
+    wait_until_running(dir.path());
+    for g in s.agents.iter_mut().chain([&mut s.world, &mut s.monitor]) {
+        let _ = Command::new("kill").args(["-KILL", &g.pid().to_string()]).status();
+        g.wait_for(Duration::from_secs(5)).expect("reaped");
+    }
+    // Same run name, stale shared memory and lock files left behind: a new run works.
+    let again = tempfile::tempdir().unwrap();
+    let run = s.run.clone();
+    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(again.path()));
+    let agents = (1..=5).map(|i| agent(&run, again.path(), i)).collect();
+    let world = Guarded::spawn(
+        Command::new(bin("enclose-world")).args(["--run", &run, "--run-dir"]).arg(again.path()).args(["--duration", "1"]),
+    );
+    finish(Swarm { run, monitor, agents, world });
+    let v = summary(again.path());
+    assert_eq!(v["verdict"], "pass");
+    assert_eq!(v["frames_seen"], 10_001);
+}
