@@ -197,6 +197,15 @@ pub fn receive_scenario(
     run: &str,
     timeout: std::time::Duration,
 ) -> Result<Option<crate::scenario::Scenario>, JoinError> {
+    Ok(receive_announcement(node, run, timeout)?.map(|(s, _)| s))
+}
+
+/// Like [`receive_scenario`], with the run's epoch (see `RunAnnouncement::epoch`).
+pub fn receive_announcement(
+    node: &Node<ipc::Service>,
+    run: &str,
+    timeout: std::time::Duration,
+) -> Result<Option<(crate::scenario::Scenario, u64)>, JoinError> {
     use crate::msg::world_to_agent::RunAnnouncement;
     let names = Names::new(run);
     let service = names.announcement();
@@ -220,7 +229,7 @@ pub fn receive_scenario(
         return Err(JoinError::Version { run: run.into(), got: a.version });
     }
     crate::scenario::Scenario::from_toml_str(&a.scenario_toml, "run announcement")
-        .map(Some)
+        .map(|s| Some((s, a.epoch)))
         .map_err(|source| JoinError::Scenario { run: run.into(), source })
 }
 

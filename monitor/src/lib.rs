@@ -3,6 +3,7 @@
 //! `summary.json` and `plots/`. [`Monitor`] is free of IPC; [`transport`] feeds it frames
 //! over iceoryx2, and the world's in-process mode calls it directly.
 
+pub mod checkpoint;
 pub mod checks;
 pub mod margins_csv;
 pub mod plots;
@@ -58,26 +59,62 @@ pub struct Monitor {
     record: RecordWriter,
     plot: PlotData,
     every: (u64, u64, u64),
+    run: String,
+    scenario_toml: String,
 }
+
+/// Steps between two checkpoints of the summary state.
+const CHECKPOINT_EVERY: u64 = 10_000;
 
 fn every(interval: f64, dt: f64) -> u64 {
     ((interval / dt).round() as u64).max(1)
 }
 
+/// Plot samples rebuilt from the frames of an existing record (after a monitor restart).
+fn replot(record: &Path, checker: &mut Checker, mut plot: PlotData, every: u64) -> PlotData {
+    let mut margins = Vec::new();
+    if let Ok(r) = record::read_record(record) {
+        for e in &r.entries {
+            if let Entry::Frame(f) = e {
+                if f.header.step.is_multiple_of(every) {
+                    checker.check(f, &mut margins);
+                    plot.push(f, &margins);
+                }
+            }
+        }
+    }
+    plot
+}
+
 impl Monitor {
-    /// Starts monitoring into the run directory `dir` (created if missing).
-    pub fn create(dir: &Path, scenario: &Scenario, rates: OutputRates) -> Result<Self, MonitorError> {
+    /// Starts monitoring run `run` into the run directory `dir` (created if missing).
+    /// When `dir` holds this run's checkpoint (a monitor of the run was killed) the new
+    /// monitor resumes it: it appends to the record and CSV, keeps the summary so far and
+    /// reports the steps nobody checked as gaps. Otherwise earlier outputs are replaced.
+    pub fn create(dir: &Path, scenario: &Scenario, rates: OutputRates, run: &str) -> Result<Self, MonitorError> {
         let io = |path: PathBuf| move |source| MonitorError::Io { path: path.clone(), source };
         std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
         let dt = scenario.step;
         let every = (every(rates.csv, dt), every(rates.record, dt), every(rates.plot, dt));
         let csv_path = dir.join("margins.csv");
         let record_path = dir.join("record.bin");
+        let scenario_toml = scenario.to_toml();
+        let resumed = checkpoint::load(dir, run, &scenario_toml);
+        if resumed.is_none() {
+            for p in [&csv_path, &record_path] {
+                match std::fs::remove_file(p) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(p.clone())(e)),
+                    _ => {}
+                }
+            }
+        } else {
+            tracing::warn!(dir = %dir.display(), "resuming the run's record after a monitor restart");
+        }
         let csv = MarginsCsv::create(&csv_path).map_err(io(csv_path))?;
         let mut record = RecordWriter::open(&record_path).map_err(io(record_path.clone()))?;
         record
-            .append(&Entry::Start { scenario_toml: scenario.to_toml(), step: dt, every: every.1 })
-            .map_err(io(record_path))?;
+            .append(&Entry::Start { scenario_toml: scenario_toml.clone(), step: dt, every: every.1 })
+            .map_err(io(record_path.clone()))?;
         let p1 = scenario.robot_params(1);
         let (db, ab) = (p1.distance_bounds(), p1.angle_bounds());
         let leader = scenario.leader_id();
@@ -88,13 +125,17 @@ impl Monitor {
             angle_bounds: (-ab.lower, ab.upper),
             samples: Vec::new(),
         };
+        let mut checker = Checker::new(scenario);
+        let plot = if resumed.is_some() { replot(&record_path, &mut checker, plot, every.2) } else { plot };
         Ok(Self {
             dir: dir.to_path_buf(),
-            checker: Checker::new(scenario),
+            checker,
             scenario: scenario.clone(),
             leader,
             margins: Vec::new(),
-            summary: SummaryBuilder::default(),
+            summary: resumed.unwrap_or_default(),
+            run: run.to_string(),
+            scenario_toml,
             csv,
             record,
             plot,
@@ -117,6 +158,10 @@ impl Monitor {
         }
         if k.is_multiple_of(self.every.2) {
             self.plot.push(frame, &self.margins);
+        }
+        if k.is_multiple_of(CHECKPOINT_EVERY) {
+            checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary)
+                .map_err(|source| MonitorError::Io { path: self.dir.join(checkpoint::FILE), source })?;
         }
         Ok(())
     }

@@ -3,11 +3,11 @@
 use crate::checks::RobotMargins;
 use enclose_common::msg::agent_to_world::status;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Where and when a margin was smallest.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Extreme {
     pub value: f64,
     pub t: f64,
@@ -21,7 +21,7 @@ impl Extreme {
 }
 
 /// Violation counts (robot-steps) per constraint, over every step.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Violations {
     /// (6): `rho_lo < rho_i < rho_hi`.
     pub distance_6: u64,
@@ -47,7 +47,7 @@ impl Violations {
 }
 
 /// Smallest (or largest) values over the run.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Extremes {
     pub min_rho: Extreme,
     pub max_rho: Extreme,
@@ -63,7 +63,7 @@ pub struct Extremes {
 }
 
 /// State of every robot at the last step.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct FinalErrors {
     pub t: f64,
     pub e_rho: Vec<f64>,
@@ -73,7 +73,7 @@ pub struct FinalErrors {
 }
 
 /// What the world and the agents did instead of the nominal laws.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Fallbacks {
     /// Robot-steps in which the world stopped a robot (missing or invalid command).
     pub world_stop_steps: u64,
@@ -94,6 +94,8 @@ pub struct Summary {
     pub simulated_seconds: f64,
     pub wall_seconds: f64,
     pub frames_seen: u64,
+    /// Steps no monitor checked (a monitor was down); the counts below exclude them.
+    pub unchecked_gaps: Vec<Gap>,
     pub violations: Violations,
     pub extremes: Extremes,
     pub final_errors: FinalErrors,
@@ -107,7 +109,15 @@ pub struct Summary {
 }
 
 /// Builds a [`Summary`] from the frames.
-#[derive(Debug, Clone)]
+/// Steps no monitor checked (the monitor was down), as an inclusive range.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Gap {
+    pub first_step: u64,
+    pub last_step: u64,
+}
+
+/// Everything folded in so far; also the monitor's checkpoint (`monitor-state.bin`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SummaryBuilder {
     violations: Violations,
     extremes: Extremes,
@@ -116,6 +126,7 @@ pub struct SummaryBuilder {
     frames: u64,
     last_step: u64,
     last_time: f64,
+    gaps: Vec<Gap>,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -152,6 +163,7 @@ impl Default for SummaryBuilder {
             frames: 0,
             last_step: 0,
             last_time: 0.0,
+            gaps: Vec::new(),
         }
     }
 }
@@ -160,6 +172,11 @@ impl SummaryBuilder {
     /// Folds one frame and its margins in.
     pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) {
         let t = frame.header.time;
+        let step = frame.header.step;
+        let expected = if self.frames == 0 { 0 } else { self.last_step + 1 };
+        if step > expected {
+            self.gaps.push(Gap { first_step: expected, last_step: step - 1 });
+        }
         self.frames += 1;
         self.last_step = frame.header.step;
         self.last_time = t;
@@ -200,6 +217,11 @@ impl SummaryBuilder {
         f.poses = frame.robots.iter().map(|r| r.pose).collect();
     }
 
+    /// Stretches of steps no monitor checked.
+    pub fn gaps(&self) -> &[Gap] {
+        &self.gaps
+    }
+
     /// Frames folded in so far.
     pub fn frames(&self) -> u64 {
         self.frames
@@ -211,6 +233,7 @@ impl SummaryBuilder {
         fallbacks.outages = report.outages.clone();
         let clean = self.violations.paper_constraints_hold()
             && report.unmonitored_frames == 0
+            && self.gaps.is_empty()
             && fallbacks.world_stop_steps == 0
             && fallbacks.agent_fallback_steps == 0;
         Summary {
@@ -221,6 +244,7 @@ impl SummaryBuilder {
             simulated_seconds: report.steps as f64 * dt,
             wall_seconds: report.wall_seconds,
             frames_seen: self.frames,
+            unchecked_gaps: self.gaps,
             violations: self.violations,
             extremes: self.extremes,
             final_errors: self.final_errors,

@@ -33,7 +33,7 @@ pub enum MonitorEnding {
 
 /// Monitors run `run` into `run_dir`.
 pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
-    let Some(scenario) = bus::receive_scenario(node, run, timeouts.connect)? else { return Ok(None) };
+    let Some((scenario, epoch)) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
     let names = Names::new(run);
     let frames = node
         .service_builder(&names.frames())
@@ -64,7 +64,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         .with_context(|| format!("opening service {}", names.report()))?
         .subscriber_builder()
         .create()?;
-    let mut monitor = Monitor::create(run_dir, &scenario, rates)?;
+    let mut monitor = Monitor::create(run_dir, &scenario, rates, &format!("{run}#{epoch}"))?;
     tracing::info!(run, dir = %run_dir.display(), "monitor joined the run");
     let mut frame = Frame { header: FrameHeader::default(), robots: Vec::new() };
     let mut last_frame = Instant::now();

@@ -178,3 +178,36 @@ fn a_run_right_after_sigkill_of_everything_needs_no_cleanup() {
     assert_eq!(v["verdict"], "pass");
     assert_eq!(v["frames_seen"], 10_001);
 }
+
+#[test]
+fn killed_monitor_is_replaced_and_the_record_stays_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = start(dir.path(), "20");
+    wait_until_running(dir.path());
+    // Let the monitor write a checkpoint (every 10 000 steps) before killing it.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !dir.path().join("monitor-state.bin").exists() {
+        assert!(Instant::now() < deadline, "no checkpoint written");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = Command::new("kill").args(["-KILL", &s.monitor.pid().to_string()]).status();
+    s.monitor.wait_for(Duration::from_secs(5)).expect("reaped");
+    let before = enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
+    let frames_before = before.entries.len();
+    assert!(frames_before > 2, "the killed monitor's record is readable");
+    std::thread::sleep(Duration::from_millis(200));
+    s.monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &s.run, "--run-dir"]).arg(dir.path()));
+    finish(s);
+    let v = summary(dir.path());
+    let gaps = v["unchecked_gaps"].as_array().unwrap();
+    assert!(!gaps.is_empty(), "the steps nobody checked are reported: {v:#}");
+    let unchecked: u64 = gaps.iter().map(|g| g["last_step"].as_u64().unwrap() - g["first_step"].as_u64().unwrap() + 1).sum();
+    assert_eq!(v["frames_seen"].as_u64().unwrap() + unchecked, 200_001, "every step is either checked or reported");
+    assert_eq!(v["verdict"], "fail", "a run with unchecked steps cannot pass");
+    let after = enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
+    assert!(after.entries.len() > frames_before);
+    let starts = after.entries.iter().filter(|e| matches!(e, enclose_monitor::record::Entry::Start { .. })).count();
+    assert_eq!(starts, 2, "the new monitor appended to the same record");
+    assert!(matches!(after.entries.last(), Some(enclose_monitor::record::Entry::End(_))));
+}

@@ -34,7 +34,7 @@ fn rows(dir: &std::path::Path) -> HashMap<(i64, usize), HashMap<String, String>>
 fn in_process_paper_run_matches_reference() {
     let scenario = paper_section4();
     let dir = tempfile::tempdir().unwrap();
-    let monitor = Monitor::create(dir.path(), &scenario, OutputRates::default()).unwrap();
+    let monitor = Monitor::create(dir.path(), &scenario, OutputRates::default(), "reference").unwrap();
     let mut link = InProcessLink::new(&scenario, monitor);
     let mut world = World::new(scenario.clone());
     let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false };

@@ -240,7 +240,7 @@ mod tests {
         let mut s = paper_section4();
         s.duration = 10.0 * s.step;
         let dir = tempfile::tempdir().unwrap();
-        let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default()).unwrap();
+        let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default(), "test").unwrap();
         let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
         let mut world = World::new(s);
         let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false };

@@ -115,8 +115,10 @@ fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
     let n = scenario.robot_count();
     tracing::info!(run = %args.run, n, steps = scenario.step_count(), in_process = args.in_process, "world starting");
     let mut world = World::new(scenario.clone());
+    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     if args.in_process {
-        let monitor = Monitor::create(&args.run_dir, &scenario, OutputRates::default())?;
+        let run_id = format!("{}#{epoch}", args.run);
+        let monitor = Monitor::create(&args.run_dir, &scenario, OutputRates::default(), &run_id)?;
         let mut link = InProcessLink::new(&scenario, monitor);
         let report = lockstep::run(&mut world, &mut link, &options("in-process", args))?;
         tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
@@ -131,7 +133,7 @@ fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
         monitor: Duration::from_secs_f64(args.monitor_timeout),
     };
     let announcement =
-        RunAnnouncement { version: PROTOCOL_VERSION, run: args.run.clone(), scenario_toml: scenario.to_toml() };
+        RunAnnouncement { version: PROTOCOL_VERSION, run: args.run.clone(), epoch, scenario_toml: scenario.to_toml() };
     let mut link = IpcLink::create(node, &args.run, &announcement, n, timeouts)?;
     if link.wait_for_peers()? == lockstep::Flow::Stop {
         return Ok(());

@@ -85,5 +85,8 @@ impl SensorReading {
 pub struct RunAnnouncement {
     pub version: u32,
     pub run: String,
+    /// Identifies this execution of the run (the world's start time in ns): a restarted
+    /// monitor resumes a checkpoint only of the same execution.
+    pub epoch: u64,
     pub scenario_toml: String,
 }
