@@ -5,6 +5,7 @@
 
 pub mod checkpoint;
 pub mod checks;
+pub mod faults;
 pub mod margins_csv;
 pub mod plots;
 pub mod record;

@@ -1,6 +1,7 @@
 //! Accumulates every step's margins into the run summary (`summary.json`).
 
 use crate::checks::RobotMargins;
+use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
 use serde::{Deserialize, Serialize};
@@ -100,6 +101,8 @@ pub struct Summary {
     pub extremes: Extremes,
     pub final_errors: FinalErrors,
     pub fallbacks: Fallbacks,
+    /// Every outage seen from ground truth, with its recovery time.
+    pub faults: Vec<FaultRecord>,
     pub dropped_messages: BTreeMap<String, u64>,
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
@@ -127,6 +130,7 @@ pub struct SummaryBuilder {
     last_step: u64,
     last_time: f64,
     gaps: Vec<Gap>,
+    faults: FaultTracker,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -164,6 +168,7 @@ impl Default for SummaryBuilder {
             last_step: 0,
             last_time: 0.0,
             gaps: Vec::new(),
+            faults: FaultTracker::default(),
         }
     }
 }
@@ -210,6 +215,7 @@ impl SummaryBuilder {
             self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
             self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;
         }
+        self.faults.add(frame, margins, leader);
         let f = &mut self.final_errors;
         f.t = t;
         f.e_rho = margins.iter().map(|m| m.e_rho).collect();
@@ -249,6 +255,7 @@ impl SummaryBuilder {
             extremes: self.extremes,
             final_errors: self.final_errors,
             fallbacks,
+            faults: self.faults.records().to_vec(),
             dropped_messages: report.dropped.iter().cloned().collect(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
