@@ -4,10 +4,15 @@
 #
 #   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
 #                           [--in-process] [--run NAME] [--cpus LIST|all]
+#                           [--chaos SPEC] [--restart POLICY]
 #
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 # --cpus: CPUs the processes share (taskset list, default 0). On this 2-core VM a
 # cross-core wake-up costs ~40 us, so the lockstep runs 2-3x faster on one core.
+# --chaos kill-every=10s,down=2s,seed=7[,target=agents|monitor|agent-I] kills and
+# restarts processes on a schedule in simulated seconds; --restart
+# on-failure,max=5,backoff=1s restarts processes that die unexpectedly (see
+# scripts/lib/supervise.sh).
 # Exit status: 0 when the run kept every constraint of the paper, 1 when it did not,
 # 2 on bad input, other non-zero on a failed process.
 set -uo pipefail
@@ -15,6 +20,8 @@ set -uo pipefail
 usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
 
 repo=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=lib/supervise.sh
+source "$repo/scripts/lib/supervise.sh"
 n="" scenario="" duration="" out="" in_process=0 run="" cpus=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -25,12 +32,17 @@ while [ $# -gt 0 ]; do
     --run) run="${2:?--run needs a name}"; shift 2 ;;
     --in-process) in_process=1; shift ;;
     --cpus) cpus="${2:?--cpus needs a CPU list or 'all'}"; shift 2 ;;
+    --chaos) parse_chaos "${2:?--chaos needs a spec}"; shift 2 ;;
+    --restart) parse_restart "${2:?--restart needs a policy}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "launch_swarm.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
   esac
 done
 if [ -n "$n" ] && ! [[ "$n" =~ ^[0-9]+$ ]]; then
   echo "launch_swarm.sh: -n must be a whole number, got '$n'" >&2; exit 2
+fi
+if [ $in_process = 1 ] && { [ -n "$chaos_every" ] || [ "$restart_policy" != no ]; }; then
+  echo "launch_swarm.sh: --chaos and --restart need the distributed mode (not --in-process)" >&2; exit 2
 fi
 if [ -n "$scenario" ] && [ ! -f "$scenario" ]; then
   echo "launch_swarm.sh: scenario file '$scenario' does not exist" >&2; exit 2
@@ -104,14 +116,11 @@ if [ $in_process = 1 ]; then
   wait "${pids[0]}"; status=$?
   pids=()
 else
-  "${pin[@]}" "$bin/enclose-monitor" --run "$run" --run-dir "$out" 2>>"$out/logs/monitor.stderr" &
-  monitor_pid=$!; pids+=($monitor_pid)
-  for i in $(seq 1 "$robots"); do
-    "${pin[@]}" "$bin/enclose-agent" --robot "$i" --run "$run" --run-dir "$out" 2>>"$out/logs/agent-$i.stderr" &
-    pids+=($!)
-  done
+  start_monitor
+  for i in $(seq 1 "$robots"); do start_agent "$i"; done
   "${pin[@]}" "$bin/enclose-world" "${world_args[@]}" &
   world_pid=$!; pids+=($world_pid)
+  supervise
   wait "$world_pid"; status=$?
   # The world ended the run: the monitor finishes its outputs, the agents exit on the
   # world's end event. Give them a bounded time, then escalate.

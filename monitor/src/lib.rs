@@ -71,6 +71,15 @@ fn every(interval: f64, dt: f64) -> u64 {
     ((interval / dt).round() as u64).max(1)
 }
 
+/// The launcher's kill and restart events, one JSON object per line (none if no file).
+fn read_chaos_events(path: &Path) -> Vec<serde_json::Value> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| serde_json::json!({ "unreadable": l, "error": e.to_string() })))
+        .collect()
+}
+
 /// Plot samples rebuilt from the frames of an existing record (after a monitor restart).
 fn replot(record: &Path, checker: &mut Checker, mut plot: PlotData, every: u64) -> PlotData {
     let mut margins = Vec::new();
@@ -186,7 +195,8 @@ impl Monitor {
             .append(&Entry::End(report.clone()))
             .map_err(|source| MonitorError::Io { path: record_path, source })?;
         let s = &self.scenario;
-        let summary = self.summary.build(&s.name, s.robot_count(), s.step, report);
+        let mut summary = self.summary.build(&s.name, s.robot_count(), s.step, report);
+        summary.chaos_events = read_chaos_events(&self.dir.join("chaos.jsonl"));
         let path = self.dir.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
         std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;

@@ -70,6 +70,25 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         fb["agent_fallback_steps"],
         v["dropped_messages"]
     );
+    if let Some(faults) = v["faults"].as_array().filter(|f| !f.is_empty()) {
+        let _ = writeln!(s, "faults (from ground truth): {} outage(s)", faults.len());
+        for f in faults.iter().take(12) {
+            let rec = f["recovery_seconds"].as_f64().map_or("not recovered".to_string(), |r| format!("recovered in {r:.2} s"));
+            let _ = writeln!(
+                s,
+                "  robot {} stopped steps {}-{} ({} steps), {}, collision robot-steps {}",
+                f["robot"], f["first_step"], f["last_step"], f["outage_steps"], rec, f["collision_steps"]
+            );
+        }
+        if faults.len() > 12 {
+            let _ = writeln!(s, "  ... {} more in summary.json", faults.len() - 12);
+        }
+    }
+    if let Some(events) = v["chaos_events"].as_array().filter(|e| !e.is_empty()) {
+        let kills = events.iter().filter(|e| e["event"] == "kill").count();
+        let restarts = events.iter().filter(|e| e["event"] == "restart").count();
+        let _ = writeln!(s, "chaos: {kills} kill(s), {restarts} restart(s) (chaos_events in summary.json)");
+    }
     let pass = v["verdict"].as_str() == Some("pass");
     let _ = writeln!(s, "verdict: {}", if pass { "PASS" } else { "FAIL" });
     Ok((s, pass))

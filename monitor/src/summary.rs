@@ -103,6 +103,8 @@ pub struct Summary {
     pub fallbacks: Fallbacks,
     /// Every outage seen from ground truth, with its recovery time.
     pub faults: Vec<FaultRecord>,
+    /// Kills and restarts by the launcher (`chaos.jsonl` of the run directory).
+    pub chaos_events: Vec<serde_json::Value>,
     pub dropped_messages: BTreeMap<String, u64>,
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
@@ -256,6 +258,7 @@ impl SummaryBuilder {
             final_errors: self.final_errors,
             fallbacks,
             faults: self.faults.records().to_vec(),
+            chaos_events: Vec::new(),
             dropped_messages: report.dropped.iter().cloned().collect(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),

@@ -100,6 +100,17 @@ pub struct RunOptions {
     pub trace_every: u64,
     /// Print progress (simulated time, steps/s, time left) to stderr about once a second.
     pub progress: bool,
+    /// File rewritten about every 50 ms with "<step> <simulated time>" (for the launcher's
+    /// chaos schedule, which is in simulated time).
+    pub status_file: Option<std::path::PathBuf>,
+}
+
+/// Writes "<step> <time>" to `path` atomically (temporary file, then rename).
+fn write_status(path: &std::path::Path, world: &World) {
+    let tmp = path.with_extension("tmp");
+    if std::fs::write(&tmp, format!("{} {}\n", world.step(), world.time())).is_ok() {
+        let _ = std::fs::rename(&tmp, path);
+    }
 }
 
 /// Prints one progress line, overwriting the previous one.
@@ -124,6 +135,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     let trace_every = options.trace_every;
     let started = Instant::now();
     let mut last_print = started;
+    let mut last_status = started;
     let mut ledger = Ledger::default();
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
@@ -176,6 +188,12 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
             break;
         }
         world.advance(&applied);
+        if let Some(path) = options.status_file.as_deref() {
+            if step.is_multiple_of(64) && last_status.elapsed().as_millis() >= 50 {
+                last_status = Instant::now();
+                write_status(path, world);
+            }
+        }
         if options.progress && step.is_multiple_of(1024) && last_print.elapsed().as_secs_f64() >= 1.0 {
             last_print = Instant::now();
             print_progress(world, last, started);
@@ -184,6 +202,9 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     if options.progress {
         print_progress(world, last, started);
         eprintln!();
+    }
+    if let Some(path) = options.status_file.as_deref() {
+        write_status(path, world);
     }
     let mut outages = ledger.closed;
     outages.extend(ledger.open.into_values());
@@ -243,7 +264,7 @@ mod tests {
         let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default(), "test").unwrap();
         let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
         let mut world = World::new(s);
-        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false };
+        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None };
         let report = run(&mut world, &mut link, &options).unwrap();
         (report, link.frames)
     }

@@ -102,7 +102,12 @@ fn load_scenario(args: &Args) -> Result<Scenario, ScenarioError> {
 }
 
 fn options(mode: &str, args: &Args) -> lockstep::RunOptions {
-    lockstep::RunOptions { mode: mode.to_string(), trace_every: args.trace_every, progress: args.progress }
+    lockstep::RunOptions {
+        mode: mode.to_string(),
+        trace_every: args.trace_every,
+        progress: args.progress,
+        status_file: Some(args.run_dir.join("status")),
+    }
 }
 
 fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
