@@ -4,7 +4,7 @@
 #
 #   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
 #                           [--in-process] [--run NAME] [--cpus LIST|all]
-#                           [--chaos SPEC] [--restart POLICY]
+#                           [--chaos SPEC] [--restart POLICY] [--fallback stop|hold]
 #
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 # --cpus: CPUs the processes share (taskset list, default 0). On this 2-core VM a
@@ -22,7 +22,7 @@ usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
 repo=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=lib/supervise.sh
 source "$repo/scripts/lib/supervise.sh"
-n="" scenario="" duration="" out="" in_process=0 run="" cpus=0
+n="" scenario="" duration="" out="" in_process=0 run="" cpus=0 world_extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -n) n="${2:?-n needs a number}"; shift 2 ;;
@@ -32,6 +32,7 @@ while [ $# -gt 0 ]; do
     --run) run="${2:?--run needs a name}"; shift 2 ;;
     --in-process) in_process=1; shift ;;
     --cpus) cpus="${2:?--cpus needs a CPU list or 'all'}"; shift 2 ;;
+    --fallback) world_extra+=(--fallback "${2:?--fallback needs stop or hold}"); shift 2 ;;
     --chaos) parse_chaos "${2:?--chaos needs a spec}"; shift 2 ;;
     --restart) parse_restart "${2:?--restart needs a policy}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
@@ -63,7 +64,7 @@ out=${out:-$repo/runs/$stamp-$run}
 mkdir -p "$out/logs" || exit 1
 out=$(cd "$out" && pwd)
 
-world_args=(--run "$run" --run-dir "$out" --progress)
+world_args=(--run "$run" --run-dir "$out" --progress "${world_extra[@]}")
 [ -n "$scenario" ] && world_args+=(--scenario "$scenario")
 [ -n "$n" ] && [ -z "$scenario" ] && world_args+=(-n "$n")
 [ -n "$duration" ] && world_args+=(--duration "$duration")

@@ -65,7 +65,7 @@ log_event() {
     "$1" "$2" "$(sim_time)" "$(date +%s.%N)" "$3" >> "$out/chaos.jsonl"
 }
 
-sim_time() { local s t; read -r s t < "$out/status" 2>/dev/null && echo "${t:-0}" || echo 0; }
+sim_time() { local s t; if read -r s t 2>/dev/null < "$out/status"; then echo "${t:-0}"; else echo 0; fi; }
 
 at_or_after() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a >= b) }'; }
 

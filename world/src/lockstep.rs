@@ -91,6 +91,15 @@ impl Ledger {
     }
 }
 
+/// What the world applies to a robot without a valid command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fallback {
+    /// Stop the robot (`v = omega = 0`): what a motor watchdog does. The default.
+    Stop,
+    /// Keep its last valid inputs for at most `limit` simulated seconds, then stop.
+    Hold { limit: f64 },
+}
+
 /// How [`run`] reports on itself.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -103,6 +112,8 @@ pub struct RunOptions {
     /// File rewritten about every 50 ms with "<step> <simulated time>" (for the launcher's
     /// chaos schedule, which is in simulated time).
     pub status_file: Option<std::path::PathBuf>,
+    /// The safe fallback for a missing or invalid command.
+    pub fallback: Fallback,
 }
 
 /// Writes "<step> <time>" to `path` atomically (temporary file, then rename).
@@ -140,6 +151,15 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut applied = vec![Applied::Stop; n];
+    // Last valid inputs and the step they came in, per robot (for Fallback::Hold).
+    let mut last_valid: Vec<Option<(f64, f64, u64)>> = vec![None; n];
+    let dt = world.scenario().step;
+    let fallback = |last: Option<(f64, f64, u64)>, step: u64| match (options.fallback, last) {
+        (Fallback::Hold { limit }, Some((v, omega, at))) if step - at <= (limit / dt).round() as u64 => {
+            Applied::Hold { v, omega }
+        }
+        _ => Applied::Stop,
+    };
     loop {
         let step = world.step();
         let traced = trace_every > 0 && step.is_multiple_of(trace_every);
@@ -163,17 +183,18 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
                 Some(c) => match refusal(c, robot, step) {
                     None => {
                         ledger.resume(robot, step);
+                        last_valid[i] = Some((c.v, c.omega, step));
                         Applied::Command(*c)
                     }
                     Some(kind) => {
                         ledger.drop_message(kind);
                         ledger.stop(robot, step, kind);
-                        Applied::Stop
+                        fallback(last_valid[i], step)
                     }
                 },
                 None => {
                     ledger.stop(robot, step, link.missing_reason(i + 1));
-                    Applied::Stop
+                    fallback(last_valid[i], step)
                 }
             };
         }
@@ -258,15 +279,31 @@ mod tests {
     }
 
     fn run_with(twist: fn(u64, &mut Command)) -> (RunReport, Vec<Frame>) {
+        run_with_fallback(twist, Fallback::Stop)
+    }
+
+    fn run_with_fallback(twist: fn(u64, &mut Command), fallback: Fallback) -> (RunReport, Vec<Frame>) {
         let mut s = paper_section4();
         s.duration = 10.0 * s.step;
         let dir = tempfile::tempdir().unwrap();
         let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default(), "test").unwrap();
         let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
         let mut world = World::new(s);
-        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None };
+        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback };
         let report = run(&mut world, &mut link, &options).unwrap();
         (report, link.frames)
+    }
+
+    #[test]
+    fn hold_fallback_keeps_the_last_valid_inputs_for_a_bounded_time() {
+        let (_, frames) = run_with_fallback(|step, c| if step >= 5 { c.v = f64::NAN }, Fallback::Hold { limit: 3e-4 });
+        let r = |k: usize| frames[k].robots[1];
+        assert_eq!(r(4).fallback, 0);
+        for k in 5..=7 {
+            assert_eq!(r(k).fallback, 1);
+            assert_eq!((r(k).v, r(k).omega), (r(4).v, r(4).omega), "step {k} holds step 4's inputs");
+        }
+        assert_eq!((r(8).v, r(8).omega), (0.0, 0.0), "after the hold limit the robot stops");
     }
 
     #[test]

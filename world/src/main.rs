@@ -60,6 +60,13 @@ struct Args {
     /// Print progress to stderr while running.
     #[arg(long)]
     progress: bool,
+    /// Safe fallback for a robot without a valid command: "stop", or "hold" (keep its
+    /// last valid inputs for at most --hold-limit simulated seconds, then stop).
+    #[arg(long, default_value = "stop", value_parser = ["stop", "hold"])]
+    fallback: String,
+    /// Longest hold of the last inputs under --fallback hold (simulated seconds).
+    #[arg(long, default_value_t = 5.0)]
+    hold_limit: f64,
 }
 
 fn main() -> ExitCode {
@@ -107,6 +114,11 @@ fn options(mode: &str, args: &Args) -> lockstep::RunOptions {
         trace_every: args.trace_every,
         progress: args.progress,
         status_file: Some(args.run_dir.join("status")),
+        fallback: if args.fallback == "hold" {
+            lockstep::Fallback::Hold { limit: args.hold_limit }
+        } else {
+            lockstep::Fallback::Stop
+        },
     }
 }
 

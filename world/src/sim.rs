@@ -16,6 +16,19 @@ pub enum Applied {
     Command(Command),
     /// The safe fallback: stop (`v = omega = 0`), for want of a valid command.
     Stop,
+    /// The alternative fallback: keep the robot's last valid inputs `(v, omega)`.
+    Hold { v: f64, omega: f64 },
+}
+
+impl Applied {
+    /// The inputs applied over the step.
+    pub fn inputs(&self) -> (f64, f64) {
+        match *self {
+            Applied::Command(c) => (c.v, c.omega),
+            Applied::Stop => (0.0, 0.0),
+            Applied::Hold { v, omega } => (v, omega),
+        }
+    }
 }
 
 /// The simulated world.
@@ -117,9 +130,10 @@ impl World {
             .iter()
             .zip(applied)
             .map(|(p, a)| {
-                let (v, omega, fallback, diagnostics) = match a {
-                    Applied::Command(c) => (c.v, c.omega, 0, c.diagnostics),
-                    Applied::Stop => (0.0, 0.0, 1, Diagnostics::default()),
+                let (v, omega) = a.inputs();
+                let (fallback, diagnostics) = match a {
+                    Applied::Command(c) => (0, c.diagnostics),
+                    _ => (1, Diagnostics::default()),
                 };
                 RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
             })
@@ -131,10 +145,7 @@ impl World {
     pub fn advance(&mut self, applied: &[Applied]) {
         let dt = self.scenario.step;
         for (pose, a) in self.poses.iter_mut().zip(applied) {
-            let (v, omega) = match a {
-                Applied::Command(c) => (c.v, c.omega),
-                Applied::Stop => (0.0, 0.0),
-            };
+            let (v, omega) = a.inputs();
             *pose = unicycle_step(pose, v, omega, dt);
         }
         self.step += 1;

@@ -59,8 +59,9 @@ impl PrecisionFunnel {
             return None;
         }
         let widen = |current: f64, needed: f64, cap: f64| {
-            // Put the error at most halfway from the current bound to the hard one.
-            let want = if needed >= current { needed + 0.5 * (cap - needed) } else { current };
+            // Wide enough that the error sits at most two thirds of the way out (a tight
+            // funnel keeps the barrier's gain high), never past halfway to the hard bound.
+            let want = if needed >= current { (1.5 * needed).max(needed + self.lower.limit).min(needed + 0.5 * (cap - needed)) } else { current };
             want.min(cap)
         };
         let now = self.bounds(t);
