@@ -98,6 +98,12 @@ stop_all() {
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null; done
   pids=()
 }
+# Once every process of the run is gone: remove what iceoryx2 leaves behind for the
+# run's file prefix (a 16-byte management segment even after a clean exit).
+remove_leftovers() {
+  rm -f /dev/shm/iox2_enclose_"${run}"_* 2>/dev/null
+  find /tmp/iceoryx2 -name "iox2_enclose_${run}_*" -delete 2>/dev/null
+}
 interrupted() {
   echo >&2; echo "launch_swarm.sh: interrupted, stopping every process" >&2
   # The world first: it ends the run, so the monitor writes a summary of what was done.
@@ -106,6 +112,7 @@ interrupted() {
     wait_gone 20 "$world_pid" ${monitor_pid:-}
   fi
   stop_all
+  remove_leftovers
   echo "run directory (partial): $out" >&2
   exit 130
 }
@@ -135,6 +142,7 @@ else
   [ $status = 0 ] && status=$monitor_status
 fi
 trap - INT TERM
+remove_leftovers
 
 echo
 echo "run directory: $out"

@@ -19,6 +19,20 @@ use enclose_common::Vec2;
 /// `k2 rho` m/s tangentially.
 const FALLBACK_SATURATION: f64 = 1.0;
 
+/// Fraction of the distance to a barrier's boundary the sensor point may cover in one
+/// step under the sampled-data guard (PAPER-NOTES section 4): the barrier terms grow
+/// without bound near the boundary, and a held command could carry the robot across it
+/// within one step. Far from the boundaries the guard never binds.
+const GUARD_FRACTION: f64 = 0.5;
+
+/// Clamps a speed `u` (m/s) so that one step of `dt` covers at most [`GUARD_FRACTION`]
+/// of the room left in its direction: `room_up` for `u > 0`, `room_down` for `u < 0` (m).
+fn guard(u: f64, room_up: f64, room_down: f64, dt: f64) -> f64 {
+    let up = GUARD_FRACTION * room_up.max(0.0) / dt;
+    let down = GUARD_FRACTION * room_down.max(0.0) / dt;
+    u.clamp(-down, up)
+}
+
 /// The command of one step and what the agent reports about it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
@@ -45,6 +59,7 @@ pub struct Controller {
     direction: Direction,
     offset: f64,
     gains: Gains,
+    step: f64,
     funnel: PrecisionFunnel,
     observer: VelocityObserver,
     odometry: Option<Odometry>,
@@ -60,6 +75,7 @@ impl Controller {
             direction: scenario.direction,
             offset: scenario.sensor_offset,
             funnel: scenario.funnel(id),
+            step: scenario.step,
             observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
             gains: g,
             odometry: None,
@@ -108,6 +124,16 @@ impl Controller {
         let vhat = self.observer.advance(t, target_estimate);
 
         let (u1, drive) = self.radial(reading, &to_target, rho, &mut d);
+        // Outwards the room is to rho_hi and to the obstacle; inwards to rho_lo.
+        let room_out = (self.params.rho_max - rho).min(d.obstacle_margin);
+        let u1_guarded = guard(u1, room_out, rho - self.params.rho_min, self.step);
+        let (u1, drive) = if u1_guarded != u1 {
+            d.status |= status::GUARDED;
+            // The observer sees the drive that was applied.
+            (u1_guarded, -u1_guarded / self.gains.k1)
+        } else {
+            (u1, drive)
+        };
         let tangential = if self.params.leader {
             encircling_speed(self.gains.encircling_rate, rho)
         } else {
@@ -201,7 +227,13 @@ impl Controller {
         let bounds = self.funnel.bounds(t);
         let angle = bounds.evaluate(e_alpha).expect("error lies inside the (re-seeded) funnel");
         d.eta_alpha = angle.eta;
-        tangential_input(&TangentialInputs { k2: self.gains.k2, rho, bounds, bound_rates: self.funnel.rates(t), angle })
+        let u2 = tangential_input(&TangentialInputs { k2: self.gains.k2, rho, bounds, bound_rates: self.funnel.rates(t), angle });
+        // A positive u_2 opens the included angle (29): its room is up to Omega_hi.
+        let guarded = guard(u2, rho * (bounds.upper - e_alpha), rho * (e_alpha + bounds.lower), self.step);
+        if guarded != u2 {
+            d.status |= status::GUARDED;
+        }
+        guarded
     }
 }
 
@@ -295,6 +327,32 @@ mod tests {
         assert!((out.diagnostics.obstacle_margin + 1.0).abs() < 1e-12);
         let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
         assert!(pdot.x < 0.0, "moves towards the target: {pdot:?}");
+    }
+
+    #[test]
+    fn sampled_data_guard_keeps_one_step_inside_the_domain() {
+        let s = paper_section4();
+        let mut c = Controller::new(&s, 5);
+        let mut r = reading(5, 5.0, 0.0, 1.0);
+        // rho* - r_c = 1e-4 m: the potential's term is ~1e12, the nominal u_1 ~ -5e12 m/s.
+        r.obstacles[0] = SensedObstacle { offset: [2.5 + 1e-4, 0.0], radius: 2.0 };
+        r.obstacle_count = 1;
+        let out = c.step(&r);
+        assert_ne!(out.diagnostics.status & status::GUARDED, 0);
+        let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
+        // Inwards by at most half the room to rho_lo = 1.5 m in one step (plus the tangential part).
+        let inward = -pdot.x * s.step;
+        assert!(inward > 0.0 && inward <= 0.5 * (5.0 - 1.5) + 1e-9, "{inward}");
+        assert!(out.diagnostics.vhat[0].abs() < 1e3, "the observer saw the guarded drive");
+    }
+
+    #[test]
+    fn guard_never_binds_in_the_nominal_case() {
+        assert_eq!(guard(2.5, 1.0, 1.0, 1e-4), 2.5);
+        assert_eq!(guard(-2.5, 1.0, 1.0, 1e-4), -2.5);
+        assert_eq!(guard(1e9, 1.0, 1.0, 1e-4), 5000.0);
+        assert_eq!(guard(-1e9, 1.0, 0.2, 1e-4), -1000.0);
+        assert_eq!(guard(3.0, -1.0, 1.0, 1e-4), 0.0);
     }
 
     #[test]

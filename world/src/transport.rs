@@ -77,7 +77,7 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
         .max_subscribers(enclose_common::scenario::MAX_ROBOTS + 8)
         .history_size(1)
         .subscriber_max_buffer_size(1)
-        .create()
+        .open_or_create()
         .with_context(|| format!("creating service {name}"))?;
     Ok(service
         .publisher_builder()
@@ -87,7 +87,9 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
 }
 
 impl IpcLink {
-    /// Creates every service of run `run` and publishes the scenario announcement.
+    /// Creates every service of run `run` and publishes the scenario announcement. Services
+/// left by a killed world of the same run (kept alive by peers that opened them) are
+/// opened instead of created.
     pub fn create(node: Node<ipc::Service>, run: &str, announcement: &RunAnnouncement, n: usize, timeouts: Timeouts) -> anyhow::Result<Self> {
         let names = Names::new(run);
         let mut robots = Vec::with_capacity(n);
@@ -97,13 +99,13 @@ impl IpcLink {
                 .publish_subscribe::<SensorReading>()
                 .subscriber_max_buffer_size(2)
                 .history_size(0)
-                .create()
+                .open_or_create()
                 .with_context(|| format!("creating service {}", names.sensor(id)))?;
             let sensor = sensor_service.publisher_builder().create()?;
             let wake = node
                 .service_builder(&names.robot_wake(id))
                 .event()
-                .create()
+                .open_or_create()
                 .with_context(|| format!("creating service {}", names.robot_wake(id)))?
                 .notifier_builder()
                 .create()?;
@@ -114,7 +116,7 @@ impl IpcLink {
             .publish_subscribe::<Command>()
             .subscriber_max_buffer_size(4 * n.max(2))
             .history_size(0)
-            .create()
+            .open_or_create()
             .with_context(|| format!("creating service {}", names.commands()))?
             .subscriber_builder()
             .buffer_size(4 * n.max(2))
@@ -122,7 +124,7 @@ impl IpcLink {
         let commands_ready = node
             .service_builder(&names.commands_ready())
             .event()
-            .create()
+            .open_or_create()
             .with_context(|| format!("creating service {}", names.commands_ready()))?
             .listener_builder()
             .create()?;
@@ -133,7 +135,7 @@ impl IpcLink {
             .subscriber_max_buffer_size(FRAME_BUFFER)
             .enable_safe_overflow(false)
             .history_size(0)
-            .create()
+            .open_or_create()
             .with_context(|| format!("creating service {}", names.frames()))?;
         let frames = frames_service
             .publisher_builder()
@@ -143,14 +145,14 @@ impl IpcLink {
         let frames_ready = node
             .service_builder(&names.frames_ready())
             .event()
-            .create()
+            .open_or_create()
             .with_context(|| format!("creating service {}", names.frames_ready()))?
             .notifier_builder()
             .create()?;
         let monitor_progress = node
             .service_builder(&names.monitor_progress())
             .event()
-            .create()
+            .open_or_create()
             .with_context(|| format!("creating service {}", names.monitor_progress()))?
             .listener_builder()
             .create()?;

@@ -19,6 +19,9 @@ pub mod status {
     pub const NEIGHBOUR_LOST: u32 = 1 << 5;
     /// A bounded fallback law replaced (26)/(27) this step.
     pub const FALLBACK: u32 = 1 << 6;
+    /// The sampled-data guard shortened a command that would have crossed (or nearly
+    /// crossed) a barrier's boundary within one step.
+    pub const GUARDED: u32 = 1 << 7;
 }
 
 /// The agent's view of its own constraints at one step.
