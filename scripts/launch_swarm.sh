@@ -89,11 +89,11 @@ wait_gone() {
 }
 stop_all() {
   # Escalate: SIGTERM (each process ends its wait and writes what it has), then SIGKILL
-  # after 2 s; reap everything so no zombie keeps an iceoryx2 node alive.
+  # after ${1:-2} s; reap everything so no zombie keeps an iceoryx2 node alive.
   local pid
   [ ${#pids[@]} = 0 ] && return
   for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
-  wait_gone 20 "${pids[@]}"
+  wait_gone "$(( ${1:-2} * 10 ))" "${pids[@]}"
   for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null; done
   pids=()
@@ -109,9 +109,9 @@ interrupted() {
   # The world first: it ends the run, so the monitor writes a summary of what was done.
   if [ -n "${world_pid:-}" ]; then
     kill -TERM "$world_pid" 2>/dev/null
-    wait_gone 20 "$world_pid" ${monitor_pid:-}
+    wait_gone 30 "$world_pid" ${monitor_pid:-}
   fi
-  stop_all
+  stop_all 1
   remove_leftovers
   echo "run directory (partial): $out" >&2
   exit 130

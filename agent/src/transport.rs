@@ -99,7 +99,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
             return Ok(Ending::Terminated);
         }
         let mut ended = false;
-        wake.timed_wait(|e| ended |= e.id.as_value() == event::END, Duration::from_millis(200))?;
+        bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
         // Only the newest reading matters; older ones are stale.
         let mut newest = None;
         while let Some(s) = sensor.receive().with_context(|| format!("receiving on {}", names.sensor(robot)))? {

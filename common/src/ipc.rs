@@ -47,6 +47,20 @@ pub fn node_wait(node: &Node<ipc::Service>, d: std::time::Duration) -> bool {
     true
 }
 
+/// Waits up to `timeout` for events on `listener`, calling `on_event` for each. A signal
+/// interrupting the wait is not an error: the caller's loop checks
+/// [`termination_requested`] next.
+pub fn timed_wait(
+    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    timeout: std::time::Duration,
+    on_event: impl FnMut(iceoryx2::port::EventActivation),
+) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
+    match listener.timed_wait(on_event, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
 /// Why a run name is refused.
 #[derive(Debug, thiserror::Error)]
 #[error("run name {0:?} is not usable: use 1-64 characters of [A-Za-z0-9_-]")]

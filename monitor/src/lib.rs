@@ -195,7 +195,7 @@ impl Monitor {
             .append(&Entry::End(report.clone()))
             .map_err(|source| MonitorError::Io { path: record_path, source })?;
         let s = &self.scenario;
-        let mut summary = self.summary.build(&s.name, s.robot_count(), s.step, report);
+        let mut summary = self.summary.build(s, report);
         summary.chaos_events = read_chaos_events(&self.dir.join("chaos.jsonl"));
         let path = self.dir.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");

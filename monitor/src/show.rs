@@ -90,6 +90,6 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         let _ = writeln!(s, "chaos: {kills} kill(s), {restarts} restart(s) (chaos_events in summary.json)");
     }
     let pass = v["verdict"].as_str() == Some("pass");
-    let _ = writeln!(s, "verdict: {}", if pass { "PASS" } else { "FAIL" });
+    let _ = writeln!(s, "verdict: {}", v["verdict"].as_str().unwrap_or("?").to_uppercase());
     Ok((s, pass))
 }

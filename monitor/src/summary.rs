@@ -4,6 +4,7 @@ use crate::checks::RobotMargins;
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_common::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -109,7 +110,9 @@ pub struct Summary {
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
     pub fingerprint: String,
-    /// "pass" when no constraint of the paper was violated and no robot stepped in a fallback.
+    /// "pass" when the whole duration ran, every step was checked, no constraint of the
+    /// paper was violated and no fallback was used; "incomplete" when it stopped early
+    /// without a violation; "fail" otherwise.
     pub verdict: String,
 }
 
@@ -236,7 +239,9 @@ impl SummaryBuilder {
     }
 
     /// The finished summary.
-    pub fn build(self, scenario: &str, n: usize, dt: f64, report: &RunReport) -> Summary {
+    pub fn build(self, scenario: &Scenario, report: &RunReport) -> Summary {
+        let (n, dt) = (scenario.robot_count(), scenario.step);
+        let complete = report.steps >= scenario.step_count() && !report.mode.contains("incomplete");
         let mut fallbacks = self.fallbacks;
         fallbacks.outages = report.outages.clone();
         let clean = self.violations.paper_constraints_hold()
@@ -244,8 +249,13 @@ impl SummaryBuilder {
             && self.gaps.is_empty()
             && fallbacks.world_stop_steps == 0
             && fallbacks.agent_fallback_steps == 0;
+        let verdict = match (clean, complete) {
+            (true, true) => "pass",
+            (true, false) => "incomplete",
+            (false, _) => "fail",
+        };
         Summary {
-            scenario: scenario.to_string(),
+            scenario: scenario.name.clone(),
             mode: report.mode.clone(),
             n,
             steps: report.steps,
@@ -262,7 +272,7 @@ impl SummaryBuilder {
             dropped_messages: report.dropped.iter().cloned().collect(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
-            verdict: if clean { "pass".into() } else { "fail".into() },
+            verdict: verdict.to_string(),
         }
     }
 }

@@ -71,7 +71,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     let mut ended = false;
     let mut dropped = 0u64;
     loop {
-        ready.timed_wait(|e| ended |= e.id.as_value() == event::END, Duration::from_millis(200))?;
+        bus::timed_wait(&ready, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
         let mut got = 0u64;
         while let Some(sample) = frames.receive()? {
             if sample.user_header().version != PROTOCOL_VERSION {

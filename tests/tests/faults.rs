@@ -151,8 +151,13 @@ fn launcher_sigterm_stops_everything_within_five_seconds() {
     std::thread::sleep(Duration::from_millis(100));
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     // What was done is on disk: the monitor wrote a (partial) summary and a readable record.
+    if !dir.path().join("summary.json").exists() {
+        let log = |f: &str| std::fs::read_to_string(dir.path().join("logs").join(f)).unwrap_or_default();
+        panic!("no summary.json; monitor.stderr:\n{}\nmonitor.jsonl:\n{}\nworld.jsonl tail:\n{}", log("monitor.stderr"), log("monitor.jsonl"), log("world.jsonl").lines().rev().take(5).collect::<Vec<_>>().join("\n"));
+    }
     let s = summary(dir.path());
     assert!(s["frames_seen"].as_u64().unwrap() > 0);
+    assert_eq!(s["verdict"], "incomplete", "a run stopped early never passes");
     enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
 }
 
@@ -210,4 +215,34 @@ fn killed_monitor_is_replaced_and_the_record_stays_readable() {
     let starts = after.entries.iter().filter(|e| matches!(e, enclose_monitor::record::Entry::Start { .. })).count();
     assert_eq!(starts, 2, "the new monitor appended to the same record");
     assert!(matches!(after.entries.last(), Some(enclose_monitor::record::Entry::End(_))));
+}
+
+#[test]
+fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("chaos");
+    let mut l = Guarded::spawn(launcher().args([
+        "--run",
+        &run,
+        "--duration",
+        "18",
+        "--chaos",
+        "kill-every=5s,down=1s,seed=3",
+        "--fallback",
+        "hold",
+        "--out",
+    ]).arg(dir.path()));
+    l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    let v = summary(dir.path());
+    let events = v["chaos_events"].as_array().unwrap();
+    let kills = events.iter().filter(|e| e["event"] == "kill").count();
+    let restarts = events.iter().filter(|e| e["event"] == "restart").count();
+    assert!(kills >= 3 && restarts >= 3, "{events:?}");
+    let faults = v["faults"].as_array().unwrap();
+    assert!(faults.len() >= 3, "{faults:?}");
+    for f in faults {
+        assert!(f["outage_steps"].as_u64().unwrap() >= 10_000, "down for at least 1 simulated second: {f}");
+    }
+    assert_eq!(v["frames_seen"], 180_001);
 }

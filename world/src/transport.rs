@@ -238,7 +238,7 @@ impl IpcLink {
         if bus::termination_requested() {
             return Ok(Flow::Stop);
         }
-        listener.timed_wait(|_| {}, timeout.min(Duration::from_millis(50)))?;
+        bus::timed_wait(listener, timeout.min(Duration::from_millis(50)), |_| {})?;
         Ok(Flow::Continue)
     }
 }
@@ -360,7 +360,7 @@ impl Link for IpcLink {
             if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
                 break;
             }
-            self.monitor_progress.timed_wait(|e| confirmed |= e.id.as_value() == event::END, Duration::from_millis(50))?;
+            bus::timed_wait(&self.monitor_progress, Duration::from_millis(50), |e| confirmed |= e.id.as_value() == event::END)?;
         }
         if !confirmed {
             tracing::warn!("the monitor did not confirm the run report");
