@@ -45,6 +45,7 @@ pub struct Checker {
     closing_desired: f64,
     scratch_points: Vec<Vec2>,
     scratch_bearings: Vec<f64>,
+    scratch_angles: Vec<f64>,
 }
 
 impl Checker {
@@ -60,6 +61,7 @@ impl Checker {
             closing_desired,
             scratch_points: Vec::with_capacity(n),
             scratch_bearings: Vec::with_capacity(n),
+            scratch_angles: Vec::with_capacity(n),
         }
     }
 
@@ -76,9 +78,10 @@ impl Checker {
             self.scratch_points.push(p);
             self.scratch_bearings.push(bearing(&(p - target)));
         }
-        let angles: Vec<f64> = (0..n)
-            .map(|i| included_angle(self.scratch_bearings[i], self.scratch_bearings[(i + 1) % n], self.direction))
-            .collect();
+        let bearings = &self.scratch_bearings;
+        self.scratch_angles.clear();
+        self.scratch_angles.extend((0..n).map(|i| included_angle(bearings[i], bearings[(i + 1) % n], self.direction)));
+        let angles = &self.scratch_angles;
         let follower_sum: f64 = (0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]).sum();
         for (i, p) in self.params.iter().enumerate() {
             let me = self.scratch_points[i];

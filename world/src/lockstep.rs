@@ -151,6 +151,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut applied = vec![Applied::Stop; n];
+    let mut frame = world.frame(&applied);
     // Last valid inputs and the step they came in, per robot (for Fallback::Hold).
     let mut last_valid: Vec<Option<(f64, f64, u64)>> = vec![None; n];
     let dt = world.scenario().step;
@@ -201,7 +202,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         if flow == Flow::Stop {
             break;
         }
-        let frame = world.frame(&applied);
+        world.frame_into(&applied, &mut frame);
         if link.send_frame(&frame)? == Flow::Stop {
             break;
         }

@@ -38,13 +38,14 @@ pub struct World {
     poses: Vec<Pose>,
     step: u64,
     fingerprint: blake3::Hasher,
+    hash_buffer: Vec<u8>,
 }
 
 impl World {
     /// The world at step 0 of a validated scenario.
     pub fn new(scenario: Scenario) -> Self {
         let poses = (1..=scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
-        let mut world = Self { scenario, poses, step: 0, fingerprint: blake3::Hasher::new() };
+        let mut world = Self { scenario, poses, step: 0, fingerprint: blake3::Hasher::new(), hash_buffer: Vec::new() };
         world.hash_state();
         world
     }
@@ -109,13 +110,20 @@ impl World {
 
     /// The ground-truth frame of the current step with the inputs applied over it.
     pub fn frame(&self, applied: &[Applied]) -> Frame {
+        let mut f = Frame { header: FrameHeader::default(), robots: Vec::new() };
+        self.frame_into(applied, &mut f);
+        f
+    }
+
+    /// [`World::frame`] into an existing frame, reusing its allocation.
+    pub fn frame_into(&self, applied: &[Applied], out: &mut Frame) {
         let s = &self.scenario;
         let t = self.time();
         let mut obstacles = [ObstacleTruth::default(); MAX_SENSED_OBSTACLES];
         for (slot, o) in obstacles.iter_mut().zip(&s.obstacles) {
             *slot = ObstacleTruth { position: o.motion.position(t).into(), radius: o.radius };
         }
-        let header = FrameHeader {
+        out.header = FrameHeader {
             version: PROTOCOL_VERSION,
             robot_count: self.poses.len() as u32,
             step: self.step,
@@ -125,20 +133,15 @@ impl World {
             reserved: 0,
             obstacles,
         };
-        let robots = self
-            .poses
-            .iter()
-            .zip(applied)
-            .map(|(p, a)| {
-                let (v, omega) = a.inputs();
-                let (fallback, diagnostics) = match a {
-                    Applied::Command(c) => (0, c.diagnostics),
-                    _ => (1, Diagnostics::default()),
-                };
-                RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
-            })
-            .collect();
-        Frame { header, robots }
+        out.robots.clear();
+        out.robots.extend(self.poses.iter().zip(applied).map(|(p, a)| {
+            let (v, omega) = a.inputs();
+            let (fallback, diagnostics) = match a {
+                Applied::Command(c) => (0, c.diagnostics),
+                _ => (1, Diagnostics::default()),
+            };
+            RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
+        }));
     }
 
     /// Integrates (1) over one step with the applied inputs held, exactly.
@@ -153,13 +156,19 @@ impl World {
     }
 
     /// Folds the current ground truth (step, robot poses) into the fingerprint.
+    /// The byte stream is the step index then x, y, theta of every robot, little-endian;
+    /// it is fed in one update per step (the hash does not depend on the chunking).
     fn hash_state(&mut self) {
-        self.fingerprint.update(&self.step.to_le_bytes());
+        let mut bytes = std::mem::take(&mut self.hash_buffer);
+        bytes.clear();
+        bytes.extend_from_slice(&self.step.to_le_bytes());
         for p in &self.poses {
             for x in [p.x, p.y, p.theta] {
-                self.fingerprint.update(&x.to_le_bytes());
+                bytes.extend_from_slice(&x.to_le_bytes());
             }
         }
+        self.fingerprint.update(&bytes);
+        self.hash_buffer = bytes;
     }
 
     /// Hash of the full ground-truth trajectory so far (hex).
