@@ -3,7 +3,7 @@
 
 use crate::Controller;
 use anyhow::{bail, Context};
-use enclose_common::ipc::{self as bus, event, Names};
+use enclose_common::ipc::{self as bus, event, Names, Reach};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
@@ -71,13 +71,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
         .with_context(|| format!("opening service {}", names.sensor(robot)))?
         .subscriber_builder()
         .create()?;
-    let wake = node
-        .service_builder(&names.robot_wake(robot))
-        .event()
-        .open()
-        .with_context(|| format!("opening service {}", names.robot_wake(robot)))?
-        .listener_builder()
-        .create()?;
+    let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
     let commands = node
         .service_builder(&names.commands())
         .publish_subscribe::<Command>()
@@ -85,13 +79,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
         .with_context(|| format!("opening service {}", names.commands()))?
         .publisher_builder()
         .create()?;
-    let ready = node
-        .service_builder(&names.commands_ready())
-        .event()
-        .open()
-        .with_context(|| format!("opening service {}", names.commands_ready()))?
-        .notifier_builder()
-        .create()?;
+    let ready = bus::event_notifier(node, &names.commands_ready(), Reach::Open)?;
     tracing::info!(robot, run, n, "agent joined the run");
     let mut last_reading = Instant::now();
     loop {

@@ -61,6 +61,60 @@ pub fn timed_wait(
     }
 }
 
+/// An event service could not be opened (or created), or a port on it not made.
+#[derive(Debug, thiserror::Error)]
+#[error("event service {service}: {detail}")]
+pub struct EventPortError {
+    pub service: String,
+    pub detail: String,
+}
+
+/// How to reach an event service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reach {
+    /// Open it: it must exist (a peer joining a run).
+    Open,
+    /// Open it, or create it if it does not exist (the world).
+    OpenOrCreate,
+}
+
+fn event_service(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, EventPortError> {
+    let builder = node.service_builder(name).event();
+    let service = match reach {
+        Reach::Open => builder.open().map_err(|e| format!("{e:?}")),
+        Reach::OpenOrCreate => builder.open_or_create().map_err(|e| format!("{e:?}")),
+    };
+    service.map_err(|detail| EventPortError { service: name.to_string(), detail })
+}
+
+/// A listener on event service `name`.
+pub fn event_listener(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, EventPortError> {
+    event_service(node, name, reach)?
+        .listener_builder()
+        .create()
+        .map_err(|e| EventPortError { service: name.to_string(), detail: format!("creating a listener: {e:?}") })
+}
+
+/// A notifier on event service `name`.
+pub fn event_notifier(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, EventPortError> {
+    event_service(node, name, reach)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| EventPortError { service: name.to_string(), detail: format!("creating a notifier: {e:?}") })
+}
+
 /// Why a run name is refused.
 #[derive(Debug, thiserror::Error)]
 #[error("run name {0:?} is not usable: use 1-64 characters of [A-Za-z0-9_-]")]

@@ -4,7 +4,7 @@
 use crate::summary::Summary;
 use crate::{Monitor, OutputRates};
 use anyhow::Context;
-use enclose_common::ipc::{self as bus, event, Names};
+use enclose_common::ipc::{self as bus, event, Names, Reach};
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
@@ -43,20 +43,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         .with_context(|| format!("opening service {}", names.frames()))?
         .subscriber_builder()
         .create()?;
-    let ready = node
-        .service_builder(&names.frames_ready())
-        .event()
-        .open()
-        .with_context(|| format!("opening service {}", names.frames_ready()))?
-        .listener_builder()
-        .create()?;
-    let progress = node
-        .service_builder(&names.monitor_progress())
-        .event()
-        .open()
-        .with_context(|| format!("opening service {}", names.monitor_progress()))?
-        .notifier_builder()
-        .create()?;
+    let ready = bus::event_listener(node, &names.frames_ready(), Reach::Open)?;
+    let progress = bus::event_notifier(node, &names.monitor_progress(), Reach::Open)?;
     let reports = node
         .service_builder(&names.report())
         .publish_subscribe::<[u8]>()

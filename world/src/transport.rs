@@ -4,7 +4,7 @@
 
 use crate::lockstep::{Flow, Link};
 use anyhow::{bail, Context};
-use enclose_common::ipc::{self as bus, event, Names, FRAME_BUFFER};
+use enclose_common::ipc::{self as bus, event, Names, Reach, FRAME_BUFFER};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_agent::{RunAnnouncement, SensorReading};
@@ -102,13 +102,7 @@ impl IpcLink {
                 .open_or_create()
                 .with_context(|| format!("creating service {}", names.sensor(id)))?;
             let sensor = sensor_service.publisher_builder().create()?;
-            let wake = node
-                .service_builder(&names.robot_wake(id))
-                .event()
-                .open_or_create()
-                .with_context(|| format!("creating service {}", names.robot_wake(id)))?
-                .notifier_builder()
-                .create()?;
+            let wake = bus::event_notifier(&node, &names.robot_wake(id), Reach::OpenOrCreate)?;
             robots.push(RobotPorts { sensor, wake, sensor_service });
         }
         let commands = node
@@ -121,13 +115,7 @@ impl IpcLink {
             .subscriber_builder()
             .buffer_size(4 * n.max(2))
             .create()?;
-        let commands_ready = node
-            .service_builder(&names.commands_ready())
-            .event()
-            .open_or_create()
-            .with_context(|| format!("creating service {}", names.commands_ready()))?
-            .listener_builder()
-            .create()?;
+        let commands_ready = bus::event_listener(&node, &names.commands_ready(), Reach::OpenOrCreate)?;
         let frames_service = node
             .service_builder(&names.frames())
             .publish_subscribe::<[RobotTruth]>()
@@ -142,20 +130,8 @@ impl IpcLink {
             .initial_max_slice_len(n)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()?;
-        let frames_ready = node
-            .service_builder(&names.frames_ready())
-            .event()
-            .open_or_create()
-            .with_context(|| format!("creating service {}", names.frames_ready()))?
-            .notifier_builder()
-            .create()?;
-        let monitor_progress = node
-            .service_builder(&names.monitor_progress())
-            .event()
-            .open_or_create()
-            .with_context(|| format!("creating service {}", names.monitor_progress()))?
-            .listener_builder()
-            .create()?;
+        let frames_ready = bus::event_notifier(&node, &names.frames_ready(), Reach::OpenOrCreate)?;
+        let monitor_progress = bus::event_listener(&node, &names.monitor_progress(), Reach::OpenOrCreate)?;
         let report = bytes_service(&node, &names.report(), 4096)?;
         let announce = bytes_service(&node, &names.announcement(), 16 * 1024)?;
         publish_bytes(&announce, &codec::encode("run announcement", announcement)?)?;
