@@ -30,6 +30,7 @@ pub fn robot_colour(i: usize) -> RGBColor {
 }
 
 /// A polyline; NaN points are gaps.
+#[derive(Clone)]
 pub struct Line {
     pub label: Option<String>,
     pub colour: RGBColor,

@@ -26,10 +26,15 @@ impl Figure for Trajectories {
         let mut panel = Panel::new("", "x (m)", "y (m)");
         panel.lines = robot_lines(data);
         panel.lines.push(Line::solid(BLACK, path(data, |s| Some(s.target))).labelled("target"));
-        panel.lines.extend(obstacle_lines(data));
-        panel.notes = closest_notes(data);
-        let (x, y) = bounding_box(&panel.lines);
+        // The view is the formation's region (robots, target, and each obstacle's disc at
+        // its closest approach); obstacle paths far outside it are cut, not drawn.
+        let mut region = panel.lines.clone();
+        region.extend(closest_discs(data));
+        let (x, y) = bounding_box(&region);
         (panel.x_range, panel.y_range) = equal_aspect(x, y, plot_dims(&area));
+        let view = (panel.x_range, panel.y_range);
+        panel.lines.extend(obstacle_lines(data).into_iter().map(|l| clipped(l, view)));
+        panel.notes = closest_notes(data);
         draw_panel(&area, &panel)
     }
 }
@@ -80,6 +85,26 @@ fn closest_notes(data: &PlotData) -> Vec<Note> {
             Some(Note { at: (x + 0.75 * r, y + 0.75 * r), text: format!("t = {:.1} s", s.t) })
         })
         .collect()
+}
+
+/// Each obstacle's disc at its closest approach to the target.
+fn closest_discs(data: &PlotData) -> Vec<Line> {
+    (0..obstacle_count(data))
+        .filter_map(|j| {
+            let &(x, y, r) = data.samples[closest_approach(data, j)?].obstacles.get(j)?;
+            Some(Line::solid(OBSTACLE_DISC, circle((x, y), r)))
+        })
+        .collect()
+}
+
+/// `line` with its points outside the view turned into gaps.
+fn clipped(mut line: Line, ((x0, x1), (y0, y1)): ((f64, f64), (f64, f64))) -> Line {
+    for p in &mut line.points {
+        if !(p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1) {
+            *p = (f64::NAN, f64::NAN);
+        }
+    }
+    line
 }
 
 /// A closed polygon approximating the circle of radius `r` around `c`.
