@@ -117,7 +117,7 @@ fn answer(
 ) -> anyhow::Result<()> {
     let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
-        tracing::info!(step = reading.step, "reading_received");
+        tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "reading_received");
     }
     if reading.version != PROTOCOL_VERSION {
         tracing::warn!(version = reading.version, "dropping a sensor reading of another protocol version");
@@ -137,7 +137,7 @@ fn answer(
     })?;
     ready.notify_with_custom_event_id(EventId::new(robot))?;
     if traced {
-        tracing::info!(step = reading.step, "command_published");
+        tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "command_published");
     }
     Ok(())
 }

@@ -22,3 +22,10 @@ pub fn init(run_dir: &Path, name: &str) -> std::io::Result<tracing_appender::non
     tracing_subscriber::registry().with(json).with(stderr).init();
     Ok(guard)
 }
+
+/// Wall-clock time in ns since the Unix epoch: the `wall_ns` field of the timing events
+/// (`sensor_publish`, `reading_received`, `command_published`, `commands_received`), one
+/// clock for every process of the machine.
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}

@@ -15,15 +15,19 @@ use std::time::Duration;
 #[command(name = "enclose-monitor", version)]
 struct Args {
     /// Name of the run to monitor (the world's --run).
-    #[arg(long, required_unless_present = "show")]
+    #[arg(long, required_unless_present_any = ["show", "latency"])]
     run: Option<String>,
     /// Run directory to write into.
-    #[arg(long, required_unless_present = "show")]
+    #[arg(long, required_unless_present_any = ["show", "latency"])]
     run_dir: Option<PathBuf>,
     /// Print the one-screen summary of an existing run directory and exit
     /// (status 0 when its verdict is pass, 1 otherwise).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir"])]
     show: Option<PathBuf>,
+    /// Print the lockstep timing (sensor -> agent -> command -> world) of an existing run
+    /// directory from its tracing logs and exit.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show"])]
+    latency: Option<PathBuf>,
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0)]
     connect_timeout: f64,
@@ -51,6 +55,10 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if let Some(dir) = &args.latency {
+        print!("{}", enclose_monitor::latency::report(dir)?);
+        return Ok(ExitCode::SUCCESS);
+    }
     if let Some(dir) = &args.show {
         let (text, pass) = enclose_monitor::show::summary_text(dir)?;
         print!("{text}");

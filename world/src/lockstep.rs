@@ -168,7 +168,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         readings.clear();
         readings.extend((1..=n).map(|id| world.sense(id)));
         if traced {
-            tracing::info!(step, "sensor_publish");
+            tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "sensor_publish");
         }
         if link.send_readings(&readings)? == Flow::Stop {
             break;
@@ -176,7 +176,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         commands.iter_mut().for_each(|c| *c = None);
         let flow = link.collect_commands(step, &mut commands)?;
         if traced {
-            tracing::info!(step, "commands_received");
+            tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "commands_received");
         }
         for (i, slot) in commands.iter().enumerate() {
             let robot = (i + 1) as u32;
