@@ -48,6 +48,22 @@ fn wait_until_running(dir: &Path) {
     panic!("the world did not start stepping within 20 s");
 }
 
+/// Waits until the world's status file shows at least `step` steps done (bounded).
+fn wait_until_step(dir: &Path, step: u64) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < deadline {
+        let done = std::fs::read_to_string(dir.join("status"))
+            .ok()
+            .and_then(|t| t.split_whitespace().next().and_then(|s| s.parse::<u64>().ok()))
+            .unwrap_or(0);
+        if done >= step {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("the world did not reach step {step} within 30 s");
+}
+
 fn finish(mut s: Swarm) {
     let status = s.world.wait_for(Duration::from_secs(120)).expect("world finishes");
     assert!(status.success(), "world exit {status:?}");
@@ -142,6 +158,7 @@ fn launcher_sigterm_stops_everything_within_five_seconds() {
     let run = unique_run("term");
     let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "200", "--out"]).arg(dir.path()));
     wait_until_running(dir.path());
+    wait_until_step(dir.path(), 2_000);
     assert!(processes_of(&run).len() >= 7, "world, monitor and 5 agents run: {:?}", processes_of(&run));
     let t = Instant::now();
     assert!(Command::new("kill").args(["-TERM", &l.pid().to_string()]).status().unwrap().success());
