@@ -210,6 +210,11 @@ impl Controller {
         let e_alpha = alpha - self.params.desired_angle;
         d.e_alpha = e_alpha;
         let hard: BarrierBounds = self.params.angle_bounds();
+        let k2 = self.gains.k2;
+        let recovery = |d: &mut Diagnostics| {
+            d.status |= status::ANGLE_OUTSIDE_HARD;
+            -k2 * rho * e_alpha.clamp(-FALLBACK_SATURATION, FALLBACK_SATURATION)
+        };
         if !self.funnel.bounds(t).contains(e_alpha) {
             d.status |= status::ANGLE_OUTSIDE_FUNNEL;
             match self.funnel.reseeded(t, e_alpha, hard) {
@@ -217,15 +222,12 @@ impl Controller {
                     self.funnel = f;
                     self.funnel_reseeds += 1;
                 }
-                None => {
-                    d.status |= status::ANGLE_OUTSIDE_HARD;
-                    let error = e_alpha.clamp(-FALLBACK_SATURATION, FALLBACK_SATURATION);
-                    return -self.gains.k2 * rho * error;
-                }
+                None => return recovery(d),
             }
         }
         let bounds = self.funnel.bounds(t);
-        let angle = bounds.evaluate(e_alpha).expect("error lies inside the (re-seeded) funnel");
+        // Only an error within rounding of a hard bound can miss the re-seeded funnel.
+        let Some(angle) = bounds.evaluate(e_alpha) else { return recovery(d) };
         d.eta_alpha = angle.eta;
         let u2 = tangential_input(&TangentialInputs { k2: self.gains.k2, rho, bounds, bound_rates: self.funnel.rates(t), angle });
         // A positive u_2 opens the included angle (29): its room is up to Omega_hi.
