@@ -34,6 +34,7 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
         let status = a.wait_for(Duration::from_secs(10)).unwrap_or_else(|| panic!("agent {} did not exit", i + 1));
         assert!(status.success(), "agent {} exit {status:?}", i + 1);
     }
+    enclose_tests::remove_run_leftovers(&run);
     summary(dir)
 }
 

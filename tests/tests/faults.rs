@@ -71,6 +71,7 @@ fn finish(mut s: Swarm) {
     for a in &mut s.agents {
         a.wait_for(Duration::from_secs(10)).expect("agent exits after the run");
     }
+    enclose_tests::remove_run_leftovers(&s.run);
 }
 
 #[test]
