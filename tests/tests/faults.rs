@@ -264,3 +264,34 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
     }
     assert_eq!(v["frames_seen"], 180_001);
 }
+
+/// PID of the process of run `run` whose command line contains `needle`.
+fn pid_of(run: &str, needle: &str) -> Option<u32> {
+    processes_of(run).iter().find(|l| l.contains(needle)).and_then(|l| l.split_whitespace().next()?.parse().ok())
+}
+
+#[test]
+fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("restart");
+    let mut l = Guarded::spawn(
+        launcher()
+            .args(["--run", &run, "--duration", "15", "--restart", "on-failure,max=2,backoff=0.2s", "--out"])
+            .arg(dir.path()),
+    );
+    wait_until_step(dir.path(), 20_000);
+    let victim = pid_of(&run, "--robot 2 ").expect("agent 2 runs");
+    assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
+    l.wait_for(Duration::from_secs(180)).expect("launcher finishes");
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    let v = summary(dir.path());
+    let events = v["chaos_events"].as_array().unwrap();
+    assert!(
+        events.iter().any(|e| e["event"] == "restart" && e["process"] == "agent-2"),
+        "the supervisor restarted agent 2: {events:?}"
+    );
+    let faults = v["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{faults:?}");
+    assert_eq!(faults[0]["robot"], 2);
+    assert!(faults[0]["resumed_t"].as_f64().is_some(), "agent 2 came back: {faults:?}");
+}
