@@ -5,7 +5,7 @@ use enclose_common::kinematics::sensor_point_change;
 use enclose_common::math::control::{
     encircling_speed, radial_drive, radial_input, sensor_velocity, tangential_input, TangentialInputs,
 };
-use enclose_common::math::geometry::{bearing, included_angle, inverse_input_map, tangent};
+use enclose_common::math::geometry::{bearing, included_angle, inverse_input_map, orbit_obstacle_distance, tangent};
 use enclose_common::math::observer::VelocityObserver;
 use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
@@ -166,7 +166,7 @@ impl Controller {
             .sensed_obstacles()
             .iter()
             .map(|o| {
-                let rho_star = (Vec2::from(o.offset) - to_target).norm() - rho; // (19)
+                let rho_star = orbit_obstacle_distance(&(Vec2::from(o.offset) - to_target), rho);
                 (rho_star, p.potential(o.radius))
             })
             .min_by(|a, b| (a.0 - a.1.safety).total_cmp(&(b.0 - b.1.safety)));

@@ -1,6 +1,6 @@
 //! Constraint margins of one frame, computed from ground truth only.
 
-use enclose_common::math::geometry::{bearing, closing_angle, included_angle, sensor_point};
+use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orbit_obstacle_distance, sensor_point};
 use enclose_common::msg::world_to_monitor::Frame;
 use enclose_common::scenario::{RobotParams, Scenario};
 use enclose_common::math::PrecisionFunnel;
@@ -82,12 +82,12 @@ impl Checker {
         self.scratch_angles.clear();
         self.scratch_angles.extend((0..n).map(|i| included_angle(bearings[i], bearings[(i + 1) % n], self.direction)));
         let angles = &self.scratch_angles;
-        let follower_sum: f64 = (0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]).sum();
+        let closing = closing_angle((0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]));
         for (i, p) in self.params.iter().enumerate() {
             let me = self.scratch_points[i];
             let rho = (me - target).norm();
             let (alpha, e_alpha, angle_margin, funnel_lo, funnel_hi, funnel_margin) = if p.leader {
-                let a = std::f64::consts::TAU - follower_sum;
+                let a = closing;
                 (a, a - self.closing_desired, a - p.angle_min, f64::NAN, f64::NAN, f64::INFINITY)
             } else {
                 let a = angles[i];
@@ -100,7 +100,7 @@ impl Checker {
             for o in frame.obstacles() {
                 let c = Vec2::from(o.position);
                 let rc = p.radius + o.radius;
-                obstacle_margin = obstacle_margin.min((c - target).norm() - rho - rc);
+                obstacle_margin = obstacle_margin.min(orbit_obstacle_distance(&(c - target), rho) - rc);
                 clearance_obstacles = clearance_obstacles.min((c - me).norm() - rc);
             }
             let clearance_robots = (0..n)

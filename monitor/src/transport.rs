@@ -63,6 +63,9 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         let mut got = 0u64;
         while let Some(sample) = frames.receive()? {
             if sample.user_header().version != PROTOCOL_VERSION {
+                if dropped == 0 {
+                    tracing::warn!(version = sample.user_header().version, "dropping frames of another protocol version (logged once)");
+                }
                 dropped += 1;
                 continue;
             }
@@ -83,8 +86,11 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
                 Err(e) => Err(format!("{e:?}")),
             })?;
             return match report {
-                Some(r) => {
+                Some(mut r) => {
                     progress.notify_with_custom_event_id(EventId::new(event::END))?;
+                    if dropped > 0 {
+                        r.dropped.push(("monitor_wrong_version".to_string(), dropped));
+                    }
                     Ok(Some(MonitorEnding::Complete(Box::new(monitor.finish(&r)?))))
                 }
                 None => incomplete(monitor, "terminated by signal while waiting for the report", dropped),
@@ -109,7 +115,7 @@ fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Optio
         wall_seconds: f64::NAN,
         fallback_steps: 0,
         outages: Vec::new(),
-        dropped: vec![("monitor_wrong_version".to_string(), dropped)],
+        dropped: if dropped > 0 { vec![("monitor_wrong_version".to_string(), dropped)] } else { Vec::new() },
         unmonitored_frames: 0,
     };
     Ok(Some(MonitorEnding::Incomplete(Box::new(monitor.finish(&report)?), why.to_string())))

@@ -55,8 +55,7 @@ fn too_few_robots() {
     let t = paper_toml();
     let first = t.find("[[robots]]").unwrap();
     let second = t[first + 1..].find("[[robots]]").unwrap() + first + 1;
-    let one = format!("{}{}", &t[..second], "");
-    expect(&one, &["robots", "n >= 2"]);
+    expect(&t[..second], &["robots", "n >= 2"]);
 }
 
 #[test]

@@ -64,6 +64,18 @@ pub fn closing_angle(follower_angles: impl IntoIterator<Item = f64>) -> f64 {
     TAU - follower_angles.into_iter().sum::<f64>()
 }
 
+/// Distance (19) from robot `i`'s orbit to an obstacle's centre: `rho*_i = rho_0c - rho_i`,
+/// with `rho_0c` (16) the target-to-obstacle distance.
+///
+/// where:
+/// - `target_to_obstacle`: `p_ob - p0`, e.g. the difference of two sensed vectors (m)
+/// - `rho`: `rho_i` (4) (m)
+///
+/// Returns `rho*_i` (m); (18) asks `rho*_i > r_ci`.
+pub fn orbit_obstacle_distance(target_to_obstacle: &Vec2, rho: f64) -> f64 {
+    target_to_obstacle.norm() - rho
+}
+
 /// Unit tangent `phibar_i = R(s pi/2) phi_i` (PAPER-NOTES section 1): `phi_i` rotated by
 /// +90 degrees for counter-clockwise encircling and by -90 degrees for clockwise.
 pub fn tangent(phi: &Vec2, direction: Direction) -> Vec2 {
@@ -121,6 +133,15 @@ mod tests {
             let ccw = included_angle(b[i], b[i + 1], Direction::CounterClockwise);
             assert!(ccw > 11.0 * PI / 24.0, "counter-clockwise angle {ccw}");
         }
+    }
+
+    #[test]
+    fn orbit_obstacle_distance_is_the_gap_on_the_target_obstacle_line() {
+        // Target at the origin, obstacle centre at (10, 0), orbit radius 4: the orbit's
+        // point on that line is (4, 0), 6 m from the obstacle.
+        assert_eq!(orbit_obstacle_distance(&Vec2::new(10.0, 0.0), 4.0), 6.0);
+        let d = orbit_obstacle_distance(&Vec2::new(3.0, 4.0), 2.0);
+        assert!((d - 3.0).abs() < 1e-15);
     }
 
     #[test]
