@@ -110,14 +110,14 @@ impl Controller {
         };
         let Some(to_target) = reading.target_vector() else {
             // Without the target nothing of (25)-(27) is defined: stop and wait.
-            self.observer.forget_sample();
-            d.status = status::TARGET_LOST | status::FALLBACK;
-            d.vhat = self.observer.estimate().into();
-            self.remember(position, reading, 0.0, 0.0);
-            return Output { v: 0.0, omega: 0.0, diagnostics: d };
+            return self.stop(position, reading, d, status::TARGET_LOST);
         };
         let rel = -to_target;
         let rho = rel.norm();
+        if rho.is_nan() || rho <= 1e-9 {
+            // On top of the target (or a non-finite reading): no bearing exists. Stop.
+            return self.stop(position, reading, d, status::DISTANCE_OUTSIDE);
+        }
         let phi = rel / rho;
         let phibar = tangent(&phi, self.direction);
         let target_estimate = position + to_target;
@@ -148,6 +148,15 @@ impl Controller {
         }
         d.vhat = vhat.into();
         Output { v, omega, diagnostics: d }
+    }
+
+    /// Stops the robot for this step, flagging `why` and forgetting the observer's sample.
+    fn stop(&mut self, position: Vec2, reading: &SensorReading, mut d: Diagnostics, why: u32) -> Output {
+        self.observer.forget_sample();
+        d.status = why | status::FALLBACK;
+        d.vhat = self.observer.estimate().into();
+        self.remember(position, reading, 0.0, 0.0);
+        Output { v: 0.0, omega: 0.0, diagnostics: d }
     }
 
     fn remember(&mut self, position: Vec2, reading: &SensorReading, v: f64, omega: f64) {
@@ -355,6 +364,19 @@ mod tests {
         assert_eq!(guard(1e9, 1.0, 1.0, 1e-4), 5000.0);
         assert_eq!(guard(-1e9, 1.0, 0.2, 1e-4), -1000.0);
         assert_eq!(guard(3.0, -1.0, 1.0, 1e-4), 0.0);
+    }
+
+    #[test]
+    fn no_nan_command_on_top_of_the_target_or_from_a_nan_reading() {
+        let s = paper_section4();
+        for target in [[0.0, 0.0], [f64::NAN, 1.0]] {
+            let mut c = Controller::new(&s, 1);
+            let mut r = reading(1, 5.0, 0.2, 1.4);
+            r.target = target;
+            let out = c.step(&r);
+            assert_eq!((out.v, out.omega), (0.0, 0.0));
+            assert_ne!(out.diagnostics.status & status::DISTANCE_OUTSIDE, 0);
+        }
     }
 
     #[test]
