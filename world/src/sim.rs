@@ -7,6 +7,8 @@ use enclose_common::msg::world_to_agent::{SensedObstacle, SensorReading};
 use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
 use enclose_common::msg::{MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use enclose_common::scenario::Scenario;
+use crate::fingerprint::Fingerprint;
+use serde::{Deserialize, Serialize};
 use enclose_common::Vec2;
 
 /// What the world applies to one robot over a step.
@@ -37,17 +39,44 @@ pub struct World {
     scenario: Scenario,
     poses: Vec<Pose>,
     step: u64,
-    fingerprint: blake3::Hasher,
+    fingerprint: Fingerprint,
     hash_buffer: Vec<u8>,
+}
+
+/// The part of a [`World`] that changes as it runs: what a snapshot saves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldState {
+    pub step: u64,
+    pub poses: Vec<Pose>,
+    pub fingerprint: Fingerprint,
 }
 
 impl World {
     /// The world at step 0 of a validated scenario.
     pub fn new(scenario: Scenario) -> Self {
         let poses = (1..=scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
-        let mut world = Self { scenario, poses, step: 0, fingerprint: blake3::Hasher::new(), hash_buffer: Vec::new() };
+        let mut world = Self { scenario, poses, step: 0, fingerprint: Fingerprint::default(), hash_buffer: Vec::new() };
         world.hash_state();
         world
+    }
+
+    /// The world of `scenario` in a saved state, or why the state cannot belong to it.
+    pub fn restore(scenario: Scenario, state: WorldState) -> Result<Self, String> {
+        if state.poses.len() != scenario.robot_count() {
+            return Err(format!("it holds {} robots, the scenario has {}", state.poses.len(), scenario.robot_count()));
+        }
+        if state.step > scenario.step_count() {
+            return Err(format!("its step {} lies beyond the scenario's last step {}", state.step, scenario.step_count()));
+        }
+        if let Some(i) = state.poses.iter().position(|p| ![p.x, p.y, p.theta].iter().all(|x| x.is_finite())) {
+            return Err(format!("robot {}'s pose is not finite", i + 1));
+        }
+        Ok(Self { scenario, poses: state.poses, step: state.step, fingerprint: state.fingerprint, hash_buffer: Vec::new() })
+    }
+
+    /// The state a snapshot saves (the scenario is saved beside it).
+    pub fn state(&self) -> WorldState {
+        WorldState { step: self.step, poses: self.poses.clone(), fingerprint: self.fingerprint.clone() }
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -155,9 +184,8 @@ impl World {
         self.hash_state();
     }
 
-    /// Folds the current ground truth (step, robot poses) into the fingerprint.
-    /// The byte stream is the step index then x, y, theta of every robot, little-endian;
-    /// it is fed in one update per step (the hash does not depend on the chunking).
+    /// Folds the current ground truth (step, robot poses) into the fingerprint: the step
+    /// index then x, y, theta of every robot, little-endian.
     fn hash_state(&mut self) {
         let mut bytes = std::mem::take(&mut self.hash_buffer);
         bytes.clear();
@@ -167,13 +195,13 @@ impl World {
                 bytes.extend_from_slice(&x.to_le_bytes());
             }
         }
-        self.fingerprint.update(&bytes);
+        self.fingerprint.add_step(&bytes);
         self.hash_buffer = bytes;
     }
 
-    /// Hash of the full ground-truth trajectory so far (hex).
+    /// Hash of the full ground-truth trajectory so far (hex; see [`Fingerprint`]).
     pub fn fingerprint(&self) -> String {
-        self.fingerprint.finalize().to_hex().to_string()
+        self.fingerprint.hex()
     }
 }
 
@@ -223,5 +251,25 @@ mod tests {
         let frame = w.frame(&vec![Applied::Stop; 5]);
         assert!(frame.robots.iter().all(|r| r.fallback == 1));
         assert_eq!(frame.header.obstacle_count, 2);
+    }
+
+    #[test]
+    fn a_restored_world_goes_on_exactly_as_the_saved_one() {
+        let s = paper_section4();
+        let turn = |k: u64| vec![Applied::Hold { v: 1.0 + k as f64 * 1e-3, omega: 0.3 }; 5];
+        let mut a = World::new(s.clone());
+        (0..1500).for_each(|k| a.advance(&turn(k)));
+        let mut b = World::new(s.clone());
+        (0..700).for_each(|k| b.advance(&turn(k)));
+        let mut b = World::restore(s.clone(), b.state()).unwrap();
+        (700..1500).for_each(|k| b.advance(&turn(k)));
+        assert_eq!(a.poses(), b.poses());
+        assert_eq!(a.fingerprint(), b.fingerprint());
+        let mut bad = a.state();
+        bad.poses.pop();
+        assert!(World::restore(s.clone(), bad).unwrap_err().contains("4 robots"));
+        let mut bad = a.state();
+        bad.poses[2].x = f64::NAN;
+        assert!(World::restore(s, bad).unwrap_err().contains("robot 3"));
     }
 }
