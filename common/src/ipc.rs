@@ -268,12 +268,12 @@ pub fn receive_scenario(
     Ok(receive_announcement(node, run, timeout)?.map(|(s, _)| s))
 }
 
-/// Like [`receive_scenario`], with the run's epoch (see `RunAnnouncement::epoch`).
+/// Like [`receive_scenario`], with the whole announcement (epoch, snapshot interval).
 pub fn receive_announcement(
     node: &Node<ipc::Service>,
     run: &str,
     timeout: std::time::Duration,
-) -> Result<Option<(crate::scenario::Scenario, u64)>, JoinError> {
+) -> Result<Option<(crate::scenario::Scenario, crate::msg::world_to_agent::RunAnnouncement)>, JoinError> {
     use crate::msg::world_to_agent::RunAnnouncement;
     let names = Names::new(run);
     let service = names.announcement();
@@ -297,7 +297,7 @@ pub fn receive_announcement(
         return Err(JoinError::Version { run: run.into(), got: a.version });
     }
     crate::scenario::Scenario::from_toml_str(&a.scenario_toml, "run announcement")
-        .map(|s| Some((s, a.epoch)))
+        .map(|s| Some((s, a)))
         .map_err(|source| JoinError::Scenario { run: run.into(), source })
 }
 

@@ -6,7 +6,9 @@ use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Whether the loop goes on.
@@ -57,7 +59,7 @@ fn refusal(c: &Command, robot: u32, step: u64) -> Option<&'static str> {
 }
 
 /// Bookkeeping of fallbacks and dropped messages.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
 struct Ledger {
     open: BTreeMap<u32, Outage>,
     closed: Vec<Outage>,
@@ -91,6 +93,38 @@ impl Ledger {
     }
 }
 
+/// The loop's bookkeeping beside the world itself: what a snapshot saves with it.
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopState {
+    ledger: Ledger,
+    /// Last valid inputs `(v, omega)` and the step they came in, per robot (for
+    /// [`Fallback::Hold`]).
+    last_valid: Vec<Option<(f64, f64, u64)>>,
+    /// Steps this run was resumed from after a world restart, in order.
+    resumed_from: Vec<u64>,
+    /// Wall time the worlds before this one took to reach the saved step (s).
+    wall_seconds: f64,
+}
+
+impl LoopState {
+    /// The state saved at step `step`, about to be resumed from there.
+    pub fn resuming(mut self, step: u64) -> Self {
+        self.resumed_from.push(step);
+        self
+    }
+}
+
+/// Where and how often [`run`] writes its snapshot.
+#[derive(Debug, Clone)]
+pub struct SnapshotPlan {
+    /// Run directory the snapshot goes into.
+    pub dir: PathBuf,
+    /// Steps between snapshots (one is also written at the first step run).
+    pub every: u64,
+    pub run: String,
+    pub epoch: u64,
+}
+
 /// What the world applies to a robot without a valid command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fallback {
@@ -109,17 +143,22 @@ pub struct RunOptions {
     pub trace_every: u64,
     /// Print progress (simulated time, steps/s, time left) to stderr about once a second.
     pub progress: bool,
-    /// File rewritten about every 50 ms with "<step> <simulated time>" (for the launcher's
-    /// chaos schedule, which is in simulated time).
+    /// File rewritten about every 50 ms with "<step> <simulated time> running", and
+    /// "... finished" at the end (for the launcher's chaos schedule, which is in
+    /// simulated time).
     pub status_file: Option<std::path::PathBuf>,
     /// The safe fallback for a missing or invalid command.
     pub fallback: Fallback,
+    /// Snapshots for a restart (none: no snapshot is written).
+    pub snapshot: Option<SnapshotPlan>,
 }
 
-/// Writes "<step> <time>" to `path` atomically (temporary file, then rename).
-fn write_status(path: &std::path::Path, world: &World) {
+/// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then
+/// rename).
+fn write_status(path: &std::path::Path, world: &World, finished: bool) {
     let tmp = path.with_extension("tmp");
-    if std::fs::write(&tmp, format!("{} {}\n", world.step(), world.time())).is_ok() {
+    let state = if finished { "finished" } else { "running" };
+    if std::fs::write(&tmp, format!("{} {} {state}\n", world.step(), world.time())).is_ok() {
         let _ = std::fs::rename(&tmp, path);
     }
 }
@@ -141,20 +180,35 @@ fn print_progress(world: &World, last: u64, started: Instant) {
 /// Runs the scenario to its end (or a stop request); returns the world's report, which
 /// was also handed to [`Link::finish`].
 pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyhow::Result<RunReport> {
+    run_from(world, link, options, LoopState::default())
+}
+
+/// Writes the snapshot of the start of the current step.
+fn save_snapshot(plan: &SnapshotPlan, scenario_toml: &str, world: &World, state: LoopState) -> anyhow::Result<()> {
+    crate::snapshot::Snapshot::new(&plan.run, plan.epoch, scenario_toml, world.state(), state).save(&plan.dir)?;
+    Ok(())
+}
+
+/// [`run`] from a saved [`LoopState`] (the world restored from the same snapshot).
+pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, state: LoopState) -> anyhow::Result<RunReport> {
     let n = world.scenario().robot_count();
     let last = world.scenario().step_count();
     let trace_every = options.trace_every;
     let started = Instant::now();
     let mut last_print = started;
     let mut last_status = started;
-    let mut ledger = Ledger::default();
+    let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before } = state;
+    last_valid.resize(n, None);
+    let scenario_toml = options.snapshot.as_ref().map(|_| world.scenario().to_toml()).unwrap_or_default();
+    let first_step = world.step();
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut applied = vec![Applied::Stop; n];
     let mut frame = world.frame(&applied);
-    // Last valid inputs and the step they came in, per robot (for Fallback::Hold).
-    let mut last_valid: Vec<Option<(f64, f64, u64)>> = vec![None; n];
     let dt = world.scenario().step;
+    if let Some(path) = options.status_file.as_deref() {
+        write_status(path, world, false);
+    }
     let fallback = |last: Option<(f64, f64, u64)>, step: u64| match (options.fallback, last) {
         (Fallback::Hold { limit }, Some((v, omega, at))) if step - at <= (limit / dt).round() as u64 => {
             Applied::Hold { v, omega }
@@ -163,6 +217,17 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
     };
     loop {
         let step = world.step();
+        if let Some(plan) = &options.snapshot {
+            if step.is_multiple_of(plan.every) || step == first_step {
+                let state = LoopState {
+                    ledger: ledger.clone(),
+                    last_valid: last_valid.clone(),
+                    resumed_from: resumed_from.clone(),
+                    wall_seconds: wall_before + started.elapsed().as_secs_f64(),
+                };
+                save_snapshot(plan, &scenario_toml, world, state)?;
+            }
+        }
         let traced = trace_every > 0 && step.is_multiple_of(trace_every);
         let _span = traced.then(|| tracing::info_span!("step", step).entered());
         readings.clear();
@@ -213,7 +278,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         if let Some(path) = options.status_file.as_deref() {
             if step.is_multiple_of(64) && last_status.elapsed().as_millis() >= 50 {
                 last_status = Instant::now();
-                write_status(path, world);
+                write_status(path, world, false);
             }
         }
         if options.progress && step.is_multiple_of(1024) && last_print.elapsed().as_secs_f64() >= 1.0 {
@@ -226,7 +291,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         eprintln!();
     }
     if let Some(path) = options.status_file.as_deref() {
-        write_status(path, world);
+        write_status(path, world, true);
     }
     let mut outages = ledger.closed;
     outages.extend(ledger.open.into_values());
@@ -234,11 +299,12 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions) -> anyh
         steps: world.step(),
         fingerprint: world.fingerprint(),
         mode: options.mode.clone(),
-        wall_seconds: started.elapsed().as_secs_f64(),
+        wall_seconds: wall_before + started.elapsed().as_secs_f64(),
         fallback_steps: ledger.fallback_steps,
         outages,
         dropped: ledger.dropped.into_iter().collect(),
         unmonitored_frames: link.unmonitored_frames(),
+        resumed_from,
     };
     link.finish(&report)?;
     Ok(report)
@@ -290,7 +356,7 @@ mod tests {
         let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default(), "test").unwrap();
         let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
         let mut world = World::new(s);
-        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback };
+        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback, snapshot: None };
         let report = run(&mut world, &mut link, &options).unwrap();
         (report, link.frames)
     }

@@ -11,6 +11,8 @@ use enclose_monitor::{Monitor, OutputRates};
 use enclose_world::inprocess::InProcessLink;
 use enclose_world::lockstep;
 use enclose_world::transport::{IpcLink, Timeouts};
+use enclose_world::lockstep::LoopState;
+use enclose_world::snapshot::{self, Snapshot, SnapshotError};
 use enclose_world::World;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -67,6 +69,14 @@ struct Args {
     /// Longest hold of the last inputs under --fallback hold (simulated seconds).
     #[arg(long, default_value_t = 5.0)]
     hold_limit: f64,
+    /// Simulated seconds between snapshots in the run directory (world-snapshot.bin),
+    /// from which a restarted world resumes with --resume.
+    #[arg(long, default_value_t = 1.0)]
+    snapshot_every: f64,
+    /// Resume the run from the latest snapshot in --run-dir (after the world of the run
+    /// was killed): agents and monitor still running carry on with it.
+    #[arg(long, conflicts_with = "in_process")]
+    resume: bool,
 }
 
 fn main() -> ExitCode {
@@ -88,9 +98,33 @@ fn main() -> ExitCode {
         Err(e) => {
             tracing::error!("{e:#}");
             eprintln!("enclose-world: error: {e:#}");
-            ExitCode::FAILURE
+            // A snapshot that cannot be resumed is bad input, like a bad scenario.
+            if e.downcast_ref::<SnapshotError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
+}
+
+/// Whether the command line chose a scenario (otherwise a resume takes the snapshot's).
+fn scenario_given(args: &Args) -> bool {
+    args.scenario.is_some() || args.robots.is_some() || args.duration.is_some()
+}
+
+/// The world, epoch and loop state to resume run `args.run` from its snapshot.
+fn resume(args: &Args, given: Scenario) -> anyhow::Result<(World, u64, LoopState)> {
+    let snap = Snapshot::load(&args.run_dir, &args.run)?;
+    let path = snapshot::path(&args.run_dir);
+    let scenario = Scenario::from_toml_str(&snap.scenario_toml, &path.display().to_string())?;
+    if scenario_given(args) && given.to_toml() != snap.scenario_toml {
+        return Err(SnapshotError::OtherScenario { path }.into());
+    }
+    let step = snap.world.step;
+    let world = World::restore(scenario, snap.world).map_err(|reason| SnapshotError::Inconsistent { path, reason })?;
+    tracing::warn!(step, time = world.time(), "world resumed from its snapshot");
+    Ok((world, snap.epoch, snap.progress.resuming(step)))
 }
 
 /// The scenario to run: from --scenario, or generated for -n, or Section IV; with
@@ -119,20 +153,40 @@ fn options(mode: &str, args: &Args) -> lockstep::RunOptions {
         } else {
             lockstep::Fallback::Stop
         },
+        snapshot: None,
     }
 }
 
+/// Snapshots every --snapshot-every simulated seconds (none for 0).
+fn snapshot_plan(args: &Args, dt: f64, epoch: u64) -> Option<lockstep::SnapshotPlan> {
+    (args.snapshot_every > 0.0).then(|| lockstep::SnapshotPlan {
+        dir: args.run_dir.clone(),
+        every: ((args.snapshot_every / dt).round() as u64).max(1),
+        run: args.run.clone(),
+        epoch,
+    })
+}
+
 fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
+    if !(args.snapshot_every.is_finite() && args.snapshot_every >= 0.0) {
+        anyhow::bail!("--snapshot-every must be a finite number of simulated seconds >= 0 (0: none), got {}", args.snapshot_every);
+    }
     ipc::check_run_name(&args.run)?;
     std::fs::create_dir_all(&args.run_dir).with_context(|| format!("creating {}", args.run_dir.display()))?;
     let _guard = enclose_common::logging::init(&args.run_dir, "world")
         .with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
+    tracing::info!(run = %args.run, in_process = args.in_process, resume = args.resume, "world starting");
+    let (mut world, epoch, state) = if args.resume {
+        resume(args, scenario)?
+    } else {
+        let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        (World::new(scenario), epoch, LoopState::default())
+    };
+    let scenario = world.scenario().clone();
+    let n = scenario.robot_count();
+    tracing::info!(n, steps = scenario.step_count(), from_step = world.step(), "scenario");
     let toml_path = args.run_dir.join("scenario.toml");
     std::fs::write(&toml_path, scenario.to_toml()).with_context(|| format!("writing {}", toml_path.display()))?;
-    let n = scenario.robot_count();
-    tracing::info!(run = %args.run, n, steps = scenario.step_count(), in_process = args.in_process, "world starting");
-    let mut world = World::new(scenario.clone());
-    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     if args.in_process {
         let run_id = format!("{}#{epoch}", args.run);
         let monitor = Monitor::create(&args.run_dir, &scenario, OutputRates::default(), &run_id)?;
@@ -149,13 +203,22 @@ fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
         command: Duration::from_secs_f64(args.command_timeout),
         monitor: Duration::from_secs_f64(args.monitor_timeout),
     };
-    let announcement =
-        RunAnnouncement { version: PROTOCOL_VERSION, run: args.run.clone(), epoch, scenario_toml: scenario.to_toml() };
+    let plan = snapshot_plan(args, scenario.step, epoch);
+    let announcement = RunAnnouncement {
+        version: PROTOCOL_VERSION,
+        run: args.run.clone(),
+        epoch,
+        snapshot_every: plan.as_ref().map_or(0, |p| p.every),
+        scenario_toml: scenario.to_toml(),
+    };
     let mut link = IpcLink::create(node, &args.run, &announcement, n, timeouts)?;
-    if link.wait_for_peers()? == lockstep::Flow::Stop {
+    if args.resume {
+        link.adopt_peers(world.step());
+    } else if link.wait_for_peers()? == lockstep::Flow::Stop {
         return Ok(());
     }
-    let report = lockstep::run(&mut world, &mut link, &options("distributed", args))?;
+    let options = lockstep::RunOptions { snapshot: plan, ..options("distributed", args) };
+    let report = lockstep::run_from(&mut world, &mut link, &options, state)?;
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
     Ok(())
 }

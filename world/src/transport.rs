@@ -185,6 +185,24 @@ impl IpcLink {
         }
     }
 
+    /// For a world resuming a run: takes the agents and monitor still subscribed, without
+    /// waiting. Robots without an agent start absent (fallback until one joins) and frames
+    /// go unrecorded until a monitor joins.
+    pub fn adopt_peers(&mut self, step: u64) {
+        let _ = self.node.try_cleanup_dead_nodes();
+        let _ = self.announcement.update_connections();
+        for (i, r) in self.robots.iter().enumerate() {
+            if r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
+                self.absent[i] = true;
+                tracing::warn!(robot = i + 1, step, "no agent after the world restart: the robot gets the fallback until one joins");
+            }
+        }
+        if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
+            self.monitor_absent = true;
+            tracing::warn!(step, "no monitor after the world restart: frames go unrecorded until one joins");
+        }
+    }
+
     /// Marks robots whose agents died as absent (after iceoryx2's dead-node clean-up
     /// their sensor topic has no subscriber), so later steps do not wait for them.
     fn notice_gone(&mut self, step: u64, out: &[Option<Command>]) {

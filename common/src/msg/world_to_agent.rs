@@ -85,8 +85,12 @@ impl SensorReading {
 pub struct RunAnnouncement {
     pub version: u32,
     pub run: String,
-    /// Identifies this execution of the run (the world's start time in ns): a restarted
-    /// monitor resumes a checkpoint only of the same execution.
+    /// Identifies this execution of the run (the first world's start time in ns, kept
+    /// by a world resumed from its snapshot): a restarted monitor resumes a checkpoint
+    /// only of the same execution.
     pub epoch: u64,
+    /// Steps between the world's snapshots (0: none): a world restarted after a kill
+    /// resumes from the latest multiple.
+    pub snapshot_every: u64,
     pub scenario_toml: String,
 }

@@ -86,6 +86,8 @@ pub struct RunReport {
     pub dropped: Vec<(String, u64)>,
     /// Frames the world could not deliver because no monitor was connected.
     pub unmonitored_frames: u64,
+    /// Steps the run was resumed from, one per world restart (empty: never restarted).
+    pub resumed_from: Vec<u64>,
 }
 
 mod diag_serde {
