@@ -24,8 +24,9 @@ struct Args {
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0)]
     connect_timeout: f64,
-    /// Seconds without a reading before the world counts as lost.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds to wait for a lost world (killed, restarting from its snapshot) to come
+    /// back before giving up on the run.
+    #[arg(long, default_value_t = 30.0)]
     world_timeout: f64,
     /// Log the timing events of every N-th step (0: none).
     #[arg(long, default_value_t = 10_000)]

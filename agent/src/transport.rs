@@ -4,6 +4,7 @@
 use crate::Controller;
 use anyhow::{bail, Context};
 use enclose_common::ipc::{self as bus, event, Names, Reach};
+use enclose_common::watch::WorldWatch;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
@@ -24,7 +25,8 @@ pub enum Ending {
 pub struct AgentTimeouts {
     /// How long to look for the run's world before giving up.
     pub connect: Duration,
-    /// How long without any reading before the world counts as lost.
+    /// How long to wait for a lost world (killed, restarting) to come back before the
+    /// agent gives up on the run.
     pub world_silence: Duration,
 }
 
@@ -64,13 +66,12 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
         bail!("robot id {robot} is out of range: run {run:?} has robots 1..={n}");
     }
     let mut controller = Controller::new(&scenario, robot);
-    let sensor = node
+    let sensor_service = node
         .service_builder(&names.sensor(robot))
         .publish_subscribe::<SensorReading>()
         .open()
-        .with_context(|| format!("opening service {}", names.sensor(robot)))?
-        .subscriber_builder()
-        .create()?;
+        .with_context(|| format!("opening service {}", names.sensor(robot)))?;
+    let sensor = sensor_service.subscriber_builder().create()?;
     let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
     let commands = node
         .service_builder(&names.commands())
@@ -81,7 +82,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
         .create()?;
     let ready = bus::event_notifier(node, &names.commands_ready(), Reach::Open)?;
     tracing::info!(robot, run, n, "agent joined the run");
-    let mut last_reading = Instant::now();
+    let mut watch = WorldWatch::new("publishing nothing until it is back");
+    let mut last_step: Option<u64> = None;
     loop {
         if bus::termination_requested() {
             return Ok(Ending::Terminated);
@@ -94,14 +96,22 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
             newest = Some(*s.payload());
         }
         if let Some(reading) = newest {
-            last_reading = Instant::now();
+            watch.heard(reading.step);
+            if last_step.is_some_and(|k| reading.step != k + 1) {
+                // A resumed world (or a gap): the observer and dead reckoning no longer
+                // match what was applied. Start afresh, as a restarted agent does.
+                tracing::warn!(step = reading.step, previous = last_step, "readings jumped: fresh observer and dead reckoning");
+                controller = Controller::new(&scenario, robot);
+            }
+            last_step = Some(reading.step);
             answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;
         }
         if ended {
             return Ok(Ending::RunEnded);
         }
-        if last_reading.elapsed() > timeouts.world_silence {
-            bail!("no sensor reading for {:?}: the world of run {run:?} is gone", timeouts.world_silence);
+        watch.check(node, || sensor_service.dynamic_config().number_of_publishers());
+        if watch.silence() > timeouts.world_silence {
+            bail!("no sensor reading for {:?}: the world of run {run:?} is gone and did not come back", timeouts.world_silence);
         }
     }
 }

@@ -10,6 +10,7 @@ pub mod math;
 pub mod motion;
 pub mod msg;
 pub mod scenario;
+pub mod watch;
 
 /// 2-vector on the world's axes (metres, or metres per second).
 pub type Vec2 = nalgebra::Vector2<f64>;
