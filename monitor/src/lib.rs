@@ -20,8 +20,9 @@ use enclose_common::scenario::Scenario;
 use margins_csv::MarginsCsv;
 use plots::PlotData;
 use record::{Entry, RecordWriter};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use summary::{Summary, SummaryBuilder};
+use summary::{Summary, SummaryBuilder, WorldRestart};
 
 /// Sampling intervals of the outputs, in simulated seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,7 +64,24 @@ pub struct Monitor {
     every: (u64, u64, u64),
     run: String,
     scenario_toml: String,
+    /// Steps between the world's snapshots (0: none), at which restore points are kept.
+    restore_every: u64,
+    restore_points: VecDeque<RestorePoint>,
 }
+
+/// The monitor as it was before the frame of a step at which the world wrote a
+/// snapshot: what it rolls back to when a restarted world resumes from there.
+#[derive(Clone)]
+struct RestorePoint {
+    step: u64,
+    summary: SummaryBuilder,
+    csv_len: u64,
+    plot_len: usize,
+}
+
+/// Restore points kept: the world resumes from its latest snapshot, which the monitor
+/// passed at most a couple of snapshots ago.
+const RESTORE_POINTS: usize = 4;
 
 /// Steps between two checkpoints of the summary state.
 const CHECKPOINT_EVERY: u64 = 10_000;
@@ -85,12 +103,10 @@ fn read_chaos_events(path: &Path) -> Vec<serde_json::Value> {
 fn replot(record: &Path, checker: &mut Checker, mut plot: PlotData, every: u64) -> PlotData {
     let mut margins = Vec::new();
     if let Ok(r) = record::read_record(record) {
-        for e in &r.entries {
-            if let Entry::Frame(f) = e {
-                if f.header.step.is_multiple_of(every) {
-                    checker.check(f, &mut margins);
-                    plot.push(f, &margins);
-                }
+        for f in r.effective_frames() {
+            if f.header.step.is_multiple_of(every) {
+                checker.check(f, &mut margins);
+                plot.push(f, &margins);
             }
         }
     }
@@ -151,14 +167,63 @@ impl Monitor {
             record,
             plot,
             every,
+            restore_every: 0,
+            restore_points: VecDeque::new(),
         })
     }
 
-    /// Checks one frame; frames must come in step order.
+    /// Keeps restore points every `steps` steps (the world's snapshot interval), so that
+    /// when a restarted world resumes from its snapshot the summary, `margins.csv` and
+    /// the plots roll back to that step and count the run as it stands.
+    pub fn keep_restore_points(&mut self, steps: u64) {
+        self.restore_every = steps;
+    }
+
+    fn io(&self, file: &str) -> impl Fn(std::io::Error) -> MonitorError {
+        let path = self.dir.join(file);
+        move |source| MonitorError::Io { path: path.clone(), source }
+    }
+
+    /// A frame of a step already seen: a restarted world resumed from its snapshot.
+    fn rewind(&mut self, frame: &Frame, last: u64) -> Result<(), MonitorError> {
+        let step = frame.header.step;
+        let point = self.restore_points.iter().position(|p| p.step == step).map(|i| {
+            let p = self.restore_points[i].clone();
+            self.restore_points.truncate(i);
+            p
+        });
+        let restart = WorldRestart {
+            resumed_from_step: step,
+            resumed_from_time: frame.header.time,
+            discarded_steps: last + 1 - step,
+            exact: point.is_some(),
+        };
+        tracing::warn!(step, discarded = restart.discarded_steps, exact = restart.exact, "the world resumed from an earlier step");
+        if let Some(p) = &point {
+            self.csv.truncate(p.csv_len).map_err(self.io("margins.csv"))?;
+            self.plot.samples.truncate(p.plot_len);
+        }
+        self.summary.roll_back(point.map(|p| p.summary), restart);
+        self.record.append(&Entry::Resumed { step }).map_err(self.io("record.bin"))
+    }
+
+    /// Checks one frame. Frames come in step order, except that after a world restart
+    /// the run goes on from the world's snapshot: see [`Monitor::keep_restore_points`].
     pub fn observe(&mut self, frame: &Frame) -> Result<(), MonitorError> {
+        let k = frame.header.step;
+        if let Some(last) = self.summary.last_step().filter(|&last| k <= last) {
+            self.rewind(frame, last)?;
+        }
+        if self.restore_every > 0 && k.is_multiple_of(self.restore_every) {
+            let csv_len = self.csv.len().map_err(self.io("margins.csv"))?;
+            let point = RestorePoint { step: k, summary: self.summary.clone(), csv_len, plot_len: self.plot.samples.len() };
+            if self.restore_points.len() == RESTORE_POINTS {
+                self.restore_points.pop_front();
+            }
+            self.restore_points.push_back(point);
+        }
         self.checker.check(frame, &mut self.margins);
         self.summary.add(frame, &self.margins, self.leader);
-        let k = frame.header.step;
         if k.is_multiple_of(self.every.0) {
             let path = self.dir.join("margins.csv");
             self.csv.write(frame, &self.margins, self.leader).map_err(|source| MonitorError::Io { path, source })?;

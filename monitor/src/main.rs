@@ -31,8 +31,9 @@ struct Args {
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0)]
     connect_timeout: f64,
-    /// Seconds without a frame before the world counts as lost.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds to wait for a lost world (killed, restarting from its snapshot) to come
+    /// back before ending the record as incomplete.
+    #[arg(long, default_value_t = 30.0)]
     world_timeout: f64,
     /// Simulated seconds between rows of margins.csv.
     #[arg(long, default_value_t = 0.1)]

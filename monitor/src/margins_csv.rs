@@ -72,4 +72,18 @@ impl MarginsCsv {
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.out.flush()
     }
+
+    /// Length of the file with every row so far written out.
+    pub fn len(&mut self) -> std::io::Result<u64> {
+        self.out.flush()?;
+        Ok(self.out.get_ref().get_ref().metadata()?.len())
+    }
+
+    /// Cuts the file back to `len` bytes (a length [`MarginsCsv::len`] returned): the
+    /// rows of a world that was lost and resumed from an earlier snapshot go.
+    pub fn truncate(&mut self, len: u64) -> std::io::Result<()> {
+        self.out.flush()?;
+        // Appends go to the end of the file, wherever that now is.
+        self.out.get_ref().get_ref().set_len(len)
+    }
 }

@@ -26,6 +26,10 @@ pub enum Entry {
     Frame(Box<Frame>),
     /// The world's end-of-run report.
     End(RunReport),
+    /// A restarted world resumed the run from its snapshot at `step`: the frames of
+    /// `step` and later written before this entry belong to the lost world and are
+    /// superseded by those that follow.
+    Resumed { step: u64 },
 }
 
 /// Appends entries to `record.bin`.
@@ -70,6 +74,22 @@ pub struct Record {
     pub entries: Vec<Entry>,
     /// Bytes at the end that did not form a whole entry (a write cut by a kill).
     pub truncated_tail: usize,
+}
+
+impl Record {
+    /// The frames of the run as it stands: a [`Entry::Resumed`] supersedes the frames of
+    /// its step and later recorded before it.
+    pub fn effective_frames(&self) -> Vec<&Frame> {
+        let mut frames: Vec<&Frame> = Vec::new();
+        for e in &self.entries {
+            match e {
+                Entry::Frame(f) => frames.push(f),
+                Entry::Resumed { step } => frames.retain(|f| f.header.step < *step),
+                _ => {}
+            }
+        }
+        frames
+    }
 }
 
 /// Reads a whole `record.bin`.
@@ -117,6 +137,7 @@ mod tests {
             outages: vec![],
             dropped: vec![],
             unmonitored_frames: 0,
+            resumed_from: vec![],
         });
         w.append(&end).unwrap();
         let r = read_record(&path).unwrap();
@@ -128,5 +149,21 @@ mod tests {
         let r = read_record(&path).unwrap();
         assert_eq!(r.entries.len(), 2);
         assert_eq!(r.truncated_tail, 6);
+    }
+
+    #[test]
+    fn a_resumed_entry_supersedes_the_lost_worlds_frames() {
+        let frame = |step: u64, x: f64| {
+            let mut f = Frame { header: Default::default(), robots: vec![Default::default()] };
+            f.header.step = step;
+            f.robots[0].pose[0] = x;
+            Entry::Frame(Box::new(f))
+        };
+        let record = Record {
+            entries: vec![frame(0, 0.0), frame(10, 1.0), frame(20, 2.0), Entry::Resumed { step: 10 }, frame(10, 1.0), frame(20, 5.0)],
+            truncated_tail: 0,
+        };
+        let kept: Vec<(u64, f64)> = record.effective_frames().iter().map(|f| (f.header.step, f.robots[0].pose[0])).collect();
+        assert_eq!(kept, vec![(0, 0.0), (10, 1.0), (20, 5.0)]);
     }
 }

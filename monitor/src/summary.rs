@@ -98,6 +98,9 @@ pub struct Summary {
     pub frames_seen: u64,
     /// Steps no monitor checked (a monitor was down); the counts below exclude them.
     pub unchecked_gaps: Vec<Gap>,
+    /// Every world restart: the counts below cover the run as resumed, not the steps the
+    /// lost world ran past its last snapshot (unless a restart says `exact: false`).
+    pub world_restarts: Vec<WorldRestart>,
     pub violations: Violations,
     pub extremes: Extremes,
     pub final_errors: FinalErrors,
@@ -116,7 +119,22 @@ pub struct Summary {
     pub verdict: String,
 }
 
-/// Builds a [`Summary`] from the frames.
+/// A restart of the world, as the monitor saw it: the run went on from the world's
+/// snapshot at `resumed_from_step`, and the steps the lost world had run since were
+/// discarded.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct WorldRestart {
+    pub resumed_from_step: u64,
+    /// Simulated time of that step (s).
+    pub resumed_from_time: f64,
+    /// Steps of the lost world that the resumed run replaced (0: the monitor had not
+    /// seen them).
+    pub discarded_steps: u64,
+    /// Whether the summary was rolled back to the snapshot's step, so that it counts the
+    /// run as it stands; when false the discarded steps are counted as well.
+    pub exact: bool,
+}
+
 /// Steps no monitor checked (the monitor was down), as an inclusive range.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Gap {
@@ -136,6 +154,7 @@ pub struct SummaryBuilder {
     last_time: f64,
     gaps: Vec<Gap>,
     faults: FaultTracker,
+    world_restarts: Vec<WorldRestart>,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -174,6 +193,7 @@ impl Default for SummaryBuilder {
             last_time: 0.0,
             gaps: Vec::new(),
             faults: FaultTracker::default(),
+            world_restarts: Vec::new(),
         }
     }
 }
@@ -228,6 +248,22 @@ impl SummaryBuilder {
         f.poses = frame.robots.iter().map(|r| r.pose).collect();
     }
 
+    /// Rolls back to `earlier` (this builder as it was before the step a restarted world
+    /// resumed from), keeping the record of world restarts, and adds `restart`.
+    pub fn roll_back(&mut self, earlier: Option<SummaryBuilder>, restart: WorldRestart) {
+        let mut restarts = std::mem::take(&mut self.world_restarts);
+        if let Some(e) = earlier {
+            *self = e;
+        }
+        restarts.push(restart);
+        self.world_restarts = restarts;
+    }
+
+    /// Step of the last frame folded in (None before the first).
+    pub fn last_step(&self) -> Option<u64> {
+        (self.frames > 0).then_some(self.last_step)
+    }
+
     /// Stretches of steps no monitor checked.
     pub fn gaps(&self) -> &[Gap] {
         &self.gaps
@@ -247,6 +283,7 @@ impl SummaryBuilder {
         let clean = self.violations.paper_constraints_hold()
             && report.unmonitored_frames == 0
             && self.gaps.is_empty()
+            && self.world_restarts.iter().all(|r| r.exact)
             && fallbacks.world_stop_steps == 0
             && fallbacks.agent_fallback_steps == 0;
         let verdict = match (clean, complete) {
@@ -263,6 +300,7 @@ impl SummaryBuilder {
             wall_seconds: report.wall_seconds,
             frames_seen: self.frames,
             unchecked_gaps: self.gaps,
+            world_restarts: self.world_restarts,
             violations: self.violations,
             extremes: self.extremes,
             final_errors: self.final_errors,

@@ -10,13 +10,15 @@ use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunR
 use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::prelude::*;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use enclose_common::watch::WorldWatch;
+use std::time::Duration;
 
 /// Bounded waits of the monitor.
 #[derive(Debug, Clone, Copy)]
 pub struct MonitorTimeouts {
     pub connect: Duration,
-    /// How long without a frame before the world counts as lost.
+    /// How long to wait for a lost world (killed, restarting from its snapshot) to come
+    /// back before ending the record as incomplete.
     pub world_silence: Duration,
     /// How long to wait for the world's report after its end-of-run event.
     pub report: Duration,
@@ -33,16 +35,15 @@ pub enum MonitorEnding {
 
 /// Monitors run `run` into `run_dir`.
 pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
-    let Some((scenario, epoch)) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
+    let Some((scenario, announcement)) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
     let names = Names::new(run);
-    let frames = node
+    let frames_service = node
         .service_builder(&names.frames())
         .publish_subscribe::<[RobotTruth]>()
         .user_header::<FrameHeader>()
         .open()
-        .with_context(|| format!("opening service {}", names.frames()))?
-        .subscriber_builder()
-        .create()?;
+        .with_context(|| format!("opening service {}", names.frames()))?;
+    let frames = frames_service.subscriber_builder().create()?;
     let ready = bus::event_listener(node, &names.frames_ready(), Reach::Open)?;
     let progress = bus::event_notifier(node, &names.monitor_progress(), Reach::Open)?;
     let reports = node
@@ -52,10 +53,11 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         .with_context(|| format!("opening service {}", names.report()))?
         .subscriber_builder()
         .create()?;
-    let mut monitor = Monitor::create(run_dir, &scenario, rates, &format!("{run}#{epoch}"))?;
+    let mut monitor = Monitor::create(run_dir, &scenario, rates, &format!("{run}#{}", announcement.epoch))?;
+    monitor.keep_restore_points(announcement.snapshot_every);
     tracing::info!(run, dir = %run_dir.display(), "monitor joined the run");
     let mut frame = Frame { header: FrameHeader::default(), robots: Vec::new() };
-    let mut last_frame = Instant::now();
+    let mut watch = WorldWatch::new("frames are recorded again when it is back");
     let mut ended = false;
     let mut dropped = 0u64;
     loop {
@@ -76,7 +78,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
             got += 1;
         }
         if got > 0 {
-            last_frame = Instant::now();
+            watch.heard(frame.header.step);
             progress.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         if ended {
@@ -99,8 +101,9 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         if bus::termination_requested() {
             return incomplete(monitor, "terminated by signal", dropped);
         }
-        if last_frame.elapsed() > timeouts.world_silence {
-            return incomplete(monitor, &format!("no frame for {:?}: world lost", timeouts.world_silence), dropped);
+        watch.check(node, || frames_service.dynamic_config().number_of_publishers());
+        if watch.silence() > timeouts.world_silence {
+            return incomplete(monitor, &format!("no frame for {:?}: the world is gone and did not come back", timeouts.world_silence), dropped);
         }
     }
 }
@@ -117,6 +120,7 @@ fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Optio
         outages: Vec::new(),
         dropped: if dropped > 0 { vec![("monitor_wrong_version".to_string(), dropped)] } else { Vec::new() },
         unmonitored_frames: 0,
+        resumed_from: Vec::new(),
     };
     Ok(Some(MonitorEnding::Incomplete(Box::new(monitor.finish(&report)?), why.to_string())))
 }
