@@ -9,10 +9,10 @@
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 # --cpus: CPUs the processes share (taskset list, default 0). On this 2-core VM a
 # cross-core wake-up costs ~40 us, so the lockstep runs 2-3x faster on one core.
-# --chaos kill-every=10s,down=2s,seed=7[,target=agents|monitor|agent-I] kills and
-# restarts processes on a schedule in simulated seconds; --restart
-# on-failure,max=5,backoff=1s restarts processes that die unexpectedly (see
-# scripts/lib/supervise.sh).
+# --chaos kill-every=10s,down=2s,seed=7[,target=agents|monitor|world|any|agent-I]
+# kills and restarts processes on a schedule in simulated seconds (a killed world
+# resumes from its snapshot); --restart on-failure,max=5,backoff=1s restarts processes
+# that die unexpectedly (see scripts/lib/supervise.sh).
 # Exit status: 0 when the run kept every constraint of the paper, 1 when it did not,
 # 2 on bad input, other non-zero on a failed process.
 set -uo pipefail
@@ -63,6 +63,9 @@ run=${run:-enclose-$stamp-$$}
 out=${out:-$repo/runs/$stamp-$run}
 mkdir -p "$out/logs" || exit 1
 out=$(cd "$out" && pwd)
+# A reused --out directory: what a previous run left would steer this one (the chaos
+# schedule reads status; a restarted world resumes from the snapshot).
+rm -f "$out/status" "$out/chaos.jsonl" "$out/world-snapshot.bin"
 
 world_args=(--run "$run" --run-dir "$out" --progress "${world_extra[@]}")
 [ -n "$scenario" ] && world_args+=(--scenario "$scenario")
@@ -126,10 +129,9 @@ if [ $in_process = 1 ]; then
 else
   start_monitor
   for i in $(seq 1 "$robots"); do start_agent "$i"; done
-  "${pin[@]}" "$bin/enclose-world" "${world_args[@]}" &
-  world_pid=$!; pids+=($world_pid)
+  start_world
   supervise
-  wait "$world_pid"; status=$?
+  status=$world_status
   # The world ended the run: the monitor finishes its outputs, the agents exit on the
   # world's end event. Give them a bounded time, then escalate.
   if wait_gone 600 "$monitor_pid"; then

@@ -3,12 +3,15 @@
 #
 # --chaos SPEC  comma-separated, times in simulated seconds:
 #   kill-every=S   kill (SIGKILL) one process every S seconds
-#   down=S         restart it S seconds after the kill (default 2)
+#   down=S         restart it S seconds after the kill (default 2); for the world these
+#                  are wall seconds, since simulated time stands still while it is down
 #   seed=N         seed of the victim choice (default 1)
-#   target=T       agents (a random robot, default), monitor, or agent-I (that robot)
+#   target=T       agents (a random robot, default), monitor, world, agent-I (that
+#                  robot), or any (a random agent, the world or the monitor)
+# A killed world is restarted with --resume: it goes on from its latest snapshot.
 # --restart POLICY  no (default) | on-failure[,max=N][,backoff=S]  (backoff in wall seconds)
-#   restarts an agent or the monitor that exits non-zero or dies by a signal it was not
-#   sent by the chaos schedule.
+#   restarts an agent, the monitor or the world (with --resume) that exits non-zero or
+#   dies by a signal it was not sent by the chaos schedule.
 # Every kill and restart is appended to $out/chaos.jsonl; the monitor copies them into
 # summary.json ("chaos_events").
 
@@ -31,9 +34,8 @@ parse_chaos() {
       seed) [[ "$value" =~ ^[0-9]+$ ]] || spec_error "seed must be a whole number, got '$value'"; chaos_seed=$value ;;
       target)
         case "$value" in
-          agents|monitor|agent-[0-9]*) chaos_target=$value ;;
-          world) spec_error "--chaos target=world: killing the world is not supported yet (no snapshot/resume)" ;;
-          *) spec_error "--chaos target must be agents, monitor or agent-I, got '$value'" ;;
+          agents|monitor|world|any|agent-[0-9]*) chaos_target=$value ;;
+          *) spec_error "--chaos target must be agents, monitor, world, any or agent-I, got '$value'" ;;
         esac ;;
       *) spec_error "unknown --chaos item '$item' (kill-every=S,down=S,seed=N,target=T)" ;;
     esac
@@ -65,7 +67,9 @@ log_event() {
     "$1" "$2" "$(sim_time)" "$(date +%s.%N)" "$3" >> "$out/chaos.jsonl"
 }
 
-sim_time() { local s t; if read -r s t 2>/dev/null < "$out/status"; then echo "${t:-0}"; else echo 0; fi; }
+# The world's status file: "<step> <simulated time> running|finished".
+sim_time() { local s t r; if read -r s t r 2>/dev/null < "$out/status"; then echo "${t:-0}"; else echo 0; fi; }
+run_finished() { local s t r; read -r s t r 2>/dev/null < "$out/status" && [ "$r" = finished ]; }
 
 at_or_after() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a >= b) }'; }
 
@@ -74,58 +78,90 @@ start_agent() {
   agent_pid[$1]=$!; pids+=($!)
 }
 
+# start_world [--resume]
+start_world() {
+  "${pin[@]}" "$bin/enclose-world" "${world_args[@]}" "$@" &
+  world_pid=$!; pids+=($world_pid)
+}
+
 start_monitor() {
   "${pin[@]}" "$bin/enclose-monitor" --run "$run" --run-dir "$out" 2>>"$out/logs/monitor.stderr" &
   monitor_pid=$!; pids+=($monitor_pid)
 }
 
-# victim: the process name the chaos schedule kills next.
-victim() {
+# pick_victim: sets down_name to the process the chaos schedule kills next. (Not a
+# $(...) function: a subshell reseeds RANDOM and the seed would not reproduce the run.)
+pick_victim() {
+  local pick
   case "$chaos_target" in
-    agents) echo "agent-$(( RANDOM % robots + 1 ))" ;;
-    *) echo "$chaos_target" ;;
+    agents) down_name="agent-$(( RANDOM % robots + 1 ))" ;;
+    any)
+      pick=$(( RANDOM % (robots + 2) ))
+      case $pick in 0) down_name=world ;; 1) down_name=monitor ;; *) down_name="agent-$(( pick - 1 ))" ;; esac ;;
+    *) down_name=$chaos_target ;;
   esac
 }
 
-pid_of() { if [ "$1" = monitor ]; then echo "$monitor_pid"; else echo "${agent_pid[${1#agent-}]}"; fi; }
+pid_of() {
+  case "$1" in
+    world) echo "$world_pid" ;;
+    monitor) echo "$monitor_pid" ;;
+    *) echo "${agent_pid[${1#agent-}]}" ;;
+  esac
+}
 
-restart_process() { if [ "$1" = monitor ]; then start_monitor; else start_agent "${1#agent-}"; fi; }
+restart_process() {
+  case "$1" in
+    world) start_world --resume ;;
+    monitor) start_monitor ;;
+    *) start_agent "${1#agent-}" ;;
+  esac
+}
 
-# supervise: runs until the world exits, applying the chaos schedule and restart policy.
+now() { date +%s.%N; }
+
+# supervise: runs until the world ends the run (its exit status goes into world_status),
+# applying the chaos schedule and the restart policy.
 supervise() {
-  local next_kill="$chaos_every" down_name="" back_at="" name pid status
+  local next_kill="$chaos_every" down_name="" back_at="" back_wall="" name pid status t
   RANDOM=$chaos_seed
-  while kill -0 "$world_pid" 2>/dev/null; do
-    local t; t=$(sim_time)
-    if [ -n "$chaos_every" ] && [ -z "$down_name" ] && at_or_after "$t" "$next_kill"; then
-      down_name=$(victim); pid=$(pid_of "$down_name")
+  world_status=""
+  while [ -z "$world_status" ]; do
+    t=$(sim_time)
+    if [ -n "$chaos_every" ] && [ -z "$down_name" ] && at_or_after "$t" "$next_kill" && ! run_finished; then
+      pick_victim; pid=$(pid_of "$down_name")
       kill -KILL "$pid" 2>/dev/null; wait "$pid" 2>/dev/null
       log_event kill "$down_name" "SIGKILL by the chaos schedule"
       back_at=$(awk -v a="$t" -v b="$chaos_down" 'BEGIN { print a + b }')
+      back_wall=$(awk -v a="$(now)" -v b="$chaos_down" 'BEGIN { printf "%.6f", a + b }')
       next_kill=$(awk -v a="$next_kill" -v b="$chaos_every" 'BEGIN { print a + b }')
     fi
-    if [ -n "$down_name" ] && at_or_after "$t" "$back_at"; then
+    if [ -n "$down_name" ] && { { [ "$down_name" = world ] && at_or_after "$(now)" "$back_wall"; } ||
+                                { [ "$down_name" != world ] && at_or_after "$t" "$back_at"; }; }; then
       restart_process "$down_name"; log_event restart "$down_name" "chaos schedule"
       down_name=""
     fi
-    if [ "$restart_policy" = on-failure ]; then
-      for name in monitor $(for i in "${!agent_pid[@]}"; do echo "agent-$i"; done); do
-        [ "$name" = "$down_name" ] && continue
-        [ -n "${given_up[$name]:-}" ] && continue
-        pid=$(pid_of "$name")
-        kill -0 "$pid" 2>/dev/null && continue
-        wait "$pid" 2>/dev/null; status=$?
-        [ "$status" = 0 ] && continue
-        restarts[$name]=$(( ${restarts[$name]:-0} + 1 ))
-        if [ "${restarts[$name]}" -gt "$restart_max" ]; then
-          log_event gave-up "$name" "exit status $status; restart limit $restart_max reached"
-          given_up[$name]=1
-          continue
-        fi
-        sleep "$restart_backoff"
-        restart_process "$name"; log_event restart "$name" "exit status $status (restart ${restarts[$name]} of $restart_max)"
-      done
-    fi
+    for name in world monitor $(for i in "${!agent_pid[@]}"; do echo "agent-$i"; done); do
+      [ "$name" = "$down_name" ] && continue
+      [ -n "${given_up[$name]:-}" ] && continue
+      pid=$(pid_of "$name")
+      kill -0 "$pid" 2>/dev/null && continue
+      [ "$name" != world ] && [ "$restart_policy" != on-failure ] && continue
+      wait "$pid" 2>/dev/null; status=$?
+      if [ "$name" = world ] && { [ "$status" = 0 ] || [ "$restart_policy" != on-failure ]; }; then
+        world_status=$status; break
+      fi
+      [ "$status" = 0 ] && { given_up[$name]=1; continue; }
+      restarts[$name]=$(( ${restarts[$name]:-0} + 1 ))
+      if [ "${restarts[$name]}" -gt "$restart_max" ]; then
+        log_event gave-up "$name" "exit status $status; restart limit $restart_max reached"
+        given_up[$name]=1
+        [ "$name" = world ] && { world_status=$status; break; }
+        continue
+      fi
+      sleep "$restart_backoff"
+      restart_process "$name"; log_event restart "$name" "exit status $status (restart ${restarts[$name]} of $restart_max)"
+    done
     sleep 0.02
   done
 }
