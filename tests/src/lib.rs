@@ -1,6 +1,8 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: locating the built binaries,
 //! running processes with bounded waits, reading run directories.
 
+pub mod swarm;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};

@@ -2,77 +2,10 @@
 //! launcher SIGTERM, and a run right after a SIGKILL of everything. Each test uses its
 //! own run name, bounds every wait and kills what it started.
 
+use enclose_tests::swarm::{agent, finish, launcher, processes_of, start, wait_until_running, wait_until_step, Swarm};
 use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
-use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-struct Swarm {
-    run: String,
-    monitor: Guarded,
-    agents: Vec<Guarded>,
-    world: Guarded,
-}
-
-fn agent(run: &str, dir: &Path, robot: usize) -> Guarded {
-    Guarded::spawn(
-        Command::new(bin("enclose-agent"))
-            .args(["--robot", &robot.to_string(), "--run", run, "--run-dir"])
-            .arg(dir)
-            .stderr(Stdio::null()),
-    )
-}
-
-fn start(dir: &Path, duration: &str) -> Swarm {
-    let run = unique_run("fault");
-    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir));
-    let agents = (1..=5).map(|i| agent(&run, dir, i)).collect();
-    let world = Guarded::spawn(
-        Command::new(bin("enclose-world"))
-            .args(["--run", &run, "--run-dir"])
-            .arg(dir)
-            .args(["--duration", duration, "--connect-timeout", "20"]),
-    );
-    Swarm { run, monitor, agents, world }
-}
-
-/// Waits until the world's log shows it is stepping (bounded).
-fn wait_until_running(dir: &Path) {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while Instant::now() < deadline {
-        if std::fs::read_to_string(dir.join("logs/world.jsonl")).map(|t| t.contains("sensor_publish")).unwrap_or(false) {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    panic!("the world did not start stepping within 20 s");
-}
-
-/// Waits until the world's status file shows at least `step` steps done (bounded).
-fn wait_until_step(dir: &Path, step: u64) {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < deadline {
-        let done = std::fs::read_to_string(dir.join("status"))
-            .ok()
-            .and_then(|t| t.split_whitespace().next().and_then(|s| s.parse::<u64>().ok()))
-            .unwrap_or(0);
-        if done >= step {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    panic!("the world did not reach step {step} within 30 s");
-}
-
-fn finish(mut s: Swarm) {
-    let status = s.world.wait_for(Duration::from_secs(120)).expect("world finishes");
-    assert!(status.success(), "world exit {status:?}");
-    assert!(s.monitor.wait_for(Duration::from_secs(30)).expect("monitor finishes").success());
-    for a in &mut s.agents {
-        a.wait_for(Duration::from_secs(10)).expect("agent exits after the run");
-    }
-    enclose_tests::remove_run_leftovers(&s.run);
-}
 
 #[test]
 fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
@@ -139,18 +72,6 @@ fn two_runs_at_once_do_not_see_each_other() {
         assert_eq!(s["fallbacks"]["world_stop_steps"], 0);
         assert_eq!(s["dropped_messages"], serde_json::json!({}));
     }
-}
-
-fn launcher() -> Command {
-    let mut c = Command::new(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/launch_swarm.sh"));
-    c.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
-    c
-}
-
-/// Processes whose command line mentions `run`.
-fn processes_of(run: &str) -> Vec<String> {
-    let out = Command::new("pgrep").args(["-af", run]).output().unwrap();
-    String::from_utf8_lossy(&out.stdout).lines().filter(|l| !l.contains("pgrep")).map(String::from).collect()
 }
 
 #[test]

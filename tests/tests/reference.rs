@@ -37,7 +37,7 @@ fn in_process_paper_run_matches_reference() {
     let monitor = Monitor::create(dir.path(), &scenario, OutputRates::default(), "reference").unwrap();
     let mut link = InProcessLink::new(&scenario, monitor);
     let mut world = World::new(scenario.clone());
-    let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback: lockstep::Fallback::Stop };
+    let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback: lockstep::Fallback::Stop, snapshot: None };
     let report = lockstep::run(&mut world, &mut link, &options).unwrap();
     assert_eq!(report.steps, 2_000_000);
     let summary = link.summary().expect("summary").clone();
