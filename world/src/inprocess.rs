@@ -38,7 +38,7 @@ impl Link for InProcessLink {
         Ok(Flow::Continue)
     }
 
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         for ((agent, reading), slot) in self.agents.iter_mut().zip(&self.readings).zip(out.iter_mut()) {
             let o = agent.step(reading);
             *slot = Some(Command {

@@ -5,7 +5,6 @@ use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
-use enclose_common::msg::PROTOCOL_VERSION;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -24,9 +23,11 @@ pub trait Link {
     /// Delivers each robot's reading of the current step.
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow>;
     /// Collects the commands answering `step` into `out` (index = robot - 1), within the
-    /// link's bounded wait. Slots left `None` get the safe fallback. Any message received
-    /// goes into `out` as it came: the loop checks it.
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow>;
+    /// link's bounded wait. Slots left `None` get the safe fallback. A message goes into
+    /// its robot's slot as it came (the loop checks it); every other message received
+    /// (a second one for a robot, one for no robot of the run) goes into `extra`, which
+    /// the loop refuses and counts.
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow>;
     /// Why robot `robot` (1-based) sent no command in the last collection: "timeout", or
     /// "agent_absent" when the link knows its agent is gone.
     fn missing_reason(&self, _robot: usize) -> &'static str {
@@ -41,21 +42,6 @@ pub trait Link {
     }
     /// Announces the end of the run with the world's report.
     fn finish(&mut self, report: &RunReport) -> anyhow::Result<()>;
-}
-
-/// Why a received command was refused.
-fn refusal(c: &Command, robot: u32, step: u64) -> Option<&'static str> {
-    if c.version != PROTOCOL_VERSION {
-        Some("wrong_version")
-    } else if c.robot != robot {
-        Some("wrong_robot")
-    } else if c.step != step {
-        Some("stale_step")
-    } else if !c.is_finite() {
-        Some("non_finite_command")
-    } else {
-        None
-    }
 }
 
 /// Bookkeeping of fallbacks and dropped messages.
@@ -203,6 +189,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
     let first_step = world.step();
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
+    let mut extra = Vec::new();
     let mut applied = vec![Applied::Stop; n];
     let mut frame = world.frame(&applied);
     let dt = world.scenario().step;
@@ -239,14 +226,22 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
             break;
         }
         commands.iter_mut().for_each(|c| *c = None);
-        let flow = link.collect_commands(step, &mut commands)?;
+        extra.clear();
+        let flow = link.collect_commands(step, &mut commands, &mut extra)?;
+        for c in &extra {
+            let kind = match c.robot {
+                r if r >= 1 && r as usize <= n => c.refusal(r, step).unwrap_or("duplicate_command"),
+                _ => "unknown_robot",
+            };
+            ledger.drop_message(kind);
+        }
         if traced {
             tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "commands_received");
         }
         for (i, slot) in commands.iter().enumerate() {
             let robot = (i + 1) as u32;
             applied[i] = match slot {
-                Some(c) => match refusal(c, robot, step) {
+                Some(c) => match c.refusal(robot, step) {
                     None => {
                         ledger.resume(robot, step);
                         last_valid[i] = Some((c.v, c.omega, step));
@@ -326,8 +321,8 @@ mod tests {
         fn send_readings(&mut self, r: &[SensorReading]) -> anyhow::Result<Flow> {
             self.inner.send_readings(r)
         }
-        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
-            self.inner.collect_commands(step, out)?;
+        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            self.inner.collect_commands(step, out, extra)?;
             if let Some(c) = out[1].as_mut() {
                 (self.twist)(step, c);
             }

@@ -246,7 +246,7 @@ impl Link for IpcLink {
         Ok(Flow::Continue)
     }
 
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>]) -> anyhow::Result<Flow> {
+    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         let started = Instant::now();
         let deadline = started + self.timeouts.command;
         if step.is_multiple_of(ANNOUNCE_EVERY) {
@@ -258,12 +258,19 @@ impl Link for IpcLink {
         loop {
             while let Some(sample) = self.commands.receive()? {
                 let c = *sample.payload();
-                // Keep the first message per robot, replaced by one answering this step:
-                // the lockstep loop refuses (and counts) anything else.
-                if let Some(slot) = (c.robot as usize).checked_sub(1).and_then(|i| out.get_mut(i)) {
-                    if slot.is_none() || c.step == step {
-                        *slot = Some(c);
+                // Keep the first message per robot, replaced by a valid answer to this
+                // step; the lockstep loop refuses (and counts) the slot if invalid and
+                // every message in `extra`.
+                let Some(slot) = (c.robot as usize).checked_sub(1).and_then(|i| out.get_mut(i)) else {
+                    extra.push(c);
+                    continue;
+                };
+                match slot {
+                    Some(kept) if kept.refusal(c.robot, step).is_some() && c.refusal(c.robot, step).is_none() => {
+                        extra.push(std::mem::replace(kept, c));
                     }
+                    Some(_) => extra.push(c),
+                    None => *slot = Some(c),
                 }
             }
             let waiting = |absent: &[bool]| {

@@ -68,4 +68,20 @@ impl Command {
     pub fn is_finite(&self) -> bool {
         self.v.is_finite() && self.omega.is_finite()
     }
+
+    /// Why the world must refuse this command as robot `robot`'s answer to step `step`
+    /// (the kind counted in the summary), or `None` when it is valid.
+    pub fn refusal(&self, robot: u32, step: u64) -> Option<&'static str> {
+        if self.version != super::PROTOCOL_VERSION {
+            Some("wrong_version")
+        } else if self.robot != robot {
+            Some("wrong_robot")
+        } else if self.step != step {
+            Some("stale_step")
+        } else if !self.is_finite() {
+            Some("non_finite_command")
+        } else {
+            None
+        }
+    }
 }
