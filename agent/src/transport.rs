@@ -58,7 +58,7 @@ pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
 /// Runs robot `robot` of run `run` until the run ends or a termination signal.
 pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTimeouts, trace_every: u64) -> anyhow::Result<Ending> {
     let names = Names::new(run);
-    let Some(scenario) = enclose_common::ipc::receive_scenario(node, run, timeouts.connect)? else {
+    let Some(scenario) = bus::receive_scenario(node, run, timeouts.connect)? else {
         return Ok(Ending::Terminated);
     };
     let n = scenario.robot_count();

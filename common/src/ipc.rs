@@ -223,8 +223,6 @@ pub fn quiet_iceoryx_logs() {
 pub enum JoinError {
     #[error("run {run:?}: {what} not available after {waited:?}: is its world running? (last error: {detail})")]
     NotFound { run: String, what: String, waited: std::time::Duration, detail: String },
-    #[error("run {run:?}: {0}", run = .1)]
-    Decode(crate::msg::codec::CodecError, String),
     #[error("run {run:?}: announcement has protocol version {got}, this program speaks {}", crate::msg::PROTOCOL_VERSION)]
     Version { run: String, got: u32 },
     #[error("run {run:?}: announced scenario refused: {source}")]
@@ -265,15 +263,22 @@ pub fn receive_scenario(
     run: &str,
     timeout: std::time::Duration,
 ) -> Result<Option<crate::scenario::Scenario>, JoinError> {
-    Ok(receive_announcement(node, run, timeout)?.map(|(s, _)| s))
+    Ok(receive_announcement(node, run, timeout)?.map(|j| j.scenario))
 }
 
-/// Like [`receive_scenario`], with the whole announcement (epoch, snapshot interval).
-pub fn receive_announcement(
-    node: &Node<ipc::Service>,
-    run: &str,
-    timeout: std::time::Duration,
-) -> Result<Option<(crate::scenario::Scenario, crate::msg::world_to_agent::RunAnnouncement)>, JoinError> {
+/// What a process joining a run learns from the world's announcement.
+#[derive(Debug, Clone)]
+pub struct Joined {
+    pub scenario: crate::scenario::Scenario,
+    pub announcement: crate::msg::world_to_agent::RunAnnouncement,
+    /// Announcement payloads that failed to decode and were dropped (logged once).
+    pub undecodable: u64,
+}
+
+/// Like [`receive_scenario`], with the whole announcement (epoch, snapshot interval). A
+/// payload on the announcement topic that fails to decode (not from a world of this
+/// protocol) is dropped, counted and logged once; the wait goes on for a valid one.
+pub fn receive_announcement(node: &Node<ipc::Service>, run: &str, timeout: std::time::Duration) -> Result<Option<Joined>, JoinError> {
     use crate::msg::world_to_agent::RunAnnouncement;
     let names = Names::new(run);
     let service = names.announcement();
@@ -285,19 +290,33 @@ pub fn receive_announcement(
         .subscriber_builder()
         .create()
         .map_err(|e| JoinError::Ipc { run: run.into(), detail: format!("subscribing to {service}: {e:?}") })?;
-    let got = retry(node, run, "the run announcement", timeout, || match sub.receive() {
-        Ok(Some(s)) => Ok(s.payload().to_vec()),
-        Ok(None) => Err("nothing received yet".to_string()),
-        Err(e) => Err(format!("{e:?}")),
+    let mut undecodable = 0u64;
+    // Drain what is there (the history of every publisher on the topic): the first
+    // valid announcement wins, every payload that fails to decode is counted.
+    let got = retry(node, run, "a decodable run announcement", timeout, || {
+        let mut found = None;
+        loop {
+            match sub.receive() {
+                Ok(Some(s)) => match crate::msg::codec::decode::<RunAnnouncement>("run announcement", s.payload()) {
+                    Ok(a) => found = found.or(Some(a)),
+                    Err(e) => {
+                        if undecodable == 0 {
+                            tracing::warn!(service = %service, "dropping an announcement that fails to decode (logged once): {e}");
+                        }
+                        undecodable += 1;
+                    }
+                },
+                Ok(None) => return found.ok_or_else(|| "nothing received yet".to_string()),
+                Err(e) => return Err(format!("{e:?}")),
+            }
+        }
     })?;
-    let Some(bytes) = got else { return Ok(None) };
-    let a: RunAnnouncement =
-        crate::msg::codec::decode("run announcement", &bytes).map_err(|e| JoinError::Decode(e, run.into()))?;
+    let Some(a) = got else { return Ok(None) };
     if a.version != crate::msg::PROTOCOL_VERSION {
         return Err(JoinError::Version { run: run.into(), got: a.version });
     }
     crate::scenario::Scenario::from_toml_str(&a.scenario_toml, "run announcement")
-        .map(|s| Some((s, a)))
+        .map(|scenario| Some(Joined { scenario, announcement: a, undecodable }))
         .map_err(|source| JoinError::Scenario { run: run.into(), source })
 }
 

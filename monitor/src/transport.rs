@@ -35,7 +35,9 @@ pub enum MonitorEnding {
 
 /// Monitors run `run` into `run_dir`.
 pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
-    let Some((scenario, announcement)) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
+    let Some(joined) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
+    let (scenario, announcement) = (joined.scenario, joined.announcement);
+    let mut dropped = Dropped { undecodable_announcements: joined.undecodable, ..Dropped::default() };
     let names = Names::new(run);
     let frames_service = node
         .service_builder(&names.frames())
@@ -59,16 +61,15 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     let mut frame = Frame { header: FrameHeader::default(), robots: Vec::new() };
     let mut watch = WorldWatch::new("frames are recorded again when it is back");
     let mut ended = false;
-    let mut dropped = 0u64;
     loop {
         bus::timed_wait(&ready, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
         let mut got = 0u64;
         while let Some(sample) = frames.receive()? {
             if sample.user_header().version != PROTOCOL_VERSION {
-                if dropped == 0 {
+                if dropped.wrong_version_frames == 0 {
                     tracing::warn!(version = sample.user_header().version, "dropping frames of another protocol version (logged once)");
                 }
-                dropped += 1;
+                dropped.wrong_version_frames += 1;
                 continue;
             }
             frame.header = *sample.user_header();
@@ -82,17 +83,25 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
             progress.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         if ended {
-            let report = bus::retry(node, run, "the world's run report", timeouts.report, || match reports.receive() {
-                Ok(Some(s)) => codec::decode::<RunReport>("run report", s.payload()).map_err(|e| e.to_string()),
-                Ok(None) => Err("nothing received yet".to_string()),
-                Err(e) => Err(format!("{e:?}")),
+            let report = bus::retry(node, run, "the world's run report", timeouts.report, || loop {
+                match reports.receive() {
+                    Ok(Some(s)) => match codec::decode::<RunReport>("run report", s.payload()) {
+                        Ok(r) => return Ok(r),
+                        Err(e) => {
+                            if dropped.undecodable_reports == 0 {
+                                tracing::warn!("dropping a run report that fails to decode (logged once): {e}");
+                            }
+                            dropped.undecodable_reports += 1;
+                        }
+                    },
+                    Ok(None) => return Err("nothing received yet".to_string()),
+                    Err(e) => return Err(format!("{e:?}")),
+                }
             })?;
             return match report {
                 Some(mut r) => {
                     progress.notify_with_custom_event_id(EventId::new(event::END))?;
-                    if dropped > 0 {
-                        r.dropped.push(("monitor_wrong_version".to_string(), dropped));
-                    }
+                    r.dropped.extend(dropped.kinds());
                     Ok(Some(MonitorEnding::Complete(Box::new(monitor.finish(&r)?))))
                 }
                 None => incomplete(monitor, "terminated by signal while waiting for the report", dropped),
@@ -108,8 +117,31 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     }
 }
 
+/// Messages the monitor dropped, by kind.
+#[derive(Debug, Default)]
+struct Dropped {
+    wrong_version_frames: u64,
+    undecodable_announcements: u64,
+    undecodable_reports: u64,
+}
+
+impl Dropped {
+    /// The non-zero counts, named as in `summary.json`'s `dropped_messages`.
+    fn kinds(&self) -> Vec<(String, u64)> {
+        [
+            ("monitor_wrong_version", self.wrong_version_frames),
+            ("monitor_undecodable_announcement", self.undecodable_announcements),
+            ("monitor_undecodable_report", self.undecodable_reports),
+        ]
+        .into_iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| (k.to_string(), n))
+        .collect()
+    }
+}
+
 /// Writes what was received, with a report saying why it is incomplete.
-fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Option<MonitorEnding>> {
+fn incomplete(monitor: Monitor, why: &str, dropped: Dropped) -> anyhow::Result<Option<MonitorEnding>> {
     tracing::warn!(why, "monitor ends the run record early");
     let report = RunReport {
         steps: monitor.frames_seen(),
@@ -118,7 +150,7 @@ fn incomplete(monitor: Monitor, why: &str, dropped: u64) -> anyhow::Result<Optio
         wall_seconds: f64::NAN,
         fallback_steps: 0,
         outages: Vec::new(),
-        dropped: if dropped > 0 { vec![("monitor_wrong_version".to_string(), dropped)] } else { Vec::new() },
+        dropped: dropped.kinds(),
         unmonitored_frames: 0,
         resumed_from: Vec::new(),
     };
