@@ -1,0 +1,153 @@
+//! `enclose-inject --run NAME --run-dir DIR --robot I`: a faulty peer for the IPC
+//! bad-input tests. It joins a run over iceoryx2 as a real process would and sends what
+//! a broken or foreign program could:
+//!
+//! 1. at once, a payload on the run's announcement topic that fails to decode;
+//! 2. once the world is stepping (its `status` file shows a step), for each of robot
+//!    I's first `--count` readings: a command of the wrong protocol version, one for the
+//!    previous step, one with v = NaN, one with omega = inf, and one for a robot the run
+//!    does not have; and, with the first reading, one frame of the wrong protocol version
+//!    on the monitor's topic;
+//! 3. it stays until the world's status says the run finished (its samples live in its
+//!    memory).
+//!
+//! With `--garbage-only` there is no world: it offers only undecodable announcements.
+//! Every wait is bounded by `--timeout`.
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use enclose_common::ipc::{self, Names, Reach};
+use enclose_common::msg::agent_to_world::{Command, Diagnostics};
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+use enclose_common::msg::PROTOCOL_VERSION;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Parser)]
+struct Args {
+    #[arg(long)]
+    run: String,
+    #[arg(long)]
+    run_dir: PathBuf,
+    #[arg(long)]
+    robot: usize,
+    /// Readings of the robot to answer with bad commands.
+    #[arg(long, default_value_t = 50)]
+    count: usize,
+    /// Seconds every wait is bounded by.
+    #[arg(long, default_value_t = 30.0)]
+    timeout: f64,
+    /// No world: create the announcement topic and keep offering only undecodable
+    /// payloads on it (every 10 ms, to late joiners too) until `--timeout`.
+    #[arg(long)]
+    garbage_only: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    ipc::quiet_iceoryx_logs();
+    let node = ipc::node(&args.run, "injector")?;
+    let names = Names::new(&args.run);
+    let limit = Duration::from_secs_f64(args.timeout);
+    let deadline = Instant::now() + limit;
+
+    if args.garbage_only {
+        let service = node.service_builder(&names.announcement()).publish_subscribe::<[u8]>().history_size(1).open_or_create()?;
+        let garbage = service.publisher_builder().initial_max_slice_len(16).create()?;
+        while Instant::now() < deadline {
+            garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
+            garbage.update_connections()?;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        return Ok(());
+    }
+    let announcement = ipc::retry(&node, &args.run, "the announcement topic", limit, || {
+        node.service_builder(&names.announcement()).publish_subscribe::<[u8]>().open()
+    })?
+    .context("terminated")?;
+    let garbage = announcement.publisher_builder().initial_max_slice_len(16).create()?;
+    garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
+    std::fs::write(args.run_dir.join("inject.ready"), "announcement\n")?;
+
+    wait_for_steps(&args.run_dir, deadline)?;
+    let sensor = node.service_builder(&names.sensor(args.robot)).publish_subscribe::<SensorReading>().open()?.subscriber_builder().create()?;
+    let wake = ipc::event_listener(&node, &names.robot_wake(args.robot), Reach::Open)?;
+    let commands = node.service_builder(&names.commands()).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
+    let ready = ipc::event_notifier(&node, &names.commands_ready(), Reach::Open)?;
+    let frames = node
+        .service_builder(&names.frames())
+        .publish_subscribe::<[RobotTruth]>()
+        .user_header::<FrameHeader>()
+        .open()?
+        .publisher_builder()
+        .initial_max_slice_len(1)
+        .create()?;
+
+    let mut answered = 0;
+    while answered < args.count {
+        if Instant::now() >= deadline {
+            bail!("only {answered} of {} readings of robot {} within {limit:?}", args.count, args.robot);
+        }
+        ipc::timed_wait(&wake, Duration::from_millis(100), |_| {})?;
+        while let Some(s) = sensor.receive()? {
+            let r = *s.payload();
+            if answered == 0 {
+                let mut f = frames.loan_slice_uninit(1)?;
+                *f.user_header_mut() = FrameHeader { version: PROTOCOL_VERSION + 1, step: r.step, ..FrameHeader::default() };
+                f.write_from_slice(&[RobotTruth::default()]).send()?;
+            }
+            let good = Command {
+                version: PROTOCOL_VERSION,
+                robot: args.robot as u32,
+                step: r.step,
+                v: 0.1,
+                omega: 0.0,
+                diagnostics: Diagnostics::default(),
+            };
+            for bad in [
+                Command { version: PROTOCOL_VERSION + 1, ..good },
+                Command { step: r.step.wrapping_sub(1), ..good },
+                Command { v: f64::NAN, ..good },
+                Command { omega: f64::INFINITY, ..good },
+                Command { robot: 999, ..good },
+            ] {
+                commands.send_copy(bad)?;
+            }
+            ready.notify_with_custom_event_id(EventId::new(args.robot))?;
+            answered += 1;
+        }
+    }
+    // A sample lives in its publisher's memory: stay until the run has finished, so the
+    // monitor reads the frame before it goes.
+    while !status(&args.run_dir).is_some_and(|(_, state)| state == "finished") {
+        if Instant::now() >= deadline {
+            bail!("the run did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+/// The world's status file: (step, "running" | "finished").
+fn status(dir: &Path) -> Option<(u64, String)> {
+    let text = std::fs::read_to_string(dir.join("status")).ok()?;
+    let mut words = text.split_whitespace();
+    let step = words.next()?.parse().ok()?;
+    Some((step, words.nth(1).unwrap_or("").to_string()))
+}
+
+/// Waits (bounded) until the world's status file shows it has stepped.
+fn wait_for_steps(dir: &Path, deadline: Instant) -> anyhow::Result<()> {
+    loop {
+        if status(dir).is_some_and(|(step, _)| step > 0) {
+            return Ok(());
+        }
+        if Instant::now() >= deadline {
+            bail!("the world of the run did not start stepping");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

@@ -1,0 +1,90 @@
+//! Bad messages over iceoryx2 from a faulty peer (`enclose-inject`, spawned beside the
+//! real world, monitor and agents): each receiver drops them, counts them in the
+//! summary, logs them once per kind and keeps running; a NaN command never reaches the
+//! integrator.
+
+use enclose_monitor::record::read_record;
+use enclose_tests::swarm::{agent, finish, world, Swarm};
+use enclose_tests::{bin, summary, unique_run, Guarded};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn log(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join("logs").join(name)).unwrap_or_default()
+}
+
+#[test]
+fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = unique_run("inject");
+    let world = world(&run, d, "2", &[]);
+    let mut injector = Guarded::spawn(
+        Command::new(bin("enclose-inject")).args(["--run", &run, "--robot", "2", "--count", "50", "--run-dir"]).arg(d),
+    );
+    // Monitor and agents join only after the undecodable announcement is on the topic.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !d.join("inject.ready").exists() {
+        assert!(Instant::now() < deadline, "the injector did not publish within 20 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(d));
+    let agents = (1..=5).map(|i| agent(&run, d, i)).collect();
+    finish(Swarm { run, monitor, agents, world });
+    let done = injector.wait_for(Duration::from_secs(10)).expect("injector finishes");
+    assert!(done.success(), "injector: {done:?}");
+
+    let v = summary(d);
+    let dropped = &v["dropped_messages"];
+    for kind in ["wrong_version", "stale_step", "non_finite_command", "unknown_robot"] {
+        assert!(dropped[kind].as_u64().unwrap_or(0) >= 50, "{kind}: {dropped}");
+    }
+    assert_eq!(dropped["monitor_wrong_version"], 1, "{dropped}");
+    // The undecodable announcement reaches a joiner only if it comes before the world's
+    // (see the next test for a run where it is all there is): logged once at most.
+    assert!(dropped["monitor_undecodable_announcement"].as_u64().unwrap_or(0) <= 1, "{dropped}");
+    // Logged once per kind, not once per message.
+    let world_log = log(d, "world.jsonl");
+    let kinds = dropped.as_object().unwrap().keys().filter(|k| !k.starts_with("monitor_")).count();
+    assert_eq!(world_log.matches("dropping a command (logged once per kind)").count(), kinds, "{dropped}");
+    for i in 1..=5 {
+        let a = log(d, &format!("agent-{i}.jsonl"));
+        assert!(a.matches("dropping an announcement that fails to decode").count() <= 1, "agent {i}");
+    }
+    // Everyone kept running: the run is complete, every step checked. (Robot 2 may get
+    // the fallback on a step where a bad command for that step came before its agent's.)
+    assert_eq!(v["frames_seen"], 20_001);
+    assert_eq!(v["steps"], 20_000);
+    // Nothing non-finite was ever applied.
+    let record = read_record(&d.join("record.bin")).unwrap();
+    for f in record.effective_frames() {
+        for r in &f.robots {
+            assert!(r.v.is_finite() && r.omega.is_finite() && r.pose.iter().all(|x| x.is_finite()), "step {}", f.header.step);
+        }
+    }
+}
+
+#[test]
+fn undecodable_announcements_are_dropped_logged_once_and_the_wait_stays_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = unique_run("garbage");
+    let _injector = Guarded::spawn(
+        Command::new(bin("enclose-inject"))
+            .args(["--garbage-only", "--timeout", "20", "--run", &run, "--robot", "1", "--run-dir"])
+            .arg(d),
+    );
+    for (name, cmd) in [
+        ("agent", Command::new(bin("enclose-agent")).args(["--robot", "1"]).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d)),
+        ("monitor", Command::new(bin("enclose-monitor")).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d)),
+    ] {
+        let out = enclose_tests::run_bounded(cmd, Duration::from_secs(15));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_eq!(out.status.code(), Some(1), "{name}: {err}");
+        assert!(err.contains("a decodable run announcement not available after 2s"), "{name}: {err}");
+        assert_eq!(err.matches("dropping an announcement that fails to decode").count(), 1, "{name} logs it once: {err}");
+    }
+    enclose_tests::remove_run_leftovers(&run);
+}
