@@ -308,6 +308,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
 #[cfg(test)]
 mod tests {
     use super::*;
+    use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_common::scenario::paper_section4;
 
     /// A link whose agents answer with a scripted twist on the nominal command.
@@ -396,5 +397,66 @@ mod tests {
         assert_eq!(report.fallback_steps, 5);
         assert_eq!(report.outages.len(), 5);
         assert!(report.outages.iter().any(|o| o.robot == 3 && o.first_step == 3 && o.reason == "timeout"));
+    }
+
+    /// Agents without memory: robot i answers (1, 0.1 i), robot 2 sends NaN in steps 7-9
+    /// and a stale duplicate in step 5; the outage of robot 2 spans the snapshot at 8.
+    struct Stateless {
+        frames: Vec<Frame>,
+    }
+
+    impl Link for Stateless {
+        fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            for (i, slot) in out.iter_mut().enumerate() {
+                let robot = i as u32 + 1;
+                let bad = robot == 2 && (7..=9).contains(&step);
+                let v = if bad { f64::NAN } else { 1.0 };
+                let c = Command { version: PROTOCOL_VERSION, robot, step, v, omega: 0.1 * robot as f64, diagnostics: Default::default() };
+                *slot = Some(c);
+                if robot == 2 && step == 5 {
+                    extra.push(Command { step: 4, ..c });
+                }
+            }
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
+            self.frames.push(f.clone());
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_run_resumed_from_its_snapshot_ends_as_the_uninterrupted_one() {
+        let mut s = paper_section4();
+        s.duration = 12.0 * s.step;
+        let dir = tempfile::tempdir().unwrap();
+        let plan = SnapshotPlan { dir: dir.path().to_path_buf(), every: 4, run: "r".into(), epoch: 7 };
+        let hold = Fallback::Hold { limit: 1.0 };
+        let options = |snapshot| RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: hold, snapshot };
+        let mut whole = Stateless { frames: vec![] };
+        let want = run(&mut World::new(s.clone()), &mut whole, &options(Some(plan.clone()))).unwrap();
+
+        // The latest snapshot is of step 12; take the one of step 8 by running to 11.
+        let mut cut = s.clone();
+        cut.duration = 11.0 * s.step;
+        run(&mut World::new(cut), &mut Stateless { frames: vec![] }, &options(Some(plan))).unwrap();
+        let snap = crate::snapshot::Snapshot::load(dir.path(), "r").unwrap();
+        assert_eq!((snap.world.step, snap.epoch), (8, 7));
+        let mut world = World::restore(s.clone(), snap.world).unwrap();
+        let mut resumed = Stateless { frames: vec![] };
+        let got = run_from(&mut world, &mut resumed, &options(None), snap.progress.resuming(8)).unwrap();
+
+        assert_eq!(got.fingerprint, want.fingerprint);
+        assert_eq!((got.steps, got.fallback_steps), (want.steps, want.fallback_steps));
+        assert_eq!(got.outages, want.outages, "the outage open at the snapshot goes on");
+        assert_eq!(got.dropped, want.dropped);
+        assert_eq!(got.resumed_from, vec![8]);
+        assert_eq!(resumed.frames[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
     }
 }
