@@ -90,6 +90,9 @@ pub struct LoopState {
     resumed_from: Vec<u64>,
     /// Wall time the worlds before this one took to reach the saved step (s).
     wall_seconds: f64,
+    /// Frames sent while no monitor was connected, up to the saved step, by the worlds
+    /// before this one.
+    unmonitored_frames: u64,
 }
 
 impl LoopState {
@@ -150,9 +153,9 @@ fn write_status(path: &std::path::Path, world: &World, finished: bool) {
 }
 
 /// Prints one progress line, overwriting the previous one.
-fn print_progress(world: &World, last: u64, started: Instant) {
+fn print_progress(world: &World, first: u64, last: u64, started: Instant) {
     let elapsed = started.elapsed().as_secs_f64();
-    let rate = world.step() as f64 / elapsed.max(1e-9);
+    let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
     let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
     eprint!(
         "\r  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
@@ -183,7 +186,8 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
     let started = Instant::now();
     let mut last_print = started;
     let mut last_status = started;
-    let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before } = state;
+    let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before, unmonitored_frames: unmonitored_before } =
+        state;
     last_valid.resize(n, None);
     let scenario_toml = options.snapshot.as_ref().map(|_| world.scenario().to_toml()).unwrap_or_default();
     let first_step = world.step();
@@ -211,6 +215,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
                     last_valid: last_valid.clone(),
                     resumed_from: resumed_from.clone(),
                     wall_seconds: wall_before + started.elapsed().as_secs_f64(),
+                    unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
                 };
                 save_snapshot(plan, &scenario_toml, world, state)?;
             }
@@ -278,11 +283,11 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         }
         if options.progress && step.is_multiple_of(1024) && last_print.elapsed().as_secs_f64() >= 1.0 {
             last_print = Instant::now();
-            print_progress(world, last, started);
+            print_progress(world, first_step, last, started);
         }
     }
     if options.progress {
-        print_progress(world, last, started);
+        print_progress(world, first_step, last, started);
         eprintln!();
     }
     if let Some(path) = options.status_file.as_deref() {
@@ -298,7 +303,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         fallback_steps: ledger.fallback_steps,
         outages,
         dropped: ledger.dropped.into_iter().collect(),
-        unmonitored_frames: link.unmonitored_frames(),
+        unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
         resumed_from,
     };
     link.finish(&report)?;
@@ -426,6 +431,10 @@ mod tests {
             self.frames.push(f.clone());
             Ok(Flow::Continue)
         }
+        /// As if no monitor were ever connected.
+        fn unmonitored_frames(&self) -> u64 {
+            self.frames.len() as u64
+        }
         fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
             Ok(())
         }
@@ -456,6 +465,7 @@ mod tests {
         assert_eq!((got.steps, got.fallback_steps), (want.steps, want.fallback_steps));
         assert_eq!(got.outages, want.outages, "the outage open at the snapshot goes on");
         assert_eq!(got.dropped, want.dropped);
+        assert_eq!(got.unmonitored_frames, want.unmonitored_frames, "frames nobody received before the restart count too");
         assert_eq!(got.resumed_from, vec![8]);
         assert_eq!(resumed.frames[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
     }
