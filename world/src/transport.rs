@@ -273,8 +273,16 @@ impl Link for IpcLink {
                     None => *slot = Some(c),
                 }
             }
+            // A robot has answered with a valid command for this step; an invalid one
+            // for this step counts only once LIVENESS_CHECK has passed, so that a
+            // foreign message does not pre-empt the agent's own, nor a broken agent
+            // cost more than that per step.
+            let patient = Instant::now() < started + LIVENESS_CHECK;
             let waiting = |absent: &[bool]| {
-                out.iter().zip(absent).any(|(c, &gone)| !gone && !matches!(c, Some(c) if c.step == step))
+                out.iter().enumerate().zip(absent).any(|((i, c), &gone)| {
+                    !gone
+                        && !matches!(c, Some(c) if c.step == step && (!patient || c.refusal(i as u32 + 1, step).is_none()))
+                })
             };
             if !waiting(&self.absent) {
                 return Ok(Flow::Continue);

@@ -76,10 +76,10 @@ impl Command {
             Some("wrong_version")
         } else if self.robot != robot {
             Some("wrong_robot")
-        } else if self.step != step {
-            Some("stale_step")
         } else if !self.is_finite() {
             Some("non_finite_command")
+        } else if self.step != step {
+            Some("stale_step")
         } else {
             None
         }
