@@ -184,9 +184,16 @@ impl Monitor {
         move |source| MonitorError::Io { path: path.clone(), source }
     }
 
-    /// A frame of a step already seen: a restarted world resumed from its snapshot.
-    fn rewind(&mut self, frame: &Frame, last: u64) -> Result<(), MonitorError> {
+    /// The first frame of a restarted world (a higher incarnation): it resumed from its
+    /// snapshot, which may be at a step already seen (`last`), or right after it.
+    fn world_restarted(&mut self, frame: &Frame, last: u64) -> Result<(), MonitorError> {
         let step = frame.header.step;
+        if step > last {
+            let restart = WorldRestart { resumed_from_step: step, resumed_from_time: frame.header.time, discarded_steps: 0, exact: true };
+            tracing::warn!(step, "the world was restarted and resumed after the last step seen");
+            self.summary.roll_back(None, restart, frame.header.incarnation);
+            return Ok(());
+        }
         let point = self.restore_points.iter().position(|p| p.step == step).map(|i| {
             let p = self.restore_points[i].clone();
             self.restore_points.truncate(i);
@@ -203,16 +210,41 @@ impl Monitor {
             self.csv.truncate(p.csv_len).map_err(self.io("margins.csv"))?;
             self.plot.samples.truncate(p.plot_len);
         }
-        self.summary.roll_back(point.map(|p| p.summary), restart);
+        self.summary.roll_back(point.map(|p| p.summary), restart, frame.header.incarnation);
+        // The checkpoint on disk may be of a later step of the lost world.
+        checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary).map_err(self.io(checkpoint::FILE))?;
         self.record.append(&Entry::Resumed { step }).map_err(self.io("record.bin"))
     }
 
-    /// Checks one frame. Frames come in step order, except that after a world restart
-    /// the run goes on from the world's snapshot: see [`Monitor::keep_restore_points`].
-    pub fn observe(&mut self, frame: &Frame) -> Result<(), MonitorError> {
+    /// Why a frame cannot be checked as the next one of this run, if it cannot.
+    fn refusal(&self, frame: &Frame) -> Option<&'static str> {
+        let h = &frame.header;
+        let n = self.scenario.robot_count();
+        if h.robot_count as usize != n || frame.robots.len() != n {
+            return Some("monitor_wrong_robot_count");
+        }
+        let last = self.summary.last_step()?;
+        if h.incarnation < self.summary.incarnation() {
+            Some("monitor_replaced_world")
+        } else if h.incarnation == self.summary.incarnation() && h.step <= last {
+            Some("monitor_out_of_order")
+        } else {
+            None
+        }
+    }
+
+    /// Checks one frame, or refuses it (the kind is returned, to be counted): frames come
+    /// in step order, except that a restarted world (a higher incarnation) goes on from
+    /// its snapshot: see [`Monitor::keep_restore_points`].
+    pub fn observe(&mut self, frame: &Frame) -> Result<Option<&'static str>, MonitorError> {
+        if let Some(kind) = self.refusal(frame) {
+            return Ok(Some(kind));
+        }
         let k = frame.header.step;
-        if let Some(last) = self.summary.last_step().filter(|&last| k <= last) {
-            self.rewind(frame, last)?;
+        match self.summary.last_step() {
+            None => self.summary.adopt_incarnation(frame.header.incarnation),
+            Some(last) if frame.header.incarnation > self.summary.incarnation() => self.world_restarted(frame, last)?,
+            Some(_) => {}
         }
         if self.restore_every > 0 && k.is_multiple_of(self.restore_every) {
             let csv_len = self.csv.len().map_err(self.io("margins.csv"))?;
@@ -239,7 +271,7 @@ impl Monitor {
             checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary)
                 .map_err(|source| MonitorError::Io { path: self.dir.join(checkpoint::FILE), source })?;
         }
-        Ok(())
+        Ok(None)
     }
 
     /// Number of frames observed so far.
@@ -268,5 +300,70 @@ impl Monitor {
         std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
         plots::render_all(&self.dir.join("plots"), &self.plot).map_err(|e| MonitorError::Plot(format!("{e:#}")))?;
         Ok(summary)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+    use enclose_common::msg::PROTOCOL_VERSION;
+    use enclose_common::scenario::paper_section4;
+
+    fn frame(step: u64, incarnation: u32) -> Frame {
+        let s = paper_section4();
+        let header = FrameHeader {
+            version: PROTOCOL_VERSION,
+            robot_count: 5,
+            step,
+            time: step as f64 * s.step,
+            target: [0.0, 0.0],
+            incarnation,
+            ..FrameHeader::default()
+        };
+        let robots = (1..=5).map(|i| RobotTruth { pose: [5.0 * (i as f64).cos(), 5.0 * (i as f64).sin(), 0.0], ..RobotTruth::default() });
+        Frame { header, robots: robots.collect() }
+    }
+
+    fn report(steps: u64, resumed_from: Vec<u64>) -> RunReport {
+        RunReport {
+            steps,
+            fingerprint: String::new(),
+            mode: "test".into(),
+            wall_seconds: 0.0,
+            fallback_steps: 0,
+            outages: vec![],
+            dropped: vec![],
+            unmonitored_frames: 0,
+            resumed_from,
+        }
+    }
+
+    #[test]
+    fn a_restarted_world_rolls_the_monitor_back_and_stale_or_foreign_frames_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut m = Monitor::create(dir.path(), &paper_section4(), OutputRates::default(), "r#1").unwrap();
+        m.keep_restore_points(10);
+        for k in 0..=25 {
+            assert_eq!(m.observe(&frame(k, 0)).unwrap(), None);
+        }
+        assert_eq!(m.observe(&frame(20, 0)).unwrap(), Some("monitor_out_of_order"));
+        let mut short = frame(26, 0);
+        short.robots.pop();
+        assert_eq!(m.observe(&short).unwrap(), Some("monitor_wrong_robot_count"));
+        // The world restarted from its snapshot of step 20: steps 20..=25 are done again.
+        for k in 20..=30 {
+            assert_eq!(m.observe(&frame(k, 1)).unwrap(), None, "step {k}");
+        }
+        assert_eq!(m.observe(&frame(31, 0)).unwrap(), Some("monitor_replaced_world"));
+        // A restart resumed right after the last step seen (its snapshot came later).
+        for k in 31..=40 {
+            assert_eq!(m.observe(&frame(k, 2)).unwrap(), None);
+        }
+        let s = m.finish(&report(40, vec![20, 31, 35])).unwrap();
+        assert_eq!(s.frames_seen, 41, "every step of the run as it stands, once");
+        assert!(s.unchecked_gaps.is_empty());
+        let r: Vec<(u64, u64, bool)> = s.world_restarts.iter().map(|r| (r.resumed_from_step, r.discarded_steps, r.exact)).collect();
+        assert_eq!(r, vec![(20, 6, true), (31, 0, true), (35, 0, true)], "the one only the report knows is added");
     }
 }

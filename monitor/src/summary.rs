@@ -155,6 +155,8 @@ pub struct SummaryBuilder {
     gaps: Vec<Gap>,
     faults: FaultTracker,
     world_restarts: Vec<WorldRestart>,
+    /// Incarnation of the world whose frames are being folded in.
+    incarnation: u32,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -194,8 +196,20 @@ impl Default for SummaryBuilder {
             gaps: Vec::new(),
             faults: FaultTracker::default(),
             world_restarts: Vec::new(),
+            incarnation: 0,
         }
     }
+}
+
+/// The monitor's restarts plus those only the world's report knows of (a restart before
+/// the monitor joined, or one whose frames the monitor never saw go back).
+fn with_reported_restarts(mut seen: Vec<WorldRestart>, report: &RunReport, dt: f64) -> Vec<WorldRestart> {
+    for &step in &report.resumed_from {
+        if !seen.iter().any(|r| r.resumed_from_step == step) {
+            seen.push(WorldRestart { resumed_from_step: step, resumed_from_time: step as f64 * dt, discarded_steps: 0, exact: true });
+        }
+    }
+    seen
 }
 
 impl SummaryBuilder {
@@ -250,13 +264,24 @@ impl SummaryBuilder {
 
     /// Rolls back to `earlier` (this builder as it was before the step a restarted world
     /// resumed from), keeping the record of world restarts, and adds `restart`.
-    pub fn roll_back(&mut self, earlier: Option<SummaryBuilder>, restart: WorldRestart) {
+    pub fn roll_back(&mut self, earlier: Option<SummaryBuilder>, restart: WorldRestart, incarnation: u32) {
         let mut restarts = std::mem::take(&mut self.world_restarts);
         if let Some(e) = earlier {
             *self = e;
         }
         restarts.push(restart);
         self.world_restarts = restarts;
+        self.incarnation = incarnation;
+    }
+
+    /// Incarnation of the world whose frames are being folded in.
+    pub fn incarnation(&self) -> u32 {
+        self.incarnation
+    }
+
+    /// Adopts the incarnation of the first frame a fresh monitor sees.
+    pub fn adopt_incarnation(&mut self, incarnation: u32) {
+        self.incarnation = incarnation;
     }
 
     /// Step of the last frame folded in (None before the first).
@@ -300,7 +325,7 @@ impl SummaryBuilder {
             wall_seconds: report.wall_seconds,
             frames_seen: self.frames,
             unchecked_gaps: self.gaps,
-            world_restarts: self.world_restarts,
+            world_restarts: with_reported_restarts(self.world_restarts, report, dt),
             violations: self.violations,
             extremes: self.extremes,
             final_errors: self.final_errors,

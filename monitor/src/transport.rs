@@ -37,7 +37,8 @@ pub enum MonitorEnding {
 pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
     let Some(joined) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
     let (scenario, announcement) = (joined.scenario, joined.announcement);
-    let mut dropped = Dropped { undecodable_announcements: joined.undecodable, ..Dropped::default() };
+    let mut dropped = Dropped::default();
+    dropped.add("monitor_undecodable_announcement", joined.undecodable);
     let names = Names::new(run);
     let frames_service = node
         .service_builder(&names.frames())
@@ -66,16 +67,15 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         let mut got = 0u64;
         while let Some(sample) = frames.receive()? {
             if sample.user_header().version != PROTOCOL_VERSION {
-                if dropped.wrong_version_frames == 0 {
-                    tracing::warn!(version = sample.user_header().version, "dropping frames of another protocol version (logged once)");
-                }
-                dropped.wrong_version_frames += 1;
+                dropped.add("monitor_wrong_version", 1);
                 continue;
             }
             frame.header = *sample.user_header();
             frame.robots.clear();
             frame.robots.extend_from_slice(sample.payload());
-            monitor.observe(&frame)?;
+            if let Some(kind) = monitor.observe(&frame)? {
+                dropped.add(kind, 1);
+            }
             got += 1;
         }
         if got > 0 {
@@ -88,10 +88,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
                     Ok(Some(s)) => match codec::decode::<RunReport>("run report", s.payload()) {
                         Ok(r) => return Ok(r),
                         Err(e) => {
-                            if dropped.undecodable_reports == 0 {
-                                tracing::warn!("dropping a run report that fails to decode (logged once): {e}");
-                            }
-                            dropped.undecodable_reports += 1;
+                            tracing::debug!("{e}");
+                            dropped.add("monitor_undecodable_report", 1);
                         }
                     },
                     Ok(None) => return Err("nothing received yet".to_string()),
@@ -117,26 +115,25 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     }
 }
 
-/// Messages the monitor dropped, by kind.
+/// Messages the monitor dropped, by kind (as named in `summary.json`'s
+/// `dropped_messages`), each kind logged once.
 #[derive(Debug, Default)]
-struct Dropped {
-    wrong_version_frames: u64,
-    undecodable_announcements: u64,
-    undecodable_reports: u64,
-}
+struct Dropped(std::collections::BTreeMap<&'static str, u64>);
 
 impl Dropped {
-    /// The non-zero counts, named as in `summary.json`'s `dropped_messages`.
+    fn add(&mut self, kind: &'static str, count: u64) {
+        if count == 0 {
+            return;
+        }
+        let n = self.0.entry(kind).or_insert(0);
+        if *n == 0 {
+            tracing::warn!(kind, "the monitor drops a message (logged once per kind)");
+        }
+        *n += count;
+    }
+
     fn kinds(&self) -> Vec<(String, u64)> {
-        [
-            ("monitor_wrong_version", self.wrong_version_frames),
-            ("monitor_undecodable_announcement", self.undecodable_announcements),
-            ("monitor_undecodable_report", self.undecodable_reports),
-        ]
-        .into_iter()
-        .filter(|(_, n)| *n > 0)
-        .map(|(k, n)| (k.to_string(), n))
-        .collect()
+        self.0.iter().map(|(k, n)| (k.to_string(), *n)).collect()
     }
 }
 

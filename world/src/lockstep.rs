@@ -201,7 +201,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         write_status(path, world, false);
     }
     let fallback = |last: Option<(f64, f64, u64)>, step: u64| match (options.fallback, last) {
-        (Fallback::Hold { limit }, Some((v, omega, at))) if step - at <= (limit / dt).round() as u64 => {
+        (Fallback::Hold { limit }, Some((v, omega, at))) if step.saturating_sub(at) <= (limit / dt).round() as u64 => {
             Applied::Hold { v, omega }
         }
         _ => Applied::Stop,
@@ -268,6 +268,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
             break;
         }
         world.frame_into(&applied, &mut frame);
+        frame.header.incarnation = resumed_from.len() as u32;
         if link.send_frame(&frame)? == Flow::Stop {
             break;
         }
@@ -467,6 +468,9 @@ mod tests {
         assert_eq!(got.dropped, want.dropped);
         assert_eq!(got.unmonitored_frames, want.unmonitored_frames, "frames nobody received before the restart count too");
         assert_eq!(got.resumed_from, vec![8]);
-        assert_eq!(resumed.frames[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
+        assert!(resumed.frames.iter().all(|f| f.header.incarnation == 1), "frames of a resumed world say so");
+        let mut again = resumed.frames.clone();
+        again.iter_mut().for_each(|f| f.header.incarnation = 0);
+        assert_eq!(again[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
     }
 }

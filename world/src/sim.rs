@@ -159,7 +159,7 @@ impl World {
             time: t,
             target: s.target.motion.position(t).into(),
             obstacle_count: s.obstacles.len() as u32,
-            reserved: 0,
+            incarnation: 0,
             obstacles,
         };
         out.robots.clear();

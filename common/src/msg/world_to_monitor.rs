@@ -26,7 +26,10 @@ pub struct FrameHeader {
     /// Target position `p0(t_k)` (m).
     pub target: [f64; 2],
     pub obstacle_count: u32,
-    pub reserved: u32,
+    /// How often the world of this run was restarted from a snapshot before sending
+    /// this frame: a frame of a higher incarnation may go back in steps, one of a lower
+    /// incarnation comes from a world that was replaced.
+    pub incarnation: u32,
     pub obstacles: [ObstacleTruth; MAX_SENSED_OBSTACLES],
 }
 
