@@ -179,6 +179,12 @@ fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
     let (mut world, epoch, state) = if args.resume {
         resume(args, scenario)?
     } else {
+        // A snapshot left by an earlier run in this directory must not be resumed as ours.
+        let stale = snapshot::path(&args.run_dir);
+        match std::fs::remove_file(&stale) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e).with_context(|| format!("removing {}", stale.display())),
+            _ => {}
+        }
         let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
         (World::new(scenario), epoch, LoopState::default())
     };
