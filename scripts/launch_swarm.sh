@@ -134,8 +134,10 @@ else
   status=$world_status
   # The world ended the run: the monitor finishes its outputs, the agents exit on the
   # world's end event. Give them a bounded time, then escalate.
-  if wait_gone 600 "$monitor_pid"; then
-    wait "$monitor_pid"; monitor_status=$?
+  if [ -n "${exit_status[$monitor_pid]:-}" ]; then
+    monitor_status=${exit_status[$monitor_pid]}   # reaped by the supervisor already
+  elif wait_gone 600 "$monitor_pid"; then
+    reap "$monitor_pid"; monitor_status=$?
   else
     echo "launch_swarm.sh: the monitor did not finish within 60 s" >&2; monitor_status=1
   fi

@@ -17,7 +17,7 @@
 
 chaos_every="" chaos_down=2 chaos_seed=1 chaos_target=agents
 restart_policy=no restart_max=5 restart_backoff=1
-declare -A agent_pid=() restarts=() given_up=()
+declare -A agent_pid=() restarts=() given_up=() exit_status=()
 
 spec_error() { echo "launch_swarm.sh: $1" >&2; exit 2; }
 
@@ -78,6 +78,20 @@ start_agent() {
   agent_pid[$1]=$!; pids+=($!)
 }
 
+# reap PID: waits for a process known to have ended, keeps its exit status in
+# exit_status[PID] and drops it from pids (so no later signal can reach a reused PID).
+reap() {
+  local pid=$1 status keep=() p
+  wait "$pid" 2>/dev/null; status=$?
+  exit_status[$pid]=$status
+  for p in "${pids[@]}"; do [ "$p" != "$pid" ] && keep+=("$p"); done
+  pids=("${keep[@]}")
+  return "$status"
+}
+
+# The scenario's duration (simulated seconds), from the scenario file of the run.
+run_duration() { awk -F' *= *' '$1 == "duration" { print $2; exit }' "$out/scenario.toml"; }
+
 # start_world [--resume]
 start_world() {
   "${pin[@]}" "$bin/enclose-world" "${world_args[@]}" "$@" &
@@ -112,7 +126,8 @@ pid_of() {
 
 restart_process() {
   case "$1" in
-    world) start_world --resume ;;
+    # A world that died before writing its first snapshot starts the run afresh.
+    world) if [ -f "$out/world-snapshot.bin" ]; then start_world --resume; else start_world; fi ;;
     monitor) start_monitor ;;
     *) start_agent "${1#agent-}" ;;
   esac
@@ -123,14 +138,20 @@ now() { date +%s.%N; }
 # supervise: runs until the world ends the run (its exit status goes into world_status),
 # applying the chaos schedule and the restart policy.
 supervise() {
-  local next_kill="$chaos_every" down_name="" back_at="" back_wall="" name pid status t
+  local next_kill="$chaos_every" down_name="" back_at="" back_wall="" name pid status t last_kill
   RANDOM=$chaos_seed
   world_status=""
+  # No kill the victim could not come back from before the run ends.
+  last_kill=$(awk -v d="$(run_duration)" -v b="$chaos_down" 'BEGIN { printf "%.6f", d - b }')
   while [ -z "$world_status" ]; do
     t=$(sim_time)
     if [ -n "$chaos_every" ] && [ -z "$down_name" ] && at_or_after "$t" "$next_kill" && ! run_finished; then
+      if at_or_after "$t" "$last_kill"; then
+        next_kill=1e300
+        continue
+      fi
       pick_victim; pid=$(pid_of "$down_name")
-      kill -KILL "$pid" 2>/dev/null; wait "$pid" 2>/dev/null
+      if kill -0 "$pid" 2>/dev/null; then kill -KILL "$pid" 2>/dev/null; reap "$pid"; fi
       log_event kill "$down_name" "SIGKILL by the chaos schedule"
       back_at=$(awk -v a="$t" -v b="$chaos_down" 'BEGIN { print a + b }')
       back_wall=$(awk -v a="$(now)" -v b="$chaos_down" 'BEGIN { printf "%.6f", a + b }')
@@ -147,7 +168,7 @@ supervise() {
       pid=$(pid_of "$name")
       kill -0 "$pid" 2>/dev/null && continue
       [ "$name" != world ] && [ "$restart_policy" != on-failure ] && continue
-      wait "$pid" 2>/dev/null; status=$?
+      reap "$pid"; status=$?
       if [ "$name" = world ] && { [ "$status" = 0 ] || [ "$restart_policy" != on-failure ]; }; then
         world_status=$status; break
       fi
