@@ -21,7 +21,7 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     let run = unique_run("inject");
     let world = world(&run, d, "2", &[]);
     let mut injector = Guarded::spawn(
-        Command::new(bin("enclose-inject")).args(["--run", &run, "--robot", "2", "--count", "50", "--run-dir"]).arg(d),
+        Command::new(bin("enclose-inject")).args(["--run", &run, "--robot", "2", "--count", "50", "--after-step", "6000", "--run-dir"]).arg(d),
     );
     // Monitor and agents join only after the undecodable announcement is on the topic.
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -37,10 +37,13 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
 
     let v = summary(d);
     let dropped = &v["dropped_messages"];
-    for kind in ["wrong_version", "stale_step", "non_finite_command", "unknown_robot"] {
-        assert!(dropped[kind].as_u64().unwrap_or(0) >= 50, "{kind}: {dropped}");
+    for (kind, at_least) in [("wrong_version", 50), ("stale_step", 50), ("non_finite_command", 100), ("unknown_robot", 50)] {
+        assert!(dropped[kind].as_u64().unwrap_or(0) >= at_least, "{kind}: {dropped}");
     }
-    assert_eq!(dropped["monitor_wrong_version"], 1, "{dropped}");
+    // The monitor refused the three bad frames (one would have crashed its checker).
+    for kind in ["monitor_wrong_version", "monitor_wrong_robot_count", "monitor_out_of_order"] {
+        assert_eq!(dropped[kind], 1, "{kind}: {dropped}");
+    }
     // The undecodable announcement reaches a joiner only if it comes before the world's
     // (see the next test for a run where it is all there is): logged once at most.
     assert!(dropped["monitor_undecodable_announcement"].as_u64().unwrap_or(0) <= 1, "{dropped}");
@@ -48,6 +51,9 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     let world_log = log(d, "world.jsonl");
     let kinds = dropped.as_object().unwrap().keys().filter(|k| !k.starts_with("monitor_")).count();
     assert_eq!(world_log.matches("dropping a command (logged once per kind)").count(), kinds, "{dropped}");
+    let monitor_kinds = dropped.as_object().unwrap().keys().filter(|k| k.starts_with("monitor_")).count();
+    let monitor_log = log(d, "monitor.jsonl");
+    assert_eq!(monitor_log.matches("the monitor drops a message (logged once per kind)").count(), monitor_kinds, "{dropped}");
     for i in 1..=5 {
         let a = log(d, &format!("agent-{i}.jsonl"));
         assert!(a.matches("dropping an announcement that fails to decode").count() <= 1, "agent {i}");

@@ -7,7 +7,7 @@ use enclose_tests::{summary, unique_run, Guarded};
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn log(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join("logs").join(name)).unwrap_or_default()
@@ -23,12 +23,16 @@ fn killed_world_resumes_from_its_snapshot_and_agents_and_monitor_carry_on() {
     let _ = Command::new("kill").args(["-KILL", &s.world.pid().to_string()]).status();
     s.world.wait_for(Duration::from_secs(5)).expect("killed world reaped");
     // Agents and monitor notice the loss and wait: none of them exits.
-    std::thread::sleep(Duration::from_millis(1500));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let noticed = |name: &str| log(d, name).contains("world lost");
+    while !(1..=5).all(|i| noticed(&format!("agent-{i}.jsonl"))) || !noticed("monitor.jsonl") {
+        assert!(Instant::now() < deadline, "agents and monitor did not log the lost world within 10 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     for (i, a) in s.agents.iter_mut().enumerate() {
         assert!(a.0.as_mut().unwrap().try_wait().unwrap().is_none(), "agent {} exited while the world was down", i + 1);
     }
     assert!(s.monitor.0.as_mut().unwrap().try_wait().unwrap().is_none(), "the monitor exited while the world was down");
-    assert!(log(d, "agent-3.jsonl").contains("world lost"), "the agent noticed the loss");
     s.world = world(&s.run, d, "6", &[&flags[..], &["--resume"]].concat());
     finish(s);
 

@@ -3,11 +3,11 @@
 //! a broken or foreign program could:
 //!
 //! 1. at once, a payload on the run's announcement topic that fails to decode;
-//! 2. once the world is stepping (its `status` file shows a step), for each of robot
-//!    I's first `--count` readings: a command of the wrong protocol version, one for the
-//!    previous step, one with v = NaN, one with omega = inf, and one for a robot the run
-//!    does not have; and, with the first reading, one frame of the wrong protocol version
-//!    on the monitor's topic;
+//! 2. once the world's `status` file shows `--after-step`, for each of robot I's first
+//!    `--count` readings: a command of the wrong protocol version, one for the previous
+//!    step, one with v = NaN, one with omega = inf, and one for a robot the run does not
+//!    have; and, with the first reading, three frames on the monitor's topic: one of the
+//!    wrong protocol version, one with one robot, and one of a step long past;
 //! 3. it stays until the world's status says the run finished (its samples live in its
 //!    memory).
 //!
@@ -34,9 +34,15 @@ struct Args {
     run_dir: PathBuf,
     #[arg(long)]
     robot: usize,
+    /// Robots of the run.
+    #[arg(long, default_value_t = 5)]
+    robots: usize,
     /// Readings of the robot to answer with bad commands.
     #[arg(long, default_value_t = 50)]
     count: usize,
+    /// Start once the world's status shows this step (the monitor has seen frames).
+    #[arg(long, default_value_t = 1)]
+    after_step: u64,
     /// Seconds every wait is bounded by.
     #[arg(long, default_value_t = 30.0)]
     timeout: f64,
@@ -72,7 +78,7 @@ fn main() -> anyhow::Result<()> {
     garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
     std::fs::write(args.run_dir.join("inject.ready"), "announcement\n")?;
 
-    wait_for_steps(&args.run_dir, deadline)?;
+    wait_for_step(&args.run_dir, args.after_step, deadline)?;
     let sensor = node.service_builder(&names.sensor(args.robot)).publish_subscribe::<SensorReading>().open()?.subscriber_builder().create()?;
     let wake = ipc::event_listener(&node, &names.robot_wake(args.robot), Reach::Open)?;
     let commands = node.service_builder(&names.commands()).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
@@ -83,7 +89,7 @@ fn main() -> anyhow::Result<()> {
         .user_header::<FrameHeader>()
         .open()?
         .publisher_builder()
-        .initial_max_slice_len(1)
+        .initial_max_slice_len(args.robots)
         .create()?;
 
     let mut answered = 0;
@@ -95,9 +101,19 @@ fn main() -> anyhow::Result<()> {
         while let Some(s) = sensor.receive()? {
             let r = *s.payload();
             if answered == 0 {
-                let mut f = frames.loan_slice_uninit(1)?;
-                *f.user_header_mut() = FrameHeader { version: PROTOCOL_VERSION + 1, step: r.step, ..FrameHeader::default() };
-                f.write_from_slice(&[RobotTruth::default()]).send()?;
+                let one = [RobotTruth::default()];
+                let n = args.robots;
+                let all = vec![RobotTruth::default(); n];
+                let header = FrameHeader { version: PROTOCOL_VERSION, robot_count: n as u32, step: r.step / 2, ..FrameHeader::default() };
+                for (h, robots) in [
+                    (FrameHeader { version: PROTOCOL_VERSION + 1, ..header }, &one[..]),
+                    (FrameHeader { robot_count: 1, ..header }, &one[..]),
+                    (header, &all[..]),
+                ] {
+                    let mut f = frames.loan_slice_uninit(robots.len())?;
+                    *f.user_header_mut() = h;
+                    f.write_from_slice(robots).send()?;
+                }
             }
             let good = Command {
                 version: PROTOCOL_VERSION,
@@ -139,10 +155,10 @@ fn status(dir: &Path) -> Option<(u64, String)> {
     Some((step, words.nth(1).unwrap_or("").to_string()))
 }
 
-/// Waits (bounded) until the world's status file shows it has stepped.
-fn wait_for_steps(dir: &Path, deadline: Instant) -> anyhow::Result<()> {
+/// Waits (bounded) until the world's status file shows step `step`.
+fn wait_for_step(dir: &Path, step: u64, deadline: Instant) -> anyhow::Result<()> {
     loop {
-        if status(dir).is_some_and(|(step, _)| step > 0) {
+        if status(dir).is_some_and(|(done, _)| done >= step) {
             return Ok(());
         }
         if Instant::now() >= deadline {
