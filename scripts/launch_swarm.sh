@@ -17,7 +17,7 @@
 # 2 on bad input, other non-zero on a failed process.
 set -uo pipefail
 
-usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; }
 
 repo=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=lib/supervise.sh
