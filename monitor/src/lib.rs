@@ -325,20 +325,6 @@ mod tests {
         Frame { header, robots: robots.collect() }
     }
 
-    fn report(steps: u64, resumed_from: Vec<u64>) -> RunReport {
-        RunReport {
-            steps,
-            fingerprint: String::new(),
-            mode: "test".into(),
-            wall_seconds: 0.0,
-            fallback_steps: 0,
-            outages: vec![],
-            dropped: vec![],
-            unmonitored_frames: 0,
-            resumed_from,
-        }
-    }
-
     #[test]
     fn a_restarted_world_rolls_the_monitor_back_and_stale_or_foreign_frames_are_refused() {
         let dir = tempfile::tempdir().unwrap();
@@ -360,7 +346,7 @@ mod tests {
         for k in 31..=40 {
             assert_eq!(m.observe(&frame(k, 2)).unwrap(), None);
         }
-        let s = m.finish(&report(40, vec![20, 31, 35])).unwrap();
+        let s = m.finish(&RunReport { steps: 40, mode: "test".into(), resumed_from: vec![20, 31, 35], ..RunReport::default() }).unwrap();
         assert_eq!(s.frames_seen, 41, "every step of the run as it stands, once");
         assert!(s.unchecked_gaps.is_empty());
         let r: Vec<(u64, u64, bool)> = s.world_restarts.iter().map(|r| (r.resumed_from_step, r.discarded_steps, r.exact)).collect();

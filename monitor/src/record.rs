@@ -128,17 +128,7 @@ mod tests {
         w.append(&start).unwrap();
         drop(w);
         let mut w = RecordWriter::open(&path).unwrap();
-        let end = Entry::End(RunReport {
-            steps: 3,
-            fingerprint: "ab".into(),
-            mode: "test".into(),
-            wall_seconds: 0.0,
-            fallback_steps: 0,
-            outages: vec![],
-            dropped: vec![],
-            unmonitored_frames: 0,
-            resumed_from: vec![],
-        });
+        let end = Entry::End(RunReport { steps: 3, fingerprint: "ab".into(), mode: "test".into(), ..RunReport::default() });
         w.append(&end).unwrap();
         let r = read_record(&path).unwrap();
         assert_eq!(r.entries, vec![start.clone(), end]);

@@ -142,14 +142,10 @@ fn incomplete(monitor: Monitor, why: &str, dropped: Dropped) -> anyhow::Result<O
     tracing::warn!(why, "monitor ends the run record early");
     let report = RunReport {
         steps: monitor.frames_seen(),
-        fingerprint: String::new(),
         mode: format!("distributed (incomplete: {why})"),
         wall_seconds: f64::NAN,
-        fallback_steps: 0,
-        outages: Vec::new(),
         dropped: dropped.kinds(),
-        unmonitored_frames: 0,
-        resumed_from: Vec::new(),
+        ..RunReport::default()
     };
     Ok(Some(MonitorEnding::Incomplete(Box::new(monitor.finish(&report)?), why.to_string())))
 }

@@ -75,7 +75,7 @@ pub struct Outage {
 }
 
 /// Sent once by the world at the end of the run (bincode via [`super::codec`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
     pub steps: u64,
     /// Hash of the full ground-truth trajectory (blake3 over every frame's state, hex).
