@@ -64,7 +64,7 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let fb = &v["fallbacks"];
     let _ = writeln!(
         s,
-        "fallbacks: world stops {} robot-steps ({} outages), agent fallbacks {}; dropped messages {}",
+        "fallbacks: world fallback {} robot-steps ({} outages), agent fallbacks {}; dropped messages {}",
         fb["world_stop_steps"],
         fb["outages"].as_array().map_or(0, Vec::len),
         fb["agent_fallback_steps"],
@@ -76,7 +76,7 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
             let rec = f["recovery_seconds"].as_f64().map_or("not recovered".to_string(), |r| format!("recovered in {r:.2} s"));
             let _ = writeln!(
                 s,
-                "  robot {} stopped steps {}-{} ({} steps), {}, collision robot-steps {}",
+                "  robot {} on the world's fallback, steps {}-{} ({} steps), {}, collision robot-steps {}",
                 f["robot"], f["first_step"], f["last_step"], f["outage_steps"], rec, f["collision_steps"]
             );
         }

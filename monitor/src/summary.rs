@@ -77,7 +77,8 @@ pub struct FinalErrors {
 /// What the world and the agents did instead of the nominal laws.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Fallbacks {
-    /// Robot-steps in which the world stopped a robot (missing or invalid command).
+    /// Robot-steps in which the world applied its fallback (`--fallback`: stop, or hold
+    /// then stop) to a robot with a missing or invalid command. The name predates `hold`.
     pub world_stop_steps: u64,
     /// Robot-steps in which an agent reported a fallback law (sensed constraint violation).
     pub agent_fallback_steps: u64,
