@@ -9,7 +9,7 @@
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 # --cpus: CPUs the processes share (taskset list, default 0). On this 2-core VM a
 # cross-core wake-up costs ~40 us, so the lockstep runs 2-3x faster on one core.
-# --chaos kill-every=10s,down=2s,seed=7[,target=agents|monitor|world|any|agent-I]
+# --chaos kill-every=10s,down=2s,seed=7[,target=agents|monitor|world|any|agent-I][,until=S]
 # kills and restarts processes on a schedule in simulated seconds (a killed world
 # resumes from its snapshot); --restart on-failure,max=5,backoff=1s restarts processes
 # that die unexpectedly (see scripts/lib/supervise.sh).

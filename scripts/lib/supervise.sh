@@ -6,6 +6,8 @@
 #   down=S         restart it S seconds after the kill (default 2); for the world these
 #                  are wall seconds, since simulated time stands still while it is down
 #   seed=N         seed of the victim choice (default 1)
+#   until=S        no kill at or after S seconds (default: down seconds before the end),
+#                  to watch the swarm settle after the last fault
 #   target=T       agents (a random robot, default), monitor, world, agent-I (that
 #                  robot), or any (a random agent, the world or the monitor)
 # A killed world is restarted with --resume: it goes on from its latest snapshot.
@@ -15,7 +17,7 @@
 # Every kill and restart is appended to $out/chaos.jsonl; the monitor copies them into
 # summary.json ("chaos_events").
 
-chaos_every="" chaos_down=2 chaos_seed=1 chaos_target=agents
+chaos_every="" chaos_down=2 chaos_seed=1 chaos_target=agents chaos_until=""
 restart_policy=no restart_max=5 restart_backoff=1
 declare -A agent_pid=() restarts=() given_up=() exit_status=()
 
@@ -31,13 +33,14 @@ parse_chaos() {
     case "$key" in
       kill-every) number kill-every "${value%s}"; chaos_every=${value%s} ;;
       down) number down "${value%s}"; chaos_down=${value%s} ;;
+      until) number until "${value%s}"; chaos_until=${value%s} ;;
       seed) [[ "$value" =~ ^[0-9]+$ ]] || spec_error "seed must be a whole number, got '$value'"; chaos_seed=$value ;;
       target)
         case "$value" in
           agents|monitor|world|any|agent-[0-9]*) chaos_target=$value ;;
           *) spec_error "--chaos target must be agents, monitor, world, any or agent-I, got '$value'" ;;
         esac ;;
-      *) spec_error "unknown --chaos item '$item' (kill-every=S,down=S,seed=N,target=T)" ;;
+      *) spec_error "unknown --chaos item '$item' (kill-every=S,down=S,seed=N,target=T,until=S)" ;;
     esac
   done
   [ -n "$chaos_every" ] || spec_error "--chaos needs kill-every=S"
@@ -141,8 +144,9 @@ supervise() {
   local next_kill="$chaos_every" down_name="" back_at="" back_wall="" name pid status t last_kill
   RANDOM=$chaos_seed
   world_status=""
-  # No kill the victim could not come back from before the run ends.
-  last_kill=$(awk -v d="$(run_duration)" -v b="$chaos_down" 'BEGIN { printf "%.6f", d - b }')
+  # No kill the victim could not come back from before the run ends, nor after until=S.
+  last_kill=$(awk -v d="$(run_duration)" -v b="$chaos_down" -v u="$chaos_until" \
+    'BEGIN { l = d - b; if (u != "" && u + 0 < l) l = u; printf "%.6f", l }')
   while [ -z "$world_status" ]; do
     t=$(sim_time)
     if [ -n "$chaos_every" ] && [ -z "$down_name" ] && at_or_after "$t" "$next_kill" && ! run_finished; then
