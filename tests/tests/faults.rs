@@ -39,6 +39,20 @@ fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
     }
     let log = std::fs::read_to_string(dir.path().join("logs/world.jsonl")).unwrap();
     assert!(log.contains("agent gone") && log.contains("agent rejoined"));
+    assert_recovered_without_collision(&v);
+}
+
+/// Every outage in the summary's `faults` ended with the robot back inside (6), (11) and
+/// (14) (`recovery_seconds` set, from ground truth), and no true collision happened.
+fn assert_recovered_without_collision(v: &serde_json::Value) {
+    let faults = v["faults"].as_array().unwrap();
+    assert!(!faults.is_empty(), "the outage is timed from ground truth: {v:#}");
+    for f in faults {
+        assert!(f["recovery_seconds"].as_f64().is_some(), "recovered inside (6), (11), (14): {f}");
+        assert_eq!(f["collision_steps"], 0, "{f}");
+    }
+    assert_eq!(v["violations"]["collision_robots"], 0, "{:#}", v["violations"]);
+    assert_eq!(v["violations"]["collision_obstacles"], 0, "{:#}", v["violations"]);
 }
 
 #[test]
@@ -164,9 +178,10 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
         "--run",
         &run,
         "--duration",
-        "18",
+        "22",
         "--chaos",
-        "kill-every=5s,down=1s,seed=3",
+        // Kills at 4, 8 and 12 s; the last restarted agent has 9 s to recover.
+        "kill-every=4s,down=1s,seed=3,until=13s",
         "--fallback",
         "hold",
         "--out",
@@ -177,13 +192,14 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
     let events = v["chaos_events"].as_array().unwrap();
     let kills = events.iter().filter(|e| e["event"] == "kill").count();
     let restarts = events.iter().filter(|e| e["event"] == "restart").count();
-    assert!(kills >= 3 && restarts >= 3, "{events:?}");
+    assert!(kills == 3 && restarts == 3, "{events:?}");
     let faults = v["faults"].as_array().unwrap();
-    assert!(faults.len() >= 3, "{faults:?}");
+    assert_eq!(faults.len(), 3, "{faults:?}");
     for f in faults {
         assert!(f["outage_steps"].as_u64().unwrap() >= 10_000, "down for at least 1 simulated second: {f}");
     }
-    assert_eq!(v["frames_seen"], 180_001);
+    assert_eq!(v["frames_seen"], 220_001);
+    assert_recovered_without_collision(&v);
 }
 
 /// PID of the process of run `run` whose command line contains `needle`.
@@ -215,4 +231,5 @@ fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
     assert_eq!(faults.len(), 1, "{faults:?}");
     assert_eq!(faults[0]["robot"], 2);
     assert!(faults[0]["resumed_t"].as_f64().is_some(), "agent 2 came back: {faults:?}");
+    assert_recovered_without_collision(&v);
 }
