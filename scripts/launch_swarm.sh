@@ -77,6 +77,7 @@ if ! "$bin/enclose-world" "${world_args[@]}" --print-scenario > "$out/scenario.t
   exit 2
 fi
 robots=$(grep -c '^\[\[robots\]\]' "$out/scenario.toml")
+check_chaos_target "$robots"
 
 pids=()
 # wait_gone TENTHS PID...: waits up to TENTHS tenths of a second for every PID to exit.

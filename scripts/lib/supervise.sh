@@ -36,14 +36,21 @@ parse_chaos() {
       until) number until "${value%s}"; chaos_until=${value%s} ;;
       seed) [[ "$value" =~ ^[0-9]+$ ]] || spec_error "seed must be a whole number, got '$value'"; chaos_seed=$value ;;
       target)
-        case "$value" in
-          agents|monitor|world|any|agent-[0-9]*) chaos_target=$value ;;
-          *) spec_error "--chaos target must be agents, monitor, world, any or agent-I, got '$value'" ;;
-        esac ;;
+        [[ "$value" =~ ^(agents|monitor|world|any|agent-[1-9][0-9]*)$ ]] ||
+          spec_error "--chaos target must be agents, monitor, world, any or agent-I, got '$value'"
+        chaos_target=$value ;;
       *) spec_error "unknown --chaos item '$item' (kill-every=S,down=S,seed=N,target=T,until=S)" ;;
     esac
   done
   [ -n "$chaos_every" ] || spec_error "--chaos needs kill-every=S"
+}
+
+# check_chaos_target N: a target=agent-I names one of the scenario's N robots.
+check_chaos_target() {
+  case "$chaos_target" in
+    agent-*) [ "${chaos_target#agent-}" -le "$1" ] ||
+      spec_error "--chaos target=$chaos_target: the scenario has $1 robots (agent-1 to agent-$1)" ;;
+  esac
 }
 
 parse_restart() {
