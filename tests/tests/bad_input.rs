@@ -1,6 +1,7 @@
 //! Bad scenarios and arguments: each exits non-zero (2 for a scenario) with a message
 //! naming the file, the field and the rule, and never panics.
 
+use enclose_tests::swarm::launcher;
 use enclose_tests::{bin, run_bounded, write_scenario};
 use std::process::Command;
 use std::time::Duration;
@@ -116,4 +117,30 @@ fn missing_file_and_bad_arguments() {
     let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "1", "--print-scenario"]), Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("n >= 2"));
+}
+
+#[test]
+fn launcher_refuses_bad_arguments_before_starting_anything() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--no-such-flag"], "unknown argument '--no-such-flag'"),
+        (&["-n", "two"], "-n must be a whole number, got 'two'"),
+        (&["--scenario", "/nonexistent/s.toml"], "scenario file '/nonexistent/s.toml' does not exist"),
+        (&["--chaos", "down=1s"], "--chaos needs kill-every=S"),
+        (&["--chaos", "kill-every=soon"], "kill-every needs a number of seconds, got 'soon'"),
+        (&["--chaos", "kill-every=1s,foo=1"], "unknown --chaos item 'foo=1'"),
+        (&["--chaos", "kill-every=1s,until=x"], "until needs a number of seconds, got 'x'"),
+        (&["--chaos", "kill-every=1s,target=agent-0"], "got 'agent-0'"),
+        (&["--chaos", "kill-every=1s,target=agent-9"], "target=agent-9: the scenario has 5 robots"),
+        (&["--restart", "always"], "--restart must be 'no' or 'on-failure[,max=N][,backoff=S]', got 'always'"),
+        (&["--in-process", "--chaos", "kill-every=1s"], "--chaos and --restart need the distributed mode"),
+    ];
+    for (args, message) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let out = run_bounded(launcher().args(*args).args(["--duration", "1", "--out"]).arg(dir.path()), Duration::from_secs(120));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(message), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(!dir.path().join("record.bin").exists(), "{args:?}: nothing was started");
+    }
 }
