@@ -65,7 +65,13 @@ impl Checker {
         }
     }
 
-    /// Margins of every robot in `frame`, appended to `out` (cleared first).
+    /// Robots of the scenario: [`Checker::check`] takes frames of exactly this many.
+    pub fn robot_count(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Margins of every robot in `frame`, appended to `out` (cleared first). The frame
+    /// must hold [`Checker::robot_count`] robots (the monitor refuses other frames).
     pub fn check(&mut self, frame: &Frame, out: &mut Vec<RobotMargins>) {
         out.clear();
         let t = frame.header.time;

@@ -102,13 +102,16 @@ fn read_chaos_events(path: &Path) -> Vec<serde_json::Value> {
 /// Plot samples rebuilt from the frames of an existing record (after a monitor restart).
 fn replot(record: &Path, checker: &mut Checker, mut plot: PlotData, every: u64) -> PlotData {
     let mut margins = Vec::new();
-    if let Ok(r) = record::read_record(record) {
-        for f in r.effective_frames() {
-            if f.header.step.is_multiple_of(every) {
+    match record::read_record(record) {
+        Ok(r) => {
+            let n = checker.robot_count();
+            let fits = |f: &Frame| f.robots.len() == n && f.is_finite();
+            for f in r.effective_frames().into_iter().filter(|f| f.header.step.is_multiple_of(every) && fits(f)) {
                 checker.check(f, &mut margins);
                 plot.push(f, &margins);
             }
         }
+        Err(e) => tracing::warn!(error = %e, "the plots start afresh: the record's earlier frames cannot be read"),
     }
     plot
 }
@@ -139,6 +142,9 @@ impl Monitor {
         }
         let csv = MarginsCsv::create(&csv_path).map_err(io(csv_path))?;
         let mut record = RecordWriter::open(&record_path).map_err(io(record_path.clone()))?;
+        if record.cut_tail() > 0 {
+            tracing::warn!(bytes = record.cut_tail(), "record.bin: cut off the entry a killed monitor left half-written");
+        }
         record
             .append(&Entry::Start { scenario_toml: scenario_toml.clone(), step: dt, every: every.1 })
             .map_err(io(record_path.clone()))?;
@@ -222,6 +228,9 @@ impl Monitor {
         let n = self.scenario.robot_count();
         if h.robot_count as usize != n || frame.robots.len() != n {
             return Some("monitor_wrong_robot_count");
+        }
+        if !frame.is_finite() {
+            return Some("monitor_non_finite_frame");
         }
         let last = self.summary.last_step()?;
         if h.incarnation < self.summary.incarnation() {
@@ -337,6 +346,11 @@ mod tests {
         let mut short = frame(26, 0);
         short.robots.pop();
         assert_eq!(m.observe(&short).unwrap(), Some("monitor_wrong_robot_count"));
+        for poison in [|f: &mut Frame| f.robots[2].pose[1] = f64::NAN, |f: &mut Frame| f.header.target[0] = f64::INFINITY] {
+            let mut bad = frame(26, 0);
+            poison(&mut bad);
+            assert_eq!(m.observe(&bad).unwrap(), Some("monitor_non_finite_frame"), "it would pass every margin test unseen");
+        }
         // The world restarted from its snapshot of step 20: steps 20..=25 are done again.
         for k in 20..=30 {
             assert_eq!(m.observe(&frame(k, 1)).unwrap(), None, "step {k}");

@@ -3,7 +3,7 @@
 use crate::checks::RobotMargins;
 use enclose_common::msg::world_to_monitor::Frame;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Read};
 use std::path::Path;
 
 /// Column names of `margins.csv`, in order.
@@ -27,19 +27,27 @@ fn cell(x: f64) -> String {
 }
 
 impl MarginsCsv {
-    /// Creates (or appends to) `path`; a header row is written only into a new file.
+    /// Creates (or appends to) `path`; a header row is written only into a new file. A
+    /// row a killed monitor left half-written is cut off first, so that every line of the
+    /// file stays a whole row.
     pub fn create(path: &Path) -> std::io::Result<Self> {
-        let fresh = !path.exists() || std::fs::metadata(path)?.len() == 0;
-        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let mut file = std::fs::OpenOptions::new().create(true).read(true).append(true).open(path)?;
+        let mut text = Vec::new();
+        file.read_to_end(&mut text)?;
+        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        if keep < text.len() {
+            file.set_len(keep as u64)?;
+        }
         let mut out = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::new(file));
-        if fresh {
+        if keep == 0 {
             out.write_record(COLUMNS)?;
         }
         Ok(Self { out })
     }
 
-    /// Writes one row per robot. Angle columns are empty for the leader, which carries
-    /// no angle constraint.
+    /// Writes one row per robot and flushes them (rows come every `--csv-interval` s of
+    /// the run, so a killed monitor loses at most the rows in flight). Angle columns are
+    /// empty for the leader, which carries no angle constraint.
     pub fn write(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) -> std::io::Result<()> {
         for (m, r) in margins.iter().zip(&frame.robots) {
             let follower = m.robot != leader;
@@ -66,7 +74,7 @@ impl MarginsCsv {
                 frame.header.step.to_string(),
             ])?;
         }
-        Ok(())
+        self.out.flush()
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {
@@ -85,5 +93,33 @@ impl MarginsCsv {
         self.out.flush()?;
         // Appends go to the end of the file, wherever that now is.
         self.out.get_ref().get_ref().set_len(len)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    #[test]
+    fn a_half_written_row_is_cut_off_before_rows_are_appended() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("margins.csv");
+        let mut frame = Frame { header: Default::default(), robots: vec![Default::default(); 5] };
+        frame.header.robot_count = 5;
+        for (i, r) in frame.robots.iter_mut().enumerate() {
+            r.pose = [3.0 * (i as f64).cos(), 3.0 * (i as f64).sin(), 0.0];
+        }
+        let mut margins = Vec::new();
+        crate::checks::Checker::new(&enclose_common::scenario::paper_section4()).check(&frame, &mut margins);
+        MarginsCsv::create(&path).unwrap().write(&frame, &margins, 5).unwrap();
+        let whole = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(whole.lines().count(), 6, "header and a row per robot, flushed as written: {whole}");
+        std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(b"0.1,1,999.25").unwrap();
+        MarginsCsv::create(&path).unwrap().write(&frame, &margins, 5).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut rows = csv::Reader::from_path(&path).unwrap();
+        assert_eq!(rows.records().map(|r| r.unwrap().len()).collect::<Vec<_>>(), vec![COLUMNS.len(); 10], "{text}");
+        assert!(text.starts_with(&whole) && !text.contains("999.25"), "{text}");
     }
 }

@@ -4,7 +4,8 @@
 //! length followed by that many bytes of one bincode-encoded [`Entry`] (standard config,
 //! see `enclose_common::msg::codec`). The first entry is [`Entry::Start`]. Entries are
 //! flushed as they are written, so a killed monitor loses at most the entry in flight;
-//! [`read_record`] stops cleanly at a truncated tail and says so.
+//! [`read_record`] stops cleanly at a truncated tail and says so, and a new writer cuts
+//! such a tail off before it appends, so the file stays readable after any kill.
 
 use enclose_common::msg::codec::{self, CodecError};
 use enclose_common::msg::world_to_monitor::{Frame, RunReport};
@@ -35,6 +36,7 @@ pub enum Entry {
 /// Appends entries to `record.bin`.
 pub struct RecordWriter {
     out: BufWriter<File>,
+    cut_tail: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -47,16 +49,47 @@ pub enum RecordError {
     Decode { path: String, index: usize, source: CodecError },
 }
 
+/// The whole entries after the magic at the start of `bytes`, each without its length
+/// prefix; a last entry cut short (a write interrupted by a kill) is left out.
+fn whole_entries(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+    let mut at = MAGIC.len();
+    std::iter::from_fn(move || {
+        let prefix: [u8; 4] = bytes.get(at..at + 4)?.try_into().ok()?;
+        let body = bytes.get(at + 4..at + 4 + u32::from_le_bytes(prefix) as usize)?;
+        at += 4 + body.len();
+        Some(body)
+    })
+}
+
 impl RecordWriter {
-    /// Opens `path` for appending, writing the magic into a new file.
+    /// Opens `path` for appending, writing the magic into a new file. What a killed
+    /// writer left of the entry it was writing is cut off first, so that appended entries
+    /// stay readable ([`RecordWriter::cut_tail`] says how many bytes went). A file that
+    /// is not a record is refused, not overwritten.
     pub fn open(path: &Path) -> std::io::Result<Self> {
-        let fresh = !path.exists() || std::fs::metadata(path)?.len() == 0;
-        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let mut file = std::fs::OpenOptions::new().create(true).read(true).append(true).open(path)?;
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes)?;
+        let keep = if bytes.len() < MAGIC.len() && MAGIC.starts_with(&bytes) {
+            0
+        } else if bytes.starts_with(MAGIC) {
+            MAGIC.len() + whole_entries(&bytes).map(|e| 4 + e.len()).sum::<usize>()
+        } else {
+            return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a record file (bad magic)"));
+        };
+        if keep < bytes.len() {
+            file.set_len(keep as u64)?;
+        }
         let mut out = BufWriter::new(file);
-        if fresh {
+        if keep == 0 {
             out.write_all(MAGIC)?;
         }
-        Ok(Self { out })
+        Ok(Self { out, cut_tail: bytes.len() - keep })
+    }
+
+    /// Bytes of a partial entry that [`RecordWriter::open`] cut off the end of the file.
+    pub fn cut_tail(&self) -> usize {
+        self.cut_tail
     }
 
     /// Appends one entry and flushes it to the file.
@@ -102,15 +135,11 @@ pub fn read_record(path: &Path) -> Result<Record, RecordError> {
     }
     let mut at = MAGIC.len();
     let mut entries = Vec::new();
-    while at + 4 <= bytes.len() {
-        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
-        if at + 4 + len > bytes.len() {
-            break;
-        }
-        let entry = codec::decode("record entry", &bytes[at + 4..at + 4 + len])
+    for body in whole_entries(&bytes) {
+        let entry = codec::decode("record entry", body)
             .map_err(|source| RecordError::Decode { path: path.display().to_string(), index: entries.len(), source })?;
         entries.push(entry);
-        at += 4 + len;
+        at += 4 + body.len();
     }
     Ok(Record { entries, truncated_tail: bytes.len() - at })
 }
@@ -139,6 +168,39 @@ mod tests {
         let r = read_record(&path).unwrap();
         assert_eq!(r.entries.len(), 2);
         assert_eq!(r.truncated_tail, 6);
+    }
+
+    #[test]
+    fn a_new_writer_cuts_a_partial_entry_off_before_it_appends() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("record.bin");
+        let start = Entry::Start { scenario_toml: "x".into(), step: 1e-4, every: 10 };
+        RecordWriter::open(&path).unwrap().append(&start).unwrap();
+        let whole = std::fs::metadata(&path).unwrap().len();
+        // A kill cut a write short: the length prefix says 200 bytes, 2 are there.
+        std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(&[200, 0, 0, 0, 1, 2]).unwrap();
+        let mut w = RecordWriter::open(&path).unwrap();
+        assert_eq!(w.cut_tail(), 6);
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), whole);
+        let end = Entry::Resumed { step: 7 };
+        w.append(&end).unwrap();
+        let r = read_record(&path).unwrap();
+        assert_eq!((r.entries, r.truncated_tail), (vec![start, end], 0));
+    }
+
+    #[test]
+    fn a_cut_magic_is_rewritten_and_a_foreign_file_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("record.bin");
+        std::fs::write(&path, &MAGIC[..3]).unwrap();
+        let mut w = RecordWriter::open(&path).unwrap();
+        assert_eq!(w.cut_tail(), 3);
+        w.append(&Entry::Resumed { step: 1 }).unwrap();
+        assert_eq!(read_record(&path).unwrap().entries, vec![Entry::Resumed { step: 1 }]);
+        std::fs::write(&path, b"not a record at all").unwrap();
+        let err = RecordWriter::open(&path).err().expect("refused");
+        assert!(err.to_string().contains("bad magic"), "{err}");
+        assert_eq!(std::fs::read(&path).unwrap(), b"not a record at all", "left as it was");
     }
 
     #[test]

@@ -43,7 +43,8 @@ pub struct RobotTruth {
     /// Applied `v` (m/s) and `omega` (rad/s).
     pub v: f64,
     pub omega: f64,
-    /// 1 if the world applied the safe fallback (stop) because no valid command came.
+    /// 1 if the world applied its fallback (`--fallback`: stop, or hold then stop)
+    /// because no valid command came.
     pub fallback: u32,
     pub reserved: u32,
     /// What the agent reported with its command (zeroed under fallback).
@@ -61,6 +62,17 @@ pub struct Frame {
 impl Frame {
     pub fn obstacles(&self) -> &[ObstacleTruth] {
         &self.header.obstacles[..(self.header.obstacle_count as usize).min(MAX_SENSED_OBSTACLES)]
+    }
+
+    /// Whether every quantity the monitor checks is a finite number (a frame that is not
+    /// cannot come from an integrator that refuses NaN commands, and would pass every
+    /// `margin < 0` test unseen).
+    pub fn is_finite(&self) -> bool {
+        let h = &self.header;
+        let header = h.time.is_finite()
+            && h.target.iter().all(|x| x.is_finite())
+            && self.obstacles().iter().all(|o| o.radius.is_finite() && o.position.iter().all(|x| x.is_finite()));
+        header && self.robots.iter().all(|r| r.pose.iter().chain([&r.v, &r.omega]).all(|x| x.is_finite()))
     }
 }
 
