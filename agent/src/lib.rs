@@ -2,6 +2,7 @@
 //! [`transport`] connects it to the world over iceoryx2.
 
 pub mod controller;
+pub mod reading;
 pub mod transport;
 
 pub use controller::{Controller, Output};

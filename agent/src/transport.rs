@@ -1,8 +1,9 @@
 //! The agent's side of the iceoryx2 transport: find the run, take the scenario, then
 //! answer each sensor reading with a command until the world ends the run.
 
-use crate::Controller;
+use crate::{reading, Controller};
 use anyhow::{bail, Context};
+use enclose_common::drops::DropCounts;
 use enclose_common::ipc::{self as bus, event, Names, Reach};
 use enclose_common::watch::WorldWatch;
 use enclose_common::msg::agent_to_world::Command;
@@ -84,16 +85,20 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
     tracing::info!(robot, run, n, "agent joined the run");
     let mut watch = WorldWatch::new("publishing nothing until it is back");
     let mut last_step: Option<u64> = None;
+    let mut dropped = DropCounts::default();
     loop {
         if bus::termination_requested() {
-            return Ok(Ending::Terminated);
+            return Ok(ending(Ending::Terminated, &dropped));
         }
         let mut ended = false;
         bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
-        // Only the newest reading matters; older ones are stale.
+        // Only the newest valid reading matters; older ones are stale.
         let mut newest = None;
         while let Some(s) = sensor.receive().with_context(|| format!("receiving on {}", names.sensor(robot)))? {
-            newest = Some(*s.payload());
+            match reading::refusal(s.payload(), robot) {
+                Some(kind) => dropped.add("agent", kind, 1),
+                None => newest = Some(*s.payload()),
+            }
         }
         if let Some(reading) = newest {
             watch.heard(reading.step);
@@ -107,16 +112,26 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
             answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;
         }
         if ended {
-            return Ok(Ending::RunEnded);
+            return Ok(ending(Ending::RunEnded, &dropped));
         }
         watch.check(node, || sensor_service.dynamic_config().number_of_publishers());
         if watch.silence() > timeouts.world_silence {
+            ending(Ending::Terminated, &dropped);
             bail!("no sensor reading for {:?}: the world of run {run:?} is gone and did not come back", timeouts.world_silence);
         }
     }
 }
 
-/// Computes and publishes the command answering `reading`.
+/// Logs what the agent dropped over the run (each kind was logged once when first seen).
+fn ending(ending: Ending, dropped: &DropCounts) -> Ending {
+    if !dropped.is_empty() {
+        tracing::warn!(dropped = ?dropped.kinds(), "sensor readings dropped over the run");
+    }
+    ending
+}
+
+/// Computes and publishes the command answering `reading` (one that
+/// [`reading::refusal`] let through).
 fn answer(
     controller: &mut Controller,
     reading: &SensorReading,
@@ -128,10 +143,6 @@ fn answer(
     let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "reading_received");
-    }
-    if reading.version != PROTOCOL_VERSION {
-        tracing::warn!(version = reading.version, "dropping a sensor reading of another protocol version");
-        return Ok(());
     }
     let started = Instant::now();
     let out = controller.step(reading);

@@ -5,6 +5,7 @@ use crate::summary::Summary;
 use crate::{Monitor, OutputRates};
 use anyhow::Context;
 use enclose_common::ipc::{self as bus, event, Names, Reach};
+use enclose_common::drops::DropCounts;
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
@@ -37,8 +38,8 @@ pub enum MonitorEnding {
 pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
     let Some(joined) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
     let (scenario, announcement) = (joined.scenario, joined.announcement);
-    let mut dropped = Dropped::default();
-    dropped.add("monitor_undecodable_announcement", joined.undecodable);
+    let mut dropped = DropCounts::default();
+    dropped.add("monitor", "monitor_undecodable_announcement", joined.undecodable);
     let names = Names::new(run);
     let frames_service = node
         .service_builder(&names.frames())
@@ -67,14 +68,14 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         let mut got = 0u64;
         while let Some(sample) = frames.receive()? {
             if sample.user_header().version != PROTOCOL_VERSION {
-                dropped.add("monitor_wrong_version", 1);
+                dropped.add("monitor", "monitor_wrong_version", 1);
                 continue;
             }
             frame.header = *sample.user_header();
             frame.robots.clear();
             frame.robots.extend_from_slice(sample.payload());
             if let Some(kind) = monitor.observe(&frame)? {
-                dropped.add(kind, 1);
+                dropped.add("monitor", kind, 1);
             }
             got += 1;
         }
@@ -89,7 +90,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
                         Ok(r) => return Ok(r),
                         Err(e) => {
                             tracing::debug!("{e}");
-                            dropped.add("monitor_undecodable_report", 1);
+                            dropped.add("monitor", "monitor_undecodable_report", 1);
                         }
                     },
                     Ok(None) => return Err("nothing received yet".to_string()),
@@ -115,30 +116,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     }
 }
 
-/// Messages the monitor dropped, by kind (as named in `summary.json`'s
-/// `dropped_messages`), each kind logged once.
-#[derive(Debug, Default)]
-struct Dropped(std::collections::BTreeMap<&'static str, u64>);
-
-impl Dropped {
-    fn add(&mut self, kind: &'static str, count: u64) {
-        if count == 0 {
-            return;
-        }
-        let n = self.0.entry(kind).or_insert(0);
-        if *n == 0 {
-            tracing::warn!(kind, "the monitor drops a message (logged once per kind)");
-        }
-        *n += count;
-    }
-
-    fn kinds(&self) -> Vec<(String, u64)> {
-        self.0.iter().map(|(k, n)| (k.to_string(), *n)).collect()
-    }
-}
-
 /// Writes what was received, with a report saying why it is incomplete.
-fn incomplete(monitor: Monitor, why: &str, dropped: Dropped) -> anyhow::Result<Option<MonitorEnding>> {
+fn incomplete(monitor: Monitor, why: &str, dropped: DropCounts) -> anyhow::Result<Option<MonitorEnding>> {
     tracing::warn!(why, "monitor ends the run record early");
     let report = RunReport {
         steps: monitor.frames_seen(),

@@ -40,8 +40,9 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     for (kind, at_least) in [("wrong_version", 50), ("stale_step", 50), ("non_finite_command", 100), ("unknown_robot", 50)] {
         assert!(dropped[kind].as_u64().unwrap_or(0) >= at_least, "{kind}: {dropped}");
     }
-    // The monitor refused the three bad frames (one would have crashed its checker).
-    for kind in ["monitor_wrong_version", "monitor_wrong_robot_count", "monitor_out_of_order"] {
+    // The monitor refused the four bad frames (one would have crashed its checker, one
+    // would have passed every margin test as NaN).
+    for kind in ["monitor_wrong_version", "monitor_wrong_robot_count", "monitor_non_finite_frame", "monitor_out_of_order"] {
         assert_eq!(dropped[kind], 1, "{kind}: {dropped}");
     }
     // The undecodable announcement reaches a joiner only if it comes before the world's
@@ -50,10 +51,19 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     // Logged once per kind, not once per message.
     let world_log = log(d, "world.jsonl");
     let kinds = dropped.as_object().unwrap().keys().filter(|k| !k.starts_with("monitor_")).count();
-    assert_eq!(world_log.matches("dropping a command (logged once per kind)").count(), kinds, "{dropped}");
+    assert_eq!(world_log.matches("dropping a message (logged once per kind)").count(), kinds, "{dropped}");
     let monitor_kinds = dropped.as_object().unwrap().keys().filter(|k| k.starts_with("monitor_")).count();
     let monitor_log = log(d, "monitor.jsonl");
-    assert_eq!(monitor_log.matches("the monitor drops a message (logged once per kind)").count(), monitor_kinds, "{dropped}");
+    assert_eq!(monitor_log.matches("dropping a message (logged once per kind)").count(), monitor_kinds, "{dropped}");
+    // Robot 2's agent dropped the fake readings, each kind logged once and counted in
+    // its log at the end, and none of them reset or poisoned its controller.
+    let agent2 = log(d, "agent-2.jsonl");
+    for kind in ["agent_wrong_version", "agent_non_finite_reading", "agent_wrong_robot"] {
+        assert_eq!(agent2.matches(&format!("\"kind\":\"{kind}\"")).count(), 1, "{kind}: {agent2}");
+    }
+    assert!(agent2.contains("sensor readings dropped over the run"), "{agent2}");
+    assert!(!agent2.contains("readings jumped"), "a fake reading restarted the observer: {agent2}");
+    assert!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap() <= 50, "at most one fallback per injected step: {:#}", v["fallbacks"]);
     for i in 1..=5 {
         let a = log(d, &format!("agent-{i}.jsonl"));
         assert!(a.matches("dropping an announcement that fails to decode").count() <= 1, "agent {i}");

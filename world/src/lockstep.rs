@@ -3,6 +3,7 @@
 
 use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
+use enclose_common::drops::DropCounts;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
 use serde::{Deserialize, Serialize};
@@ -50,7 +51,7 @@ struct Ledger {
     open: BTreeMap<u32, Outage>,
     closed: Vec<Outage>,
     fallback_steps: u64,
-    dropped: BTreeMap<String, u64>,
+    dropped: DropCounts,
 }
 
 impl Ledger {
@@ -71,11 +72,7 @@ impl Ledger {
     }
 
     fn drop_message(&mut self, kind: &str) {
-        let n = self.dropped.entry(kind.to_string()).or_insert(0);
-        if *n == 0 {
-            tracing::warn!(kind, "dropping a command (logged once per kind)");
-        }
-        *n += 1;
+        self.dropped.add("world", kind, 1);
     }
 }
 
@@ -303,7 +300,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         wall_seconds: wall_before + started.elapsed().as_secs_f64(),
         fallback_steps: ledger.fallback_steps,
         outages,
-        dropped: ledger.dropped.into_iter().collect(),
+        dropped: ledger.dropped.kinds(),
         unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
         resumed_from,
     };

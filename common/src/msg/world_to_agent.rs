@@ -77,6 +77,16 @@ impl SensorReading {
     pub fn sensed_obstacles(&self) -> &[SensedObstacle] {
         &self.obstacles[..(self.obstacle_count as usize).min(MAX_SENSED_OBSTACLES)]
     }
+
+    /// Whether every number the agent uses is finite (a NaN taken in would stay in its
+    /// observer and dead reckoning for good).
+    pub fn is_finite(&self) -> bool {
+        let vectors = [self.target, self.neighbour].into_iter().chain(self.sensed_obstacles().iter().map(|o| o.offset));
+        self.time.is_finite()
+            && self.heading.is_finite()
+            && self.sensed_obstacles().iter().all(|o| o.radius.is_finite())
+            && vectors.flatten().all(f64::is_finite)
+    }
 }
 
 /// Sent once per run (and kept as history for late joiners): what an agent needs besides

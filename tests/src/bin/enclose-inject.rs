@@ -6,8 +6,12 @@
 //! 2. once the world's `status` file shows `--after-step`, for each of robot I's first
 //!    `--count` readings: a command of the wrong protocol version, one for the previous
 //!    step, one with v = NaN, one with omega = inf, and one for a robot the run does not
-//!    have; and, with the first reading, three frames on the monitor's topic: one of the
-//!    wrong protocol version, one with one robot, and one of a step long past;
+//!    have; on robot I's sensor topic, beside the world's reading, one of the wrong
+//!    protocol version, one with a NaN heading or one addressed to another robot, in
+//!    turn; and,
+//!    with the first reading, four frames on the monitor's topic: one of the wrong
+//!    protocol version, one with one robot, one with a NaN target and one of a step long
+//!    past;
 //! 3. it stays until the world's status says the run finished (its samples live in its
 //!    memory).
 //!
@@ -79,7 +83,9 @@ fn main() -> anyhow::Result<()> {
     std::fs::write(args.run_dir.join("inject.ready"), "announcement\n")?;
 
     wait_for_step(&args.run_dir, args.after_step, deadline)?;
-    let sensor = node.service_builder(&names.sensor(args.robot)).publish_subscribe::<SensorReading>().open()?.subscriber_builder().create()?;
+    let sensor_service = node.service_builder(&names.sensor(args.robot)).publish_subscribe::<SensorReading>().open()?;
+    let sensor = sensor_service.subscriber_builder().create()?;
+    let fake_readings = sensor_service.publisher_builder().create()?;
     let wake = ipc::event_listener(&node, &names.robot_wake(args.robot), Reach::Open)?;
     let commands = node.service_builder(&names.commands()).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
     let ready = ipc::event_notifier(&node, &names.commands_ready(), Reach::Open)?;
@@ -100,6 +106,16 @@ fn main() -> anyhow::Result<()> {
         ipc::timed_wait(&wake, Duration::from_millis(100), |_| {})?;
         while let Some(s) = sensor.receive()? {
             let r = *s.payload();
+            if r.version != PROTOCOL_VERSION || r.robot as usize != args.robot || !r.is_finite() {
+                continue; // one of ours
+            }
+            // One per reading, kinds in turn: the agent's buffer keeps the newest two.
+            let fake = match answered % 3 {
+                0 => SensorReading { version: PROTOCOL_VERSION + 1, ..r },
+                1 => SensorReading { heading: f64::NAN, ..r },
+                _ => SensorReading { robot: r.robot % args.robots as u32 + 1, ..r },
+            };
+            fake_readings.send_copy(fake)?;
             if answered == 0 {
                 let one = [RobotTruth::default()];
                 let n = args.robots;
@@ -108,6 +124,7 @@ fn main() -> anyhow::Result<()> {
                 for (h, robots) in [
                     (FrameHeader { version: PROTOCOL_VERSION + 1, ..header }, &one[..]),
                     (FrameHeader { robot_count: 1, ..header }, &one[..]),
+                    (FrameHeader { target: [f64::NAN, 0.0], ..header }, &all[..]),
                     (header, &all[..]),
                 ] {
                     let mut f = frames.loan_slice_uninit(robots.len())?;
