@@ -39,6 +39,10 @@ impl Link for InProcessLink {
     }
 
     fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        // Ctrl-C or SIGTERM: stop, and the monitor writes the summary so far.
+        if step.is_multiple_of(1024) && enclose_common::ipc::termination_requested() {
+            return Ok(Flow::Stop);
+        }
         for ((agent, reading), slot) in self.agents.iter_mut().zip(&self.readings).zip(out.iter_mut()) {
             let o = agent.step(reading);
             *slot = Some(Command {

@@ -240,6 +240,10 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         if traced {
             tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "commands_received");
         }
+        if flow == Flow::Stop {
+            // Terminated while collecting: step `step` is not applied, nor anyone stopped.
+            break;
+        }
         for (i, slot) in commands.iter().enumerate() {
             let robot = (i + 1) as u32;
             applied[i] = match slot {
@@ -260,9 +264,6 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
                     fallback(last_valid[i], step)
                 }
             };
-        }
-        if flow == Flow::Stop {
-            break;
         }
         world.frame_into(&applied, &mut frame);
         frame.header.incarnation = resumed_from.len() as u32;

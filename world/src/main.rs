@@ -194,6 +194,7 @@ fn run(args: &Args, scenario: Scenario) -> anyhow::Result<()> {
     let toml_path = args.run_dir.join("scenario.toml");
     std::fs::write(&toml_path, scenario.to_toml()).with_context(|| format!("writing {}", toml_path.display()))?;
     if args.in_process {
+        ipc::install_signal_handling();
         let run_id = format!("{}#{epoch}", args.run);
         let monitor = Monitor::create(&args.run_dir, &scenario, OutputRates::default(), &run_id)?;
         let mut link = InProcessLink::new(&scenario, monitor);

@@ -247,6 +247,10 @@ impl Link for IpcLink {
     }
 
     fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        // Checked every step, not only in waits: with every agent absent no step waits.
+        if bus::termination_requested() {
+            return Ok(Flow::Stop);
+        }
         let started = Instant::now();
         let deadline = started + self.timeouts.command;
         if step.is_multiple_of(ANNOUNCE_EVERY) {
