@@ -110,8 +110,10 @@ remove_leftovers() {
 }
 interrupted() {
   echo >&2; echo "launch_swarm.sh: interrupted, stopping every process" >&2
+  [ -n "$sleeper" ] && kill "$sleeper" 2>/dev/null
   # The world first: it ends the run, so the monitor writes a summary of what was done.
-  if [ -n "${world_pid:-}" ]; then
+  # (Not a world the chaos schedule killed and reaped: its PID may be reused.)
+  if [ -n "${world_pid:-}" ] && child_running "$world_pid"; then
     kill -TERM "$world_pid" 2>/dev/null
     wait_gone 30 "$world_pid" ${monitor_pid:-}
   fi
@@ -124,7 +126,7 @@ trap interrupted INT TERM
 
 if [ $in_process = 1 ]; then
   "$bin/enclose-world" "${world_args[@]}" --in-process &
-  pids+=($!)
+  world_pid=$!; pids+=($world_pid)
   wait "${pids[0]}"; status=$?
   pids=()
 else

@@ -20,6 +20,7 @@
 chaos_every="" chaos_down=2 chaos_seed=1 chaos_target=agents chaos_until=""
 restart_policy=no restart_max=5 restart_backoff=1
 declare -A agent_pid=() restarts=() given_up=() exit_status=()
+sleeper=""   # PID of a backoff sleep in progress
 
 spec_error() { echo "launch_swarm.sh: $1" >&2; exit 2; }
 
@@ -86,6 +87,14 @@ at_or_after() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a >= b) }'; }
 start_agent() {
   "${pin[@]}" "$bin/enclose-agent" --robot "$1" --run "$run" --run-dir "$out" 2>>"$out/logs/agent-$1.stderr" &
   agent_pid[$1]=$!; pids+=($!)
+}
+
+# child_running PID: PID is one of the run's processes, not yet reaped, and alive (a
+# reaped PID may have been reused by another process).
+child_running() {
+  local p
+  for p in "${pids[@]}"; do [ "$p" = "$1" ] && { kill -0 "$1" 2>/dev/null; return; }; done
+  return 1
 }
 
 # reap PID: waits for a process known to have ended, keeps its exit status in
@@ -161,8 +170,16 @@ supervise() {
         next_kill=1e300
         continue
       fi
-      pick_victim; pid=$(pid_of "$down_name")
-      if kill -0 "$pid" 2>/dev/null; then kill -KILL "$pid" 2>/dev/null; reap "$pid"; fi
+      pick_victim
+      if [ -n "${given_up[$down_name]:-}" ]; then
+        # It exited and is not restarted: its PID may belong to another process by now.
+        log_event skip "$down_name" "not running (exited, not restarted); no kill"
+        down_name=""
+        next_kill=$(awk -v a="$next_kill" -v b="$chaos_every" 'BEGIN { print a + b }')
+        continue
+      fi
+      pid=$(pid_of "$down_name")
+      if child_running "$pid"; then kill -KILL "$pid" 2>/dev/null; reap "$pid"; fi
       log_event kill "$down_name" "SIGKILL by the chaos schedule"
       back_at=$(awk -v a="$t" -v b="$chaos_down" 'BEGIN { print a + b }')
       back_wall=$(awk -v a="$(now)" -v b="$chaos_down" 'BEGIN { printf "%.6f", a + b }')
@@ -178,12 +195,17 @@ supervise() {
       [ -n "${given_up[$name]:-}" ] && continue
       pid=$(pid_of "$name")
       kill -0 "$pid" 2>/dev/null && continue
-      [ "$name" != world ] && [ "$restart_policy" != on-failure ] && continue
       reap "$pid"; status=$?
       if [ "$name" = world ] && { [ "$status" = 0 ] || [ "$restart_policy" != on-failure ]; }; then
         world_status=$status; break
       fi
+      # An agent's 0 is the end of the run; anything else without a policy is recorded.
       [ "$status" = 0 ] && { given_up[$name]=1; continue; }
+      if [ "$restart_policy" != on-failure ]; then
+        log_event exited "$name" "exit status $status; not restarted (--restart no)"
+        given_up[$name]=1
+        continue
+      fi
       restarts[$name]=$(( ${restarts[$name]:-0} + 1 ))
       if [ "${restarts[$name]}" -gt "$restart_max" ]; then
         log_event gave-up "$name" "exit status $status; restart limit $restart_max reached"
@@ -191,7 +213,9 @@ supervise() {
         [ "$name" = world ] && { world_status=$status; break; }
         continue
       fi
-      sleep "$restart_backoff"
+      # In the background, so that a Ctrl-C during the backoff is handled at once.
+      sleep "$restart_backoff" & sleeper=$!
+      wait "$sleeper"; sleeper=""
       restart_process "$name"; log_event restart "$name" "exit status $status (restart ${restarts[$name]} of $restart_max)"
     done
     sleep 0.02

@@ -233,3 +233,24 @@ fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
     assert!(faults[0]["resumed_t"].as_f64().is_some(), "agent 2 came back: {faults:?}");
     assert_recovered_without_collision(&v);
 }
+
+#[test]
+fn launcher_sigterm_during_a_restart_backoff_stops_within_five_seconds() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("backoff");
+    let mut l = Guarded::spawn(
+        launcher().args(["--run", &run, "--duration", "200", "--restart", "on-failure,backoff=30s", "--out"]).arg(dir.path()),
+    );
+    wait_until_step(dir.path(), 2_000);
+    let victim = pid_of(&run, "--robot 3 ").expect("agent 3 runs");
+    assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
+    // The supervisor notices within its 20 ms loop and sleeps out its 30 s backoff.
+    std::thread::sleep(Duration::from_millis(500));
+    let t = Instant::now();
+    assert!(Command::new("kill").args(["-TERM", &l.pid().to_string()]).status().unwrap().success());
+    l.wait_for(Duration::from_secs(10)).expect("launcher exits");
+    assert!(t.elapsed() < Duration::from_secs(5), "took {:?}: the backoff held up the signal", t.elapsed());
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    assert_eq!(summary(dir.path())["verdict"], "fail", "agent 3's outage is in the partial summary");
+}
