@@ -22,11 +22,11 @@ struct Args {
     #[arg(long, default_value = ".")]
     run_dir: PathBuf,
     /// Seconds to look for the run before giving up.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
     /// Seconds to wait for a lost world (killed, restarting from its snapshot) to come
     /// back before giving up on the run.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     world_timeout: f64,
     /// Log the timing events of every N-th step (0: none).
     #[arg(long, default_value_t = 10_000)]

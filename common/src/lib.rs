@@ -3,6 +3,7 @@
 //!
 //! Nothing in [`math`] or [`scenario`] touches IPC; [`msg`] only defines the payloads.
 
+pub mod cli;
 pub mod drops;
 pub mod ipc;
 pub mod kinematics;

@@ -29,17 +29,17 @@ struct Args {
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show"])]
     latency: Option<PathBuf>,
     /// Seconds to look for the run before giving up.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
     /// Seconds to wait for a lost world (killed, restarting from its snapshot) to come
     /// back before ending the record as incomplete.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     world_timeout: f64,
     /// Simulated seconds between rows of margins.csv.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = enclose_common::cli::seconds)]
     csv_interval: f64,
     /// Simulated seconds between frames kept in record.bin.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = enclose_common::cli::seconds)]
     record_interval: f64,
 }
 

@@ -117,6 +117,14 @@ fn missing_file_and_bad_arguments() {
     let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "1", "--print-scenario"]), Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("n >= 2"));
+    // A time flag out of range is refused up front, not a panic inside Duration.
+    for (binary, flag) in [("enclose-agent", "--connect-timeout=-1"), ("enclose-world", "--command-timeout=1e30"), ("enclose-monitor", "--world-timeout=nan")] {
+        let out = run_bounded(Command::new(bin(binary)).args(["--run", "x", flag]), Duration::from_secs(20));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{binary} {flag}: {err}");
+        let name = flag.split('=').next().unwrap();
+        assert!(err.contains(name) && err.contains("finite, not negative") && !err.contains("panicked"), "{err}");
+    }
 }
 
 #[test]

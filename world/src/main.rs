@@ -48,13 +48,13 @@ struct Args {
     #[arg(long)]
     in_process: bool,
     /// Seconds to wait for every agent and the monitor to connect.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
     /// Seconds to wait for the commands of one step before stopping missing robots.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = enclose_common::cli::seconds)]
     command_timeout: f64,
     /// Seconds to wait for a lagging monitor before giving up.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     monitor_timeout: f64,
     /// Log the timing events of every N-th step (0: none).
     #[arg(long, default_value_t = 10_000)]
@@ -67,11 +67,11 @@ struct Args {
     #[arg(long, default_value = "stop", value_parser = ["stop", "hold"])]
     fallback: String,
     /// Longest hold of the last inputs under --fallback hold (simulated seconds).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = enclose_common::cli::seconds)]
     hold_limit: f64,
     /// Simulated seconds between snapshots in the run directory (world-snapshot.bin),
     /// from which a restarted world resumes with --resume.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = enclose_common::cli::seconds)]
     snapshot_every: f64,
     /// Resume the run from the latest snapshot in --run-dir (after the world of the run
     /// was killed): agents and monitor still running carry on with it.
