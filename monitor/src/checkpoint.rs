@@ -30,11 +30,16 @@ pub fn save(dir: &Path, run: &str, scenario_toml: &str, summary: &SummaryBuilder
     std::fs::rename(tmp, path(dir))
 }
 
-/// The saved state, if `dir` holds a checkpoint of this very run and scenario.
-pub fn load(dir: &Path, run: &str, scenario_toml: &str) -> Option<SummaryBuilder> {
+/// The saved state, if `dir` holds a checkpoint of this very run and scenario (of `n`
+/// robots) that is whole.
+pub fn load(dir: &Path, run: &str, scenario_toml: &str, n: usize) -> Option<SummaryBuilder> {
     let bytes = std::fs::read(path(dir)).ok()?;
     match codec::decode::<Checkpoint>("monitor checkpoint", &bytes) {
-        Ok(c) if c.run == run && c.scenario_toml == scenario_toml => Some(c.summary),
+        Ok(c) if c.run == run && c.scenario_toml == scenario_toml && c.summary.is_consistent(n) => Some(c.summary),
+        Ok(c) if c.run == run && c.scenario_toml == scenario_toml => {
+            tracing::warn!("ignoring {}: its state does not fit a run of {n} robots", path(dir).display());
+            None
+        }
         Ok(_) => None,
         Err(e) => {
             tracing::warn!("ignoring {}: {e}", path(dir).display());

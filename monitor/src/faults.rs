@@ -35,6 +35,12 @@ fn inside(m: &RobotMargins, leader: bool) -> bool {
 }
 
 impl FaultTracker {
+    /// Whether a state read back from a checkpoint can be folded into: each open outage
+    /// points at a record, and there are at most `n` robots.
+    pub fn is_consistent(&self, n: usize) -> bool {
+        self.open.len() <= n && self.open.iter().flatten().all(|&k| k < self.records.len())
+    }
+
     /// Folds in one frame.
     pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) {
         if self.open.len() < margins.len() {
@@ -141,5 +147,14 @@ mod tests {
         f.add(&frame(0, true), &[margins(false)], 2);
         f.add(&frame(1, false), &[margins(false)], 2);
         assert_eq!(f.records()[0].recovery_seconds, None);
+    }
+
+    #[test]
+    fn a_tracker_read_back_must_point_at_its_own_records() {
+        assert!(FaultTracker::default().is_consistent(5));
+        let dangling = FaultTracker { records: Vec::new(), open: vec![None, Some(0)] };
+        assert!(!dangling.is_consistent(5), "an open outage without its record would panic on the next frame");
+        let too_many = FaultTracker { records: Vec::new(), open: vec![None; 6] };
+        assert!(!too_many.is_consistent(5));
     }
 }

@@ -129,7 +129,7 @@ impl Monitor {
         let csv_path = dir.join("margins.csv");
         let record_path = dir.join("record.bin");
         let scenario_toml = scenario.to_toml();
-        let resumed = checkpoint::load(dir, run, &scenario_toml);
+        let resumed = checkpoint::load(dir, run, &scenario_toml, scenario.robot_count());
         if resumed.is_none() {
             for p in [&csv_path, &record_path] {
                 match std::fs::remove_file(p) {

@@ -202,6 +202,13 @@ impl Default for SummaryBuilder {
     }
 }
 
+impl SummaryBuilder {
+    /// Whether a checkpoint's state fits a run of `n` robots (a damaged one is ignored).
+    pub fn is_consistent(&self, n: usize) -> bool {
+        self.faults.is_consistent(n)
+    }
+}
+
 /// The monitor's restarts plus those only the world's report knows of (a restart before
 /// the monitor joined, or one whose frames the monitor never saw go back).
 fn with_reported_restarts(mut seen: Vec<WorldRestart>, report: &RunReport, dt: f64) -> Vec<WorldRestart> {

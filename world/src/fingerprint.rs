@@ -36,6 +36,14 @@ impl Fingerprint {
         }
     }
 
+    /// Whether the state can be a saved one (a snapshot is checked before it is used).
+    pub fn check(&self) -> Result<(), String> {
+        if self.pending_steps >= BLOCK_STEPS {
+            return Err(format!("its fingerprint block holds {} steps, a block has {BLOCK_STEPS}", self.pending_steps));
+        }
+        Ok(())
+    }
+
     fn link(&self) -> [u8; 32] {
         let mut h = blake3::Hasher::new();
         h.update(&self.chain);
@@ -90,5 +98,14 @@ mod tests {
         swapped.swap(3, 4);
         assert_ne!(hex(&swapped), base);
         assert_ne!(hex(&all[..1499]), base, "a shorter trajectory differs");
+    }
+
+    #[test]
+    fn a_saved_state_with_an_overfull_block_is_refused() {
+        let mut f = Fingerprint::default();
+        steps(1500).iter().for_each(|b| f.add_step(b));
+        assert_eq!(f.check(), Ok(()));
+        f.pending_steps = BLOCK_STEPS;
+        assert!(f.check().unwrap_err().contains("1024 steps"));
     }
 }

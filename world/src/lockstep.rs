@@ -98,6 +98,22 @@ impl LoopState {
         self.resumed_from.push(step);
         self
     }
+
+    /// Whether the state fits a run of `n` robots at step `step` (a snapshot is checked
+    /// before it is used): nothing non-finite may reach the integrator through `hold`.
+    pub fn check(&self, n: usize, step: u64) -> Result<(), String> {
+        if self.last_valid.len() > n {
+            return Err(format!("it holds last inputs of {} robots, the scenario has {n}", self.last_valid.len()));
+        }
+        let bad = |(v, omega, at): &(f64, f64, u64)| !v.is_finite() || !omega.is_finite() || *at > step;
+        if let Some(i) = self.last_valid.iter().position(|l| l.as_ref().is_some_and(bad)) {
+            return Err(format!("robot {}'s last valid inputs are not finite or lie after step {step}", i + 1));
+        }
+        if let Some(w) = self.resumed_from.iter().find(|&&k| k > step) {
+            return Err(format!("it says it was resumed from step {w}, after its own step {step}"));
+        }
+        Ok(())
+    }
 }
 
 /// Where and how often [`run`] writes its snapshot.
@@ -470,5 +486,16 @@ mod tests {
         let mut again = resumed.frames.clone();
         again.iter_mut().for_each(|f| f.header.incarnation = 0);
         assert_eq!(again[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
+    }
+
+    #[test]
+    fn a_saved_loop_state_must_fit_its_run() {
+        let state = |last_valid, resumed_from| LoopState { last_valid, resumed_from, ..LoopState::default() };
+        assert_eq!(state(vec![Some((0.5, 0.1, 90)), None], vec![40]).check(2, 100), Ok(()));
+        let err = |s: LoopState| s.check(2, 100).unwrap_err();
+        assert!(err(state(vec![None; 3], vec![])).contains("3 robots"));
+        assert!(err(state(vec![None, Some((f64::NAN, 0.0, 5))], vec![])).contains("robot 2's last valid inputs"));
+        assert!(err(state(vec![Some((0.1, 0.0, 101))], vec![])).contains("after step 100"));
+        assert!(err(state(vec![], vec![150])).contains("resumed from step 150"));
     }
 }

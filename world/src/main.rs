@@ -122,6 +122,8 @@ fn resume(args: &Args, given: Scenario) -> anyhow::Result<(World, u64, LoopState
         return Err(SnapshotError::OtherScenario { path }.into());
     }
     let step = snap.world.step;
+    let n = scenario.robot_count();
+    snap.progress.check(n, step).map_err(|reason| SnapshotError::Inconsistent { path: path.clone(), reason })?;
     let world = World::restore(scenario, snap.world).map_err(|reason| SnapshotError::Inconsistent { path, reason })?;
     tracing::warn!(step, time = world.time(), "world resumed from its snapshot");
     Ok((world, snap.epoch, snap.progress.resuming(step)))

@@ -71,6 +71,7 @@ impl World {
         if let Some(i) = state.poses.iter().position(|p| ![p.x, p.y, p.theta].iter().all(|x| x.is_finite())) {
             return Err(format!("robot {}'s pose is not finite", i + 1));
         }
+        state.fingerprint.check()?;
         Ok(Self { scenario, poses: state.poses, step: state.step, fingerprint: state.fingerprint, hash_buffer: Vec::new() })
     }
 
