@@ -6,6 +6,7 @@
 //! restarts. Service names all start with `enclose/<run>/`.
 
 use iceoryx2::prelude::*;
+use crate::msg::world_to_agent::RunAnnouncement;
 
 /// Event ids on a robot's wake-up service and on the monitor's.
 pub mod event {
@@ -275,11 +276,19 @@ pub struct Joined {
     pub undecodable: u64,
 }
 
+/// Of an announcement kept so far and one just received, the one to keep: the first of
+/// this protocol version, else the latest of another.
+fn preferred(kept: Option<RunAnnouncement>, got: RunAnnouncement) -> RunAnnouncement {
+    match kept {
+        Some(k) if k.version == crate::msg::PROTOCOL_VERSION => k,
+        _ => got,
+    }
+}
+
 /// Like [`receive_scenario`], with the whole announcement (epoch, snapshot interval). A
 /// payload on the announcement topic that fails to decode (not from a world of this
 /// protocol) is dropped, counted and logged once; the wait goes on for a valid one.
 pub fn receive_announcement(node: &Node<ipc::Service>, run: &str, timeout: std::time::Duration) -> Result<Option<Joined>, JoinError> {
-    use crate::msg::world_to_agent::RunAnnouncement;
     let names = Names::new(run);
     let service = names.announcement();
     let opened = retry(node, run, &format!("service {service}"), timeout, || {
@@ -292,13 +301,15 @@ pub fn receive_announcement(node: &Node<ipc::Service>, run: &str, timeout: std::
         .map_err(|e| JoinError::Ipc { run: run.into(), detail: format!("subscribing to {service}: {e:?}") })?;
     let mut undecodable = 0u64;
     // Drain what is there (the history of every publisher on the topic): the first
-    // valid announcement wins, every payload that fails to decode is counted.
+    // announcement of this protocol version wins, every payload that fails to decode is
+    // counted; one of another version only if there is nothing else (a world binary of
+    // another version: a clear error at once rather than a wait to the timeout).
     let got = retry(node, run, "a decodable run announcement", timeout, || {
         let mut found = None;
         loop {
             match sub.receive() {
                 Ok(Some(s)) => match crate::msg::codec::decode::<RunAnnouncement>("run announcement", s.payload()) {
-                    Ok(a) => found = found.or(Some(a)),
+                    Ok(a) => found = Some(preferred(found.take(), a)),
                     Err(e) => {
                         if undecodable == 0 {
                             tracing::warn!(service = %service, "dropping an announcement that fails to decode (logged once): {e}");
@@ -323,6 +334,16 @@ pub fn receive_announcement(node: &Node<ipc::Service>, run: &str, timeout: std::
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_announcement_of_this_version_wins_whatever_the_order() {
+        let a = |version, run: &str| RunAnnouncement { version, run: run.into(), epoch: 0, snapshot_every: 0, scenario_toml: String::new() };
+        let (ours, other) = (crate::msg::PROTOCOL_VERSION, crate::msg::PROTOCOL_VERSION + 1);
+        assert_eq!(preferred(Some(a(other, "x")), a(ours, "world")).run, "world");
+        assert_eq!(preferred(Some(a(ours, "world")), a(other, "x")).run, "world");
+        assert_eq!(preferred(Some(a(ours, "world")), a(ours, "later")).run, "world", "the first one stays");
+        assert_eq!(preferred(None, a(other, "x")).version, other, "alone, it is kept: a clear version error follows");
+    }
 
     #[test]
     fn run_names() {

@@ -19,6 +19,8 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let run = unique_run("inject");
+    // The agents and monitor join a topic that also holds an announcement of another
+    // protocol version: they take the world's.
     let world = world(&run, d, "2", &[]);
     let mut injector = Guarded::spawn(
         Command::new(bin("enclose-inject")).args(["--run", &run, "--robot", "2", "--count", "50", "--after-step", "6000", "--run-dir"]).arg(d),

@@ -2,7 +2,9 @@
 //! bad-input tests. It joins a run over iceoryx2 as a real process would and sends what
 //! a broken or foreign program could:
 //!
-//! 1. at once, a payload on the run's announcement topic that fails to decode;
+//! 1. at once, on the run's announcement topic, a payload that fails to decode and an
+//!    announcement of another protocol version (each from its own publisher, so that
+//!    both stay in the topic's history for late joiners);
 //! 2. once the world's `status` file shows `--after-step`, for each of robot I's first
 //!    `--count` readings: a command of the wrong protocol version, one for the previous
 //!    step, one with v = NaN, one with omega = inf, and one for a robot the run does not
@@ -22,7 +24,8 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use enclose_common::ipc::{self, Names, Reach};
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
-use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::codec;
+use enclose_common::msg::world_to_agent::{RunAnnouncement, SensorReading};
 use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
 use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -80,6 +83,16 @@ fn main() -> anyhow::Result<()> {
     .context("terminated")?;
     let garbage = announcement.publisher_builder().initial_max_slice_len(16).create()?;
     garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
+    let foreign = RunAnnouncement {
+        version: PROTOCOL_VERSION + 1,
+        run: args.run.clone(),
+        epoch: 0,
+        snapshot_every: 0,
+        scenario_toml: String::new(),
+    };
+    let bytes = codec::encode("run announcement", &foreign)?;
+    let other_version = announcement.publisher_builder().initial_max_slice_len(bytes.len()).create()?;
+    other_version.loan_slice_uninit(bytes.len())?.write_from_slice(&bytes).send()?;
     std::fs::write(args.run_dir.join("inject.ready"), "announcement\n")?;
 
     wait_for_step(&args.run_dir, args.after_step, deadline)?;
