@@ -88,7 +88,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
     let mut dropped = DropCounts::default();
     loop {
         if bus::termination_requested() {
-            return Ok(ending(Ending::Terminated, &dropped));
+            log_drops(&dropped);
+            return Ok(Ending::Terminated);
         }
         let mut ended = false;
         bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
@@ -112,22 +113,22 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
             answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;
         }
         if ended {
-            return Ok(ending(Ending::RunEnded, &dropped));
+            log_drops(&dropped);
+            return Ok(Ending::RunEnded);
         }
         watch.check(node, || sensor_service.dynamic_config().number_of_publishers());
         if watch.silence() > timeouts.world_silence {
-            ending(Ending::Terminated, &dropped);
+            log_drops(&dropped);
             bail!("no sensor reading for {:?}: the world of run {run:?} is gone and did not come back", timeouts.world_silence);
         }
     }
 }
 
 /// Logs what the agent dropped over the run (each kind was logged once when first seen).
-fn ending(ending: Ending, dropped: &DropCounts) -> Ending {
+fn log_drops(dropped: &DropCounts) {
     if !dropped.is_empty() {
         tracing::warn!(dropped = ?dropped.kinds(), "sensor readings dropped over the run");
     }
-    ending
 }
 
 /// Computes and publishes the command answering `reading` (one that
