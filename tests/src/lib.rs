@@ -50,7 +50,23 @@ fn remove_matching(dir: &Path, prefix: &str) {
     }
 }
 
-/// A child process that is killed and reaped when dropped.
+/// Stops `child` the way the launcher stops its processes: SIGTERM (which the launcher
+/// passes on to the run's processes), then SIGKILL after 5 s; then reaps it. A SIGKILL
+/// alone would leave a launcher's world, monitor and agents running until their own
+/// timeouts.
+fn stop(child: &mut Child) {
+    if matches!(child.try_wait(), Ok(None)) {
+        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// A child process that is stopped (SIGTERM, then SIGKILL) and reaped when dropped.
 pub struct Guarded(pub Option<Child>);
 
 impl Guarded {
@@ -62,7 +78,7 @@ impl Guarded {
         self.0.as_ref().expect("running").id()
     }
 
-    /// Waits at most `limit` for the process to exit; kills it if it does not.
+    /// Waits at most `limit` for the process to exit; stops it if it does not.
     pub fn wait_for(&mut self, limit: Duration) -> Option<ExitStatus> {
         let child = self.0.as_mut()?;
         let deadline = Instant::now() + limit;
@@ -72,8 +88,7 @@ impl Guarded {
                 return Some(status);
             }
             if Instant::now() >= deadline {
-                let _ = child.kill();
-                let _ = child.wait();
+                stop(child);
                 self.0 = None;
                 return None;
             }
@@ -85,8 +100,7 @@ impl Guarded {
 impl Drop for Guarded {
     fn drop(&mut self) {
         if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
+            stop(c);
         }
     }
 }
