@@ -35,6 +35,18 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         num(&v, &["wall_seconds"]).unwrap_or(f64::NAN)
     );
     let _ = writeln!(s, "fingerprint {}", v["fingerprint"].as_str().unwrap_or(""));
+    let collisions = count("collision_robots") + count("collision_obstacles");
+    let collision_line = format!(
+        "true collisions: robot-robot {}, robot-obstacle {} robot-steps   min clearance {} / {}",
+        count("collision_robots"),
+        count("collision_obstacles"),
+        extreme(&v, "min_clearance_robots", "m"),
+        extreme(&v, "min_clearance_obstacles", "m")
+    );
+    if collisions > 0 {
+        // The one thing a reader must not miss comes first.
+        let _ = writeln!(s, "COLLISIONS: {collision_line}");
+    }
     let _ = writeln!(s, "violations (robot-steps; every step checked from ground truth):");
     for (label, key, min_key, unit) in [
         ("(6)  distance bounds ", "distance_6", "min_distance_margin_6", "m"),
@@ -45,14 +57,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     ] {
         let _ = writeln!(s, "  {label} {:>8}   min margin {}", count(key), extreme(&v, min_key, unit));
     }
-    let _ = writeln!(
-        s,
-        "  true collisions: robot-robot {}, robot-obstacle {}   min clearance {} / {}",
-        count("collision_robots"),
-        count("collision_obstacles"),
-        extreme(&v, "min_clearance_robots", "m"),
-        extreme(&v, "min_clearance_obstacles", "m")
-    );
+    if collisions == 0 {
+        let _ = writeln!(s, "  {collision_line}");
+    }
     let _ = writeln!(s, "min rho {}", extreme(&v, "min_rho", "m"));
     let _ = writeln!(s, "max |e_alpha| after 10 s {}", extreme(&v, "max_abs_e_alpha_after_10s", "rad"));
     let fe = &v["final_errors"];

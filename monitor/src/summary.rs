@@ -46,6 +46,11 @@ impl Violations {
     pub fn paper_constraints_hold(&self) -> bool {
         self.distance_6 == 0 && self.angle_11 == 0 && self.closing_angle_10 == 0 && self.funnel_14 == 0 && self.obstacle_18 == 0
     }
+
+    /// Robot-steps with a true collision (robot-robot or robot-obstacle discs overlapping).
+    pub fn collisions(&self) -> u64 {
+        self.collision_robots + self.collision_obstacles
+    }
 }
 
 /// Smallest (or largest) values over the run.
@@ -115,7 +120,7 @@ pub struct Summary {
     pub unmonitored_frames: u64,
     pub fingerprint: String,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
-    /// paper was violated and no fallback was used; "incomplete" when it stopped early
+    /// paper was violated, no two discs touched and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
     pub verdict: String,
 }
@@ -314,6 +319,7 @@ impl SummaryBuilder {
         let mut fallbacks = self.fallbacks;
         fallbacks.outages = report.outages.clone();
         let clean = self.violations.paper_constraints_hold()
+            && self.violations.collisions() == 0
             && report.unmonitored_frames == 0
             && self.gaps.is_empty()
             && self.world_restarts.iter().all(|r| r.exact)
@@ -345,5 +351,52 @@ impl SummaryBuilder {
             fingerprint: report.fingerprint.clone(),
             verdict: verdict.to_string(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::checks::Checker;
+    use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+    use enclose_common::msg::PROTOCOL_VERSION;
+    use enclose_common::scenario::paper_section4;
+
+    /// A one-step run of the paper's scenario with the robots at `poses`.
+    fn one_step(poses: &[[f64; 3]]) -> Summary {
+        let mut s = paper_section4();
+        s.duration = s.step;
+        let header = FrameHeader { version: PROTOCOL_VERSION, robot_count: 5, target: [5.0, 5.0], ..FrameHeader::default() };
+        let robots = poses.iter().map(|&pose| RobotTruth { pose, ..RobotTruth::default() }).collect();
+        let frame = Frame { header, robots };
+        let (mut checker, mut margins, mut b) = (Checker::new(&s), Vec::new(), SummaryBuilder::default());
+        for step in 0..=1 {
+            let mut f = frame.clone();
+            f.header.step = step;
+            f.header.time = step as f64 * s.step;
+            checker.check(&f, &mut margins);
+            b.add(&f, &margins, 5);
+        }
+        b.build(&s, &RunReport { steps: 1, mode: "test".into(), ..RunReport::default() })
+    }
+
+    /// Sensor points at `(rho, bearing)` around the target (5, 5), headings 0.
+    fn placed(at: &[(f64, f64)]) -> Vec<[f64; 3]> {
+        let d = paper_section4().sensor_offset;
+        at.iter().map(|&(rho, b): &(f64, f64)| [5.0 + rho * b.cos() - d, 5.0 + rho * b.sin(), 0.0]).collect()
+    }
+
+    #[test]
+    fn a_collision_fails_the_verdict_even_when_every_paper_constraint_holds() {
+        let spread = 1.2566370614359172;
+        let clean = one_step(&placed(&(0..5).map(|i| (5.0, 0.5 + i as f64 * spread)).collect::<Vec<_>>()));
+        assert_eq!(clean.verdict, "pass", "{:?}", clean.violations);
+        // Robots 1 and 2 at rho = 1.6 m (> rho_lo = 1.5 m), 0.6 rad apart (> alpha_lo =
+        // pi/6): (6), (10), (11) and the funnel hold, yet their sensor points are 0.95 m
+        // apart, less than r_1 + r_2 = 1 m (PAPER-NOTES section 4).
+        let hit = one_step(&placed(&[(1.6, 0.5), (1.6, 1.1), (5.0, 2.45), (5.0, 3.8), (5.0, 5.15)]));
+        assert!(hit.violations.paper_constraints_hold(), "{:?}", hit.violations);
+        assert_eq!(hit.violations.collision_robots, 4, "robots 1 and 2, at both steps");
+        assert_eq!(hit.verdict, "fail");
     }
 }
