@@ -73,7 +73,8 @@ world_args=(--run "$run" --run-dir "$out" --progress "${world_extra[@]}")
 [ -n "$duration" ] && world_args+=(--duration "$duration")
 
 # Validate (and learn n) before starting anything: bad input stops here with status 2.
-if ! "$bin/enclose-world" "${world_args[@]}" --print-scenario > "$out/scenario.toml"; then
+mode_flag=(); [ $in_process = 1 ] && mode_flag=(--in-process)
+if ! "$bin/enclose-world" "${world_args[@]}" "${mode_flag[@]}" --print-scenario > "$out/scenario.toml"; then
   exit 2
 fi
 robots=$(grep -c '^\[\[robots\]\]' "$out/scenario.toml")

@@ -2,8 +2,8 @@
 //!
 //! Every process of a run uses the same [`run_config`]: its file prefix isolates the run
 //! (two runs with different names never see each other's services, files or shared
-//! memory) and its limits are sized for [`crate::scenario::MAX_ROBOTS`] robots plus
-//! restarts. Service names all start with `enclose/<run>/`.
+//! memory) and its limits are sized for [`MAX_IPC_ROBOTS`] robots plus restarts. Service
+//! names all start with `enclose/<run>/`.
 
 use iceoryx2::prelude::*;
 use crate::msg::world_to_agent::RunAnnouncement;
@@ -15,6 +15,11 @@ pub mod event {
     /// The run has ended: exit cleanly.
     pub const END: usize = 1;
 }
+
+/// Most robots a distributed run supports: the iceoryx2 limits below are sized for it
+/// (and a robot's number is its event id on the commands-ready service, at most 255).
+/// Larger scenarios (up to [`crate::scenario::MAX_ROBOTS`]) run in-process.
+pub const MAX_IPC_ROBOTS: usize = 64;
 
 static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -137,7 +142,7 @@ pub fn check_run_name(run: &str) -> Result<(), BadRunName> {
 pub fn run_config(run: &str) -> Config {
     let mut c = Config::default();
     c.global.prefix = FileName::new(format!("iox2_enclose_{run}_").as_bytes()).expect("checked run name");
-    let slots = crate::scenario::MAX_ROBOTS + 8;
+    let slots = MAX_IPC_ROBOTS + 8;
     let ps = &mut c.defaults.publish_subscribe;
     ps.max_subscribers = 8;
     ps.max_publishers = slots;

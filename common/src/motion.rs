@@ -89,6 +89,40 @@ impl Motion {
         }
         out
     }
+
+    /// The largest speed the motion ever reaches (m/s): an upper bound for
+    /// `|velocity(t)|` over all `t`.
+    pub fn top_speed(&self) -> f64 {
+        match *self {
+            Motion::Static { .. } => 0.0,
+            Motion::ConstantVelocity { velocity, .. } => Vec2::from(velocity).norm(),
+            Motion::SinusoidalVelocity { mean_velocity, amplitude, .. } => {
+                Vec2::new(mean_velocity[0].abs() + amplitude[0].abs(), mean_velocity[1].abs() + amplitude[1].abs()).norm()
+            }
+            Motion::Circular { radius, angular_velocity, .. } => (radius * angular_velocity).abs(),
+        }
+    }
+
+    /// The same motion with its geometry stretched by `factor` about `origin` and its
+    /// speeds kept: positions `origin + factor (p - origin)`, a circle's radius times
+    /// `factor` and its angular velocity over `factor`. (Sinusoidal velocities are kept
+    /// as they are: their swing is not a length of the scene.)
+    pub fn stretched_about(&self, origin: Vec2, factor: f64) -> Motion {
+        let at = |p: [f64; 2]| -> [f64; 2] { (origin + factor * (Vec2::from(p) - origin)).into() };
+        match *self {
+            Motion::Static { position } => Motion::Static { position: at(position) },
+            Motion::ConstantVelocity { position, velocity } => Motion::ConstantVelocity { position: at(position), velocity },
+            Motion::SinusoidalVelocity { position, mean_velocity, amplitude, angular_frequency, phase } => {
+                Motion::SinusoidalVelocity { position: at(position), mean_velocity, amplitude, angular_frequency, phase }
+            }
+            Motion::Circular { center, radius, angular_velocity, phase } => Motion::Circular {
+                center: at(center),
+                radius: radius * factor,
+                angular_velocity: angular_velocity / factor,
+                phase,
+            },
+        }
+    }
 }
 
 #[cfg(test)]
@@ -129,6 +163,30 @@ mod tests {
             let a = 2.0 * PI / 1000.0 * t - PI / 4.0;
             let want = 7.0 * SQRT_2 * PI / 100.0 * Vec2::new(a.cos(), -a.sin());
             assert!((m.velocity(t) - want).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn top_speed_bounds_every_velocity_and_stretching_keeps_speeds() {
+        let motions = [
+            Motion::Static { position: [1.0, 2.0] },
+            Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [0.3, -0.6] },
+            Motion::SinusoidalVelocity { position: [5.0, 5.0], mean_velocity: [0.2, -0.1], amplitude: [0.1, 0.2], angular_frequency: 0.05, phase: 0.3 },
+            Motion::Circular { center: [30.0, -49.5], radius: 49.5, angular_velocity: -0.00628, phase: 2.35 },
+        ];
+        let origin = Vec2::new(5.0, 5.0);
+        for m in motions {
+            let stretched = m.stretched_about(origin, 3.0);
+            for k in 0..400 {
+                let t = k as f64 * 0.5;
+                assert!(m.velocity(t).norm() <= m.top_speed() + 1e-12, "{m:?} at {t}");
+                if !matches!(m, Motion::Circular { .. }) {
+                    assert!((stretched.velocity(t) - m.velocity(t)).norm() < 1e-12, "{m:?}");
+                }
+            }
+            assert!((stretched.top_speed() - m.top_speed()).abs() < 1e-12, "{m:?}");
+            let from = |x: &Motion| x.position(0.0) - origin;
+            assert!((from(&stretched) - 3.0 * from(&m)).norm() < 1e-9, "{m:?}");
         }
     }
 }

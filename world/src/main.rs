@@ -79,6 +79,11 @@ struct Args {
     resume: bool,
 }
 
+/// A scenario larger than the distributed mode's iceoryx2 limits: bad input (status 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0} robots: a distributed run supports at most {max} (the iceoryx2 limits of common::ipc are sized for it); run it with --in-process", max = ipc::MAX_IPC_ROBOTS)]
+struct TooManyForIpc(usize);
+
 fn main() -> ExitCode {
     let args = Args::parse();
     let scenario = match load_scenario(&args) {
@@ -88,6 +93,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The scenario that would run must fit the mode it would run in.
+    if !args.in_process && !args.print_default_scenario && scenario.robot_count() > ipc::MAX_IPC_ROBOTS {
+        eprintln!("enclose-world: {}", TooManyForIpc(scenario.robot_count()));
+        return ExitCode::from(2);
+    }
     if args.print_default_scenario || args.print_scenario {
         let s = if args.print_default_scenario { paper_section4() } else { scenario };
         print!("{}", s.to_toml());

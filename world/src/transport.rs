@@ -74,7 +74,7 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
     let service = node
         .service_builder(name)
         .publish_subscribe::<[u8]>()
-        .max_subscribers(enclose_common::scenario::MAX_ROBOTS + 8)
+        .max_subscribers(enclose_common::ipc::MAX_IPC_ROBOTS + 8)
         .history_size(1)
         .subscriber_max_buffer_size(1)
         .open_or_create()

@@ -7,9 +7,9 @@ mod paper;
 mod validate;
 
 pub use error::{ScenarioError, Violation};
-pub use generate::ring_scenario;
+pub use generate::{ring_radius, ring_scenario};
 pub use paper::paper_section4;
-pub use validate::{MAX_OBSTACLES, MAX_ROBOTS};
+pub use validate::{proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
 
 use crate::math::{geometry, BarrierBounds, Direction, ExpFunnel, ObstaclePotential, PrecisionFunnel};
 use crate::motion::Motion;
@@ -39,6 +39,9 @@ pub struct Scenario {
     pub constraints: Constraints,
     pub funnel: FunnelSpec,
     pub gains: Gains,
+    /// The proximity sensor and the safety filter every agent runs after the law.
+    #[serde(default)]
+    pub safety: SafetySpec,
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
     pub robots: Vec<RobotSpec>,
@@ -113,6 +116,31 @@ pub struct Gains {
     pub observer_k: [f64; 2],
 }
 
+/// The safety layer (`[safety]`): a proximity sensor on every robot and a filter that
+/// changes the law's command as little as possible so that no two discs touch over the
+/// hold (`../shared/SAFETY-NOTES.md`; `crate::safety`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySpec {
+    /// Whether every agent filters its command (the proximity sensor reads either way).
+    pub enabled: bool,
+    /// Range of the proximity sensor (m): it reports every robot or obstacle disc whose
+    /// clearance to the robot's own disc is at most this.
+    pub proximity_range: f64,
+    /// Safety distance (m) the filter keeps between two discs beyond contact.
+    pub distance: f64,
+    /// Rate `gamma` in (0, 1] of the discrete-time barrier: over one hold a pair of discs
+    /// may close at most `gamma` of the gap left beyond the safety distance, each robot
+    /// taking half of it.
+    pub rate: f64,
+}
+
+impl Default for SafetySpec {
+    fn default() -> Self {
+        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0 }
+    }
+}
+
 /// One robot: initial pose, safety radius and optional per-robot overrides.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -129,6 +157,29 @@ pub struct RobotSpec {
     pub angle_min: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub angle_max: Option<f64>,
+    /// Input limit `|v_i| <= max_speed` (m/s): the safety filter respects it and the world
+    /// saturates at it. None: no limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+    /// Input limit `|omega_i| <= max_turn_rate` (rad/s), as `max_speed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_turn_rate: Option<f64>,
+}
+
+impl RobotSpec {
+    /// A robot at `pose` of radius `radius` with no overrides and no input limits.
+    pub fn at(pose: [f64; 3], radius: f64) -> Self {
+        Self {
+            pose,
+            radius,
+            desired_radius: None,
+            desired_angle: None,
+            angle_min: None,
+            angle_max: None,
+            max_speed: None,
+            max_turn_rate: None,
+        }
+    }
 }
 
 /// What one robot's controller needs, resolved from the scenario.
@@ -152,6 +203,9 @@ pub struct RobotParams {
     pub desired_angle: f64,
     /// `R_c` (m).
     pub obstacle_range: f64,
+    /// Input limits `(max |v|, max |omega|)` (m/s, rad/s); None: unlimited.
+    pub max_speed: Option<f64>,
+    pub max_turn_rate: Option<f64>,
 }
 
 impl RobotParams {
@@ -212,6 +266,12 @@ impl Scenario {
         id % self.robots.len() + 1
     }
 
+    /// How long an agent's command is held (s): one step. The safety filter plans over
+    /// exactly this.
+    pub fn hold(&self) -> f64 {
+        self.step
+    }
+
     /// Number of steps of the run.
     pub fn step_count(&self) -> u64 {
         (self.duration / self.step).round() as u64
@@ -233,6 +293,8 @@ impl Scenario {
             angle_max: r.angle_max.unwrap_or(c.angle_max),
             desired_angle: r.desired_angle.unwrap_or(c.desired_angle),
             obstacle_range: c.obstacle_range,
+            max_speed: r.max_speed,
+            max_turn_rate: r.max_turn_rate,
         }
     }
 

@@ -1,6 +1,6 @@
 //! Section IV of the paper, the default scenario.
 
-use super::{Constraints, FunnelSpec, Gains, Obstacle, RobotSpec, Scenario, Target};
+use super::{Constraints, FunnelSpec, Gains, Obstacle, RobotSpec, SafetySpec, Scenario, Target};
 use crate::math::Direction;
 use crate::motion::Motion;
 use std::f64::consts::{PI, SQRT_2};
@@ -10,14 +10,7 @@ use std::f64::consts::{PI, SQRT_2};
 /// step of 1e-4 s (PAPER-NOTES section 4).
 pub fn paper_section4() -> Scenario {
     let r2 = 35.0 * SQRT_2;
-    let robot = |x: f64, y: f64, theta: f64| RobotSpec {
-        pose: [x, y, theta],
-        radius: 0.5,
-        desired_radius: None,
-        desired_angle: None,
-        angle_min: None,
-        angle_max: None,
-    };
+    let robot = |x: f64, y: f64, theta: f64| RobotSpec::at([x, y, theta], 0.5);
     Scenario {
         name: "paper-section4".into(),
         direction: Direction::Clockwise,
@@ -45,6 +38,7 @@ pub fn paper_section4() -> Scenario {
         },
         funnel: FunnelSpec { limit: 0.005, rate: 0.6, initial_lower: None, initial_upper: None },
         gains: Gains { k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0, 60.0], observer_k: [80.0, 80.0] },
+        safety: SafetySpec::default(),
         obstacles: vec![
             Obstacle { radius: 3.0, motion: Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [0.0, -0.6] } },
             // From (-5, 35(1 - sqrt 2)) with v = 7 sqrt2 pi/100 [cos(2 pi t/1000 - pi/4), -sin(...)]:

@@ -1,4 +1,5 @@
 use super::*;
+use crate::motion::Motion;
 
 #[test]
 fn paper_scenario_is_valid_and_round_trips_through_toml() {
@@ -22,13 +23,73 @@ fn paper_initial_errors_match_reference() {
 }
 
 #[test]
-fn ring_scenarios_are_valid() {
-    for n in [2, 3, 4, 5, 6, 8, 12, 20, 40, 64] {
+fn ring_scenarios_are_valid_and_feasible_for_every_n_up_to_the_limit() {
+    for n in 2..=MAX_ROBOTS {
         let s = ring_scenario(n);
         if let Err(v) = s.validate() {
             panic!("n = {n}: {v:?}");
         }
+        // At the desired radius, the smallest angle (11) allows keeps neighbours apart.
+        let p = s.robot_params(1);
+        let chord = 2.0 * p.desired_radius * (p.angle_min / 2.0).sin();
+        assert!(chord >= 2.0 * p.radius + s.safety.distance - 1e-9, "n = {n}: chord {chord}");
     }
+    let (five, paper) = (ring_scenario(5), paper_section4());
+    assert_eq!((five.constraints.desired_radius, five.constraints.sensing_range), (5.0, 30.0));
+    assert_eq!((&five.obstacles, five.gains.encircling_rate), (&paper.obstacles, 0.5), "up to 12 robots: the paper's scene");
+    assert!(ring_scenario(12).constraints.desired_radius == 5.0 && ring_scenario(13).constraints.desired_radius > 5.0);
+    let big = ring_scenario(256);
+    assert!(big.constraints.desired_radius > 100.0 && big.constraints.sensing_range == big.constraints.desired_radius + 25.0);
+}
+
+#[test]
+fn feasibility_rules_name_the_robots_and_the_rule() {
+    // Two discs overlapping at the start (robot 2 moved onto robot 1).
+    let v = broken(|s| s.robots[1].pose = [9.3, 7.2, 0.0]);
+    assert!(v.iter().any(|x| x.field == "robots[1].pose" && x.rule.contains("robots 1 and 2") && x.rule.contains("overlap")), "{v:?}");
+    // A robot's disc on an obstacle (obstacle 0 moved onto robot 3).
+    let v = broken(|s| {
+        s.obstacles[0].motion = Motion::Static { position: [-0.8, 13.0] };
+        s.constraints.obstacle_range = 4.0;
+    });
+    assert!(v.iter().any(|x| x.rule.contains("overlaps obstacle 0")), "{v:?}");
+    // On the target.
+    let v = broken(|s| s.robots[2].pose = [5.3, 5.5, 0.0]);
+    assert!(names(&v, "robots[2].pose", "overlaps the target"), "{v:?}");
+    // A formation too tight for its robots: 20 robots desired 2 m from the target, 18
+    // degrees apart, 0.63 m between neighbours.
+    let mut tight = ring_scenario(20);
+    tight.constraints.desired_radius = 2.0;
+    let v = tight.validate().unwrap_err();
+    assert!(v.iter().any(|x| x.field == "robots[0]" && x.rule.contains("robots 1 and 2") && x.rule.contains("cannot hold")), "{v:?}");
+    assert!(v.iter().any(|x| x.field == "constraints.desired_angle" && x.rule.contains("robots 20 and 1")), "the leader's closing angle: {v:?}");
+    // The safety table.
+    let v = broken(|s| s.safety.rate = 1.5);
+    assert!(names(&v, "safety.rate", "(0, 1]"), "{v:?}");
+    let v = broken(|s| s.safety.distance = -0.1);
+    assert!(names(&v, "safety.distance", ">= 0"), "{v:?}");
+    let mut wide = ring_scenario(256);
+    wide.safety.proximity_range = 6.0;
+    let v = wide.validate().unwrap_err();
+    assert!(names(&v, "safety.proximity_range", "more than the 64"), "{v:?}");
+    let v = broken(|s| s.robots[0].max_speed = Some(0.0));
+    assert!(names(&v, "robots[0].max_speed", "> 0"), "{v:?}");
+    // An obstacle the proximity sensor cannot see coming within one hold.
+    let v = broken(|s| {
+        s.step = 0.5;
+    });
+    assert!(v.iter().any(|x| x.field == "obstacles[0].motion" && x.rule.contains("proximity_range / 8")), "{v:?}");
+}
+
+#[test]
+fn the_proximity_capacity_bound_counts_what_can_fit() {
+    let mut s = ring_scenario(256);
+    s.obstacles.clear();
+    s.safety.proximity_range = 1.0;
+    // r = 0.5, R_p = 1: ((0.5 + 1 + 2 * 0.5)^2 - 0.5^2) / 0.5^2 = 24 discs.
+    assert_eq!(proximity_capacity_needed(&s), 24);
+    s.robots.truncate(4);
+    assert_eq!(proximity_capacity_needed(&s), 3, "never more than the other robots");
 }
 
 fn broken(edit: impl FnOnce(&mut Scenario)) -> Vec<Violation> {

@@ -3,33 +3,38 @@
 //! Every rule that fails yields one [`Violation`] naming the field, the value and the
 //! equation or assumption it breaks.
 
+mod feasible;
+
+pub use feasible::proximity_capacity_needed;
+
 use super::{Scenario, Violation};
 use crate::math::geometry::{bearing, included_angle};
 use crate::motion::Motion;
 use std::f64::consts::TAU;
 
-/// Most robots a scenario may hold (IPC limits are sized from it).
-pub const MAX_ROBOTS: usize = 64;
+/// Most robots a scenario may hold (the distributed mode's iceoryx2 limits are sized
+/// separately, [`crate::ipc::MAX_IPC_ROBOTS`]).
+pub const MAX_ROBOTS: usize = 256;
 /// Most obstacles a scenario may hold (and a sensor reading can carry).
 pub const MAX_OBSTACLES: usize = crate::msg::MAX_SENSED_OBSTACLES;
 
-struct Checker {
+pub(super) struct Checker {
     out: Vec<Violation>,
 }
 
 impl Checker {
-    fn fail(&mut self, field: impl Into<String>, value: impl ToString, rule: impl Into<String>) {
+    pub(super) fn fail(&mut self, field: impl Into<String>, value: impl ToString, rule: impl Into<String>) {
         self.out.push(Violation { field: field.into(), value: value.to_string(), rule: rule.into() });
     }
 
-    fn finite(&mut self, field: &str, value: f64) -> bool {
+    pub(super) fn finite(&mut self, field: &str, value: f64) -> bool {
         if !value.is_finite() {
             self.fail(field, value, "must be a finite number (no NaN or infinity)");
         }
         value.is_finite()
     }
 
-    fn positive(&mut self, field: &str, value: f64, rule: &str) {
+    pub(super) fn positive(&mut self, field: &str, value: f64, rule: &str) {
         if self.finite(field, value) && value <= 0.0 {
             self.fail(field, value, format!("must be > 0 ({rule})"));
         }
@@ -48,8 +53,13 @@ pub fn validate(s: &Scenario) -> Result<(), Vec<Violation>> {
         return Err(c.out);
     }
     check_bounds(&mut c, s);
+    feasible::check_safety(&mut c, s);
+    if c.out.is_empty() {
+        feasible::check_formation(&mut c, s);
+    }
     if c.out.is_empty() {
         check_initial_state(&mut c, s);
+        feasible::check_initial_discs(&mut c, s);
     }
     if c.out.is_empty() {
         Ok(())
@@ -108,6 +118,12 @@ fn check_numbers(c: &mut Checker, s: &Scenario) {
             if let Some(v) = v {
                 c.positive(&f(name), v, "per-robot override of the constraint of the same name");
             }
+        }
+        if let Some(v) = r.max_speed {
+            c.positive(&f("max_speed"), v, "input limit |v_i| <= max_speed (m/s)");
+        }
+        if let Some(v) = r.max_turn_rate {
+            c.positive(&f("max_turn_rate"), v, "input limit |omega_i| <= max_turn_rate (rad/s)");
         }
     }
 }
@@ -231,7 +247,16 @@ fn check_initial_state(c: &mut Checker, s: &Scenario) {
         let field = format!("robots[{}].pose", id - 1);
         let pose = s.robots[id - 1].pose;
         let rho = (s.initial_sensor_point(id) - target).norm();
-        if !(rho > p.rho_min && rho < p.rho_max) {
+        if rho <= p.rho_min {
+            c.fail(
+                &field,
+                format!("{pose:?}"),
+                format!(
+                    "robot {id}: its disc overlaps the target's: sensor point {rho:.4} m from the target, not above r_i + r_0 = {}: Assumption 2 / (6)",
+                    p.rho_min
+                ),
+            );
+        } else if rho >= p.rho_max {
             c.fail(
                 &field,
                 format!("{pose:?}"),

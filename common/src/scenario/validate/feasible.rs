@@ -1,0 +1,151 @@
+//! Rules that keep a scenario physically feasible, beyond the paper's assumptions: discs
+//! that do not overlap at the start, a desired formation that has room for its robots,
+//! and a `[safety]` table whose proximity sensor can carry every disc it may see.
+
+use super::Checker;
+use crate::msg::MAX_PROXIMITY_DISCS;
+use crate::scenario::Scenario;
+use std::f64::consts::TAU;
+
+/// Overlaps reported one by one before the rest are summed up in one line.
+const LISTED_OVERLAPS: usize = 8;
+
+/// How many discs one proximity reading may have to carry in `s`: every obstacle, plus
+/// the most robot discs that fit, without overlapping each other or the sensing robot,
+/// within `proximity_range` of a robot's disc.
+///
+/// Each such disc `j` holds a disc of the smallest robot radius `r_min` touching its
+/// point nearest to the sensing robot's centre; those are disjoint and lie in the ring
+/// between radii `r_max` and `r_max + R_p + 2 r_min` about that centre, so at most
+/// `((r_max + R_p + 2 r_min)^2 - r_max^2) / r_min^2` of them fit (an area bound).
+///
+/// where `R_p` is the proximity range and `r_min`, `r_max` the smallest and largest robot
+/// radius (m).
+pub fn proximity_capacity_needed(s: &Scenario) -> usize {
+    let radii = s.robots.iter().map(|r| r.radius);
+    let r_min = radii.clone().fold(f64::INFINITY, f64::min);
+    let r_max = radii.fold(0.0, f64::max);
+    let outer = r_max + s.safety.proximity_range + 2.0 * r_min;
+    let robots = ((outer * outer - r_max * r_max) / (r_min * r_min)).floor();
+    let robots = if robots.is_finite() { (robots as usize).min(s.robots.len().saturating_sub(1)) } else { usize::MAX };
+    robots.saturating_add(s.obstacles.len())
+}
+
+/// The `[safety]` table and what it implies for the sensor reading and the obstacles.
+pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
+    let k = &s.safety;
+    c.positive("safety.proximity_range", k.proximity_range, "range of the proximity sensor (m)");
+    if c.finite("safety.distance", k.distance) && k.distance < 0.0 {
+        c.fail("safety.distance", k.distance, "must be >= 0 (the gap kept between two discs beyond contact, m)");
+    }
+    if c.finite("safety.rate", k.rate) && !(k.rate > 0.0 && k.rate <= 1.0) {
+        c.fail("safety.rate", k.rate, "must lie in (0, 1]: the share of the gap a pair of discs may close in one hold (discrete-time barrier)");
+    }
+    if !c.out.is_empty() {
+        return;
+    }
+    let needed = proximity_capacity_needed(s);
+    if needed > MAX_PROXIMITY_DISCS {
+        c.fail(
+            "safety.proximity_range",
+            k.proximity_range,
+            format!(
+                "a proximity reading may have to carry {needed} discs (robots that fit within range of a robot, plus {} obstacles), more than the {MAX_PROXIMITY_DISCS} it holds: shorten the range",
+                s.obstacles.len()
+            ),
+        );
+    }
+    if !k.enabled {
+        return;
+    }
+    // An obstacle outside the sensor's range must not reach a robot within one hold, and
+    // one just seen must not close the gap before its speed is known (crate::safety).
+    let reach = k.proximity_range / 8.0;
+    for (j, o) in s.obstacles.iter().enumerate() {
+        let per_hold = o.motion.top_speed() * s.hold();
+        if per_hold > reach {
+            c.fail(
+                format!("obstacles[{j}].motion"),
+                format!("top speed {:.4} m/s", o.motion.top_speed()),
+                format!(
+                    "moves {per_hold:.4} m in one hold of {} s, more than proximity_range / 8 = {reach:.4} m: the safety filter could not see it coming (lengthen safety.proximity_range or shorten the step)",
+                    s.hold()
+                ),
+            );
+        }
+    }
+}
+
+/// Chord between two points at radii `a`, `b` (m) about a centre, `angle` (rad) apart.
+fn chord(a: f64, b: f64, angle: f64) -> f64 {
+    (a * a + b * b - 2.0 * a * b * angle.cos()).max(0.0).sqrt()
+}
+
+/// The desired formation must hold its robots: neighbours at their desired radii and
+/// desired included angle (the leader's: the closing angle `2 pi - sum alpha_des`) must
+/// be at least the two radii plus the safety distance apart.
+pub(super) fn check_formation(c: &mut Checker, s: &Scenario) {
+    let n = s.robot_count();
+    let leader = s.leader_id();
+    let params: Vec<_> = (1..=n).map(|id| s.robot_params(id)).collect();
+    let closing = TAU - params.iter().filter(|p| !p.leader).map(|p| p.desired_angle).sum::<f64>();
+    for p in &params {
+        let q = &params[s.next_neighbour(p.id) - 1];
+        let angle = if p.id == leader { closing } else { p.desired_angle };
+        let gap = chord(p.desired_radius, q.desired_radius, angle);
+        let need = p.radius + q.radius + s.safety.distance;
+        if gap < need {
+            let field = if p.id == leader { "constraints.desired_angle".to_string() } else { format!("robots[{}]", p.id - 1) };
+            c.fail(
+                field,
+                format!("{angle:.6} rad"),
+                format!(
+                    "robots {} and {}: at the desired radii ({} m, {} m) and this desired included angle their sensor points are {gap:.4} m apart, less than r_{} + r_{} + safety.distance = {need:.4} m: the desired formation cannot hold the robots (grow desired_radius or use fewer robots)",
+                    p.id, q.id, p.desired_radius, q.desired_radius, p.id, q.id
+                ),
+            );
+        }
+    }
+}
+
+/// No two discs overlap at `t = 0`: robot with robot, robot with obstacle (robot with the
+/// target is Assumption 2).
+pub(super) fn check_initial_discs(c: &mut Checker, s: &Scenario) {
+    let n = s.robot_count();
+    let points: Vec<_> = (1..=n).map(|id| s.initial_sensor_point(id)).collect();
+    let mut overlaps = 0usize;
+    let mut report = |c: &mut Checker, field: String, value: String, rule: String| {
+        overlaps += 1;
+        if overlaps <= LISTED_OVERLAPS {
+            c.fail(field, value, rule);
+        }
+    };
+    for i in 0..n {
+        let ri = s.robots[i].radius;
+        for j in i + 1..n {
+            let (apart, touch) = ((points[i] - points[j]).norm(), ri + s.robots[j].radius);
+            if apart < touch {
+                report(
+                    c,
+                    format!("robots[{j}].pose"),
+                    format!("{:?}", s.robots[j].pose),
+                    format!("robots {} and {}: their discs overlap at t = 0 (sensor points {apart:.4} m apart, less than r_i + r_j = {touch} m)", i + 1, j + 1),
+                );
+            }
+        }
+        for (k, o) in s.obstacles.iter().enumerate() {
+            let (apart, touch) = ((points[i] - o.motion.position(0.0)).norm(), ri + o.radius);
+            if apart < touch {
+                report(
+                    c,
+                    format!("robots[{i}].pose"),
+                    format!("{:?}", s.robots[i].pose),
+                    format!("robot {} overlaps obstacle {k} at t = 0 (sensor point {apart:.4} m from its centre, less than r_i + r_ob = {touch} m)", i + 1),
+                );
+            }
+        }
+    }
+    if overlaps > LISTED_OVERLAPS {
+        c.fail("robots", format!("{overlaps} overlaps"), format!("and {} more overlapping pairs at t = 0", overlaps - LISTED_OVERLAPS));
+    }
+}
