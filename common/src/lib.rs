@@ -11,7 +11,9 @@ pub mod logging;
 pub mod math;
 pub mod motion;
 pub mod msg;
+pub mod safety;
 pub mod scenario;
+pub mod spatial;
 pub mod watch;
 
 /// 2-vector on the world's axes (metres, or metres per second).
