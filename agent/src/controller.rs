@@ -11,6 +11,7 @@ use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::safety::{Action, FilterParams, SafetyLayer};
 use enclose_common::scenario::{Gains, RobotParams, Scenario};
 use enclose_common::Vec2;
 
@@ -64,6 +65,8 @@ pub struct Controller {
     observer: VelocityObserver,
     odometry: Option<Odometry>,
     funnel_reseeds: u64,
+    /// The safety filter after the law (None: `[safety] enabled = false`).
+    safety: Option<SafetyLayer>,
 }
 
 impl Controller {
@@ -80,6 +83,7 @@ impl Controller {
             gains: g,
             odometry: None,
             funnel_reseeds: 0,
+            safety: scenario.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(scenario, id))),
         }
     }
 
@@ -96,10 +100,37 @@ impl Controller {
         }
     }
 
-    /// Computes the command answering `reading`.
+    /// Computes the command answering `reading`: the law (26)/(27), then the safety
+    /// filter.
     pub fn step(&mut self, reading: &SensorReading) -> Output {
+        let position = self.dead_reckon(reading.time);
+        let (nominal, mut d) = self.law(reading, position);
+        let (v, omega) = self.protect(reading, position, nominal, &mut d);
+        self.odometry = Some(Odometry { position, heading: reading.heading, v, omega, time: reading.time });
+        Output { v, omega, diagnostics: d }
+    }
+
+    /// The safety filter's verdict on the law's command, recorded in the diagnostics.
+    fn protect(&mut self, reading: &SensorReading, position: Vec2, nominal: (f64, f64), d: &mut Diagnostics) -> (f64, f64) {
+        let Some(layer) = self.safety.as_mut() else { return nominal };
+        let f = layer.apply(reading, position, nominal);
+        d.status |= match f.action {
+            Action::Kept => 0,
+            Action::Limited => status::SAFETY_LIMITED,
+            Action::Avoided => status::SAFETY_AVOIDED,
+            Action::Braked => status::SAFETY_BRAKED,
+        };
+        if reading.proximity_overflow != 0 {
+            d.status |= status::PROXIMITY_OVERFLOW;
+        }
+        d.safety_change = f.change;
+        (f.v, f.omega)
+    }
+
+    /// The law's command `(v, omega)` for `reading`, with the robot's dead-reckoned
+    /// sensor point at `position`.
+    fn law(&mut self, reading: &SensorReading, position: Vec2) -> ((f64, f64), Diagnostics) {
         let t = reading.time;
-        let position = self.dead_reckon(t);
         let mut d = Diagnostics {
             e_rho: f64::NAN,
             e_alpha: f64::NAN,
@@ -110,13 +141,13 @@ impl Controller {
         };
         let Some(to_target) = reading.target_vector() else {
             // Without the target nothing of (25)-(27) is defined: stop and wait.
-            return self.stop(position, reading, d, status::TARGET_LOST);
+            return self.stop(d, status::TARGET_LOST);
         };
         let rel = -to_target;
         let rho = rel.norm();
         if rho.is_nan() || rho <= 1e-9 {
             // On top of the target (or a non-finite reading): no bearing exists. Stop.
-            return self.stop(position, reading, d, status::DISTANCE_OUTSIDE);
+            return self.stop(d, status::DISTANCE_OUTSIDE);
         }
         let phi = rel / rho;
         let phibar = tangent(&phi, self.direction);
@@ -140,27 +171,21 @@ impl Controller {
             self.tangential(reading, &to_target, rho, t, &mut d)
         };
         let velocity = sensor_velocity(&phi, &phibar, u1, tangential, &vhat);
-        let (v, omega) = inverse_input_map(reading.heading, self.offset, &velocity);
+        let command = inverse_input_map(reading.heading, self.offset, &velocity);
         self.observer.hold(t, target_estimate, phi, drive);
-        self.remember(position, reading, v, omega);
         if d.status & (status::DISTANCE_OUTSIDE | status::OBSTACLE_INSIDE | status::ANGLE_OUTSIDE_HARD) != 0 {
             d.status |= status::FALLBACK;
         }
         d.vhat = vhat.into();
-        Output { v, omega, diagnostics: d }
+        (command, d)
     }
 
     /// Stops the robot for this step, flagging `why` and forgetting the observer's sample.
-    fn stop(&mut self, position: Vec2, reading: &SensorReading, mut d: Diagnostics, why: u32) -> Output {
+    fn stop(&mut self, mut d: Diagnostics, why: u32) -> ((f64, f64), Diagnostics) {
         self.observer.forget_sample();
         d.status = why | status::FALLBACK;
         d.vhat = self.observer.estimate().into();
-        self.remember(position, reading, 0.0, 0.0);
-        Output { v: 0.0, omega: 0.0, diagnostics: d }
-    }
-
-    fn remember(&mut self, position: Vec2, reading: &SensorReading, v: f64, omega: f64) {
-        self.odometry = Some(Odometry { position, heading: reading.heading, v, omega, time: reading.time });
+        ((0.0, 0.0), d)
     }
 
     /// `u_1i` (26)/(27) and the drive `g_i` it came from, or the bounded radial fallback
@@ -251,7 +276,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use enclose_common::msg::world_to_agent::SensedObstacle;
+    use enclose_common::msg::world_to_agent::SensedDisc;
     use enclose_common::scenario::paper_section4;
 
     /// A reading of robot `id` placed at `rho` from the target at bearing `phi`, with its
@@ -331,7 +356,7 @@ mod tests {
         let mut r = reading(5, 5.0, 0.0, 1.0);
         // Obstacle of radius 2 whose centre is 6.5 m from the target on the robot's ray:
         // rho* = 1.5 < r_c = 2.5.
-        r.obstacles[0] = SensedObstacle { offset: [1.5, 0.0], radius: 2.0 };
+        r.obstacles[0] = SensedDisc { offset: [1.5, 0.0], radius: 2.0 };
         r.obstacle_count = 1;
         let out = c.step(&r);
         assert_ne!(out.diagnostics.status & status::OBSTACLE_INSIDE, 0);
@@ -346,7 +371,7 @@ mod tests {
         let mut c = Controller::new(&s, 5);
         let mut r = reading(5, 5.0, 0.0, 1.0);
         // rho* - r_c = 1e-4 m: the potential's term is ~1e12, the nominal u_1 ~ -5e12 m/s.
-        r.obstacles[0] = SensedObstacle { offset: [2.5 + 1e-4, 0.0], radius: 2.0 };
+        r.obstacles[0] = SensedDisc { offset: [2.5 + 1e-4, 0.0], radius: 2.0 };
         r.obstacle_count = 1;
         let out = c.step(&r);
         assert_ne!(out.diagnostics.status & status::GUARDED, 0);

@@ -4,6 +4,7 @@ use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orb
 use enclose_common::msg::world_to_monitor::Frame;
 use enclose_common::scenario::{RobotParams, Scenario};
 use enclose_common::math::PrecisionFunnel;
+use enclose_common::spatial::SweepIndex;
 use enclose_common::Vec2;
 
 /// Every margin of one robot at one step. Positive margins mean "satisfied".
@@ -43,9 +44,13 @@ pub struct Checker {
     offset: f64,
     direction: enclose_common::math::Direction,
     closing_desired: f64,
+    radii: Vec<f64>,
+    r_max: f64,
     scratch_points: Vec<Vec2>,
     scratch_bearings: Vec<f64>,
     scratch_angles: Vec<f64>,
+    /// The sensor points sorted by x: each robot's nearest disc in about O(1).
+    index: SweepIndex,
 }
 
 impl Checker {
@@ -53,8 +58,12 @@ impl Checker {
         let n = s.robot_count();
         let params: Vec<RobotParams> = (1..=n).map(|id| s.robot_params(id)).collect();
         let closing_desired = closing_angle(params.iter().filter(|p| !p.leader).map(|p| p.desired_angle));
+        let radii: Vec<f64> = params.iter().map(|p| p.radius).collect();
         Self {
             funnels: (1..=n).map(|id| s.funnel(id)).collect(),
+            r_max: radii.iter().cloned().fold(0.0, f64::max),
+            radii,
+            index: SweepIndex::default(),
             params,
             offset: s.sensor_offset,
             direction: s.direction,
@@ -84,6 +93,7 @@ impl Checker {
             self.scratch_points.push(p);
             self.scratch_bearings.push(bearing(&(p - target)));
         }
+        self.index.update(&self.scratch_points);
         let bearings = &self.scratch_bearings;
         self.scratch_angles.clear();
         self.scratch_angles.extend((0..n).map(|i| included_angle(bearings[i], bearings[(i + 1) % n], self.direction)));
@@ -109,10 +119,7 @@ impl Checker {
                 obstacle_margin = obstacle_margin.min(orbit_obstacle_distance(&(c - target), rho) - rc);
                 clearance_obstacles = clearance_obstacles.min((c - me).norm() - rc);
             }
-            let clearance_robots = (0..n)
-                .filter(|&j| j != i)
-                .map(|j| (self.scratch_points[j] - me).norm() - p.radius - self.params[j].radius)
-                .fold(f64::INFINITY, f64::min);
+            let clearance_robots = self.index.min_clearance(i, &self.scratch_points, &self.radii, self.r_max);
             out.push(RobotMargins {
                 robot: i + 1,
                 rho,

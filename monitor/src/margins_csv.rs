@@ -1,16 +1,17 @@
 //! `margins.csv`: one row per robot at every sampled step.
 
 use crate::checks::RobotMargins;
+use enclose_common::msg::agent_to_world::status;
 use enclose_common::msg::world_to_monitor::Frame;
 use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::Path;
 
 /// Column names of `margins.csv`, in order.
-pub const COLUMNS: [&str; 19] = [
+pub const COLUMNS: [&str; 20] = [
     "t", "robot", "x", "y", "theta", "rho", "e_rho", "alpha", "e_alpha", "funnel_lo", "funnel_hi",
     "obstacle_margin", "clearance_robots", "clearance_obstacles", "v", "omega", "world_fallback", "agent_status",
-    "step",
+    "safety", "step",
 ];
 
 /// Writer of `margins.csv`.
@@ -71,6 +72,7 @@ impl MarginsCsv {
                 cell(r.omega),
                 r.fallback.to_string(),
                 r.diagnostics.status.to_string(),
+                ((r.diagnostics.status & status::SAFETY_CHANGED != 0) as u8).to_string(),
                 frame.header.step.to_string(),
             ])?;
         }

@@ -77,6 +77,22 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         fb["agent_fallback_steps"],
         v["dropped_messages"]
     );
+    let sf = &v["safety"];
+    let steps = |k: &str| sf[k].as_u64().unwrap_or(0);
+    let change = &sf["max_change"];
+    let largest = match (change["value"].as_f64(), change["t"].as_f64(), change["robot"].as_u64()) {
+        (Some(x), Some(t), Some(r)) if x > 0.0 => format!(", largest change {x:.4} m/s at t = {t:.2} s (robot {r})"),
+        _ => String::new(),
+    };
+    let _ = writeln!(
+        s,
+        "safety filter: changed {} robot-steps (braked {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
+        steps("filter_steps"),
+        steps("brake_steps"),
+        steps("limit_steps"),
+        steps("guard_steps"),
+        steps("proximity_overflow_steps")
+    );
     if let Some(faults) = v["faults"].as_array().filter(|f| !f.is_empty()) {
         let _ = writeln!(s, "faults (from ground truth): {} outage(s)", faults.len());
         for f in faults.iter().take(12) {

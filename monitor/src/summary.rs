@@ -92,6 +92,52 @@ pub struct Fallbacks {
     pub outages: Vec<Outage>,
 }
 
+/// What the agents' safety layers did, from the status bits they report (robot-steps).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Safety {
+    /// The safety filter changed the command (to keep clear of a disc, to brake, or to
+    /// meet the input limits).
+    pub filter_steps: u64,
+    /// No command kept clear of every sensed disc: the robot braked.
+    pub brake_steps: u64,
+    /// Only the input limits changed the command.
+    pub limit_steps: u64,
+    /// The law's sampled-data guard shortened the command (status bit `GUARDED`).
+    pub guard_steps: u64,
+    /// More discs were in proximity range than a reading carries.
+    pub proximity_overflow_steps: u64,
+    /// Largest change `|u - u_nominal|` of the sensor point's velocity (m/s).
+    pub max_change: Extreme,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Self {
+            filter_steps: 0,
+            brake_steps: 0,
+            limit_steps: 0,
+            guard_steps: 0,
+            proximity_overflow_steps: 0,
+            max_change: Extreme { value: 0.0, t: f64::NAN, robot: 0 },
+        }
+    }
+}
+
+impl Safety {
+    fn add(&mut self, status_bits: u32, change: f64, t: f64, robot: usize) {
+        use status::*;
+        let has = |bit: u32| (status_bits & bit != 0) as u64;
+        self.filter_steps += (status_bits & SAFETY_CHANGED != 0) as u64;
+        self.brake_steps += has(SAFETY_BRAKED);
+        self.limit_steps += has(SAFETY_LIMITED);
+        self.guard_steps += has(GUARDED);
+        self.proximity_overflow_steps += has(PROXIMITY_OVERFLOW);
+        if change > self.max_change.value {
+            self.max_change = Extreme { value: change, t, robot };
+        }
+    }
+}
+
 /// The whole `summary.json`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Summary {
@@ -111,6 +157,7 @@ pub struct Summary {
     pub extremes: Extremes,
     pub final_errors: FinalErrors,
     pub fallbacks: Fallbacks,
+    pub safety: Safety,
     /// Every outage seen from ground truth, with its recovery time.
     pub faults: Vec<FaultRecord>,
     /// Kills and restarts by the launcher (`chaos.jsonl` of the run directory).
@@ -154,6 +201,7 @@ pub struct SummaryBuilder {
     violations: Violations,
     extremes: Extremes,
     fallbacks: Fallbacks,
+    safety: Safety,
     final_errors: FinalErrors,
     frames: u64,
     last_step: u64,
@@ -195,6 +243,7 @@ impl Default for SummaryBuilder {
                 max_abs_e_alpha_after_10s: Extreme::none(-1.0),
             },
             fallbacks: Fallbacks::default(),
+            safety: Safety::default(),
             final_errors: FinalErrors::default(),
             frames: 0,
             last_step: 0,
@@ -266,6 +315,7 @@ impl SummaryBuilder {
             let s = r.diagnostics.status;
             self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
             self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;
+            self.safety.add(s, r.diagnostics.safety_change, t, i);
         }
         self.faults.add(frame, margins, leader);
         let f = &mut self.final_errors;
@@ -344,6 +394,7 @@ impl SummaryBuilder {
             extremes: self.extremes,
             final_errors: self.final_errors,
             fallbacks,
+            safety: self.safety,
             faults: self.faults.records().to_vec(),
             chaos_events: Vec::new(),
             dropped_messages: report.dropped.iter().cloned().collect(),

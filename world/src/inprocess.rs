@@ -14,7 +14,8 @@ use enclose_monitor::Monitor;
 /// Agents and monitor called directly.
 pub struct InProcessLink {
     agents: Vec<Controller>,
-    readings: Vec<SensorReading>,
+    /// Each agent's answer to the readings of the current step.
+    answers: Vec<Command>,
     monitor: Option<Monitor>,
     summary: Option<Summary>,
 }
@@ -22,7 +23,7 @@ pub struct InProcessLink {
 impl InProcessLink {
     pub fn new(scenario: &Scenario, monitor: Monitor) -> Self {
         let agents = (1..=scenario.robot_count()).map(|id| Controller::new(scenario, id)).collect();
-        Self { agents, readings: Vec::new(), monitor: Some(monitor), summary: None }
+        Self { agents, answers: Vec::new(), monitor: Some(monitor), summary: None }
     }
 
     /// The monitor's summary, once the run finished.
@@ -33,8 +34,19 @@ impl InProcessLink {
 
 impl Link for InProcessLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
-        self.readings.clear();
-        self.readings.extend_from_slice(readings);
+        // Each agent answers at once: the readings are not copied.
+        self.answers.clear();
+        for (agent, reading) in self.agents.iter_mut().zip(readings) {
+            let o = agent.step(reading);
+            self.answers.push(Command {
+                version: PROTOCOL_VERSION,
+                robot: reading.robot,
+                step: reading.step,
+                v: o.v,
+                omega: o.omega,
+                diagnostics: o.diagnostics,
+            });
+        }
         Ok(Flow::Continue)
     }
 
@@ -43,16 +55,8 @@ impl Link for InProcessLink {
         if step.is_multiple_of(1024) && enclose_common::ipc::termination_requested() {
             return Ok(Flow::Stop);
         }
-        for ((agent, reading), slot) in self.agents.iter_mut().zip(&self.readings).zip(out.iter_mut()) {
-            let o = agent.step(reading);
-            *slot = Some(Command {
-                version: PROTOCOL_VERSION,
-                robot: reading.robot,
-                step,
-                v: o.v,
-                omega: o.omega,
-                diagnostics: o.diagnostics,
-            });
+        for (answer, slot) in self.answers.iter().zip(out.iter_mut()) {
+            *slot = Some(*answer);
         }
         Ok(Flow::Continue)
     }

@@ -235,8 +235,7 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
         }
         let traced = trace_every > 0 && step.is_multiple_of(trace_every);
         let _span = traced.then(|| tracing::info_span!("step", step).entered());
-        readings.clear();
-        readings.extend((1..=n).map(|id| world.sense(id)));
+        world.sense_all(&mut readings);
         if traced {
             tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "sensor_publish");
         }
@@ -266,8 +265,9 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
                 Some(c) => match c.refusal(robot, step) {
                     None => {
                         ledger.resume(robot, step);
+                        let c = world.saturate(i + 1, *c);
                         last_valid[i] = Some((c.v, c.omega, step));
-                        Applied::Command(*c)
+                        Applied::Command(c)
                     }
                     Some(kind) => {
                         ledger.drop_message(kind);

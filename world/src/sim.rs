@@ -3,9 +3,10 @@
 use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
-use enclose_common::msg::world_to_agent::{SensedObstacle, SensorReading};
+use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
 use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
-use enclose_common::msg::{MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
+use enclose_common::msg::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
+use enclose_common::spatial::SweepIndex;
 use enclose_common::scenario::Scenario;
 use crate::fingerprint::Fingerprint;
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,19 @@ pub struct World {
     step: u64,
     fingerprint: Fingerprint,
     hash_buffer: Vec<u8>,
+    senses: Senses,
+}
+
+/// What sensing needs besides the poses, rebuilt from them each step.
+#[derive(Debug, Clone, Default)]
+struct Senses {
+    /// Sensor points (disc centres) of the robots and their radii.
+    points: Vec<Vec2>,
+    radii: Vec<f64>,
+    r_max: f64,
+    index: SweepIndex,
+    /// Discs found in proximity range of one robot: (clearance, tie-break, offset, radius).
+    found: Vec<(f64, usize, Vec2, f64)>,
 }
 
 /// The part of a [`World`] that changes as it runs: what a snapshot saves.
@@ -55,8 +69,17 @@ impl World {
     /// The world at step 0 of a validated scenario.
     pub fn new(scenario: Scenario) -> Self {
         let poses = (1..=scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
-        let mut world = Self { scenario, poses, step: 0, fingerprint: Fingerprint::default(), hash_buffer: Vec::new() };
-        world.hash_state();
+        Self::from_parts(scenario, poses, 0, Fingerprint::default(), true)
+    }
+
+    fn from_parts(scenario: Scenario, poses: Vec<Pose>, step: u64, fingerprint: Fingerprint, fresh: bool) -> Self {
+        let radii: Vec<f64> = scenario.robots.iter().map(|r| r.radius).collect();
+        let r_max = radii.iter().cloned().fold(0.0, f64::max);
+        let senses = Senses { radii, r_max, ..Senses::default() };
+        let mut world = Self { scenario, poses, step, fingerprint, hash_buffer: Vec::new(), senses };
+        if fresh {
+            world.hash_state();
+        }
         world
     }
 
@@ -72,7 +95,7 @@ impl World {
             return Err(format!("robot {}'s pose is not finite", i + 1));
         }
         state.fingerprint.check()?;
-        Ok(Self { scenario, poses: state.poses, step: state.step, fingerprint: state.fingerprint, hash_buffer: Vec::new() })
+        Ok(Self::from_parts(scenario, state.poses, state.step, state.fingerprint, false))
     }
 
     /// The state a snapshot saves (the scenario is saved beside it).
@@ -103,25 +126,51 @@ impl World {
         &self.poses
     }
 
-    fn sensor_point(&self, index: usize) -> Vec2 {
-        let p = &self.poses[index];
-        sensor_point(&p.position(), p.theta, self.scenario.sensor_offset)
+    /// Every robot's sensor reading at the current step into `out` (one per robot,
+    /// reused from step to step).
+    pub fn sense_all(&mut self, out: &mut Vec<SensorReading>) {
+        let n = self.poses.len();
+        self.locate();
+        out.resize(n, SensorReading::empty(0, 0, 0.0, 0.0));
+        let mut found = std::mem::take(&mut self.senses.found);
+        for (i, r) in out.iter_mut().enumerate() {
+            self.sense_into(i + 1, r, &mut found);
+        }
+        self.senses.found = found;
     }
 
-    /// Robot `id`'s sensor reading at the current step: compass heading and relative
-    /// vectors to what lies within its sensing range, nothing else.
-    pub fn sense(&self, id: usize) -> SensorReading {
+    /// Robot `id`'s sensor reading at the current step (see [`World::sense_all`]).
+    pub fn sense(&mut self, id: usize) -> SensorReading {
+        self.locate();
+        let mut r = SensorReading::empty(0, 0, 0.0, 0.0);
+        let mut found = Vec::new();
+        self.sense_into(id, &mut r, &mut found);
+        r
+    }
+
+    /// The robots' sensor points and their index, for this step's sensing.
+    fn locate(&mut self) {
+        let d = self.scenario.sensor_offset;
+        let senses = &mut self.senses;
+        senses.points.clear();
+        senses.points.extend(self.poses.iter().map(|p| sensor_point(&p.position(), p.theta, d)));
+        senses.index.update(&senses.points);
+    }
+
+    /// Robot `id`'s reading: compass heading and relative vectors to what lies within its
+    /// sensors' ranges, nothing else (no identities, no velocities).
+    fn sense_into(&self, id: usize, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
         let s = &self.scenario;
         let t = self.time();
-        let me = self.sensor_point(id - 1);
+        let me = self.senses.points[id - 1];
         let range = s.robot_params(id).rho_max;
-        let mut r = SensorReading::empty(id as u32, self.step, t, self.poses[id - 1].theta);
+        r.reset(id as u32, self.step, t, self.poses[id - 1].theta);
         let to_target = s.target.motion.position(t) - me;
         if to_target.norm() <= range {
             r.target = to_target.into();
             r.target_visible = 1;
         }
-        let to_next = self.sensor_point(s.next_neighbour(id) - 1) - me;
+        let to_next = self.senses.points[s.next_neighbour(id) - 1] - me;
         if to_next.norm() <= range {
             r.neighbour = to_next.into();
             r.neighbour_visible = 1;
@@ -130,12 +179,57 @@ impl World {
         for o in &s.obstacles {
             let offset = o.motion.position(t) - me;
             if offset.norm() <= range && count < MAX_SENSED_OBSTACLES {
-                r.obstacles[count] = SensedObstacle { offset: offset.into(), radius: o.radius };
+                r.obstacles[count] = SensedDisc { offset: offset.into(), radius: o.radius };
                 count += 1;
             }
         }
         r.obstacle_count = count as u8;
-        r
+        self.sense_proximity(id, t, r, found);
+    }
+
+    /// The proximity sensor of robot `id`: every robot and obstacle disc whose clearance
+    /// to its disc is within `safety.proximity_range`, nearest surface first (ties in a
+    /// fixed order, so runs stay deterministic).
+    fn sense_proximity(&self, id: usize, t: f64, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
+        let s = &self.scenario;
+        let (me, mine) = (self.senses.points[id - 1], self.senses.radii[id - 1]);
+        let range = s.safety.proximity_range;
+        found.clear();
+        let n = self.poses.len();
+        self.senses.index.for_each_near(me.x, mine + range + self.senses.r_max, Some(id - 1), |j| {
+            let offset = self.senses.points[j] - me;
+            let clearance = offset.norm() - mine - self.senses.radii[j];
+            if clearance <= range {
+                found.push((clearance, j, offset, self.senses.radii[j]));
+            }
+        });
+        for (k, o) in s.obstacles.iter().enumerate() {
+            let offset = o.motion.position(t) - me;
+            let clearance = offset.norm() - mine - o.radius;
+            if clearance <= range {
+                found.push((clearance, n + k, offset, o.radius));
+            }
+        }
+        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let count = found.len().min(MAX_PROXIMITY_DISCS);
+        for (slot, f) in r.proximity.iter_mut().zip(found.iter()) {
+            *slot = SensedDisc { offset: f.2.into(), radius: f.3 };
+        }
+        r.proximity_count = count as u8;
+        r.proximity_overflow = (found.len() > MAX_PROXIMITY_DISCS) as u8;
+    }
+
+    /// Robot `id`'s command within its input limits (`max_speed`, `max_turn_rate`):
+    /// each input clamped, as the motor drivers do; unchanged, bit for bit, within them.
+    pub fn saturate(&self, id: usize, mut c: Command) -> Command {
+        let r = &self.scenario.robots[id - 1];
+        if let Some(m) = r.max_speed {
+            c.v = c.v.clamp(-m, m);
+        }
+        if let Some(m) = r.max_turn_rate {
+            c.omega = c.omega.clamp(-m, m);
+        }
+        c
     }
 
     /// The ground-truth frame of the current step with the inputs applied over it.
@@ -214,7 +308,7 @@ mod tests {
     #[test]
     fn readings_hold_relative_vectors_within_range_only() {
         let s = paper_section4();
-        let w = World::new(s.clone());
+        let mut w = World::new(s.clone());
         let target = s.target.motion.position(0.0);
         for id in 1..=5 {
             let r = w.sense(id);
@@ -237,6 +331,43 @@ mod tests {
                 assert!((a - b).norm() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn the_proximity_sensor_reports_every_disc_within_range_nearest_first() {
+        let mut s = enclose_common::scenario::ring_scenario(40);
+        s.safety.proximity_range = 2.0;
+        // An obstacle 0.7 m beyond robot 3's disc.
+        let p3 = s.initial_sensor_point(3);
+        s.obstacles[1].motion = enclose_common::motion::Motion::Static { position: (p3 + Vec2::new(0.0, 1.0 + 0.7 + 0.5)).into() };
+        let mut w = World::new(s.clone());
+        let mut all = Vec::new();
+        w.sense_all(&mut all);
+        let points: Vec<Vec2> = (1..=40).map(|id| s.initial_sensor_point(id)).collect();
+        for id in 1..=40 {
+            let r = &all[id - 1];
+            assert_eq!(r, &w.sense(id), "one robot's reading as in the batch");
+            let me = points[id - 1];
+            let mut want: Vec<(f64, Vec2, f64)> = (0..40)
+                .filter(|&j| j != id - 1)
+                .map(|j| ((points[j] - me).norm() - 1.0, points[j] - me, 0.5))
+                .chain(s.obstacles.iter().map(|o| {
+                    let c = o.motion.position(0.0) - me;
+                    (c.norm() - 0.5 - o.radius, c, o.radius)
+                }))
+                .filter(|d| d.0 <= 2.0)
+                .collect();
+            want.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let got: Vec<(Vec2, f64)> = r.proximity_discs().iter().map(|d| (Vec2::from(d.offset), d.radius)).collect();
+            assert_eq!(got.len(), want.len(), "robot {id}");
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g.0 - w.1).norm() < 1e-12 && g.1 == w.2, "robot {id}: {g:?} vs {w:?}");
+            }
+            assert_eq!(r.proximity_overflow, 0);
+        }
+        assert!(all[2].proximity_discs().iter().any(|d| d.radius == 2.0), "robot 3 senses the obstacle");
+        let sensed: usize = all.iter().map(|r| r.proximity_count as usize).sum();
+        assert!(sensed > 40, "the comparison is not vacuous: {sensed} discs sensed in all");
     }
 
     #[test]

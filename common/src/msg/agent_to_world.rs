@@ -22,6 +22,18 @@ pub mod status {
     /// The sampled-data guard shortened a command that would have crossed (or nearly
     /// crossed) a barrier's boundary within one step.
     pub const GUARDED: u32 = 1 << 7;
+    /// The safety filter changed the command to keep clear of a disc it senses (or of
+    /// what may lie beyond its proximity range).
+    pub const SAFETY_AVOIDED: u32 = 1 << 8;
+    /// No command kept clear of every sensed disc: the safety filter braked.
+    pub const SAFETY_BRAKED: u32 = 1 << 9;
+    /// The safety filter brought the command within the robot's input limits.
+    pub const SAFETY_LIMITED: u32 = 1 << 10;
+    /// The proximity reading held more discs than it can carry (see
+    /// `SensorReading::proximity_overflow`).
+    pub const PROXIMITY_OVERFLOW: u32 = 1 << 11;
+    /// Any bit by which the safety filter changed the command.
+    pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED;
 }
 
 /// The agent's view of its own constraints at one step.
@@ -45,6 +57,9 @@ pub struct Diagnostics {
     pub reserved: u32,
     /// Time the agent spent computing this command (ns).
     pub compute_ns: u64,
+    /// How much the safety filter changed the command: `|u - u_nominal|`, the change of
+    /// the sensor point's velocity (m/s); 0 when it kept the command.
+    pub safety_change: f64,
 }
 
 /// The command `u_i = [v_i, omega_i]` for step `step`.

@@ -11,7 +11,12 @@ pub mod world_to_agent;
 pub mod world_to_monitor;
 
 /// Version of the message layouts below; a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;
+
+/// Most discs (robots and obstacles) one proximity reading can carry; validation keeps
+/// every scenario's densest possible reading within it
+/// ([`crate::scenario::proximity_capacity_needed`]).
+pub const MAX_PROXIMITY_DISCS: usize = 64;

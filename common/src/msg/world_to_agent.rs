@@ -1,22 +1,23 @@
 //! World to agent: the run announcement and each robot's sensor reading.
 
-use super::{MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
+use super::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use crate::Vec2;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-/// One obstacle as a robot's range sensor sees it.
+/// A disc as a robot's sensors see it: an obstacle (range sensor) or any robot or
+/// obstacle disc (proximity sensor).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-pub struct SensedObstacle {
-    /// Vector from the robot's sensor point to the obstacle's centre, world axes (m).
+pub struct SensedDisc {
+    /// Vector from the robot's sensor point to the disc's centre, world axes (m).
     pub offset: [f64; 2],
-    /// Obstacle radius `r_ob` (m).
+    /// The disc's radius (m): `r_ob` of an obstacle, `r_j` of a robot.
     pub radius: f64,
 }
 
 /// What robot `robot`'s onboard sensors give at step `step`, and nothing else: no
-/// absolute positions, no velocities.
+/// absolute positions, no velocities, no identities of the discs around it.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub struct SensorReading {
@@ -39,9 +40,17 @@ pub struct SensorReading {
     pub neighbour_visible: u8,
     /// Number of valid entries in `obstacles`.
     pub obstacle_count: u8,
-    pub reserved: [u8; 5],
+    /// Number of valid entries in `proximity`.
+    pub proximity_count: u8,
+    /// 1 if more discs were within proximity range than `proximity` holds (only the
+    /// nearest are given; validation makes this impossible without a collision).
+    pub proximity_overflow: u8,
+    pub reserved: [u8; 3],
     /// Obstacles whose centres are within sensing range.
-    pub obstacles: [SensedObstacle; MAX_SENSED_OBSTACLES],
+    pub obstacles: [SensedDisc; MAX_SENSED_OBSTACLES],
+    /// Proximity sensor: every robot or obstacle disc whose clearance to this robot's
+    /// disc is within the scenario's `safety.proximity_range`, nearest surface first.
+    pub proximity: [SensedDisc; MAX_PROXIMITY_DISCS],
 }
 
 impl SensorReading {
@@ -58,9 +67,30 @@ impl SensorReading {
             target_visible: 0,
             neighbour_visible: 0,
             obstacle_count: 0,
-            reserved: [0; 5],
-            obstacles: [SensedObstacle::default(); MAX_SENSED_OBSTACLES],
+            proximity_count: 0,
+            proximity_overflow: 0,
+            reserved: [0; 3],
+            obstacles: [SensedDisc::default(); MAX_SENSED_OBSTACLES],
+            proximity: [SensedDisc::default(); MAX_PROXIMITY_DISCS],
         }
+    }
+
+    /// Makes this a reading of `robot` at `step` with nothing sensed yet, without
+    /// clearing the disc arrays (entries past the counts are not part of a reading): the
+    /// world refills one reading per robot every step.
+    pub fn reset(&mut self, robot: u32, step: u64, time: f64, heading: f64) {
+        self.version = PROTOCOL_VERSION;
+        self.robot = robot;
+        self.step = step;
+        self.time = time;
+        self.heading = heading;
+        self.target = [0.0; 2];
+        self.neighbour = [0.0; 2];
+        self.target_visible = 0;
+        self.neighbour_visible = 0;
+        self.obstacle_count = 0;
+        self.proximity_count = 0;
+        self.proximity_overflow = 0;
     }
 
     /// The sensed vector to the target, if visible.
@@ -74,17 +104,23 @@ impl SensorReading {
     }
 
     /// The sensed obstacles.
-    pub fn sensed_obstacles(&self) -> &[SensedObstacle] {
+    pub fn sensed_obstacles(&self) -> &[SensedDisc] {
         &self.obstacles[..(self.obstacle_count as usize).min(MAX_SENSED_OBSTACLES)]
+    }
+
+    /// The discs the proximity sensor reports.
+    pub fn proximity_discs(&self) -> &[SensedDisc] {
+        &self.proximity[..(self.proximity_count as usize).min(MAX_PROXIMITY_DISCS)]
     }
 
     /// Whether every number the agent uses is finite (a NaN taken in would stay in its
     /// observer and dead reckoning for good).
     pub fn is_finite(&self) -> bool {
-        let vectors = [self.target, self.neighbour].into_iter().chain(self.sensed_obstacles().iter().map(|o| o.offset));
+        let discs = || self.sensed_obstacles().iter().chain(self.proximity_discs());
+        let vectors = [self.target, self.neighbour].into_iter().chain(discs().map(|o| o.offset));
         self.time.is_finite()
             && self.heading.is_finite()
-            && self.sensed_obstacles().iter().all(|o| o.radius.is_finite())
+            && discs().all(|o| o.radius.is_finite())
             && vectors.flatten().all(f64::is_finite)
     }
 }
