@@ -405,6 +405,29 @@ mod tests {
     }
 
     #[test]
+    fn the_safety_filter_acts_on_a_disc_in_the_way_and_only_when_enabled() {
+        let mut s = paper_section4();
+        s.step = 0.01;
+        let r = reading(5, 5.0, 0.0, 1.0);
+        let free = Controller::new(&s, 5).step(&r);
+        assert_eq!(free.diagnostics.status & status::SAFETY_CHANGED, 0);
+        // A robot's disc just ahead of the leader's sensor point, in its direction of motion.
+        let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, free.v, free.omega);
+        let ahead = pdot / pdot.norm() * 1.06;
+        let mut blocked = r;
+        blocked.proximity[0] = SensedDisc { offset: ahead.into(), radius: 0.5 };
+        blocked.proximity_count = 1;
+        let out = Controller::new(&s, 5).step(&blocked);
+        assert_ne!(out.diagnostics.status & status::SAFETY_AVOIDED, 0, "{out:?}");
+        let moved = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
+        assert!(moved.dot(&(ahead / 1.06)) * s.step <= 0.5 * 0.01 + 1e-12, "at most half the 0.01 m gap: {moved:?}");
+        assert!(out.diagnostics.safety_change > 0.0);
+        s.safety.enabled = false;
+        let unfiltered = Controller::new(&s, 5).step(&blocked);
+        assert_eq!((unfiltered.v, unfiltered.omega), (free.v, free.omega));
+    }
+
+    #[test]
     fn lost_target_stops() {
         let s = paper_section4();
         let mut c = Controller::new(&s, 2);

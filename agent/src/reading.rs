@@ -31,7 +31,7 @@ mod tests {
         let mut r = good;
         r.version += 1;
         assert_eq!(refusal(&r, 2), Some("agent_wrong_version"));
-        let poisons: [fn(&mut SensorReading); 5] = [
+        let poisons: [fn(&mut SensorReading); 6] = [
             |r| r.time = f64::NAN,
             |r| r.heading = f64::INFINITY,
             |r| r.target[1] = f64::NAN,
@@ -39,6 +39,10 @@ mod tests {
             |r| {
                 r.obstacle_count = 1;
                 r.obstacles[0].radius = f64::NAN;
+            },
+            |r| {
+                r.proximity_count = 2;
+                r.proximity[1].offset[1] = f64::NAN;
             },
         ];
         for poison in poisons {

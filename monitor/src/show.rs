@@ -116,3 +116,32 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let _ = writeln!(s, "verdict: {}", v["verdict"].as_str().unwrap_or("?").to_uppercase());
     Ok((s, pass))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shown(collision_robots: u64) -> String {
+        let dir = tempfile::tempdir().unwrap();
+        let v = serde_json::json!({
+            "scenario": "s", "mode": "in-process", "n": 5, "steps": 10, "verdict": if collision_robots > 0 { "fail" } else { "pass" },
+            "violations": { "collision_robots": collision_robots, "collision_obstacles": 0 },
+            "extremes": { "min_clearance_robots": { "value": -0.2, "t": 1.5, "robot": 2 } },
+            "safety": { "filter_steps": 7, "brake_steps": 1, "limit_steps": 0, "guard_steps": 0, "proximity_overflow_steps": 0,
+                        "max_change": { "value": 0.5, "t": 1.0, "robot": 3 } },
+        });
+        std::fs::write(dir.path().join("summary.json"), v.to_string()).unwrap();
+        summary_text(dir.path()).unwrap().0
+    }
+
+    #[test]
+    fn collisions_come_first_and_the_safety_layer_is_reported() {
+        let text = shown(12);
+        let first = text.lines().position(|l| l.starts_with("COLLISIONS")).expect(&text);
+        let violations = text.lines().position(|l| l.starts_with("violations")).unwrap();
+        assert!(first < violations && text.contains("robot-robot 12"), "{text}");
+        assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        let clean = shown(0);
+        assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
+    }
+}

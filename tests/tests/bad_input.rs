@@ -97,6 +97,26 @@ fn non_positive_gain_and_step() {
 }
 
 #[test]
+fn infeasible_scenarios_and_a_bad_safety_table() {
+    // Robot 2's sensor point 0.36 m from robot 1's: their 0.5 m discs overlap.
+    expect(&edit("pose = [6.0, 12.0, -1.0471975511965976]", "pose = [9.3, 7.2, 0.0]"), &["robots[1].pose", "robots 1 and 2", "overlap"]);
+    expect(&edit("rate = 1.0", "rate = 0.0"), &["safety.rate", "(0, 1]"]);
+    expect(&edit("proximity_range = 1.0", "proximity_range = -1.0"), &["safety.proximity_range", "> 0"]);
+    expect(&edit("radius = 0.5", "radius = 0.5\nmax_speed = -1.0"), &["robots[0].max_speed", "> 0"]);
+    expect(&edit("enabled = true", "enabled = true\nmargin = 0.1"), &["unknown field", "margin"]);
+}
+
+#[test]
+fn a_distributed_run_of_more_robots_than_the_ipc_limits_is_refused_up_front() {
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "65", "--print-scenario"]), Duration::from_secs(20));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("65 robots") && err.contains("at most 64") && err.contains("--in-process"), "{err}");
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "256", "--in-process", "--print-scenario"]), Duration::from_secs(20));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
 fn unknown_keys_wrong_types_and_malformed_toml() {
     expect(&edit("k1 = 5.0", "k1 = 5.0\nk9 = 1.0"), &["unknown field", "k9"]);
     expect(&edit("k1 = 5.0", "k1 = \"five\""), &["k1"]);

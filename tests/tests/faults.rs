@@ -202,6 +202,28 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
     assert_recovered_without_collision(&v);
 }
 
+#[test]
+fn with_the_stop_fallback_no_robot_is_driven_into_a_stopped_one() {
+    // The default fallback: a killed agent's robot stands still for 3 s while the
+    // formation moves on; the robot behind cannot see it with the paper's sensing, only
+    // with its proximity sensor.
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("chaos-stop");
+    let mut l = Guarded::spawn(
+        launcher()
+            .args(["--run", &run, "--duration", "20", "--chaos", "kill-every=6s,down=3s,seed=7,until=13s", "--out"])
+            .arg(dir.path()),
+    );
+    l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    let v = summary(dir.path());
+    let kills = v["chaos_events"].as_array().unwrap().iter().filter(|e| e["event"] == "kill").count();
+    assert_eq!(kills, 2, "{:#}", v["chaos_events"]);
+    assert!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap() >= 2 * 30_000, "two outages of 3 s at least");
+    assert_eq!(v["violations"]["collision_robots"], 0, "{:#}", v["extremes"]["min_clearance_robots"]);
+    assert_eq!(v["violations"]["collision_obstacles"], 0);
+}
+
 /// PID of the process of run `run` whose command line contains `needle`.
 fn pid_of(run: &str, needle: &str) -> Option<u32> {
     processes_of(run).iter().find(|l| l.contains(needle)).and_then(|l| l.split_whitespace().next()?.parse().ok())

@@ -30,19 +30,32 @@ fn rows(dir: &std::path::Path) -> HashMap<(i64, usize), HashMap<String, String>>
     out
 }
 
-#[test]
-fn in_process_paper_run_matches_reference() {
-    let scenario = paper_section4();
-    let dir = tempfile::tempdir().unwrap();
-    let monitor = Monitor::create(dir.path(), &scenario, OutputRates::default(), "reference").unwrap();
-    let mut link = InProcessLink::new(&scenario, monitor);
+/// The whole Section IV run in-process into `dir`.
+fn paper_run(scenario: &enclose_common::scenario::Scenario, dir: &std::path::Path) -> enclose_monitor::summary::Summary {
+    let monitor = Monitor::create(dir, scenario, OutputRates::default(), "reference").unwrap();
+    let mut link = InProcessLink::new(scenario, monitor);
     let mut world = World::new(scenario.clone());
     let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback: lockstep::Fallback::Stop, snapshot: None };
     let report = lockstep::run(&mut world, &mut link, &options).unwrap();
     assert_eq!(report.steps, 2_000_000);
-    let summary = link.summary().expect("summary").clone();
+    link.summary().expect("summary").clone()
+}
+
+#[test]
+fn in_process_paper_run_matches_reference() {
+    let scenario = paper_section4();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = paper_run(&scenario, dir.path());
     assert!(summary.violations.paper_constraints_hold(), "{:?}", summary.violations);
     assert_eq!(summary.violations.collision_robots + summary.violations.collision_obstacles, 0);
+    assert_eq!(summary.verdict, "pass");
+    // The safety layer never acts in the paper's run, nor does the law's sampled-data guard
+    // (README): the trajectory is the same bit for bit with the filter switched off.
+    assert_eq!((summary.safety.filter_steps, summary.safety.guard_steps), (0, 0), "{:?}", summary.safety);
+    let mut off = scenario.clone();
+    off.safety.enabled = false;
+    let without = paper_run(&off, tempfile::tempdir().unwrap().path());
+    assert_eq!(summary.fingerprint, without.fingerprint, "the filter changed the paper's run");
 
     let reference = reference();
     let got = rows(dir.path());
