@@ -53,6 +53,9 @@ struct Senses {
     radii: Vec<f64>,
     r_max: f64,
     index: SweepIndex,
+    /// The target's and the obstacles' positions at the current step.
+    target: Vec2,
+    obstacles: Vec<Vec2>,
     /// Discs found in proximity range of one robot: (clearance, tie-break, offset, radius).
     found: Vec<(f64, usize, Vec2, f64)>,
 }
@@ -148,10 +151,14 @@ impl World {
         r
     }
 
-    /// The robots' sensor points and their index, for this step's sensing.
+    /// Where everything is at this step (the robots' sensor points and their index, the
+    /// target, the obstacles), for this step's sensing.
     fn locate(&mut self) {
-        let d = self.scenario.sensor_offset;
+        let (d, t) = (self.scenario.sensor_offset, self.time());
         let senses = &mut self.senses;
+        senses.target = self.scenario.target.motion.position(t);
+        senses.obstacles.clear();
+        senses.obstacles.extend(self.scenario.obstacles.iter().map(|o| o.motion.position(t)));
         senses.points.clear();
         senses.points.extend(self.poses.iter().map(|p| sensor_point(&p.position(), p.theta, d)));
         senses.index.update(&senses.points);
@@ -165,7 +172,7 @@ impl World {
         let me = self.senses.points[id - 1];
         let range = s.robot_params(id).rho_max;
         r.reset(id as u32, self.step, t, self.poses[id - 1].theta);
-        let to_target = s.target.motion.position(t) - me;
+        let to_target = self.senses.target - me;
         if to_target.norm() <= range {
             r.target = to_target.into();
             r.target_visible = 1;
@@ -176,21 +183,21 @@ impl World {
             r.neighbour_visible = 1;
         }
         let mut count = 0;
-        for o in &s.obstacles {
-            let offset = o.motion.position(t) - me;
+        for (o, at) in s.obstacles.iter().zip(&self.senses.obstacles) {
+            let offset = at - me;
             if offset.norm() <= range && count < MAX_SENSED_OBSTACLES {
                 r.obstacles[count] = SensedDisc { offset: offset.into(), radius: o.radius };
                 count += 1;
             }
         }
         r.obstacle_count = count as u8;
-        self.sense_proximity(id, t, r, found);
+        self.sense_proximity(id, r, found);
     }
 
     /// The proximity sensor of robot `id`: every robot and obstacle disc whose clearance
     /// to its disc is within `safety.proximity_range`, nearest surface first (ties in a
     /// fixed order, so runs stay deterministic).
-    fn sense_proximity(&self, id: usize, t: f64, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
+    fn sense_proximity(&self, id: usize, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
         let s = &self.scenario;
         let (me, mine) = (self.senses.points[id - 1], self.senses.radii[id - 1]);
         let range = s.safety.proximity_range;
@@ -203,8 +210,8 @@ impl World {
                 found.push((clearance, j, offset, self.senses.radii[j]));
             }
         });
-        for (k, o) in s.obstacles.iter().enumerate() {
-            let offset = o.motion.position(t) - me;
+        for (k, (o, at)) in s.obstacles.iter().zip(&self.senses.obstacles).enumerate() {
+            let offset = at - me;
             let clearance = offset.norm() - mine - o.radius;
             if clearance <= range {
                 found.push((clearance, n + k, offset, o.radius));

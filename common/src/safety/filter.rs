@@ -171,6 +171,12 @@ impl FilterParams {
 /// `horizon` (m: the range, or less when the reading overflowed). `scratch` is reused.
 pub fn filter(p: &FilterParams, heading: f64, nominal: (f64, f64), discs: &[Neighbour], horizon: f64, scratch: &mut Vec<HalfPlane>) -> Filtered {
     let (v, omega) = nominal;
+    // The range check: with no disc in range only the horizon binds, and `|u|^2 = v^2 +
+    // d^2 omega^2` needs no trigonometry (H is a rotation times diag(1, d)).
+    let horizon_speed = p.horizon_speed(horizon);
+    if discs.is_empty() && v * v + (p.offset * omega).powi(2) <= horizon_speed * horizon_speed && p.within_limits(v, omega) {
+        return Filtered { v, omega, action: Action::Kept, change: 0.0 };
+    }
     let u_nom = input_map(heading, p.offset, v, omega);
     let clear = p.keeps_clear(&u_nom, omega, discs, horizon);
     if clear && p.within_limits(v, omega) {
