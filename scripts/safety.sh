@@ -8,8 +8,8 @@
 # generated rings -n 5, 20, 50, 100, 256 in-process for 60 s; Section IV in-process at
 # steps 2e-4, 5e-4, 1e-3 and 1e-2 s; Section IV distributed under
 # --chaos kill-every=10s,down=2s,seed=7 with --fallback stop and hold. --quick shortens
-# every run (rings 5 s, chaos 30 s) for a look in a few minutes; the full set takes about
-# 12 minutes on 2 cores. Exit status 1 if any run had a true collision.
+# every run (rings 5 s, the rest 20-30 s) for a look in a minute or two; the full set takes
+# about 6 minutes on 2 cores. Exit status 1 if any run had a true collision.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 quick=0 out=""
