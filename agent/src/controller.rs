@@ -11,8 +11,8 @@ use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::brief::{Gains, RobotBrief, RobotParams};
 use enclose_common::safety::{Action, FilterParams, SafetyLayer};
-use enclose_common::scenario::{Gains, RobotParams, Scenario};
 use enclose_common::Vec2;
 
 /// Largest magnitude of the saturated error used by the bounded fallback laws, in units
@@ -70,20 +70,21 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// A fresh controller for robot `id` (1-based) of a validated scenario.
-    pub fn new(scenario: &Scenario, id: usize) -> Self {
-        let g = scenario.gains.clone();
+    /// A fresh controller for the robot `brief` describes (a brief with no
+    /// [`RobotBrief::problems`]).
+    pub fn new(brief: &RobotBrief) -> Self {
+        let g = brief.gains.clone();
         Self {
-            params: scenario.robot_params(id),
-            direction: scenario.direction,
-            offset: scenario.sensor_offset,
-            funnel: scenario.funnel(id),
-            step: scenario.step,
+            params: brief.params,
+            direction: brief.direction,
+            offset: brief.sensor_offset,
+            funnel: brief.funnel,
+            step: brief.step,
             observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
             gains: g,
             odometry: None,
             funnel_reseeds: 0,
-            safety: scenario.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(scenario, id))),
+            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief))),
         }
     }
 
@@ -276,8 +277,52 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use enclose_common::brief::SafetySpec;
+    use enclose_common::math::{Direction, ExpFunnel, PrecisionFunnel};
     use enclose_common::msg::world_to_agent::SensedDisc;
-    use enclose_common::scenario::paper_section4;
+    use std::f64::consts::PI;
+
+    /// Robot `id`'s brief in the paper's Section IV (robot 5 leads), as the world sends it.
+    fn paper(id: usize) -> RobotBrief {
+        let side = |initial| ExpFunnel { initial, limit: 0.005, rate: 0.6, start: 0.0 };
+        let (min, max, des) = (PI / 6.0, 11.0 * PI / 24.0, 2.0 * PI / 5.0);
+        RobotBrief {
+            version: enclose_common::msg::PROTOCOL_VERSION,
+            run: "test".into(),
+            robots: 5,
+            direction: Direction::Clockwise,
+            step: 1e-4,
+            sensor_offset: 0.2,
+            params: RobotParams {
+                id,
+                leader: id == 5,
+                radius: 0.5,
+                rho_min: 1.5,
+                rho_max: 30.0,
+                desired_radius: 5.0,
+                angle_min: min,
+                angle_max: max,
+                desired_angle: des,
+                obstacle_range: 15.0,
+                max_speed: None,
+                max_turn_rate: None,
+            },
+            funnel: PrecisionFunnel { lower: side(des - min), upper: side(max - des) },
+            gains: Gains { k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0; 2], observer_k: [80.0; 2] },
+            safety: SafetySpec::default(),
+        }
+    }
+
+    #[test]
+    fn the_paper_brief_is_one_an_agent_accepts() {
+        assert_eq!(paper(1).problems(1), Vec::<String>::new());
+        assert!(!paper(1).problems(2).is_empty(), "another robot's brief");
+        let mut b = paper(3);
+        b.gains.k1 = f64::NAN;
+        b.params.rho_max = 1.0;
+        let p = b.problems(3);
+        assert!(p.iter().any(|x| x.contains("k1")) && p.iter().any(|x| x.contains("(8)")), "{p:?}");
+    }
 
     /// A reading of robot `id` placed at `rho` from the target at bearing `phi`, with its
     /// next neighbour at bearing `phi_next` on the same circle.
@@ -294,20 +339,20 @@ mod tests {
 
     #[test]
     fn nominal_follower_command_is_finite_and_flags_nothing() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 1);
+        let s = paper(1);
+        let mut c = Controller::new(&s);
         // Clockwise: the next neighbour lies at a larger bearing.
         let out = c.step(&reading(1, 5.2, 0.2, 0.2 + 1.2));
         assert!(out.v.is_finite() && out.omega.is_finite());
         assert_eq!(out.diagnostics.status, 0);
         assert!((out.diagnostics.e_rho - 0.2).abs() < 1e-12);
-        assert!((out.diagnostics.e_alpha - (1.2 - s.constraints.desired_angle)).abs() < 1e-12);
+        assert!((out.diagnostics.e_alpha - (1.2 - s.params.desired_angle)).abs() < 1e-12);
     }
 
     #[test]
     fn leader_moves_in_the_encircling_direction() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 5);
+        let s = paper(5);
+        let mut c = Controller::new(&s);
         let r = reading(5, 5.0, 0.0, 1.0);
         let out = c.step(&r);
         // At bearing 0 and e_rho = 0 the sensor point must move along -y (clockwise).
@@ -318,8 +363,8 @@ mod tests {
 
     #[test]
     fn violated_distance_uses_bounded_fallback_never_the_barrier() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 1);
+        let s = paper(1);
+        let mut c = Controller::new(&s);
         let out = c.step(&reading(1, 1.2, 0.2, 1.4)); // rho below rho_lo = 1.5
         assert_ne!(out.diagnostics.status & status::DISTANCE_OUTSIDE, 0);
         assert_ne!(out.diagnostics.status & status::FALLBACK, 0);
@@ -332,8 +377,8 @@ mod tests {
 
     #[test]
     fn angle_outside_funnel_reseeds_and_outside_hard_bounds_falls_back() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 1);
+        let s = paper(1);
+        let mut c = Controller::new(&s);
         let mut r = reading(1, 5.0, 0.2, 0.2 + 1.2);
         r.time = 50.0; // the funnel has closed to +-0.005 rad
         let out = c.step(&r);
@@ -351,8 +396,8 @@ mod tests {
 
     #[test]
     fn obstacle_inside_its_safety_distance_falls_back_inwards() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 5);
+        let s = paper(5);
+        let mut c = Controller::new(&s);
         let mut r = reading(5, 5.0, 0.0, 1.0);
         // Obstacle of radius 2 whose centre is 6.5 m from the target on the robot's ray:
         // rho* = 1.5 < r_c = 2.5.
@@ -367,8 +412,8 @@ mod tests {
 
     #[test]
     fn sampled_data_guard_keeps_one_step_inside_the_domain() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 5);
+        let s = paper(5);
+        let mut c = Controller::new(&s);
         let mut r = reading(5, 5.0, 0.0, 1.0);
         // rho* - r_c = 1e-4 m: the potential's term is ~1e12, the nominal u_1 ~ -5e12 m/s.
         r.obstacles[0] = SensedDisc { offset: [2.5 + 1e-4, 0.0], radius: 2.0 };
@@ -393,9 +438,9 @@ mod tests {
 
     #[test]
     fn no_nan_command_on_top_of_the_target_or_from_a_nan_reading() {
-        let s = paper_section4();
+        let s = paper(1);
         for target in [[0.0, 0.0], [f64::NAN, 1.0]] {
-            let mut c = Controller::new(&s, 1);
+            let mut c = Controller::new(&s);
             let mut r = reading(1, 5.0, 0.2, 1.4);
             r.target = target;
             let out = c.step(&r);
@@ -406,10 +451,10 @@ mod tests {
 
     #[test]
     fn the_safety_filter_acts_on_a_disc_in_the_way_and_only_when_enabled() {
-        let mut s = paper_section4();
+        let mut s = paper(5);
         s.step = 0.01;
         let r = reading(5, 5.0, 0.0, 1.0);
-        let free = Controller::new(&s, 5).step(&r);
+        let free = Controller::new(&s).step(&r);
         assert_eq!(free.diagnostics.status & status::SAFETY_CHANGED, 0);
         // A robot's disc just ahead of the leader's sensor point, in its direction of motion.
         let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, free.v, free.omega);
@@ -417,20 +462,20 @@ mod tests {
         let mut blocked = r;
         blocked.proximity[0] = SensedDisc { offset: ahead.into(), radius: 0.5 };
         blocked.proximity_count = 1;
-        let out = Controller::new(&s, 5).step(&blocked);
+        let out = Controller::new(&s).step(&blocked);
         assert_ne!(out.diagnostics.status & status::SAFETY_AVOIDED, 0, "{out:?}");
         let moved = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
         assert!(moved.dot(&(ahead / 1.06)) * s.step <= 0.5 * 0.01 + 1e-12, "at most half the 0.01 m gap: {moved:?}");
         assert!(out.diagnostics.safety_change > 0.0);
         s.safety.enabled = false;
-        let unfiltered = Controller::new(&s, 5).step(&blocked);
+        let unfiltered = Controller::new(&s).step(&blocked);
         assert_eq!((unfiltered.v, unfiltered.omega), (free.v, free.omega));
     }
 
     #[test]
     fn lost_target_stops() {
-        let s = paper_section4();
-        let mut c = Controller::new(&s, 2);
+        let s = paper(2);
+        let mut c = Controller::new(&s);
         let mut r = reading(2, 5.0, 0.0, 1.0);
         r.target_visible = 0;
         let out = c.step(&r);

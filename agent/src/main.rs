@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::Parser;
 use enclose_agent::transport::{self, AgentTimeouts, Ending};
-use enclose_common::ipc;
+use enclose_bus as ipc;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;

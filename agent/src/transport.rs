@@ -1,11 +1,11 @@
-//! The agent's side of the iceoryx2 transport: find the run, take the scenario, then
-//! answer each sensor reading with a command until the world ends the run.
+//! The agent's side of the iceoryx2 transport: find the run, take this robot's brief,
+//! then answer each sensor reading with a command until the world ends the run.
 
 use crate::{reading, Controller};
 use anyhow::{bail, Context};
+use enclose_bus::watch::WorldWatch;
+use enclose_bus::{self as bus, event, Names, Reach};
 use enclose_common::drops::DropCounts;
-use enclose_common::ipc::{self as bus, event, Names, Reach};
-use enclose_common::watch::WorldWatch;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
@@ -59,14 +59,16 @@ pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
 /// Runs robot `robot` of run `run` until the run ends or a termination signal.
 pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTimeouts, trace_every: u64) -> anyhow::Result<Ending> {
     let names = Names::new(run);
-    let Some(scenario) = bus::receive_scenario(node, run, timeouts.connect)? else {
+    let Some(joined) = bus::receive_announcement(node, run, &names.brief(robot), bus::ROBOT_BRIEF, timeouts.connect)? else {
         return Ok(Ending::Terminated);
     };
-    let n = scenario.robot_count();
-    if robot < 1 || robot > n {
-        bail!("robot id {robot} is out of range: run {run:?} has robots 1..={n}");
+    let brief = joined.announced;
+    let problems = brief.problems(robot);
+    if !problems.is_empty() {
+        bail!("robot {robot}'s brief from run {run:?} refused: {}", problems.join("; "));
     }
-    let mut controller = Controller::new(&scenario, robot);
+    let n = brief.robots;
+    let mut controller = Controller::new(&brief);
     let sensor_service = node
         .service_builder(&names.sensor(robot))
         .publish_subscribe::<SensorReading>()
@@ -107,7 +109,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
                 // A resumed world (or a gap): the observer and dead reckoning no longer
                 // match what was applied. Start afresh, as a restarted agent does.
                 tracing::warn!(step = reading.step, previous = last_step, "readings jumped: fresh observer and dead reckoning");
-                controller = Controller::new(&scenario, robot);
+                controller = Controller::new(&brief);
             }
             last_step = Some(reading.step);
             answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;

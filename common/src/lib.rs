@@ -1,20 +1,21 @@
-//! Shared core of enclose: the paper's mathematics, the scenario model with its
-//! validation, and the message types exchanged by the world, agent and monitor processes.
+//! What every process of enclose shares, and what an agent may know: the paper's
+//! mathematics ([`math`]), the safety layer ([`safety`]), a robot's own parameters
+//! ([`brief`]), and the messages between the world and the agents ([`msg`]).
 //!
-//! Nothing in [`math`] or [`scenario`] touches IPC; [`msg`] only defines the payloads.
+//! The ground truth (the scenario, the frames the monitor checks) lives in `enclose-truth`
+//! and the iceoryx2 glue in `enclose-bus`: an agent depends on neither the former nor
+//! anything here that names a pose of another robot. [`msg`] only defines payloads (the
+//! hot-path ones derive iceoryx2's `ZeroCopySend`); nothing here opens a service.
 
+pub mod brief;
 pub mod cli;
 pub mod drops;
-pub mod ipc;
 pub mod kinematics;
 pub mod logging;
 pub mod math;
-pub mod motion;
 pub mod msg;
 pub mod safety;
-pub mod scenario;
 pub mod spatial;
-pub mod watch;
 
 /// 2-vector on the world's axes (metres, or metres per second).
 pub type Vec2 = nalgebra::Vector2<f64>;

@@ -1,8 +1,8 @@
 //! Constraint margins of one frame, computed from ground truth only.
 
 use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orbit_obstacle_distance, sensor_point};
-use enclose_common::msg::world_to_monitor::Frame;
-use enclose_common::scenario::{RobotParams, Scenario};
+use enclose_truth::world_to_monitor::Frame;
+use enclose_truth::scenario::{RobotParams, Scenario};
 use enclose_common::math::PrecisionFunnel;
 use enclose_common::spatial::SweepIndex;
 use enclose_common::Vec2;

@@ -3,7 +3,7 @@
 //! bounds (6) and, for a follower, its included-angle bounds (11) and funnel (14) again.
 
 use crate::checks::RobotMargins;
-use enclose_common::msg::world_to_monitor::Frame;
+use enclose_truth::world_to_monitor::Frame;
 use serde::{Deserialize, Serialize};
 
 /// One outage of one robot.
@@ -100,7 +100,7 @@ impl FaultTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
 
     fn margins(ok: bool) -> RobotMargins {
         let v = if ok { 1.0 } else { -1.0 };

@@ -15,8 +15,8 @@ pub mod summary;
 pub mod transport;
 
 use checks::{Checker, RobotMargins};
-use enclose_common::msg::world_to_monitor::{Frame, RunReport};
-use enclose_common::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, RunReport};
+use enclose_truth::scenario::Scenario;
 use margins_csv::MarginsCsv;
 use plots::PlotData;
 use record::{Entry, RecordWriter};
@@ -315,9 +315,9 @@ impl Monitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
     use enclose_common::msg::PROTOCOL_VERSION;
-    use enclose_common::scenario::paper_section4;
+    use enclose_truth::scenario::paper_section4;
 
     fn frame(step: u64, incarnation: u32) -> Frame {
         let s = paper_section4();

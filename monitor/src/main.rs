@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use enclose_common::ipc;
+use enclose_bus as ipc;
 use enclose_monitor::transport::{self, MonitorEnding, MonitorTimeouts};
 use enclose_monitor::OutputRates;
 use std::path::PathBuf;
@@ -71,6 +71,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("creating the log file in {}", run_dir.display()))?;
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
+    let key = ipc::TruthKey::from_env()?;
     let node = ipc::node(run, "monitor").context("creating the iceoryx2 node")?;
     let rates = OutputRates { csv: args.csv_interval, record: args.record_interval, plot: OutputRates::default().plot };
     let timeouts = MonitorTimeouts {
@@ -78,7 +79,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         world_silence: Duration::from_secs_f64(args.world_timeout),
         report: Duration::from_secs(5),
     };
-    match transport::run(&node, run, run_dir, rates, timeouts)? {
+    match transport::run(&node, run, &key, run_dir, rates, timeouts)? {
         None => Ok(ExitCode::SUCCESS),
         Some(MonitorEnding::Complete(s)) => {
             tracing::info!(verdict = %s.verdict, "summary written");

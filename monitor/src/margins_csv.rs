@@ -2,7 +2,7 @@
 
 use crate::checks::RobotMargins;
 use enclose_common::msg::agent_to_world::status;
-use enclose_common::msg::world_to_monitor::Frame;
+use enclose_truth::world_to_monitor::Frame;
 use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::Path;
@@ -113,7 +113,7 @@ mod tests {
             r.pose = [3.0 * (i as f64).cos(), 3.0 * (i as f64).sin(), 0.0];
         }
         let mut margins = Vec::new();
-        crate::checks::Checker::new(&enclose_common::scenario::paper_section4()).check(&frame, &mut margins);
+        crate::checks::Checker::new(&enclose_truth::scenario::paper_section4()).check(&frame, &mut margins);
         MarginsCsv::create(&path).unwrap().write(&frame, &margins, 5).unwrap();
         let whole = std::fs::read_to_string(&path).unwrap();
         assert_eq!(whole.lines().count(), 6, "header and a row per robot, flushed as written: {whole}");

@@ -8,7 +8,7 @@
 //! such a tail off before it appends, so the file stays readable after any kill.
 
 use enclose_common::msg::codec::{self, CodecError};
-use enclose_common::msg::world_to_monitor::{Frame, RunReport};
+use enclose_truth::world_to_monitor::{Frame, RunReport};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};

@@ -3,8 +3,8 @@
 use crate::checks::RobotMargins;
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
-use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
-use enclose_common::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_truth::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -409,9 +409,9 @@ impl SummaryBuilder {
 mod tests {
     use super::*;
     use crate::checks::Checker;
-    use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
     use enclose_common::msg::PROTOCOL_VERSION;
-    use enclose_common::scenario::paper_section4;
+    use enclose_truth::scenario::paper_section4;
 
     /// A one-step run of the paper's scenario with the robots at `poses`.
     fn one_step(poses: &[[f64; 3]]) -> Summary {

@@ -4,14 +4,15 @@
 use crate::summary::Summary;
 use crate::{Monitor, OutputRates};
 use anyhow::Context;
-use enclose_common::ipc::{self as bus, event, Names, Reach};
+use enclose_bus::{self as bus, event, Announced, Reach, TruthKey, TruthNames};
 use enclose_common::drops::DropCounts;
 use enclose_common::msg::codec;
-use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunAnnouncement, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::prelude::*;
 use std::path::Path;
-use enclose_common::watch::WorldWatch;
+use enclose_bus::watch::WorldWatch;
 use std::time::Duration;
 
 /// Bounded waits of the monitor.
@@ -34,13 +35,27 @@ pub enum MonitorEnding {
     Incomplete(Box<Summary>, String),
 }
 
-/// Monitors run `run` into `run_dir`.
-pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRates, timeouts: MonitorTimeouts) -> anyhow::Result<Option<MonitorEnding>> {
-    let Some(joined) = bus::receive_announcement(node, run, timeouts.connect)? else { return Ok(None) };
-    let (scenario, announcement) = (joined.scenario, joined.announcement);
+/// The run announcement, as the monitor reads it.
+const RUN_ANNOUNCEMENT: Announced<RunAnnouncement> = Announced { what: "run announcement", version: |a| a.version };
+
+/// Monitors run `run` into `run_dir`; `key` names its ground-truth topics.
+pub fn run(
+    node: &Node<ipc::Service>,
+    run: &str,
+    key: &TruthKey,
+    run_dir: &Path,
+    rates: OutputRates,
+    timeouts: MonitorTimeouts,
+) -> anyhow::Result<Option<MonitorEnding>> {
+    let names = TruthNames::new(run, key);
+    let Some(joined) = bus::receive_announcement(node, run, &names.announcement(), RUN_ANNOUNCEMENT, timeouts.connect)? else {
+        return Ok(None);
+    };
+    let announcement = joined.announced;
+    let scenario = Scenario::from_toml_str(&announcement.scenario_toml, "run announcement")
+        .with_context(|| format!("run {run:?}: announced scenario refused"))?;
     let mut dropped = DropCounts::default();
     dropped.add("monitor", "monitor_undecodable_announcement", joined.undecodable);
-    let names = Names::new(run);
     let frames_service = node
         .service_builder(&names.frames())
         .publish_subscribe::<[RobotTruth]>()
@@ -50,6 +65,13 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
     let frames = frames_service.subscriber_builder().create()?;
     let ready = bus::event_listener(node, &names.frames_ready(), Reach::Open)?;
     let progress = bus::event_notifier(node, &names.monitor_progress(), Reach::Open)?;
+    let checked = node
+        .service_builder(&names.monitor_checked())
+        .publish_subscribe::<u64>()
+        .open()
+        .with_context(|| format!("opening service {}", names.monitor_checked()))?
+        .publisher_builder()
+        .create()?;
     let reports = node
         .service_builder(&names.report())
         .publish_subscribe::<[u8]>()
@@ -81,6 +103,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, run_dir: &Path, rates: OutputRa
         }
         if got > 0 {
             watch.heard(frame.header.step);
+            checked.send_copy(frame.header.step)?;
             progress.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         if ended {

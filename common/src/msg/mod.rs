@@ -1,14 +1,15 @@
-//! Messages, grouped by direction (world to agent, agent to world, world to monitor).
+//! Messages between the world and the agents, grouped by direction (world to agent,
+//! agent to world); world to monitor is ground truth and lives in `enclose-truth`.
 //!
 //! Hot-path payloads are fixed-size `#[repr(C)]` [`ZeroCopySend`] types sent every step;
-//! variable data (the scenario, the end-of-run report) goes through [`codec`].
+//! variable data (a robot's brief, the scenario, the end-of-run report) goes through
+//! [`codec`].
 //!
 //! [`ZeroCopySend`]: iceoryx2::prelude::ZeroCopySend
 
 pub mod agent_to_world;
 pub mod codec;
 pub mod world_to_agent;
-pub mod world_to_monitor;
 
 /// Version of the message layouts below; a receiver drops any other version.
 pub const PROTOCOL_VERSION: u32 = 2;
@@ -18,5 +19,5 @@ pub const MAX_SENSED_OBSTACLES: usize = 16;
 
 /// Most discs (robots and obstacles) one proximity reading can carry; validation keeps
 /// every scenario's densest possible reading within it
-/// ([`crate::scenario::proximity_capacity_needed`]).
+/// (`enclose_truth::scenario::proximity_capacity_needed`).
 pub const MAX_PROXIMITY_DISCS: usize = 64;

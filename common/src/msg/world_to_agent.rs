@@ -1,9 +1,8 @@
-//! World to agent: the run announcement and each robot's sensor reading.
+//! World to agent: each robot's sensor reading (its brief is [`crate::brief::RobotBrief`]).
 
 use super::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use crate::Vec2;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::{Deserialize, Serialize};
 
 /// A disc as a robot's sensors see it: an obstacle (range sensor) or any robot or
 /// obstacle disc (proximity sensor).
@@ -123,20 +122,4 @@ impl SensorReading {
             && discs().all(|o| o.radius.is_finite())
             && vectors.flatten().all(f64::is_finite)
     }
-}
-
-/// Sent once per run (and kept as history for late joiners): what an agent needs besides
-/// its robot id. The scenario travels as its TOML text, validated again on arrival.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunAnnouncement {
-    pub version: u32,
-    pub run: String,
-    /// Identifies this execution of the run (the first world's start time in ns, kept
-    /// by a world resumed from its snapshot): a restarted monitor resumes a checkpoint
-    /// only of the same execution.
-    pub epoch: u64,
-    /// Steps between the world's snapshots (0: none): a world restarted after a kill
-    /// resumes from the latest multiple.
-    pub snapshot_every: u64,
-    pub scenario_toml: String,
 }

@@ -9,23 +9,23 @@ pub mod tracker;
 
 pub use filter::{Action, FilterParams, Filtered, Neighbour};
 
+use crate::brief::RobotBrief;
 use crate::msg::world_to_agent::SensorReading;
-use crate::scenario::Scenario;
 use crate::Vec2;
 use qp::HalfPlane;
 use tracker::DiscTracker;
 
 impl FilterParams {
-    /// The filter of robot `id` (1-based) of a validated scenario.
-    pub fn of(s: &Scenario, id: usize) -> Self {
-        let p = s.robot_params(id);
+    /// The filter of the robot `brief` describes.
+    pub fn of(brief: &RobotBrief) -> Self {
+        let (p, s) = (&brief.params, &brief.safety);
         FilterParams {
-            hold: s.hold(),
-            rate: s.safety.rate,
-            distance: s.safety.distance,
-            range: s.safety.proximity_range,
+            hold: brief.step,
+            rate: s.rate,
+            distance: s.distance,
+            range: s.proximity_range,
             radius: p.radius,
-            offset: s.sensor_offset,
+            offset: brief.sensor_offset,
             max_speed: p.max_speed,
             max_turn_rate: p.max_turn_rate,
         }

@@ -1,7 +1,7 @@
 //! Time series kept for the plots, sampled at a fixed interval of simulated time.
 
 use crate::checks::RobotMargins;
-use enclose_common::msg::world_to_monitor::Frame;
+use enclose_truth::world_to_monitor::Frame;
 
 /// One sample of every series.
 #[derive(Debug, Clone, PartialEq)]

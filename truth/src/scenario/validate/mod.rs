@@ -8,15 +8,15 @@ mod feasible;
 pub use feasible::proximity_capacity_needed;
 
 use super::{Scenario, Violation};
-use crate::math::geometry::{bearing, included_angle};
+use enclose_common::math::geometry::{bearing, included_angle};
 use crate::motion::Motion;
 use std::f64::consts::TAU;
 
 /// Most robots a scenario may hold (the distributed mode's iceoryx2 limits are sized
-/// separately, [`crate::ipc::MAX_IPC_ROBOTS`]).
+/// separately, `enclose_bus::MAX_IPC_ROBOTS`).
 pub const MAX_ROBOTS: usize = 256;
 /// Most obstacles a scenario may hold (and a sensor reading can carry).
-pub const MAX_OBSTACLES: usize = crate::msg::MAX_SENSED_OBSTACLES;
+pub const MAX_OBSTACLES: usize = enclose_common::msg::MAX_SENSED_OBSTACLES;
 
 pub(super) struct Checker {
     out: Vec<Violation>,

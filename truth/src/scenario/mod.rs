@@ -11,9 +11,13 @@ pub use generate::{ring_radius, ring_scenario};
 pub use paper::paper_section4;
 pub use validate::{proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
 
-use crate::math::{geometry, BarrierBounds, Direction, ExpFunnel, ObstaclePotential, PrecisionFunnel};
+pub use enclose_common::brief::{Gains, RobotParams, SafetySpec};
+
 use crate::motion::Motion;
-use crate::kinematics::Pose;
+use enclose_common::brief::RobotBrief;
+use enclose_common::kinematics::Pose;
+use enclose_common::math::{geometry, Direction, ExpFunnel, PrecisionFunnel};
+use enclose_common::msg::PROTOCOL_VERSION;
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -100,47 +104,6 @@ pub struct FunnelSpec {
     pub initial_upper: Option<f64>,
 }
 
-/// Gains of (25)-(27).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Gains {
-    /// `k_1i` of `u_1i`.
-    pub k1: f64,
-    /// `k_2i` of `u_2i`.
-    pub k2: f64,
-    /// Encircling rate `wbar` (rad/s) of (27).
-    pub encircling_rate: f64,
-    /// Diagonal of `Gamma_0i` (25).
-    pub observer_gamma: [f64; 2],
-    /// Diagonal of `K_0i` (25).
-    pub observer_k: [f64; 2],
-}
-
-/// The safety layer (`[safety]`): a proximity sensor on every robot and a filter that
-/// changes the law's command as little as possible so that no two discs touch over the
-/// hold (`../shared/SAFETY-NOTES.md`; `crate::safety`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetySpec {
-    /// Whether every agent filters its command (the proximity sensor reads either way).
-    pub enabled: bool,
-    /// Range of the proximity sensor (m): it reports every robot or obstacle disc whose
-    /// clearance to the robot's own disc is at most this.
-    pub proximity_range: f64,
-    /// Safety distance (m) the filter keeps between two discs beyond contact.
-    pub distance: f64,
-    /// Rate `gamma` in (0, 1] of the discrete-time barrier: over one hold a pair of discs
-    /// may close at most `gamma` of the gap left beyond the safety distance, each robot
-    /// taking half of it.
-    pub rate: f64,
-}
-
-impl Default for SafetySpec {
-    fn default() -> Self {
-        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0 }
-    }
-}
-
 /// One robot: initial pose, safety radius and optional per-robot overrides.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -179,49 +142,6 @@ impl RobotSpec {
             max_speed: None,
             max_turn_rate: None,
         }
-    }
-}
-
-/// What one robot's controller needs, resolved from the scenario.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobotParams {
-    /// Robot number, 1-based as in the paper.
-    pub id: usize,
-    /// Whether this robot runs law (27).
-    pub leader: bool,
-    /// `r_i` (m).
-    pub radius: f64,
-    /// `rho_lo = r_i + r_0` (m), (6).
-    pub rho_min: f64,
-    /// `rho_hi` (m), (6).
-    pub rho_max: f64,
-    /// `r_des` (m), (7).
-    pub desired_radius: f64,
-    /// `alpha_lo`, `alpha_hi`, `alpha_des` (rad), (11)-(12).
-    pub angle_min: f64,
-    pub angle_max: f64,
-    pub desired_angle: f64,
-    /// `R_c` (m).
-    pub obstacle_range: f64,
-    /// Input limits `(max |v|, max |omega|)` (m/s, rad/s); None: unlimited.
-    pub max_speed: Option<f64>,
-    pub max_turn_rate: Option<f64>,
-}
-
-impl RobotParams {
-    /// Bounds (8) of the distance error: `(-e_rho_lo, e_rho_hi)`.
-    pub fn distance_bounds(&self) -> BarrierBounds {
-        BarrierBounds { lower: self.desired_radius - self.rho_min, upper: self.rho_max - self.desired_radius }
-    }
-
-    /// Hard bounds (13) of the angle error: `(-e_alpha_lo, e_alpha_hi)`.
-    pub fn angle_bounds(&self) -> BarrierBounds {
-        BarrierBounds { lower: self.desired_angle - self.angle_min, upper: self.angle_max - self.desired_angle }
-    }
-
-    /// Obstacle potential (20) against an obstacle of radius `r_ob`: `r_c = r_i + r_ob`.
-    pub fn potential(&self, obstacle_radius: f64) -> ObstaclePotential {
-        ObstaclePotential { safety: self.radius + obstacle_radius, range: self.obstacle_range }
     }
 }
 
@@ -309,6 +229,24 @@ impl Scenario {
             start: 0.0,
         };
         PrecisionFunnel { lower: side(f.initial_lower, hard.lower), upper: side(f.initial_upper, hard.upper) }
+    }
+
+    /// What robot `id`'s agent is told of run `run`: its own parameters, the gains, its
+    /// funnel, the direction, `d`, the step, `n` and whether it leads; never a pose, a
+    /// motion, an obstacle or another robot's parameters.
+    pub fn brief(&self, run: &str, id: usize) -> RobotBrief {
+        RobotBrief {
+            version: PROTOCOL_VERSION,
+            run: run.to_string(),
+            robots: self.robot_count(),
+            direction: self.direction,
+            step: self.hold(),
+            sensor_offset: self.sensor_offset,
+            params: self.robot_params(id),
+            funnel: self.funnel(id),
+            gains: self.gains.clone(),
+            safety: self.safety.clone(),
+        }
     }
 
     /// Initial pose of robot `id` (1-based).

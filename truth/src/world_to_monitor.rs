@@ -1,9 +1,27 @@
-//! World to monitor: one ground-truth frame per step, and the end-of-run report.
+//! World to monitor: the run's announcement (the whole scenario), one ground-truth frame
+//! per step, and the end-of-run report.
 
-use super::agent_to_world::Diagnostics;
-use super::MAX_SENSED_OBSTACLES;
+use enclose_common::msg::agent_to_world::Diagnostics;
+use enclose_common::msg::MAX_SENSED_OBSTACLES;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
+
+/// Sent once per run to the monitor (and kept as history for a monitor that joins late or
+/// is restarted), on a topic only the world and the monitor can name: the whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunAnnouncement {
+    pub version: u32,
+    pub run: String,
+    /// Identifies this execution of the run (the first world's start time in ns, kept
+    /// by a world resumed from its snapshot): a restarted monitor resumes a checkpoint
+    /// only of the same execution.
+    pub epoch: u64,
+    /// Steps between the world's snapshots (0: none): a world restarted after a kill
+    /// resumes from the latest multiple.
+    pub snapshot_every: u64,
+    /// The scenario as TOML, validated again on arrival.
+    pub scenario_toml: String,
+}
 
 /// Ground truth of one obstacle.
 #[repr(C)]
@@ -86,7 +104,8 @@ pub struct Outage {
     pub reason: String,
 }
 
-/// Sent once by the world at the end of the run (bincode via [`super::codec`]).
+/// Sent once by the world at the end of the run (bincode via
+/// [`enclose_common::msg::codec`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
     pub steps: u64,

@@ -1,7 +1,7 @@
 //! Section IV of the paper, the default scenario.
 
 use super::{Constraints, FunnelSpec, Gains, Obstacle, RobotSpec, SafetySpec, Scenario, Target};
-use crate::math::Direction;
+use enclose_common::math::Direction;
 use crate::motion::Motion;
 use std::f64::consts::{PI, SQRT_2};
 

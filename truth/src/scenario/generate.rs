@@ -1,7 +1,7 @@
 //! Scenarios for any number of robots, built from the paper's parameters.
 
 use super::{paper_section4, RobotSpec, Scenario};
-use crate::math::geometry::sensor_point;
+use enclose_common::math::geometry::sensor_point;
 use crate::Vec2;
 use std::f64::consts::TAU;
 

@@ -3,7 +3,7 @@
 //! and a `[safety]` table whose proximity sensor can carry every disc it may see.
 
 use super::Checker;
-use crate::msg::MAX_PROXIMITY_DISCS;
+use enclose_common::msg::MAX_PROXIMITY_DISCS;
 use crate::scenario::Scenario;
 use std::f64::consts::TAU;
 
@@ -59,7 +59,7 @@ pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
         return;
     }
     // An obstacle outside the sensor's range must not reach a robot within one hold, and
-    // one just seen must not close the gap before its speed is known (crate::safety).
+    // one just seen must not close the gap before its speed is known (enclose_common::safety).
     let reach = k.proximity_range / 8.0;
     for (j, o) in s.obstacles.iter().enumerate() {
         let per_hold = o.motion.top_speed() * s.hold();

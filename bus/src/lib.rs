@@ -1,0 +1,194 @@
+//! The iceoryx2 glue of enclose: everything that opens a service lives in this crate.
+//!
+//! Every process of a run uses the same [`run_config`]: its file prefix isolates the run
+//! (two runs with different names never see each other's services, files or shared
+//! memory) and its limits are sized for [`MAX_IPC_ROBOTS`] robots plus restarts. Service
+//! names all start with `enclose/<run>/` ([`names`]); the ground-truth ones (frames for
+//! the monitor) also carry the run's secret [`names::TruthKey`].
+
+pub mod announce;
+pub mod names;
+pub mod watch;
+
+pub use announce::{receive_announcement, retry, Announced, JoinError, Joined, ROBOT_BRIEF};
+pub use names::{Names, TruthKey, TruthNames};
+
+use iceoryx2::prelude::*;
+
+/// Event ids on a robot's wake-up service and on the monitor's.
+pub mod event {
+    /// A new sensor reading (or frame batch) is waiting.
+    pub const DATA: usize = 0;
+    /// The run has ended: exit cleanly.
+    pub const END: usize = 1;
+}
+
+/// Most robots a distributed run supports: the iceoryx2 limits below are sized for it
+/// (and a robot's number is its event id on the commands-ready service, at most 255).
+/// Larger scenarios (up to `enclose_truth::scenario::MAX_ROBOTS`) run in-process.
+pub const MAX_IPC_ROBOTS: usize = 64;
+
+static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Installs iceoryx2's SIGINT/SIGTERM handler (it restarts interrupted system calls, so
+/// every wait in this project is a timed one and checks [`termination_requested`]).
+pub fn install_signal_handling() {
+    termination_requested();
+}
+
+/// Whether SIGINT or SIGTERM arrived; stays true once it did. Cheap enough to call
+/// every step.
+pub fn termination_requested() -> bool {
+    use std::sync::atomic::Ordering;
+    if TERMINATION.load(Ordering::Relaxed) {
+        return true;
+    }
+    let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    if now {
+        TERMINATION.store(true, Ordering::Relaxed);
+    }
+    now
+}
+
+/// Sleeps on the node for `d`; returns false (and latches [`termination_requested`])
+/// when a termination signal ends the wait.
+pub fn node_wait(node: &Node<ipc::Service>, d: std::time::Duration) -> bool {
+    if termination_requested() || node.wait(d).is_err() {
+        TERMINATION.store(true, std::sync::atomic::Ordering::Relaxed);
+        return false;
+    }
+    true
+}
+
+/// Waits up to `timeout` for events on `listener`, calling `on_event` for each. A signal
+/// interrupting the wait is not an error: the caller's loop checks
+/// [`termination_requested`] next.
+pub fn timed_wait(
+    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    timeout: std::time::Duration,
+    on_event: impl FnMut(iceoryx2::port::EventActivation),
+) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
+    match listener.timed_wait(on_event, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// An event service could not be opened (or created), or a port on it not made.
+#[derive(Debug, thiserror::Error)]
+#[error("event service {service}: {detail}")]
+pub struct EventPortError {
+    pub service: String,
+    pub detail: String,
+}
+
+/// How to reach an event service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reach {
+    /// Open it: it must exist (a peer joining a run).
+    Open,
+    /// Open it, or create it if it does not exist (the world).
+    OpenOrCreate,
+}
+
+fn event_service(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, EventPortError> {
+    let builder = node.service_builder(name).event();
+    let service = match reach {
+        Reach::Open => builder.open().map_err(|e| format!("{e:?}")),
+        Reach::OpenOrCreate => builder.open_or_create().map_err(|e| format!("{e:?}")),
+    };
+    service.map_err(|detail| EventPortError { service: name.to_string(), detail })
+}
+
+/// A listener on event service `name`.
+pub fn event_listener(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, EventPortError> {
+    event_service(node, name, reach)?
+        .listener_builder()
+        .create()
+        .map_err(|e| EventPortError { service: name.to_string(), detail: format!("creating a listener: {e:?}") })
+}
+
+/// A notifier on event service `name`.
+pub fn event_notifier(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    reach: Reach,
+) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, EventPortError> {
+    event_service(node, name, reach)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| EventPortError { service: name.to_string(), detail: format!("creating a notifier: {e:?}") })
+}
+
+/// Why a run name is refused.
+#[derive(Debug, thiserror::Error)]
+#[error("run name {0:?} is not usable: use 1-64 characters of [A-Za-z0-9_-]")]
+pub struct BadRunName(pub String);
+
+/// Checks a run name: it becomes part of file names and service names.
+pub fn check_run_name(run: &str) -> Result<(), BadRunName> {
+    let ok = !run.is_empty()
+        && run.len() <= 64
+        && run.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadRunName(run.to_string()))
+    }
+}
+
+/// The iceoryx2 configuration of run `run` (a checked run name).
+pub fn run_config(run: &str) -> Config {
+    let mut c = Config::default();
+    c.global.prefix = FileName::new(format!("iox2_enclose_{run}_").as_bytes()).expect("checked run name");
+    let slots = MAX_IPC_ROBOTS + 8;
+    let ps = &mut c.defaults.publish_subscribe;
+    ps.max_subscribers = 8;
+    ps.max_publishers = slots;
+    ps.max_nodes = slots + 8;
+    let ev = &mut c.defaults.event;
+    ev.max_listeners = 8;
+    ev.max_notifiers = slots + 8;
+    ev.max_nodes = slots + 8;
+    ev.event_id_max_value = 255;
+    c
+}
+
+/// Subscriber buffer of the frame service: how far the monitor may lag before the world
+/// waits for it.
+pub const FRAME_BUFFER: usize = 4096;
+
+/// Creates the node of one process of run `run`.
+pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, iceoryx2::node::NodeCreationFailure> {
+    let config = run_config(run);
+    let node_name = NodeName::new(name).unwrap_or_else(|_| NodeName::new("enclose").expect("valid"));
+    NodeBuilder::new().name(&node_name).config(&config).create::<ipc::Service>()
+}
+
+/// Quiets iceoryx2's own logging unless `IOX2_LOG_LEVEL` asks for more.
+pub fn quiet_iceoryx_logs() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_names() {
+        assert!(check_run_name("paper-1_a").is_ok());
+        assert!(check_run_name("").is_err());
+        assert!(check_run_name("a/b").is_err());
+        assert!(check_run_name(&"x".repeat(65)).is_err());
+        let n = Names::new(&"x".repeat(64));
+        let _ = (n.sensor(64), n.commands_ready(), n.brief(64));
+    }
+}

@@ -1,0 +1,185 @@
+//! What one robot's agent is told when it joins a run ([`RobotBrief`]), and the parameter
+//! types it shares with the scenario: its own constraints ([`RobotParams`]), the gains
+//! ([`Gains`]) and the safety layer ([`SafetySpec`]). Nothing here describes the world:
+//! no poses, no motions, no obstacles, no other robot.
+
+use crate::math::{BarrierBounds, Direction, ObstaclePotential, PrecisionFunnel};
+use serde::{Deserialize, Serialize};
+
+/// Gains of (25)-(27).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// `k_1i` of `u_1i`.
+    pub k1: f64,
+    /// `k_2i` of `u_2i`.
+    pub k2: f64,
+    /// Encircling rate `wbar` (rad/s) of (27).
+    pub encircling_rate: f64,
+    /// Diagonal of `Gamma_0i` (25).
+    pub observer_gamma: [f64; 2],
+    /// Diagonal of `K_0i` (25).
+    pub observer_k: [f64; 2],
+}
+
+/// The safety layer (`[safety]`): a proximity sensor on every robot and a filter that
+/// changes the law's command as little as possible so that no two discs touch over the
+/// hold (`../shared/SAFETY-NOTES.md`; [`crate::safety`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySpec {
+    /// Whether every agent filters its command (the proximity sensor reads either way).
+    pub enabled: bool,
+    /// Range of the proximity sensor (m): it reports every robot or obstacle disc whose
+    /// clearance to the robot's own disc is at most this.
+    pub proximity_range: f64,
+    /// Safety distance (m) the filter keeps between two discs beyond contact.
+    pub distance: f64,
+    /// Rate `gamma` in (0, 1] of the discrete-time barrier: over one hold a pair of discs
+    /// may close at most `gamma` of the gap left beyond the safety distance, each robot
+    /// taking half of it.
+    pub rate: f64,
+}
+
+impl Default for SafetySpec {
+    fn default() -> Self {
+        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0 }
+    }
+}
+
+/// One robot's own constraints, resolved from the scenario: what its controller needs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotParams {
+    /// Robot number, 1-based as in the paper.
+    pub id: usize,
+    /// Whether this robot runs law (27).
+    pub leader: bool,
+    /// `r_i` (m).
+    pub radius: f64,
+    /// `rho_lo = r_i + r_0` (m), (6).
+    pub rho_min: f64,
+    /// `rho_hi` (m), (6).
+    pub rho_max: f64,
+    /// `r_des` (m), (7).
+    pub desired_radius: f64,
+    /// `alpha_lo`, `alpha_hi`, `alpha_des` (rad), (11)-(12).
+    pub angle_min: f64,
+    pub angle_max: f64,
+    pub desired_angle: f64,
+    /// `R_c` (m).
+    pub obstacle_range: f64,
+    /// Input limits `(max |v|, max |omega|)` (m/s, rad/s); None: unlimited.
+    pub max_speed: Option<f64>,
+    pub max_turn_rate: Option<f64>,
+}
+
+impl RobotParams {
+    /// Bounds (8) of the distance error: `(-e_rho_lo, e_rho_hi)`.
+    pub fn distance_bounds(&self) -> BarrierBounds {
+        BarrierBounds { lower: self.desired_radius - self.rho_min, upper: self.rho_max - self.desired_radius }
+    }
+
+    /// Hard bounds (13) of the angle error: `(-e_alpha_lo, e_alpha_hi)`.
+    pub fn angle_bounds(&self) -> BarrierBounds {
+        BarrierBounds { lower: self.desired_angle - self.angle_min, upper: self.angle_max - self.desired_angle }
+    }
+
+    /// Obstacle potential (20) against an obstacle of radius `r_ob`: `r_c = r_i + r_ob`.
+    pub fn potential(&self, obstacle_radius: f64) -> ObstaclePotential {
+        ObstaclePotential { safety: self.radius + obstacle_radius, range: self.obstacle_range }
+    }
+}
+
+
+/// Everything robot `robot`'s agent is told, and all it is told (it comes from the
+/// world's scenario, which the agent never sees).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotBrief {
+    pub version: u32,
+    pub run: String,
+    /// Number of robots `n` of the run.
+    pub robots: usize,
+    /// Encircling direction `s` (PAPER-NOTES section 1).
+    pub direction: Direction,
+    /// How long each command is held (s): the world's step.
+    pub step: f64,
+    /// Sensor offset `d` (m), (2)-(3).
+    pub sensor_offset: f64,
+    /// This robot's own constraints; `params.id` is its number, `params.leader` whether it
+    /// runs (27).
+    pub params: RobotParams,
+    /// Its precision funnel (14) (followers; the leader's is unused).
+    pub funnel: PrecisionFunnel,
+    pub gains: Gains,
+    pub safety: SafetySpec,
+}
+
+impl RobotBrief {
+    /// What is wrong with a brief this agent received for robot `robot`, if anything: a
+    /// brief that does not fit (another robot's, non-finite or out-of-order numbers) is
+    /// refused before a controller is built from it.
+    pub fn problems(&self, robot: usize) -> Vec<String> {
+        let mut out = Vec::new();
+        let p = &self.params;
+        if self.version != crate::msg::PROTOCOL_VERSION {
+            out.push(format!("protocol version {} (this program speaks {})", self.version, crate::msg::PROTOCOL_VERSION));
+        }
+        if p.id != robot || !(1..=self.robots).contains(&robot) {
+            out.push(format!("it is for robot {} of {}, not robot {robot}", p.id, self.robots));
+        }
+        let positive = [
+            ("step", self.step),
+            ("radius", p.radius),
+            ("rho_min", p.rho_min),
+            ("angle_min", p.angle_min),
+            ("obstacle_range", p.obstacle_range),
+            ("k1", self.gains.k1),
+            ("k2", self.gains.k2),
+            ("encircling_rate", self.gains.encircling_rate),
+            ("observer_gamma[0]", self.gains.observer_gamma[0]),
+            ("observer_gamma[1]", self.gains.observer_gamma[1]),
+            ("observer_k[0]", self.gains.observer_k[0]),
+            ("observer_k[1]", self.gains.observer_k[1]),
+            ("funnel.lower.limit", self.funnel.lower.limit),
+            ("funnel.upper.limit", self.funnel.upper.limit),
+            ("safety.proximity_range", self.safety.proximity_range),
+            ("safety.rate", self.safety.rate),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                out.push(format!("{name} = {v} must be a finite number > 0"));
+            }
+        }
+        let finite = [
+            ("sensor_offset", self.sensor_offset),
+            ("funnel.lower.initial", self.funnel.lower.initial),
+            ("funnel.upper.initial", self.funnel.upper.initial),
+            ("funnel.lower.rate", self.funnel.lower.rate),
+            ("funnel.upper.rate", self.funnel.upper.rate),
+            ("safety.distance", self.safety.distance),
+        ];
+        for (name, v) in finite {
+            if !v.is_finite() {
+                out.push(format!("{name} = {v} must be finite"));
+            }
+        }
+        if self.sensor_offset == 0.0 {
+            out.push("sensor_offset = 0: H_i of (3) would not be invertible".into());
+        }
+        if !(p.rho_min < p.desired_radius && p.desired_radius < p.rho_max) {
+            out.push(format!("rho_lo {} < r_des {} < rho_hi {} does not hold (8)", p.rho_min, p.desired_radius, p.rho_max));
+        }
+        if !p.leader && !(p.angle_min < p.desired_angle && p.desired_angle < p.angle_max) {
+            out.push(format!("alpha_lo {} < alpha_des {} < alpha_hi {} does not hold (13)", p.angle_min, p.desired_angle, p.angle_max));
+        }
+        if self.safety.rate > 1.0 || self.safety.distance < 0.0 {
+            out.push(format!("safety.rate {} must be in (0, 1] and safety.distance {} >= 0", self.safety.rate, self.safety.distance));
+        }
+        for (name, limit) in [("max_speed", p.max_speed), ("max_turn_rate", p.max_turn_rate)] {
+            if limit.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+                out.push(format!("{name} = {limit:?} must be a finite number > 0"));
+            }
+        }
+        out
+    }
+}
