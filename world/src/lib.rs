@@ -1,9 +1,11 @@
 //! The world process: owns ground truth, integrates the kinematics (1), moves target and
 //! obstacles, and runs the lockstep loop over a [`lockstep::Link`]: iceoryx2
-//! ([`transport`]) or in-process ([`inprocess`]).
+//! ([`transport`]), or anything else that carries readings and commands (the launcher's
+//! in-process runner). [`app`] is the process itself, testable without spawning it.
 
+pub mod app;
 pub mod fingerprint;
-pub mod inprocess;
+pub mod gate;
 pub mod lockstep;
 pub mod sim;
 pub mod snapshot;

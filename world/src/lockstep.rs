@@ -1,11 +1,12 @@
 //! The lockstep loop, the same for every transport: sense, collect commands (bounded),
 //! publish the frame, integrate.
 
+use crate::gate::{GateAction, Gatekeeper};
 use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::drops::DropCounts;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_common::msg::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_truth::world_to_monitor::{Frame, Outage, RunReport};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -43,6 +44,18 @@ pub trait Link {
     }
     /// Announces the end of the run with the world's report.
     fn finish(&mut self, report: &RunReport) -> anyhow::Result<()>;
+    /// Waits (bounded) until the monitor has checked every frame before `step` (a gate
+    /// is about to take the monitor or the world down). Without a monitor to wait for:
+    /// nothing to do.
+    fn drain_monitor(&mut self, _step: u64) -> anyhow::Result<Flow> {
+        Ok(Flow::Continue)
+    }
+    /// Takes into account, from `step` on, what the launcher did at a gate: an agent or
+    /// the monitor killed (absent at once) or started again (waited for, bounded). A link
+    /// that knows no processes has nothing to do.
+    fn apply_gate(&mut self, _action: GateAction, _step: u64) -> anyhow::Result<Flow> {
+        Ok(Flow::Continue)
+    }
 }
 
 /// Bookkeeping of fallbacks and dropped messages.
@@ -165,18 +178,39 @@ fn write_status(path: &std::path::Path, world: &World, finished: bool) {
     }
 }
 
-/// Prints one progress line, overwriting the previous one.
-fn print_progress(world: &World, first: u64, last: u64, started: Instant) {
-    let elapsed = started.elapsed().as_secs_f64();
-    let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
-    let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
-    eprint!(
-        "\r  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
-        world.time(),
-        last as f64 * world.scenario().step,
-        rate,
-        left
-    );
+/// How progress is shown: in place on a terminal, else a whole line now and then (a log
+/// file or a pipe gets no carriage returns).
+#[derive(Debug, Clone, Copy)]
+struct Progress {
+    terminal: bool,
+    every: std::time::Duration,
+}
+
+impl Progress {
+    fn new() -> Self {
+        use std::io::IsTerminal;
+        let terminal = std::io::stderr().is_terminal();
+        Progress { terminal, every: std::time::Duration::from_secs(if terminal { 1 } else { 5 }) }
+    }
+
+    /// Prints one progress report.
+    fn print(&self, world: &World, first: u64, last: u64, started: Instant) {
+        let elapsed = started.elapsed().as_secs_f64();
+        let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
+        let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
+        let text = format!(
+            "  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
+            world.time(),
+            last as f64 * world.scenario().step,
+            rate,
+            left
+        );
+        if self.terminal {
+            eprint!("\r{text}");
+        } else {
+            eprintln!("{}", text.trim_end());
+        }
+    }
 }
 
 /// Runs the scenario to its end (or a stop request); returns the world's report, which
@@ -193,11 +227,45 @@ fn save_snapshot(plan: &SnapshotPlan, scenario_toml: &str, world: &World, state:
 
 /// [`run`] from a saved [`LoopState`] (the world restored from the same snapshot).
 pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, state: LoopState) -> anyhow::Result<RunReport> {
+    run_loop(world, link, options, state, None)
+}
+
+/// [`run_from`] with the launcher's gates held at their exact steps (see [`crate::gate`]).
+pub fn run_gated(world: &mut World, link: &mut dyn Link, options: &RunOptions, state: LoopState, gates: &mut Gatekeeper) -> anyhow::Result<RunReport> {
+    run_loop(world, link, options, state, Some(gates))
+}
+
+/// Holds the world at `step` for the gates `actions`: the monitor drained first when
+/// needed, then the launcher acts, then the link takes the change into account.
+fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[GateAction]) -> anyhow::Result<Flow> {
+    if actions.iter().any(GateAction::needs_drained_monitor) && link.drain_monitor(step)? == Flow::Stop {
+        return Ok(Flow::Stop);
+    }
+    tracing::info!(step, ?actions, "held at a gate");
+    if !gates.hold(step, enclose_bus::termination_requested)? {
+        return Ok(Flow::Stop);
+    }
+    for a in actions {
+        if link.apply_gate(*a, step)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+    }
+    Ok(Flow::Continue)
+}
+
+fn run_loop(
+    world: &mut World,
+    link: &mut dyn Link,
+    options: &RunOptions,
+    state: LoopState,
+    mut gates: Option<&mut Gatekeeper>,
+) -> anyhow::Result<RunReport> {
     let n = world.scenario().robot_count();
     let last = world.scenario().step_count();
     let trace_every = options.trace_every;
     let started = Instant::now();
     let mut last_print = started;
+    let progress = Progress::new();
     let mut last_status = started;
     let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before, unmonitored_frames: unmonitored_before } =
         state;
@@ -221,6 +289,13 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
     };
     loop {
         let step = world.step();
+        if let Some(g) = gates.as_deref_mut() {
+            if let Some(actions) = g.take(step) {
+                if pass_gate(link, g, step, &actions)? == Flow::Stop {
+                    break;
+                }
+            }
+        }
         if let Some(plan) = &options.snapshot {
             if step.is_multiple_of(plan.every) || step == first_step {
                 let state = LoopState {
@@ -296,14 +371,16 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
                 write_status(path, world, false);
             }
         }
-        if options.progress && step.is_multiple_of(1024) && last_print.elapsed().as_secs_f64() >= 1.0 {
+        if options.progress && step.is_multiple_of(1024) && last_print.elapsed() >= progress.every {
             last_print = Instant::now();
-            print_progress(world, first_step, last, started);
+            progress.print(world, first_step, last, started);
         }
     }
     if options.progress {
-        print_progress(world, first_step, last, started);
-        eprintln!();
+        progress.print(world, first_step, last, started);
+        if progress.terminal {
+            eprintln!();
+        }
     }
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, true);
@@ -329,21 +406,25 @@ pub fn run_from(world: &mut World, link: &mut dyn Link, options: &RunOptions, st
 mod tests {
     use super::*;
     use enclose_common::msg::PROTOCOL_VERSION;
-    use enclose_common::scenario::paper_section4;
+    use enclose_truth::scenario::paper_section4;
 
-    /// A link whose agents answer with a scripted twist on the nominal command.
+    /// A link whose agents answer every reading with a command that varies with the step
+    /// and the robot, robot 2's with a scripted twist.
     struct Scripted {
-        inner: crate::inprocess::InProcessLink,
         twist: fn(u64, &mut Command),
         frames: Vec<Frame>,
     }
 
     impl Link for Scripted {
-        fn send_readings(&mut self, r: &[SensorReading]) -> anyhow::Result<Flow> {
-            self.inner.send_readings(r)
+        fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
         }
-        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
-            self.inner.collect_commands(step, out, extra)?;
+        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            for (i, slot) in out.iter_mut().enumerate() {
+                let (robot, k) = (i as u32 + 1, step as f64);
+                let v = 0.5 + 0.01 * k + 0.1 * robot as f64;
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, v, omega: 0.2 - 0.01 * k, diagnostics: Default::default() });
+            }
             if let Some(c) = out[1].as_mut() {
                 (self.twist)(step, c);
             }
@@ -368,9 +449,7 @@ mod tests {
     fn run_with_fallback(twist: fn(u64, &mut Command), fallback: Fallback) -> (RunReport, Vec<Frame>) {
         let mut s = paper_section4();
         s.duration = 10.0 * s.step;
-        let dir = tempfile::tempdir().unwrap();
-        let monitor = enclose_monitor::Monitor::create(dir.path(), &s, Default::default(), "test").unwrap();
-        let mut link = Scripted { inner: crate::inprocess::InProcessLink::new(&s, monitor), twist, frames: vec![] };
+        let mut link = Scripted { twist, frames: vec![] };
         let mut world = World::new(s);
         let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback, snapshot: None };
         let report = run(&mut world, &mut link, &options).unwrap();

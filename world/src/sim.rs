@@ -4,10 +4,10 @@ use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
-use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
+use enclose_truth::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
 use enclose_common::msg::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use enclose_common::spatial::SweepIndex;
-use enclose_common::scenario::Scenario;
+use enclose_truth::scenario::Scenario;
 use crate::fingerprint::Fingerprint;
 use serde::{Deserialize, Serialize};
 use enclose_common::Vec2;
@@ -310,7 +310,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use enclose_common::scenario::paper_section4;
+    use enclose_truth::scenario::paper_section4;
 
     #[test]
     fn readings_hold_relative_vectors_within_range_only() {
@@ -342,11 +342,11 @@ mod tests {
 
     #[test]
     fn the_proximity_sensor_reports_every_disc_within_range_nearest_first() {
-        let mut s = enclose_common::scenario::ring_scenario(40);
+        let mut s = enclose_truth::scenario::ring_scenario(40);
         s.safety.proximity_range = 2.0;
         // An obstacle 0.7 m beyond robot 3's disc.
         let p3 = s.initial_sensor_point(3);
-        s.obstacles[1].motion = enclose_common::motion::Motion::Static { position: (p3 + Vec2::new(0.0, 1.0 + 0.7 + 0.5)).into() };
+        s.obstacles[1].motion = enclose_truth::motion::Motion::Static { position: (p3 + Vec2::new(0.0, 1.0 + 0.7 + 0.5)).into() };
         let mut w = World::new(s.clone());
         let mut all = Vec::new();
         w.sense_all(&mut all);

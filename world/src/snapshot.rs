@@ -92,7 +92,7 @@ impl Snapshot {
 mod tests {
     use super::*;
     use crate::World;
-    use enclose_common::scenario::paper_section4;
+    use enclose_truth::scenario::paper_section4;
 
     fn sample() -> Snapshot {
         let s = paper_section4();

@@ -1,14 +1,17 @@
-//! The world's side of the iceoryx2 transport: per-robot sensor topics and wake-ups, one
-//! command topic with a shared "ready" event, and the monitor's frame topic with
-//! back-pressure (the world waits for a lagging monitor; it never drops a frame).
+//! The world's side of the iceoryx2 transport: per-robot briefs, sensor topics and
+//! wake-ups, one command topic with a shared "ready" event, and, under the run's secret
+//! key, the monitor's announcement and frame topic with back-pressure (the world waits
+//! for a lagging monitor; it never drops a frame).
 
+use crate::gate::GateAction;
 use crate::lockstep::{Flow, Link};
 use anyhow::{bail, Context};
-use enclose_common::ipc::{self as bus, event, Names, Reach, FRAME_BUFFER};
+use enclose_bus::{self as bus, event, Names, Reach, TruthKey, TruthNames, FRAME_BUFFER};
+use enclose_common::brief::RobotBrief;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec;
-use enclose_common::msg::world_to_agent::{RunAnnouncement, SensorReading};
-use enclose_common::msg::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunReport};
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_truth::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunAnnouncement, RunReport};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -29,7 +32,7 @@ pub struct Timeouts {
 /// How often (in frames) the monitor is woken.
 const FRAME_NOTIFY_EVERY: u64 = 256;
 
-/// How often (in steps) the world hands its announcement to late joiners.
+/// How often (in steps) the world hands its briefs and announcement to late joiners.
 const ANNOUNCE_EVERY: u64 = 256;
 
 /// How long a step may wait for a late command before the world checks (with iceoryx2's
@@ -37,6 +40,7 @@ const ANNOUNCE_EVERY: u64 = 256;
 const LIVENESS_CHECK: Duration = Duration::from_millis(20);
 
 struct RobotPorts {
+    brief: Pub<[u8]>,
     sensor: Pub<SensorReading>,
     wake: iceoryx2::port::notifier::Notifier<ipc::Service>,
     sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SensorReading, ()>,
@@ -52,6 +56,8 @@ pub struct IpcLink {
     frames_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [RobotTruth], FrameHeader>,
     frames_ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
     monitor_progress: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// The monitor's last checked step (history 1), for [`IpcLink::drain_monitor`].
+    checked: iceoryx2::port::subscriber::Subscriber<ipc::Service, u64, ()>,
     report: Pub<[u8]>,
     announcement: Pub<[u8]>,
     timeouts: Timeouts,
@@ -74,7 +80,7 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
     let service = node
         .service_builder(name)
         .publish_subscribe::<[u8]>()
-        .max_subscribers(enclose_common::ipc::MAX_IPC_ROBOTS + 8)
+        .max_subscribers(enclose_bus::MAX_IPC_ROBOTS + 8)
         .history_size(1)
         .subscriber_max_buffer_size(1)
         .open_or_create()
@@ -87,13 +93,25 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
 }
 
 impl IpcLink {
-    /// Creates every service of run `run` and publishes the scenario announcement. Services
-/// left by a killed world of the same run (kept alive by peers that opened them) are
-/// opened instead of created.
-    pub fn create(node: Node<ipc::Service>, run: &str, announcement: &RunAnnouncement, n: usize, timeouts: Timeouts) -> anyhow::Result<Self> {
+    /// Creates every service of run `run`, publishes each robot's brief (`briefs[i]` for
+    /// robot i + 1) and, under `key`, the monitor's announcement. Services left by a
+    /// killed world of the same run (kept alive by peers that opened them) are opened
+    /// instead of created.
+    pub fn create(
+        node: Node<ipc::Service>,
+        run: &str,
+        key: &TruthKey,
+        announcement: &RunAnnouncement,
+        briefs: &[RobotBrief],
+        timeouts: Timeouts,
+    ) -> anyhow::Result<Self> {
         let names = Names::new(run);
+        let truth = TruthNames::new(run, key);
+        let n = briefs.len();
         let mut robots = Vec::with_capacity(n);
-        for id in 1..=n {
+        for (id, b) in (1..=n).zip(briefs) {
+            let brief = bytes_service(&node, &names.brief(id), 4096)?;
+            publish_bytes(&brief, &codec::encode("robot brief", b)?)?;
             let sensor_service = node
                 .service_builder(&names.sensor(id))
                 .publish_subscribe::<SensorReading>()
@@ -103,7 +121,7 @@ impl IpcLink {
                 .with_context(|| format!("creating service {}", names.sensor(id)))?;
             let sensor = sensor_service.publisher_builder().create()?;
             let wake = bus::event_notifier(&node, &names.robot_wake(id), Reach::OpenOrCreate)?;
-            robots.push(RobotPorts { sensor, wake, sensor_service });
+            robots.push(RobotPorts { brief, sensor, wake, sensor_service });
         }
         let commands = node
             .service_builder(&names.commands())
@@ -117,23 +135,32 @@ impl IpcLink {
             .create()?;
         let commands_ready = bus::event_listener(&node, &names.commands_ready(), Reach::OpenOrCreate)?;
         let frames_service = node
-            .service_builder(&names.frames())
+            .service_builder(&truth.frames())
             .publish_subscribe::<[RobotTruth]>()
             .user_header::<FrameHeader>()
             .subscriber_max_buffer_size(FRAME_BUFFER)
             .enable_safe_overflow(false)
             .history_size(0)
             .open_or_create()
-            .with_context(|| format!("creating service {}", names.frames()))?;
+            .with_context(|| format!("creating service {}", truth.frames()))?;
         let frames = frames_service
             .publisher_builder()
             .initial_max_slice_len(n)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()?;
-        let frames_ready = bus::event_notifier(&node, &names.frames_ready(), Reach::OpenOrCreate)?;
-        let monitor_progress = bus::event_listener(&node, &names.monitor_progress(), Reach::OpenOrCreate)?;
-        let report = bytes_service(&node, &names.report(), 4096)?;
-        let announce = bytes_service(&node, &names.announcement(), 16 * 1024)?;
+        let frames_ready = bus::event_notifier(&node, &truth.frames_ready(), Reach::OpenOrCreate)?;
+        let monitor_progress = bus::event_listener(&node, &truth.monitor_progress(), Reach::OpenOrCreate)?;
+        let checked = node
+            .service_builder(&truth.monitor_checked())
+            .publish_subscribe::<u64>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .open_or_create()
+            .with_context(|| format!("creating service {}", truth.monitor_checked()))?
+            .subscriber_builder()
+            .create()?;
+        let report = bytes_service(&node, &truth.report(), 4096)?;
+        let announce = bytes_service(&node, &truth.announcement(), 16 * 1024)?;
         publish_bytes(&announce, &codec::encode("run announcement", announcement)?)?;
         Ok(Self {
             node,
@@ -144,6 +171,7 @@ impl IpcLink {
             frames_service,
             frames_ready,
             monitor_progress,
+            checked,
             report,
             announcement: announce,
             timeouts,
@@ -154,13 +182,23 @@ impl IpcLink {
         })
     }
 
+    /// Hands the briefs and the announcement (kept as history) to peers that subscribed
+    /// since the last call.
+    fn hand_over_history(&self) -> anyhow::Result<()> {
+        for r in &self.robots {
+            r.brief.update_connections()?;
+        }
+        self.announcement.update_connections()?;
+        Ok(())
+    }
+
     /// Waits (bounded) until every robot's agent and the monitor are subscribed.
     pub fn wait_for_peers(&self) -> anyhow::Result<Flow> {
         let deadline = Instant::now() + self.timeouts.connect;
         loop {
-            // A publisher hands its history (the announcement) to late subscribers when
-            // it updates its connections.
-            self.announcement.update_connections()?;
+            // A publisher hands its history (briefs, announcement) to late subscribers
+            // when it updates its connections.
+            self.hand_over_history()?;
             let missing: Vec<usize> = self
                 .robots
                 .iter()
@@ -190,7 +228,7 @@ impl IpcLink {
     /// go unrecorded until a monitor joins.
     pub fn adopt_peers(&mut self, step: u64) {
         let _ = self.node.try_cleanup_dead_nodes();
-        let _ = self.announcement.update_connections();
+        let _ = self.hand_over_history();
         for (i, r) in self.robots.iter().enumerate() {
             if r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
                 self.absent[i] = true;
@@ -237,6 +275,39 @@ impl IpcLink {
     }
 }
 
+/// How long a gate waits for a killed process's ports to be cleaned up.
+const CLEANUP_PATIENCE: Duration = Duration::from_secs(2);
+
+impl IpcLink {
+    /// Waits (bounded by `patience`, in 20 ms slices on the node) until `done` holds,
+    /// handing the briefs and announcement to new subscribers meanwhile. False when it
+    /// did not come to hold in time; `Stop` on a termination signal.
+    fn await_condition(&self, patience: Duration, done: impl Fn(&Self) -> bool) -> anyhow::Result<Option<bool>> {
+        let deadline = Instant::now() + patience;
+        loop {
+            let _ = self.node.try_cleanup_dead_nodes();
+            self.hand_over_history()?;
+            if done(self) {
+                return Ok(Some(true));
+            }
+            if Instant::now() >= deadline {
+                return Ok(Some(false));
+            }
+            if !bus::node_wait(&self.node, Duration::from_millis(20)) {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn subscribers_of_robot(&self, robot: usize) -> usize {
+        self.robots[robot - 1].sensor_service.dynamic_config().number_of_subscribers()
+    }
+
+    fn monitor_subscribers(&self) -> usize {
+        self.frames_service.dynamic_config().number_of_subscribers()
+    }
+}
+
 impl Link for IpcLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
         for (r, ports) in readings.iter().zip(&self.robots) {
@@ -254,8 +325,8 @@ impl Link for IpcLink {
         let started = Instant::now();
         let deadline = started + self.timeouts.command;
         if step.is_multiple_of(ANNOUNCE_EVERY) {
-            // Hands the announcement (history) to agents or monitors that joined late.
-            self.announcement.update_connections()?;
+            // Hands the briefs and announcement (history) to peers that joined late.
+            self.hand_over_history()?;
         }
         self.notice_rejoined(step);
         let mut next_check = started + LIVENESS_CHECK;
@@ -306,6 +377,67 @@ impl Link for IpcLink {
                 return Ok(Flow::Stop);
             }
         }
+    }
+
+    fn drain_monitor(&mut self, step: u64) -> anyhow::Result<Flow> {
+        let Some(last) = step.checked_sub(1) else { return Ok(Flow::Continue) };
+        if self.monitor_absent {
+            return Ok(Flow::Continue);
+        }
+        let deadline = Instant::now() + self.timeouts.monitor;
+        let mut checked = None;
+        loop {
+            while let Some(s) = self.checked.receive()? {
+                checked = Some(*s.payload());
+            }
+            if checked.is_some_and(|c| c >= last) {
+                return Ok(Flow::Continue);
+            }
+            let _ = self.node.try_cleanup_dead_nodes();
+            if self.monitor_subscribers() == 0 || Instant::now() >= deadline {
+                tracing::warn!(step, checked, "the monitor did not confirm every frame before the gate");
+                return Ok(Flow::Continue);
+            }
+            self.frames_ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
+            if Self::wait_on(&self.monitor_progress, Duration::from_millis(50))? == Flow::Stop {
+                return Ok(Flow::Stop);
+            }
+        }
+    }
+
+    fn apply_gate(&mut self, action: GateAction, step: u64) -> anyhow::Result<Flow> {
+        let outcome = match action {
+            GateAction::AgentDown { robot } if (1..=self.robots.len()).contains(&robot) => {
+                self.absent[robot - 1] = true;
+                tracing::warn!(robot, step, "agent killed by the fault schedule: the robot is absent");
+                self.await_condition(CLEANUP_PATIENCE, |l| l.subscribers_of_robot(robot) == 0)?
+            }
+            GateAction::AgentUp { robot } if (1..=self.robots.len()).contains(&robot) => {
+                let back = self.await_condition(self.timeouts.connect, |l| l.subscribers_of_robot(robot) > 0)?;
+                if back == Some(true) {
+                    self.absent[robot - 1] = false;
+                    tracing::info!(robot, step, "agent rejoined at its gate");
+                } else if back == Some(false) {
+                    tracing::warn!(robot, step, "the restarted agent did not subscribe in time: the robot stays absent");
+                }
+                back
+            }
+            GateAction::MonitorDown => {
+                self.monitor_absent = true;
+                tracing::warn!(step, "monitor killed by the fault schedule: frames go unrecorded until it is back");
+                self.await_condition(CLEANUP_PATIENCE, |l| l.monitor_subscribers() == 0)?
+            }
+            GateAction::MonitorUp => {
+                let back = self.await_condition(self.timeouts.connect, |l| l.monitor_subscribers() > 0)?;
+                if back == Some(true) {
+                    self.monitor_absent = false;
+                    tracing::info!(step, "monitor rejoined at its gate");
+                }
+                back
+            }
+            GateAction::WorldDown | GateAction::AgentDown { .. } | GateAction::AgentUp { .. } => Some(true),
+        };
+        Ok(if outcome.is_none() { Flow::Stop } else { Flow::Continue })
     }
 
     fn missing_reason(&self, robot: usize) -> &'static str {

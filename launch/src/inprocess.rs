@@ -1,13 +1,14 @@
 //! In-process mode: the same world loop, agent controllers and monitor in one process,
-//! with no IPC. The determinism yardstick for the distributed run.
+//! with no IPC. The determinism yardstick for the distributed run. Each agent is built
+//! from its robot's brief, exactly as a distributed agent is.
 
-use crate::lockstep::{Flow, Link};
+use enclose_world::lockstep::{Flow, Link};
 use enclose_agent::Controller;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_common::msg::world_to_monitor::{Frame, RunReport};
+use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
-use enclose_common::scenario::Scenario;
+use enclose_truth::scenario::Scenario;
 use enclose_monitor::summary::Summary;
 use enclose_monitor::Monitor;
 
@@ -22,7 +23,7 @@ pub struct InProcessLink {
 
 impl InProcessLink {
     pub fn new(scenario: &Scenario, monitor: Monitor) -> Self {
-        let agents = (1..=scenario.robot_count()).map(|id| Controller::new(scenario, id)).collect();
+        let agents = (1..=scenario.robot_count()).map(|id| Controller::new(&scenario.brief("in-process", id))).collect();
         Self { agents, answers: Vec::new(), monitor: Some(monitor), summary: None }
     }
 
@@ -52,7 +53,7 @@ impl Link for InProcessLink {
 
     fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         // Ctrl-C or SIGTERM: stop, and the monitor writes the summary so far.
-        if step.is_multiple_of(1024) && enclose_common::ipc::termination_requested() {
+        if step.is_multiple_of(1024) && enclose_bus::termination_requested() {
             return Ok(Flow::Stop);
         }
         for (answer, slot) in self.answers.iter().zip(out.iter_mut()) {

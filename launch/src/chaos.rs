@@ -1,0 +1,250 @@
+//! The fault schedule (`--chaos`) and the restart policy (`--restart`): their syntax, and
+//! the plan of kills and restarts a seed gives, in exact world steps.
+
+use enclose_world::gate::{Gate, GateAction};
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+
+/// Which processes the schedule kills.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// A random robot's agent.
+    Agents,
+    Monitor,
+    World,
+    /// A random agent, the world or the monitor.
+    Any,
+    /// Robot I's agent.
+    Agent(usize),
+}
+
+/// `--chaos kill-every=S[,down=S][,seed=N][,target=T][,until=S]`, times in simulated
+/// seconds (`down` of the world in wall seconds: simulated time stands still while it is
+/// down).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChaosSpec {
+    pub every: f64,
+    pub down: f64,
+    pub seed: u64,
+    pub target: Target,
+    pub until: Option<f64>,
+}
+
+fn seconds(key: &str, value: &str) -> Result<f64, String> {
+    let v = value.strip_suffix('s').unwrap_or(value);
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 && !v.starts_with('+') => Ok(x),
+        _ => Err(format!("{key} needs a number of seconds, got '{value}'")),
+    }
+}
+
+impl ChaosSpec {
+    /// Parses the `--chaos` value (a clap value parser: errors exit with status 2).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut spec = ChaosSpec { every: f64::NAN, down: 2.0, seed: 1, target: Target::Agents, until: None };
+        for item in text.split(',') {
+            let (key, value) = item.split_once('=').unwrap_or((item, ""));
+            match key {
+                "kill-every" => spec.every = seconds(key, value)?,
+                "down" => spec.down = seconds(key, value)?,
+                "until" => spec.until = Some(seconds(key, value)?),
+                "seed" => spec.seed = value.parse().map_err(|_| format!("seed must be a whole number, got '{value}'"))?,
+                "target" => spec.target = Target::parse(value)?,
+                _ => return Err(format!("unknown --chaos item '{item}' (kill-every=S,down=S,seed=N,target=T,until=S)")),
+            }
+        }
+        if spec.every.is_nan() {
+            return Err("--chaos needs kill-every=S".into());
+        }
+        if spec.every <= 0.0 {
+            return Err(format!("kill-every must be more than 0 s, got {}", spec.every));
+        }
+        Ok(spec)
+    }
+}
+
+impl Target {
+    fn parse(value: &str) -> Result<Self, String> {
+        let bad = || format!("--chaos target must be agents, monitor, world, any or agent-I, got '{value}'");
+        Ok(match value {
+            "agents" => Target::Agents,
+            "monitor" => Target::Monitor,
+            "world" => Target::World,
+            "any" => Target::Any,
+            _ => match value.strip_prefix("agent-").and_then(|i| i.parse::<usize>().ok()) {
+                Some(i) if i >= 1 => Target::Agent(i),
+                _ => return Err(bad()),
+            },
+        })
+    }
+}
+
+/// `--restart no | on-failure[,max=N][,backoff=S]` (backoff in wall seconds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestartPolicy {
+    pub on_failure: bool,
+    pub max: u32,
+    pub backoff: f64,
+}
+
+impl RestartPolicy {
+    pub const NO: RestartPolicy = RestartPolicy { on_failure: false, max: 5, backoff: 1.0 };
+
+    /// Parses the `--restart` value (a clap value parser).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut items = text.split(',');
+        let mut p = RestartPolicy::NO;
+        match items.next() {
+            Some("no") if text == "no" => return Ok(p),
+            Some("on-failure") => p.on_failure = true,
+            _ => return Err(format!("--restart must be 'no' or 'on-failure[,max=N][,backoff=S]', got '{text}'")),
+        }
+        for item in items {
+            let (key, value) = item.split_once('=').unwrap_or((item, ""));
+            match key {
+                "max" => p.max = value.parse().map_err(|_| format!("--restart max must be a whole number, got '{value}'"))?,
+                "backoff" => p.backoff = seconds("backoff", value)?,
+                _ => return Err(format!("unknown --restart item '{item}'")),
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// A process of the run, as the schedule and the supervisor name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Proc {
+    World,
+    Monitor,
+    Agent(usize),
+}
+
+impl std::fmt::Display for Proc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Proc::World => f.write_str("world"),
+            Proc::Monitor => f.write_str("monitor"),
+            Proc::Agent(i) => write!(f, "agent-{i}"),
+        }
+    }
+}
+
+/// One planned kill: `victim` at world step `step`, back at `back` (agents and the
+/// monitor: a world step; the world: after `down` wall seconds, so None).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kill {
+    pub step: u64,
+    pub victim: Proc,
+    pub back: Option<u64>,
+}
+
+/// The kills `spec` gives for a run of `robots` robots, `duration` simulated seconds at
+/// `step` s per step: one every `every` seconds (no earlier than the last victim's return),
+/// none at or after `until` nor less than `down` before the end; victims from a ChaCha8
+/// generator seeded with `seed`, so the same spec gives the same plan on any machine.
+pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64) -> Vec<Kill> {
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let last = (duration - spec.down).min(spec.until.unwrap_or(f64::INFINITY));
+    let at = |t: f64| (t / step).round() as u64;
+    let mut kills = Vec::new();
+    let mut free_from = 0u64;
+    for k in 1.. {
+        let t = k as f64 * spec.every;
+        if t >= last {
+            break;
+        }
+        let victim = match spec.target {
+            Target::Agents => Proc::Agent(rng.random_range(1..=robots)),
+            Target::Monitor => Proc::Monitor,
+            Target::World => Proc::World,
+            Target::Agent(i) => Proc::Agent(i),
+            Target::Any => match rng.random_range(0..robots + 2) {
+                0 => Proc::World,
+                1 => Proc::Monitor,
+                i => Proc::Agent(i - 1),
+            },
+        };
+        let kill_step = at(t).max(free_from);
+        if kill_step as f64 * step >= last {
+            break;
+        }
+        let back = (victim != Proc::World).then(|| kill_step + at(spec.down).max(1));
+        // The next victim falls no earlier than this one's return (for the world: the
+        // next step, since simulated time stands still while it is down).
+        free_from = back.unwrap_or(kill_step + 1);
+        kills.push(Kill { step: kill_step, victim, back });
+    }
+    kills
+}
+
+/// The world's gates for `kills`: each kill, and each return of an agent or the monitor.
+pub fn gates(kills: &[Kill]) -> Vec<Gate> {
+    let mut out = Vec::new();
+    for k in kills {
+        let (down, up) = match k.victim {
+            Proc::World => (GateAction::WorldDown, None),
+            Proc::Monitor => (GateAction::MonitorDown, Some(GateAction::MonitorUp)),
+            Proc::Agent(robot) => (GateAction::AgentDown { robot }, Some(GateAction::AgentUp { robot })),
+        };
+        out.push(Gate { step: k.step, action: down });
+        if let (Some(back), Some(up)) = (k.back, up) {
+            out.push(Gate { step: back, action: up });
+        }
+    }
+    out.sort_by_key(|g| g.step);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_and_name_what_is_wrong() {
+        let s = ChaosSpec::parse("kill-every=10s,down=2s,seed=7").unwrap();
+        assert_eq!(s, ChaosSpec { every: 10.0, down: 2.0, seed: 7, target: Target::Agents, until: None });
+        let s = ChaosSpec::parse("kill-every=4,target=agent-3,until=13s").unwrap();
+        assert_eq!((s.target, s.until), (Target::Agent(3), Some(13.0)));
+        for (bad, message) in [
+            ("down=1s", "--chaos needs kill-every=S"),
+            ("kill-every=soon", "kill-every needs a number of seconds, got 'soon'"),
+            ("kill-every=1s,foo=1", "unknown --chaos item 'foo=1'"),
+            ("kill-every=1s,until=x", "until needs a number of seconds, got 'x'"),
+            ("kill-every=1s,target=agent-0", "got 'agent-0'"),
+            ("kill-every=-1", "kill-every needs a number of seconds, got '-1'"),
+            ("kill-every=0", "more than 0 s"),
+        ] {
+            assert!(ChaosSpec::parse(bad).unwrap_err().contains(message), "{bad}");
+        }
+        assert_eq!(RestartPolicy::parse("no").unwrap(), RestartPolicy::NO);
+        let p = RestartPolicy::parse("on-failure,max=2,backoff=0.2s").unwrap();
+        assert_eq!((p.on_failure, p.max, p.backoff), (true, 2, 0.2));
+        assert!(RestartPolicy::parse("always").unwrap_err().contains("got 'always'"));
+        assert!(RestartPolicy::parse("no,max=2").is_err());
+    }
+
+    #[test]
+    fn the_plan_is_exact_in_steps_and_the_same_for_a_seed() {
+        let spec = ChaosSpec::parse("kill-every=10s,down=2s,seed=7").unwrap();
+        let a = plan(&spec, 5, 200.0, 1e-4);
+        assert_eq!(a, plan(&spec, 5, 200.0, 1e-4), "same seed, same plan");
+        assert_eq!(a.len(), 19, "10, 20, ... 190 s: none less than down = 2 s before the end");
+        for (i, k) in a.iter().enumerate() {
+            assert_eq!(k.step, (i as u64 + 1) * 100_000);
+            assert_eq!(k.back, Some(k.step + 20_000));
+            assert!(matches!(k.victim, Proc::Agent(1..=5)));
+        }
+        let other = plan(&ChaosSpec { seed: 8, ..spec }, 5, 200.0, 1e-4);
+        assert_ne!(a.iter().map(|k| k.victim).collect::<Vec<_>>(), other.iter().map(|k| k.victim).collect::<Vec<_>>());
+        // until= cuts the schedule; a long down time delays the next kill to the return.
+        let s = ChaosSpec::parse("kill-every=4s,down=5s,seed=3,until=13s,target=monitor").unwrap();
+        let steps: Vec<(u64, Option<u64>)> = plan(&s, 5, 22.0, 1e-4).iter().map(|k| (k.step, k.back)).collect();
+        assert_eq!(steps, vec![(40_000, Some(90_000)), (90_000, Some(140_000))]);
+        let g = gates(&plan(&s, 5, 22.0, 1e-4));
+        assert_eq!(g.iter().map(|g| g.step).collect::<Vec<_>>(), vec![40_000, 90_000, 90_000, 140_000]);
+        // The world comes back in wall time: no return gate, the next kill the step after.
+        let w = plan(&ChaosSpec::parse("kill-every=2s,down=0.5s,target=world").unwrap(), 5, 7.0, 1e-4);
+        assert_eq!(w.iter().map(|k| (k.step, k.back)).collect::<Vec<_>>(), vec![(20_000, None), (40_000, None), (60_000, None)]);
+        assert_eq!(gates(&w).len(), 3);
+    }
+}

@@ -1,0 +1,114 @@
+//! The launcher's command line: the flags `scripts/launch_swarm.sh` has always taken.
+
+use crate::chaos::{ChaosSpec, RestartPolicy};
+use clap::Parser;
+use std::path::PathBuf;
+
+/// Runs an enclose swarm: one world, one monitor and n agent processes over iceoryx2 (or
+/// everything in one process with --in-process), then prints the run's summary.
+/// Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
+///
+/// Exit status: 0 when the run kept every constraint and no two discs touched, 1 when it
+/// did not, 2 on bad input, 130 when interrupted, other non-zero on a failed process.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "enclose-launch", version)]
+pub struct Args {
+    /// Without --scenario: a generated ring scenario for N robots (2..=256; more than 64
+    /// need --in-process).
+    #[arg(short = 'n', value_name = "N", value_parser = whole_number)]
+    pub robots: Option<usize>,
+    /// A scenario TOML file.
+    #[arg(long, value_name = "FILE", value_parser = existing_file)]
+    pub scenario: Option<PathBuf>,
+    /// Overrides the scenario's duration (simulated seconds).
+    #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
+    pub duration: Option<f64>,
+    /// The run directory (default: runs/<time>-<run> under --runs).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Where run directories go by default.
+    #[arg(long, value_name = "DIR", default_value = "runs")]
+    pub runs: PathBuf,
+    /// World, agents and monitor in this one process, no IPC.
+    #[arg(long)]
+    pub in_process: bool,
+    /// The run name that isolates its iceoryx2 services (default: unique per launch).
+    #[arg(long, value_name = "NAME")]
+    pub run: Option<String>,
+    /// CPUs the processes share: a list such as 0 or 0,1 or 0-1, or "all" (no pinning).
+    /// On a 2-core VM a cross-core wake-up costs about 40 us, so the lockstep runs 2-3x
+    /// faster with every process on one core.
+    #[arg(long, value_name = "LIST|all", default_value = "0", value_parser = cpu_list)]
+    pub cpus: CpuChoice,
+    /// What the world applies to a robot without a valid command: stop, or hold (its last
+    /// valid inputs for at most 5 simulated seconds, then stop).
+    #[arg(long, default_value = "stop", value_parser = ["stop", "hold"])]
+    pub fallback: String,
+    /// Fault injection: kill-every=S[,down=S][,seed=N][,target=agents|monitor|world|any|agent-I][,until=S],
+    /// in simulated seconds, at exact world steps (a killed world resumes from its
+    /// snapshot after `down` wall seconds).
+    #[arg(long, value_name = "SPEC", value_parser = ChaosSpec::parse)]
+    pub chaos: Option<ChaosSpec>,
+    /// Supervision: no, or on-failure[,max=N][,backoff=S]: restarts a process that dies
+    /// unexpectedly (not by the chaos schedule), at most N times each, after S wall seconds.
+    #[arg(long, value_name = "POLICY", default_value = "no", value_parser = RestartPolicy::parse)]
+    pub restart: RestartPolicy,
+}
+
+/// `--cpus`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CpuChoice {
+    All,
+    List(Vec<usize>),
+}
+
+fn whole_number(s: &str) -> Result<usize, String> {
+    s.parse().map_err(|_| format!("-n must be a whole number, got '{s}'"))
+}
+
+fn existing_file(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    if p.is_file() {
+        Ok(p)
+    } else {
+        Err(format!("scenario file '{s}' does not exist"))
+    }
+}
+
+fn cpu_list(s: &str) -> Result<CpuChoice, String> {
+    if s == "all" {
+        return Ok(CpuChoice::All);
+    }
+    let bad = || format!("--cpus must be a list of CPU numbers such as 0 or 0,1 or 0-1, or 'all'; got '{s}'");
+    let mut cpus = Vec::new();
+    for part in s.split(',') {
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b): (usize, usize) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+                if a > b {
+                    return Err(bad());
+                }
+                cpus.extend(a..=b);
+            }
+            None => cpus.push(part.parse().map_err(|_| bad())?),
+        }
+    }
+    Ok(CpuChoice::List(cpus))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_parse_as_the_script_took_them() {
+        let a = Args::try_parse_from(["enclose-launch", "-n", "8", "--duration", "2", "--cpus", "0-1", "--chaos", "kill-every=4s"]).unwrap();
+        assert_eq!((a.robots, a.duration, a.cpus), (Some(8), Some(2.0), CpuChoice::List(vec![0, 1])));
+        assert_eq!(a.chaos.unwrap().every, 4.0);
+        let e = Args::try_parse_from(["enclose-launch", "-n", "two"]).unwrap_err().to_string();
+        assert!(e.contains("-n must be a whole number, got 'two'"), "{e}");
+        let e = Args::try_parse_from(["enclose-launch", "--cpus", "x"]).unwrap_err().to_string();
+        assert!(e.contains("--cpus must be a list"), "{e}");
+        assert_eq!(Args::try_parse_from(["enclose-launch", "--no-such-flag"]).unwrap_err().exit_code(), 2);
+    }
+}

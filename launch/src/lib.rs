@@ -1,0 +1,240 @@
+//! `enclose-launch`: runs a swarm. The distributed run ([`supervise`]) starts the world,
+//! the monitor and one agent per robot as child processes it owns, with an exact fault
+//! schedule ([`chaos`]) and a restart policy; the in-process run ([`inprocess`]) runs the
+//! same world loop, agent controllers and monitor in this one process. Either way the run
+//! directory ends with `summary.json`, printed as one screen.
+
+pub mod chaos;
+pub mod children;
+pub mod cli;
+pub mod events;
+pub mod inprocess;
+pub mod supervise;
+
+use anyhow::Context;
+use cli::{Args, CpuChoice};
+use enclose_bus::TruthKey;
+use enclose_monitor::{Monitor, OutputRates};
+use enclose_truth::scenario::Scenario;
+use enclose_world::app::{check_fits_ipc, load_scenario, ScenarioChoice};
+use enclose_world::lockstep::{self, Fallback, RunOptions};
+use enclose_world::World;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use supervise::{Ended, Supervisor};
+
+/// Exit status of bad input, as every enclose binary has it.
+pub const BAD_INPUT: i32 = 2;
+
+/// Exit status after Ctrl-C or SIGTERM.
+pub const INTERRUPTED: i32 = 130;
+
+/// What a run needs, decided before anything starts.
+#[derive(Debug)]
+pub struct Setup {
+    pub args: Args,
+    pub scenario: Scenario,
+    pub run: String,
+    /// The run directory (absolute).
+    pub out: PathBuf,
+    /// Where the other binaries are (beside this one).
+    pub bins: PathBuf,
+    /// The secret naming the run's ground-truth topics (world and monitor only).
+    pub key: TruthKey,
+}
+
+/// Bad input: a message for stderr, exit status 2, nothing started.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+impl Setup {
+    /// Checks everything the command line asks for and prepares the run directory.
+    pub fn new(args: Args) -> anyhow::Result<Setup> {
+        let bad = |m: String| anyhow::Error::new(BadInput(m));
+        if args.in_process && (args.chaos.is_some() || args.restart.on_failure) {
+            return Err(bad("--chaos and --restart need the distributed mode (not --in-process)".into()));
+        }
+        let choice = ScenarioChoice { file: args.scenario.clone(), robots: if args.scenario.is_some() { None } else { args.robots }, duration: args.duration };
+        let scenario = load_scenario(&choice).map_err(|e| bad(e.to_string()))?;
+        if !args.in_process {
+            check_fits_ipc(&scenario).map_err(|e| bad(e.to_string()))?;
+        }
+        let n = scenario.robot_count();
+        if let Some(chaos::Target::Agent(i)) = args.chaos.map(|c| c.target) {
+            if i > n {
+                return Err(bad(format!("--chaos target=agent-{i}: the scenario has {n} robots (agent-1 to agent-{n})")));
+            }
+        }
+        let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S").to_string();
+        let run = args.run.clone().unwrap_or_else(|| format!("enclose-{stamp}-{}", std::process::id()));
+        enclose_bus::check_run_name(&run).map_err(|e| bad(e.to_string()))?;
+        let out = args.out.clone().unwrap_or_else(|| args.runs.join(format!("{stamp}-{run}")));
+        std::fs::create_dir_all(out.join("logs")).with_context(|| format!("creating {}", out.display()))?;
+        let out = out.canonicalize().with_context(|| format!("resolving {}", out.display()))?;
+        // A reused run directory: what a previous run left would steer this one.
+        for stale in ["status", "chaos.jsonl", "world-snapshot.bin", "monitor-state.bin", "summary.json"] {
+            let _ = std::fs::remove_file(out.join(stale));
+        }
+        std::fs::write(out.join("scenario.toml"), scenario.to_toml()).with_context(|| format!("writing {}/scenario.toml", out.display()))?;
+        let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random() })
+    }
+
+    fn fallback(&self) -> Fallback {
+        if self.args.fallback == "hold" {
+            Fallback::Hold { limit: 5.0 }
+        } else {
+            Fallback::Stop
+        }
+    }
+}
+
+/// Pins this process (and so every child it starts) to `cpus`.
+fn pin(cpus: &CpuChoice) -> anyhow::Result<()> {
+    let CpuChoice::List(list) = cpus else { return Ok(()) };
+    let mut set = nix::sched::CpuSet::new();
+    for &c in list {
+        set.set(c).map_err(|e| BadInput(format!("--cpus: CPU {c}: {e}")))?;
+    }
+    nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set).map_err(|e| BadInput(format!("--cpus {list:?}: {e}")))?;
+    Ok(())
+}
+
+/// Runs world, agents and monitor in this process; the world's exit code (0: ran to its
+/// end, 130: interrupted).
+fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
+    enclose_bus::install_signal_handling();
+    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let monitor = Monitor::create(&s.out, &s.scenario, OutputRates::default(), &format!("{}#{epoch}", s.run))?;
+    let mut link = inprocess::InProcessLink::new(&s.scenario, monitor);
+    let options = RunOptions {
+        mode: "in-process".into(),
+        trace_every: 0,
+        progress: true,
+        status_file: Some(s.out.join("status")),
+        fallback: s.fallback(),
+        snapshot: None,
+    };
+    let report = lockstep::run(&mut World::new(s.scenario.clone()), &mut link, &options)?;
+    tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
+    Ok(if enclose_bus::termination_requested() { INTERRUPTED } else { 0 })
+}
+
+/// Removes what iceoryx2 leaves for run `run` once all its processes are gone (a small
+/// management segment even after a clean exit): nothing is ever left to clean by hand.
+fn remove_leftovers(run: &str) {
+    let prefix = format!("iox2_enclose_{run}_");
+    fn walk(dir: &Path, prefix: &str) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(Path::new(dir), &prefix);
+    }
+}
+
+/// Runs the launch the command line asks for; the process's exit status.
+pub fn launch(args: Args) -> i32 {
+    let setup = match Setup::new(args) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("enclose-launch: {e:#}");
+            return if e.downcast_ref::<BadInput>().is_some() { BAD_INPUT } else { 1 };
+        }
+    };
+    if let Err(e) = pin(&setup.args.cpus) {
+        eprintln!("enclose-launch: {e:#}");
+        return BAD_INPUT;
+    }
+    let _guard = match enclose_common::logging::init(&setup.out, if setup.args.in_process { "in-process" } else { "launch" }) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("enclose-launch: creating the log file in {}: {e}", setup.out.display());
+            return 1;
+        }
+    };
+    let status = if setup.args.in_process { in_process(&setup) } else { distributed(&setup) };
+    remove_leftovers(&setup.run);
+    finish(&setup, status)
+}
+
+fn in_process(setup: &Setup) -> i32 {
+    run_in_process(setup).unwrap_or_else(|e| {
+        tracing::error!("{e:#}");
+        eprintln!("enclose-launch: error: {e:#}");
+        1
+    })
+}
+
+fn distributed(setup: &Setup) -> i32 {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
+            eprintln!("enclose-launch: installing the signal handler: {e}");
+            return 1;
+        }
+    }
+    let mut sup = match Supervisor::new(setup, stop) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("enclose-launch: {}: {e}", setup.out.display());
+            return 1;
+        }
+    };
+    match sup.run() {
+        Ok(Ended::World(code)) => {
+            let monitor = sup.wind_down();
+            if code != 0 {
+                code
+            } else {
+                monitor.unwrap_or(1)
+            }
+        }
+        Ok(Ended::Interrupted) => {
+            eprintln!("\nenclose-launch: interrupted, stopping every process (the world first)");
+            sup.interrupt();
+            INTERRUPTED
+        }
+        Err(e) => {
+            eprintln!("enclose-launch: starting a process: {e}");
+            sup.interrupt();
+            1
+        }
+    }
+}
+
+/// Prints the run directory and its summary; the exit status (a run that ran cleanly
+/// exits with its verdict: 0 pass, 1 otherwise).
+fn finish(setup: &Setup, status: i32) -> i32 {
+    eprintln!();
+    println!("run directory: {}", setup.out.display());
+    match enclose_monitor::show::summary_text(&setup.out) {
+        Ok((text, pass)) => {
+            print!("{text}");
+            if status != 0 {
+                status
+            } else if pass {
+                0
+            } else {
+                1
+            }
+        }
+        Err(e) => {
+            eprintln!("no summary.json was written (status {status}): {e}; see {}/logs/", setup.out.display());
+            if status == 0 {
+                1
+            } else {
+                status
+            }
+        }
+    }
+}

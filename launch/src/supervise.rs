@@ -1,0 +1,340 @@
+//! The distributed run: the launcher starts the monitor, the agents and the world as its
+//! children, carries out the fault schedule at the world's gates (exact steps), restarts
+//! what dies unexpectedly under the restart policy, and stops everything, world first,
+//! on Ctrl-C or SIGTERM. Every wait is bounded.
+
+use crate::chaos::{gates, plan, Kill, Proc, RestartPolicy};
+use crate::children::Child;
+use crate::events::{wall_now, Event, EventLog};
+use crate::Setup;
+use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_world::gate::{line_channel, Gate, ToLauncher, ToWorld};
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::process::{Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How the run ended, for the exit status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// The world ended the run with this exit code (0: it ran to its end).
+    World(i32),
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+}
+
+/// How often the supervisor looks at its children when nothing else wakes it.
+const TICK: Duration = Duration::from_millis(10);
+
+/// How long the monitor may take to write its outputs after the world ended the run.
+const MONITOR_FINISH: Duration = Duration::from_secs(60);
+
+/// The world process with its gate pipe.
+struct WorldProc {
+    child: Child,
+    to_world: Option<std::process::ChildStdin>,
+    from_world: Option<Receiver<String>>,
+}
+
+/// The run in progress.
+pub struct Supervisor<'a> {
+    setup: &'a Setup,
+    log: EventLog,
+    world: WorldProc,
+    monitor: Child,
+    agents: Vec<Child>,
+    /// Gates not yet passed, by step.
+    pending: BTreeMap<u64, Vec<Gate>>,
+    /// Processes the schedule has killed and will start again at their gate.
+    down: BTreeSet<Proc>,
+    /// When a killed world is to be started again (wall time).
+    world_back: Option<Instant>,
+    /// Processes that ended for good (exited with --restart no, or gave up).
+    given_up: BTreeSet<Proc>,
+    restarts: BTreeMap<Proc, u32>,
+    /// Restarts after an unexpected death, due at a wall time.
+    due: Vec<(Instant, Proc)>,
+    stop: Arc<AtomicBool>,
+}
+
+fn exit_code(s: ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    s.code().unwrap_or_else(|| 128 + s.signal().unwrap_or(0))
+}
+
+impl<'a> Supervisor<'a> {
+    pub fn new(setup: &'a Setup, stop: Arc<AtomicBool>) -> std::io::Result<Self> {
+        let n = setup.scenario.robot_count();
+        let kills: Vec<Kill> = setup
+            .args
+            .chaos
+            .map(|c| plan(&c, n, setup.scenario.duration, setup.scenario.step))
+            .unwrap_or_default();
+        let mut pending: BTreeMap<u64, Vec<Gate>> = BTreeMap::new();
+        for g in gates(&kills) {
+            pending.entry(g.step).or_default().push(g);
+        }
+        Ok(Supervisor {
+            setup,
+            log: EventLog::create(&setup.out)?,
+            world: WorldProc { child: Child::none(), to_world: None, from_world: None },
+            monitor: Child::none(),
+            agents: (0..n).map(|_| Child::none()).collect(),
+            pending,
+            down: BTreeSet::new(),
+            world_back: None,
+            given_up: BTreeSet::new(),
+            restarts: BTreeMap::new(),
+            due: Vec::new(),
+            stop,
+        })
+    }
+
+    /// The world's simulated time from its status file (for events not at a gate).
+    fn status_time(&self) -> f64 {
+        std::fs::read_to_string(self.setup.out.join("status"))
+            .ok()
+            .and_then(|t| t.split_whitespace().nth(1).and_then(|x| x.parse().ok()))
+            .unwrap_or(0.0)
+    }
+
+    fn event(&self, event: &'static str, p: Proc, step: Option<u64>, detail: String) {
+        let t = step.map_or_else(|| self.status_time(), |k| k as f64 * self.setup.scenario.step);
+        self.log.write(&Event { event, process: p.to_string(), step, t, wall: wall_now(), detail });
+    }
+
+    fn child(&mut self, p: Proc) -> &mut Child {
+        match p {
+            Proc::World => &mut self.world.child,
+            Proc::Monitor => &mut self.monitor,
+            Proc::Agent(i) => &mut self.agents[i - 1],
+        }
+    }
+
+    fn stderr_file(&self, name: &str) -> Stdio {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.setup.out.join("logs").join(format!("{name}.stderr")))
+            .map_or_else(|_| Stdio::null(), Stdio::from)
+    }
+
+    /// Starts process `p` (the world resuming from its snapshot when it has one).
+    fn start(&mut self, p: Proc) -> std::io::Result<()> {
+        let s = self.setup;
+        let bin = |name: &str| s.bins.join(name);
+        match p {
+            Proc::Monitor => {
+                let mut cmd = Command::new(bin("enclose-monitor"));
+                cmd.args(["--run", &s.run, "--run-dir"]).arg(&s.out).env(TRUTH_KEY_VAR, s.key.expose());
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file("monitor"));
+                self.monitor = Child::spawn(&mut cmd)?;
+            }
+            Proc::Agent(i) => {
+                let mut cmd = Command::new(bin("enclose-agent"));
+                cmd.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(&s.out).env_remove(TRUTH_KEY_VAR);
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&format!("agent-{i}")));
+                self.agents[i - 1] = Child::spawn(&mut cmd)?;
+            }
+            Proc::World => {
+                let resume = s.out.join("world-snapshot.bin").exists() && self.world.child.status().is_some();
+                let mut cmd = Command::new(bin("enclose-world"));
+                cmd.args(["--run", &s.run, "--run-dir"]).arg(&s.out);
+                cmd.arg("--scenario").arg(s.out.join("scenario.toml"));
+                cmd.args(["--progress", "--gated", "--fallback", &s.args.fallback]);
+                if resume {
+                    cmd.arg("--resume");
+                }
+                cmd.env(TRUTH_KEY_VAR, s.key.expose()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit());
+                let mut child = Child::spawn(&mut cmd)?;
+                let (stdin, stdout) = child.pipes();
+                self.world = WorldProc { child, to_world: stdin, from_world: stdout.map(|o| line_channel(std::io::BufReader::new(o))) };
+                let gates: Vec<Gate> = self.pending.values().flatten().copied().collect();
+                self.tell_world(&ToWorld::Plan { gates });
+            }
+        }
+        Ok(())
+    }
+
+    fn tell_world(&mut self, m: &ToWorld) {
+        let line = serde_json::to_string(m).expect("serializes");
+        if let Some(w) = self.world.to_world.as_mut() {
+            if writeln!(w, "{line}").and_then(|_| w.flush()).is_err() {
+                tracing::warn!("the world's gate pipe is closed");
+            }
+        }
+    }
+
+    /// Carries out the gates of `step`, where the world holds, and releases it (unless
+    /// the world itself is killed there).
+    fn pass_gate(&mut self, step: u64) -> std::io::Result<()> {
+        let gates = self.pending.remove(&step).unwrap_or_default();
+        let mut release = true;
+        for g in gates {
+            use enclose_world::gate::GateAction::*;
+            let (p, down) = match g.action {
+                AgentDown { robot } => (Proc::Agent(robot), true),
+                AgentUp { robot } => (Proc::Agent(robot), false),
+                MonitorDown => (Proc::Monitor, true),
+                MonitorUp => (Proc::Monitor, false),
+                WorldDown => (Proc::World, true),
+            };
+            if down {
+                if !self.child(p).running() {
+                    self.event("skip", p, Some(step), "not running (exited, or restarting); no kill".into());
+                    continue;
+                }
+                self.child(p).kill_and_reap();
+                self.event("kill", p, Some(step), "SIGKILL by the chaos schedule".into());
+                if p == Proc::World {
+                    release = false;
+                    let down = self.setup.args.chaos.map_or(0.0, |c| c.down);
+                    self.world_back = Some(Instant::now() + Duration::from_secs_f64(down));
+                } else {
+                    self.down.insert(p);
+                }
+            } else if self.down.remove(&p) {
+                self.start(p)?;
+                self.event("restart", p, Some(step), "chaos schedule".into());
+            }
+        }
+        if release {
+            self.tell_world(&ToWorld::Release { step });
+        }
+        Ok(())
+    }
+
+    /// What to do about `p`, which exited with `status` on its own.
+    fn exited(&mut self, p: Proc, status: ExitStatus) -> Option<Ended> {
+        let policy: RestartPolicy = self.setup.args.restart;
+        if p == Proc::World && (status.success() || !policy.on_failure) {
+            return Some(Ended::World(exit_code(status)));
+        }
+        if status.success() {
+            // An agent's or the monitor's 0 is the end of the run for it.
+            self.given_up.insert(p);
+            return None;
+        }
+        if !policy.on_failure {
+            self.event("exited", p, None, format!("{status}; not restarted (--restart no)"));
+            self.given_up.insert(p);
+            return None;
+        }
+        let n = self.restarts.entry(p).or_insert(0);
+        *n += 1;
+        if *n > policy.max {
+            self.event("gave-up", p, None, format!("{status}; restart limit {} reached", policy.max));
+            self.given_up.insert(p);
+            return (p == Proc::World).then_some(Ended::World(exit_code(status)));
+        }
+        let n = *n;
+        self.event("died", p, None, format!("{status}; restart {n} of {} after {} s", policy.max, policy.backoff));
+        self.due.push((Instant::now() + Duration::from_secs_f64(policy.backoff), p));
+        None
+    }
+
+    /// Runs the swarm until the world ends the run or a termination signal.
+    pub fn run(&mut self) -> std::io::Result<Ended> {
+        let n = self.agents.len();
+        self.start(Proc::Monitor)?;
+        for i in 1..=n {
+            self.start(Proc::Agent(i))?;
+        }
+        self.start(Proc::World)?;
+        loop {
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(Ended::Interrupted);
+            }
+            let message = match self.world.from_world.as_ref() {
+                Some(rx) => match rx.recv_timeout(TICK) {
+                    Ok(line) => Some(line),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => {
+                        self.world.from_world = None;
+                        None
+                    }
+                },
+                None => {
+                    std::thread::sleep(TICK);
+                    None
+                }
+            };
+            if let Some(line) = message {
+                match serde_json::from_str::<ToLauncher>(&line) {
+                    Ok(ToLauncher::Held { step }) => self.pass_gate(step)?,
+                    Err(e) => tracing::warn!("unreadable line from the world: {line:?}: {e}"),
+                }
+            }
+            if self.world_back.is_some_and(|at| Instant::now() >= at) {
+                self.world_back = None;
+                self.start(Proc::World)?;
+                self.event("restart", Proc::World, None, "chaos schedule (resumes from its snapshot)".into());
+            }
+            let now = Instant::now();
+            let ready: Vec<Proc> = self.due.iter().filter(|(at, _)| *at <= now).map(|&(_, p)| p).collect();
+            self.due.retain(|(at, _)| *at > now);
+            for p in ready {
+                self.start(p)?;
+                let count = self.restarts.get(&p).copied().unwrap_or(0);
+                self.event("restart", p, None, format!("after an unexpected exit (restart {count} of {})", self.setup.args.restart.max));
+            }
+            let procs: Vec<Proc> = [Proc::World, Proc::Monitor].into_iter().chain((1..=n).map(Proc::Agent)).collect();
+            for p in procs {
+                if let Some(status) = self.child(p).try_reap() {
+                    if let Some(end) = self.exited(p, status) {
+                        return Ok(end);
+                    }
+                }
+            }
+        }
+    }
+
+    /// After the world ended the run: the monitor writes its outputs (bounded), the
+    /// agents leave on the world's end event; then whatever is left is stopped. The
+    /// monitor's exit code (None if it did not finish in time).
+    pub fn wind_down(&mut self) -> Option<i32> {
+        let monitor = if self.monitor.running() {
+            let s = self.monitor.wait_for(MONITOR_FINISH);
+            if s.is_none() {
+                eprintln!("enclose-launch: the monitor did not finish within {} s", MONITOR_FINISH.as_secs());
+            }
+            s.map(exit_code)
+        } else {
+            self.monitor.status().map(exit_code).or(Some(0))
+        };
+        for a in &mut self.agents {
+            a.wait_for(Duration::from_secs(5));
+        }
+        self.stop_all(Duration::from_secs(2));
+        monitor
+    }
+
+    /// Ctrl-C or SIGTERM: the world first (it ends the run, so the monitor writes a
+    /// summary of what was done), then everyone: SIGTERM, SIGKILL after `grace`; all reaped.
+    pub fn interrupt(&mut self) {
+        use nix::sys::signal::Signal;
+        self.world.child.signal(Signal::SIGTERM);
+        self.world.child.wait_for(Duration::from_secs(3));
+        self.monitor.wait_for(Duration::from_secs(3));
+        self.stop_all(Duration::from_secs(1));
+    }
+
+    fn stop_all(&mut self, grace: Duration) {
+        use nix::sys::signal::Signal;
+        let deadline = Instant::now() + grace;
+        for c in self.everyone() {
+            c.signal(Signal::SIGTERM);
+        }
+        for c in self.everyone() {
+            c.wait_for(deadline.saturating_duration_since(Instant::now()));
+            c.kill_and_reap();
+        }
+    }
+
+    fn everyone(&mut self) -> impl Iterator<Item = &mut Child> {
+        std::iter::once(&mut self.world.child).chain(std::iter::once(&mut self.monitor)).chain(self.agents.iter_mut())
+    }
+}

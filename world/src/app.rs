@@ -1,0 +1,179 @@
+//! The world process as a library: which scenario it runs, how it starts (afresh or from
+//! its snapshot), and the distributed run over iceoryx2. `main.rs` only parses flags.
+
+use crate::gate::Gatekeeper;
+use crate::lockstep::{self, Fallback, Flow, LoopState, RunOptions, SnapshotPlan};
+use crate::snapshot::{self, Snapshot, SnapshotError};
+use crate::transport::{IpcLink, Timeouts};
+use crate::World;
+use anyhow::Context;
+use enclose_bus::{self as ipc, TruthKey};
+use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
+use enclose_truth::world_to_monitor::RunAnnouncement;
+use std::path::PathBuf;
+
+/// Where the scenario comes from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ScenarioChoice {
+    /// A scenario TOML file.
+    pub file: Option<PathBuf>,
+    /// Without a file: a generated ring of this many robots.
+    pub robots: Option<usize>,
+    /// Overrides the scenario's duration (simulated seconds).
+    pub duration: Option<f64>,
+}
+
+impl ScenarioChoice {
+    /// Whether anything was chosen (otherwise a resume takes the snapshot's scenario).
+    pub fn given(&self) -> bool {
+        self.file.is_some() || self.robots.is_some() || self.duration.is_some()
+    }
+}
+
+/// The scenario to run: from the file, or generated for `robots`, or Section IV; with the
+/// duration applied and validated again.
+pub fn load_scenario(choice: &ScenarioChoice) -> Result<Scenario, ScenarioError> {
+    let (mut s, origin) = match (&choice.file, choice.robots) {
+        (Some(path), _) => (Scenario::load(path)?, path.display().to_string()),
+        (None, Some(n)) => (ring_scenario(n), format!("generated ring scenario for -n {n}")),
+        (None, None) => (paper_section4(), "built-in Section IV scenario".to_string()),
+    };
+    if let Some(d) = choice.duration {
+        s.duration = d;
+    }
+    s.validate().map_err(|violations| ScenarioError::Invalid { path: origin, violations })?;
+    Ok(s)
+}
+
+/// A scenario larger than the distributed mode's iceoryx2 limits: bad input (status 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0} robots: a distributed run supports at most {max} (the iceoryx2 limits of enclose-bus are sized for it); run it in-process (enclose-launch --in-process)", max = ipc::MAX_IPC_ROBOTS)]
+pub struct TooManyForIpc(pub usize);
+
+/// Refuses a scenario the distributed mode cannot carry.
+pub fn check_fits_ipc(s: &Scenario) -> Result<(), TooManyForIpc> {
+    if s.robot_count() > ipc::MAX_IPC_ROBOTS {
+        Err(TooManyForIpc(s.robot_count()))
+    } else {
+        Ok(())
+    }
+}
+
+/// Everything a world process is told on its command line.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub run: String,
+    pub run_dir: PathBuf,
+    pub scenario: ScenarioChoice,
+    pub timeouts: Timeouts,
+    /// Log the timing events of every N-th step (0: none).
+    pub trace_every: u64,
+    pub progress: bool,
+    pub fallback: Fallback,
+    /// Simulated seconds between snapshots (0: none).
+    pub snapshot_every: f64,
+    /// Go on from the run directory's snapshot.
+    pub resume: bool,
+    /// Hold the launcher's gates (its fault schedule) at their exact steps, reading the
+    /// plan on stdin and answering on stdout ([`crate::gate`]).
+    pub gated: bool,
+}
+
+/// How long a gated world waits for its launcher's plan or release.
+const GATE_PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// The options of the lockstep loop for this process.
+fn options(c: &Config) -> RunOptions {
+    RunOptions {
+        mode: "distributed".to_string(),
+        trace_every: c.trace_every,
+        progress: c.progress,
+        status_file: Some(c.run_dir.join("status")),
+        fallback: c.fallback,
+        snapshot: None,
+    }
+}
+
+/// Snapshots every `snapshot_every` simulated seconds (none for 0).
+fn snapshot_plan(c: &Config, dt: f64, epoch: u64) -> Option<SnapshotPlan> {
+    (c.snapshot_every > 0.0).then(|| SnapshotPlan {
+        dir: c.run_dir.clone(),
+        every: ((c.snapshot_every / dt).round() as u64).max(1),
+        run: c.run.clone(),
+        epoch,
+    })
+}
+
+/// The world, epoch and loop state to resume run `c.run` from its snapshot; `given` is
+/// the scenario of the command line, which must be the snapshot's if one was chosen.
+pub fn resume(c: &Config, given: &Scenario) -> anyhow::Result<(World, u64, LoopState)> {
+    let snap = Snapshot::load(&c.run_dir, &c.run)?;
+    let path = snapshot::path(&c.run_dir);
+    let scenario = Scenario::from_toml_str(&snap.scenario_toml, &path.display().to_string())?;
+    if c.scenario.given() && given.to_toml() != snap.scenario_toml {
+        return Err(SnapshotError::OtherScenario { path }.into());
+    }
+    let step = snap.world.step;
+    let n = scenario.robot_count();
+    snap.progress.check(n, step).map_err(|reason| SnapshotError::Inconsistent { path: path.clone(), reason })?;
+    let world = World::restore(scenario, snap.world).map_err(|reason| SnapshotError::Inconsistent { path, reason })?;
+    tracing::warn!(step, time = world.time(), "world resumed from its snapshot");
+    Ok((world, snap.epoch, snap.progress.resuming(step)))
+}
+
+/// A fresh world for `scenario` in `c.run_dir`, with its epoch.
+fn fresh(c: &Config, scenario: Scenario) -> anyhow::Result<(World, u64, LoopState)> {
+    // A snapshot left by an earlier run in this directory must not be resumed as ours.
+    let stale = snapshot::path(&c.run_dir);
+    match std::fs::remove_file(&stale) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e).with_context(|| format!("removing {}", stale.display())),
+        _ => {}
+    }
+    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    Ok((World::new(scenario), epoch, LoopState::default()))
+}
+
+/// Runs the world of run `c.run` over iceoryx2 (logging already set up); `scenario` is
+/// the command line's ([`load_scenario`]; a resume takes the snapshot's); `key` names the
+/// ground-truth topics.
+pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()> {
+    if !(c.snapshot_every.is_finite() && c.snapshot_every >= 0.0) {
+        anyhow::bail!("--snapshot-every must be a finite number of simulated seconds >= 0 (0: none), got {}", c.snapshot_every);
+    }
+    ipc::check_run_name(&c.run)?;
+    tracing::info!(run = %c.run, resume = c.resume, "world starting");
+    let (mut world, epoch, state) = if c.resume { resume(c, &scenario)? } else { fresh(c, scenario)? };
+    let scenario = world.scenario().clone();
+    check_fits_ipc(&scenario)?;
+    tracing::info!(n = scenario.robot_count(), steps = scenario.step_count(), from_step = world.step(), "scenario");
+    let toml_path = c.run_dir.join("scenario.toml");
+    std::fs::write(&toml_path, scenario.to_toml()).with_context(|| format!("writing {}", toml_path.display()))?;
+    ipc::quiet_iceoryx_logs();
+    ipc::install_signal_handling();
+    let node = ipc::node(&c.run, "world").context("creating the iceoryx2 node")?;
+    let plan = snapshot_plan(c, scenario.step, epoch);
+    let announcement = RunAnnouncement {
+        version: PROTOCOL_VERSION,
+        run: c.run.clone(),
+        epoch,
+        snapshot_every: plan.as_ref().map_or(0, |p| p.every),
+        scenario_toml: scenario.to_toml(),
+    };
+    let briefs: Vec<_> = (1..=scenario.robot_count()).map(|id| scenario.brief(&c.run, id)).collect();
+    let mut link = IpcLink::create(node, &c.run, key, &announcement, &briefs, c.timeouts)?;
+    if c.resume {
+        link.adopt_peers(world.step());
+    } else if link.wait_for_peers()? == Flow::Stop {
+        return Ok(());
+    }
+    let options = RunOptions { snapshot: plan, ..options(c) };
+    let report = if c.gated {
+        let mut gates = Gatekeeper::from_stdio(GATE_PATIENCE)?;
+        lockstep::run_gated(&mut world, &mut link, &options, state, &mut gates)?
+    } else {
+        lockstep::run_from(&mut world, &mut link, &options, state)?
+    };
+    tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
+    Ok(())
+}
