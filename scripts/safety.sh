@@ -22,7 +22,9 @@ while [ $# -gt 0 ]; do
   esac
 done
 cd "$repo" && cargo build --release --quiet --bins || exit 1
-bin="${CARGO_TARGET_DIR:-$repo/target}/release"
+target=${CARGO_TARGET_DIR:-target}
+case "$target" in /*) ;; *) target="$repo/$target" ;; esac
+bin="$target/release"
 out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-safety.XXXXXX")}
 mkdir -p "$out" || exit 1
 ring_duration=60 chaos_duration=200 paper_duration=200
@@ -46,26 +48,26 @@ EOF
 }
 
 printf '%-34s %9s %9s %8s %8s %9s %7s %8s  %-32s %-10s %7s\n' run "coll r-r" "coll r-o" "clr r-r" "clr r-o" filter brake guard "(6)/(11)/(10)/(14)/(18)" verdict wall
-world() { "$bin/enclose-world" --in-process "$@" > /dev/null 2>&1; }
+world() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 
 "$bin/enclose-world" --print-default-scenario > "$out/paper.toml"
 sed 's/^enabled = true$/enabled = false/' "$out/paper.toml" > "$out/paper-unfiltered.toml"
-world --scenario "$out/paper.toml" --duration "$paper_duration" --run-dir "$out/paper" --run safety-paper
+world --scenario "$out/paper.toml" --duration "$paper_duration" --out "$out/paper" --run safety-paper
 row "Section IV, filter on" "$out/paper"
-world --scenario "$out/paper-unfiltered.toml" --duration "$paper_duration" --run-dir "$out/paper-off" --run safety-paper-off
+world --scenario "$out/paper-unfiltered.toml" --duration "$paper_duration" --out "$out/paper-off" --run safety-paper-off
 row "Section IV, filter off" "$out/paper-off"
 on=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["fingerprint"])' "$out/paper/summary.json" 2>/dev/null)
 off=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["fingerprint"])' "$out/paper-off/summary.json" 2>/dev/null)
 if [ -n "$on" ] && [ "$on" = "$off" ]; then echo "  fingerprint with the filter on and off: $on (equal)"; else echo "  fingerprints differ: on $on, off $off"; fi
 
 for n in 5 20 50 100 256; do
-  world -n "$n" --duration "$ring_duration" --run-dir "$out/ring-$n" --run "safety-ring-$n"
+  world -n "$n" --duration "$ring_duration" --out "$out/ring-$n" --run "safety-ring-$n"
   row "-n $n, ${ring_duration} s" "$out/ring-$n"
 done
 
 for step in 0.0002 0.0005 0.001 0.01; do
   sed "s/^step = 0.0001$/step = $step/" "$out/paper.toml" > "$out/step-$step.toml"
-  world --scenario "$out/step-$step.toml" --duration "$paper_duration" --run-dir "$out/step-$step" --run "safety-step-${step/./}"
+  world --scenario "$out/step-$step.toml" --duration "$paper_duration" --out "$out/step-$step" --run "safety-step-${step/./}"
   row "Section IV, step $step s" "$out/step-$step"
 done
 

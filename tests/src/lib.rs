@@ -74,6 +74,16 @@ impl Guarded {
         Guarded(Some(cmd.stdin(Stdio::null()).spawn().expect("spawn")))
     }
 
+    /// [`Guarded::spawn`] with a pipe to the child's stdin (`Guarded::stdin`).
+    pub fn spawn_with_stdin(cmd: &mut Command) -> Self {
+        Guarded(Some(cmd.stdin(Stdio::piped()).spawn().expect("spawn")))
+    }
+
+    /// The pipe to the child's stdin, if spawned with one.
+    pub fn stdin(&mut self) -> Option<&mut std::process::ChildStdin> {
+        self.0.as_mut()?.stdin.as_mut()
+    }
+
     pub fn pid(&self) -> u32 {
         self.0.as_ref().expect("running").id()
     }

@@ -1,13 +1,18 @@
 //! A swarm of real processes for the end-to-end fault tests: world, monitor and five
-//! agents of the Section IV scenario under a unique run name, with bounded waits.
+//! agents of the Section IV scenario under a unique run name, with bounded waits. World
+//! and monitor share the run's truth key (`ENCLOSE_TRUTH_KEY`); the agents never get it.
 
 use crate::{bin, unique_run, Guarded};
+use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_bus::TruthKey;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 pub struct Swarm {
     pub run: String,
+    /// The truth key of the run, for a world or monitor started again.
+    pub key: String,
     pub monitor: Guarded,
     pub agents: Vec<Guarded>,
     pub world: Guarded,
@@ -18,19 +23,32 @@ pub fn agent(run: &str, dir: &Path, robot: usize) -> Guarded {
         Command::new(bin("enclose-agent"))
             .args(["--robot", &robot.to_string(), "--run", run, "--run-dir"])
             .arg(dir)
+            .env_remove(TRUTH_KEY_VAR)
             .stderr(Stdio::null()),
     )
 }
 
-/// Starts the world of run `run` for `duration` simulated seconds, with `extra` flags.
-pub fn world(run: &str, dir: &Path, duration: &str, extra: &[&str]) -> Guarded {
+/// A fresh truth key for a run started by hand.
+pub fn truth_key() -> String {
+    TruthKey::random().expose().to_string()
+}
+
+/// Starts the world of run `run` (truth key `key`) for `duration` simulated seconds, with
+/// `extra` flags.
+pub fn world(run: &str, key: &str, dir: &Path, duration: &str, extra: &[&str]) -> Guarded {
     Guarded::spawn(
         Command::new(bin("enclose-world"))
             .args(["--run", run, "--run-dir"])
             .arg(dir)
             .args(["--duration", duration, "--connect-timeout", "20"])
-            .args(extra),
+            .args(extra)
+            .env(TRUTH_KEY_VAR, key),
     )
+}
+
+/// Starts the monitor of run `run` (truth key `key`) into `dir`.
+pub fn monitor(run: &str, key: &str, dir: &Path) -> Guarded {
+    Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", run, "--run-dir"]).arg(dir).env(TRUTH_KEY_VAR, key))
 }
 
 /// Starts monitor, agents and world of a new run in `dir`.
@@ -41,10 +59,11 @@ pub fn start(dir: &Path, duration: &str) -> Swarm {
 /// [`start`] with extra flags for the world.
 pub fn start_with(dir: &Path, duration: &str, world_extra: &[&str]) -> Swarm {
     let run = unique_run("fault");
-    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir));
+    let key = truth_key();
+    let monitor = monitor(&run, &key, dir);
     let agents = (1..=5).map(|i| agent(&run, dir, i)).collect();
-    let world = world(&run, dir, duration, world_extra);
-    Swarm { run, monitor, agents, world }
+    let world = world(&run, &key, dir, duration, world_extra);
+    Swarm { run, key, monitor, agents, world }
 }
 
 /// Waits until the world's log shows it is stepping (bounded).

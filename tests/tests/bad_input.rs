@@ -112,8 +112,16 @@ fn a_distributed_run_of_more_robots_than_the_ipc_limits_is_refused_up_front() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("65 robots") && err.contains("at most 64") && err.contains("--in-process"), "{err}");
-    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "256", "--in-process", "--print-scenario"]), Duration::from_secs(20));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_bounded(Command::new(bin("enclose-launch")).args(["-n", "65", "--duration", "1", "--out"]).arg(dir.path()), Duration::from_secs(20));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("at most 64") && !dir.path().join("logs/world.jsonl").exists(), "refused before anything starts: {err}");
+    let out = run_bounded(
+        Command::new(bin("enclose-launch")).args(["-n", "256", "--in-process", "--duration", "0.01", "--out"]).arg(dir.path()),
+        Duration::from_secs(60),
+    );
+    assert_eq!(out.status.code(), Some(0), "256 robots run in-process: {}", String::from_utf8_lossy(&out.stderr));
 }
 
 #[test]
@@ -150,7 +158,7 @@ fn missing_file_and_bad_arguments() {
 #[test]
 fn launcher_refuses_bad_arguments_before_starting_anything() {
     let cases: &[(&[&str], &str)] = &[
-        (&["--no-such-flag"], "unknown argument '--no-such-flag'"),
+        (&["--no-such-flag"], "unexpected argument '--no-such-flag'"),
         (&["-n", "two"], "-n must be a whole number, got 'two'"),
         (&["--scenario", "/nonexistent/s.toml"], "scenario file '/nonexistent/s.toml' does not exist"),
         (&["--chaos", "down=1s"], "--chaos needs kill-every=S"),

@@ -2,6 +2,8 @@
 //! unique run name and bounded waits; and the determinism yardstick: the distributed
 //! run's fingerprint equals the in-process run's, bit for bit.
 
+use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_tests::swarm::truth_key;
 use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
 use std::process::Command;
 use std::time::Duration;
@@ -12,8 +14,9 @@ fn world_args(cmd: &mut Command, run: &str, dir: &std::path::Path, duration: &st
 
 fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
     let run = unique_run("e2e");
+    let key = truth_key();
     let n = robots.unwrap_or(5);
-    let mut monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir));
+    let mut monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir).env(TRUTH_KEY_VAR, &key));
     let mut agents: Vec<Guarded> = (1..=n)
         .map(|i| {
             Guarded::spawn(
@@ -23,6 +26,7 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
         .collect();
     let mut cmd = Command::new(bin("enclose-world"));
     world_args(&mut cmd, &run, dir, duration);
+    cmd.env(TRUTH_KEY_VAR, &key);
     if let Some(n) = robots {
         cmd.args(["-n", &n.to_string()]);
     }
@@ -39,15 +43,16 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
 }
 
 fn in_process_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
-    let mut cmd = Command::new(bin("enclose-world"));
-    world_args(&mut cmd, &unique_run("inproc"), dir, duration);
-    cmd.arg("--in-process");
+    let mut cmd = Command::new(bin("enclose-launch"));
+    cmd.args(["--in-process", "--run", &unique_run("inproc"), "--duration", duration, "--out"]).arg(dir);
     if let Some(n) = robots {
         cmd.args(["-n", &n.to_string()]);
     }
     let out = run_bounded(&mut cmd, Duration::from_secs(60));
-    assert!(out.status.success(), "in-process world failed: {}", String::from_utf8_lossy(&out.stderr));
-    summary(dir)
+    let v = summary(dir);
+    let verdict_status = if v["verdict"] == "pass" { Some(0) } else { Some(1) };
+    assert_eq!(out.status.code(), verdict_status, "in-process run: {}", String::from_utf8_lossy(&out.stderr));
+    v
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! launcher SIGTERM, and a run right after a SIGKILL of everything. Each test uses its
 //! own run name, bounds every wait and kills what it started.
 
-use enclose_tests::swarm::{agent, finish, launcher, processes_of, start, wait_until_running, wait_until_step, Swarm};
+use enclose_tests::swarm::{agent, finish, launcher, monitor, processes_of, start, truth_key, wait_until_running, wait_until_step, world, Swarm};
 use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -11,12 +11,12 @@ use std::time::{Duration, Instant};
 fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
     let dir = tempfile::tempdir().unwrap();
     let mut s = start(dir.path(), "20");
-    wait_until_running(dir.path());
-    std::thread::sleep(Duration::from_millis(300));
+    wait_until_step(dir.path(), 3_000);
     let pid = s.agents[2].pid();
     assert!(Command::new("kill").args(["-KILL", &pid.to_string()]).status().unwrap().success());
     s.agents[2].wait_for(Duration::from_secs(5)).expect("killed agent reaped");
-    std::thread::sleep(Duration::from_millis(150));
+    // The world notices the dead agent (its dead-node check) before the new one starts.
+    wait_for_log(dir.path(), "world.jsonl", "agent gone");
     s.agents[2] = agent(&s.run, dir.path(), 3);
     finish(s);
     let v = summary(dir.path());
@@ -40,6 +40,25 @@ fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
     let log = std::fs::read_to_string(dir.path().join("logs/world.jsonl")).unwrap();
     assert!(log.contains("agent gone") && log.contains("agent rejoined"));
     assert_recovered_without_collision(&v);
+}
+
+/// Waits (bounded) until `logs/<file>` of `dir` contains `needle`.
+fn wait_for_log(dir: &std::path::Path, file: &str, needle: &str) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(dir.join("logs").join(file)).is_ok_and(|t| t.contains(needle)) {
+        assert!(Instant::now() < deadline, "{file} did not log {needle:?} within 20 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits (bounded) until the launcher's `chaos.jsonl` in `dir` has an event `event`.
+fn wait_for_event(dir: &std::path::Path, event: &str) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let needle = format!("\"event\":\"{event}\"");
+    while !std::fs::read_to_string(dir.join("chaos.jsonl")).is_ok_and(|t| t.contains(&needle)) {
+        assert!(Instant::now() < deadline, "no {event:?} event in chaos.jsonl within 20 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// Every outage in the summary's `faults` ended with the robot back inside (6), (11) and
@@ -101,7 +120,6 @@ fn launcher_sigterm_stops_everything_within_five_seconds() {
     let status = l.wait_for(Duration::from_secs(10)).expect("launcher exits");
     assert!(t.elapsed() < Duration::from_secs(5), "took {:?}", t.elapsed());
     assert!(!status.success());
-    std::thread::sleep(Duration::from_millis(100));
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     // What was done is on disk: the monitor wrote a (partial) summary and a readable record.
     if !dir.path().join("summary.json").exists() {
@@ -125,13 +143,11 @@ fn a_run_right_after_sigkill_of_everything_needs_no_cleanup() {
     }
     // Same run name, stale shared memory and lock files left behind: a new run works.
     let again = tempfile::tempdir().unwrap();
-    let run = s.run.clone();
-    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(again.path()));
+    let (run, key) = (s.run.clone(), truth_key());
+    let monitor = monitor(&run, &key, again.path());
     let agents = (1..=5).map(|i| agent(&run, again.path(), i)).collect();
-    let world = Guarded::spawn(
-        Command::new(bin("enclose-world")).args(["--run", &run, "--run-dir"]).arg(again.path()).args(["--duration", "1"]),
-    );
-    finish(Swarm { run, monitor, agents, world });
+    let world = world(&run, &key, again.path(), "1", &[]);
+    finish(Swarm { run, key, monitor, agents, world });
     let v = summary(again.path());
     assert_eq!(v["verdict"], "pass");
     assert_eq!(v["frames_seen"], 10_001);
@@ -148,14 +164,16 @@ fn killed_monitor_is_replaced_and_the_record_stays_readable() {
         assert!(Instant::now() < deadline, "no checkpoint written");
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(300));
+    // Frames checked after the checkpoint are lost with the monitor.
+    wait_until_step(dir.path(), 14_000);
     let _ = Command::new("kill").args(["-KILL", &s.monitor.pid().to_string()]).status();
     s.monitor.wait_for(Duration::from_secs(5)).expect("reaped");
     let before = enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
     let frames_before = before.entries.len();
     assert!(frames_before > 2, "the killed monitor's record is readable");
-    std::thread::sleep(Duration::from_millis(200));
-    s.monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &s.run, "--run-dir"]).arg(dir.path()));
+    // The world notices the lost monitor before a new one starts.
+    wait_for_log(dir.path(), "world.jsonl", "monitor lost");
+    s.monitor = monitor(&s.run, &s.key, dir.path());
     finish(s);
     let v = summary(dir.path());
     let gaps = v["unchecked_gaps"].as_array().unwrap();
@@ -266,13 +284,12 @@ fn launcher_sigterm_during_a_restart_backoff_stops_within_five_seconds() {
     wait_until_step(dir.path(), 2_000);
     let victim = pid_of(&run, "--robot 3 ").expect("agent 3 runs");
     assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
-    // The supervisor notices within its 20 ms loop and sleeps out its 30 s backoff.
-    std::thread::sleep(Duration::from_millis(500));
+    // The supervisor notices and enters its 30 s backoff.
+    wait_for_event(dir.path(), "died");
     let t = Instant::now();
     assert!(Command::new("kill").args(["-TERM", &l.pid().to_string()]).status().unwrap().success());
     l.wait_for(Duration::from_secs(10)).expect("launcher exits");
     assert!(t.elapsed() < Duration::from_secs(5), "took {:?}: the backoff held up the signal", t.elapsed());
-    std::thread::sleep(Duration::from_millis(100));
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     assert_eq!(summary(dir.path())["verdict"], "fail", "agent 3's outage is in the partial summary");
 }

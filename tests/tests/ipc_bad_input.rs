@@ -4,7 +4,8 @@
 //! integrator.
 
 use enclose_monitor::record::read_record;
-use enclose_tests::swarm::{agent, finish, world, Swarm};
+use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_tests::swarm::{agent, finish, monitor, truth_key, world, Swarm};
 use enclose_tests::{bin, summary, unique_run, Guarded};
 use std::path::Path;
 use std::process::Command;
@@ -19,11 +20,15 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let run = unique_run("inject");
+    let key = truth_key();
     // The agents and monitor join a topic that also holds an announcement of another
     // protocol version: they take the world's.
-    let world = world(&run, d, "2", &[]);
+    let world = world(&run, &key, d, "2", &[]);
     let mut injector = Guarded::spawn(
-        Command::new(bin("enclose-inject")).args(["--run", &run, "--robot", "2", "--count", "50", "--after-step", "6000", "--run-dir"]).arg(d),
+        Command::new(bin("enclose-inject"))
+            .args(["--run", &run, "--robot", "2", "--count", "50", "--after-step", "6000", "--run-dir"])
+            .arg(d)
+            .env(TRUTH_KEY_VAR, &key),
     );
     // Monitor and agents join only after the undecodable announcement is on the topic.
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -31,9 +36,9 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
         assert!(Instant::now() < deadline, "the injector did not publish within 20 s");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(d));
+    let monitor = monitor(&run, &key, d);
     let agents = (1..=5).map(|i| agent(&run, d, i)).collect();
-    finish(Swarm { run, monitor, agents, world });
+    finish(Swarm { run, key, monitor, agents, world });
     let done = injector.wait_for(Duration::from_secs(10)).expect("injector finishes");
     assert!(done.success(), "injector: {done:?}");
 
@@ -88,20 +93,30 @@ fn undecodable_announcements_are_dropped_logged_once_and_the_wait_stays_bounded(
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let run = unique_run("garbage");
+    let key = truth_key();
     let _injector = Guarded::spawn(
         Command::new(bin("enclose-inject"))
             .args(["--garbage-only", "--timeout", "20", "--run", &run, "--robot", "1", "--run-dir"])
-            .arg(d),
+            .arg(d)
+            .env(TRUTH_KEY_VAR, &key),
     );
-    for (name, cmd) in [
-        ("agent", Command::new(bin("enclose-agent")).args(["--robot", "1"]).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d)),
-        ("monitor", Command::new(bin("enclose-monitor")).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d)),
+    for (name, what, cmd) in [
+        (
+            "agent",
+            "a decodable robot brief not available after 2s",
+            Command::new(bin("enclose-agent")).args(["--robot", "1"]).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d),
+        ),
+        (
+            "monitor",
+            "a decodable run announcement not available after 2s",
+            Command::new(bin("enclose-monitor")).args(["--run", &run, "--connect-timeout", "2", "--run-dir"]).arg(d).env(TRUTH_KEY_VAR, &key),
+        ),
     ] {
         let out = enclose_tests::run_bounded(cmd, Duration::from_secs(15));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!err.contains("panicked"), "{name}: {err}");
         assert_eq!(out.status.code(), Some(1), "{name}: {err}");
-        assert!(err.contains("a decodable run announcement not available after 2s"), "{name}: {err}");
+        assert!(err.contains(what), "{name}: {err}");
         assert_eq!(err.matches("dropping an announcement that fails to decode").count(), 1, "{name} logs it once: {err}");
     }
     enclose_tests::remove_run_leftovers(&run);

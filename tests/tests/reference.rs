@@ -1,9 +1,9 @@
 //! The in-process Section IV run against `shared/reference/paper-section4.json`, from an
 //! independent continuous-time simulation.
 
-use enclose_common::scenario::paper_section4;
+use enclose_truth::scenario::paper_section4;
 use enclose_monitor::{Monitor, OutputRates};
-use enclose_world::inprocess::InProcessLink;
+use enclose_launch::inprocess::InProcessLink;
 use enclose_world::lockstep::{self, RunOptions};
 use enclose_world::World;
 use std::collections::HashMap;
@@ -31,7 +31,7 @@ fn rows(dir: &std::path::Path) -> HashMap<(i64, usize), HashMap<String, String>>
 }
 
 /// The whole Section IV run in-process into `dir`.
-fn paper_run(scenario: &enclose_common::scenario::Scenario, dir: &std::path::Path) -> enclose_monitor::summary::Summary {
+fn paper_run(scenario: &enclose_truth::scenario::Scenario, dir: &std::path::Path) -> enclose_monitor::summary::Summary {
     let monitor = Monitor::create(dir, scenario, OutputRates::default(), "reference").unwrap();
     let mut link = InProcessLink::new(scenario, monitor);
     let mut world = World::new(scenario.clone());

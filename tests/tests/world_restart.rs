@@ -2,7 +2,7 @@
 //! monitor carry on with it, and the record counts the run as resumed.
 
 use enclose_monitor::record::read_record;
-use enclose_tests::swarm::{finish, launcher, processes_of, start_with, wait_until_step, world};
+use enclose_tests::swarm::{finish, launcher, processes_of, start_with, truth_key, wait_until_step, world};
 use enclose_tests::{summary, unique_run, Guarded};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -33,7 +33,7 @@ fn killed_world_resumes_from_its_snapshot_and_agents_and_monitor_carry_on() {
         assert!(a.0.as_mut().unwrap().try_wait().unwrap().is_none(), "agent {} exited while the world was down", i + 1);
     }
     assert!(s.monitor.0.as_mut().unwrap().try_wait().unwrap().is_none(), "the monitor exited while the world was down");
-    s.world = world(&s.run, d, "6", &[&flags[..], &["--resume"]].concat());
+    s.world = world(&s.run, &s.key, d, "6", &[&flags[..], &["--resume"]].concat());
     finish(s);
 
     let v = summary(d);
@@ -101,7 +101,11 @@ fn chaos_kills_the_world_and_the_run_completes_from_its_snapshots() {
 /// Runs `enclose-world --resume` with `args` in `dir`; returns (exit code, stderr).
 fn resume(dir: &Path, run: &str, args: &[&str]) -> (i32, String) {
     let out = enclose_tests::run_bounded(
-        Command::new(enclose_tests::bin("enclose-world")).args(["--resume", "--run", run, "--run-dir"]).arg(dir).args(args),
+        Command::new(enclose_tests::bin("enclose-world"))
+            .args(["--resume", "--run", run, "--run-dir"])
+            .arg(dir)
+            .args(args)
+            .env(enclose_bus::names::TRUTH_KEY_VAR, truth_key()),
         Duration::from_secs(20),
     );
     let err = String::from_utf8_lossy(&out.stderr).to_string();

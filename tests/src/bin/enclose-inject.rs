@@ -2,9 +2,10 @@
 //! bad-input tests. It joins a run over iceoryx2 as a real process would and sends what
 //! a broken or foreign program could:
 //!
-//! 1. at once, on the run's announcement topic, a payload that fails to decode and an
-//!    announcement of another protocol version (each from its own publisher, so that
-//!    both stay in the topic's history for late joiners);
+//! 1. at once, on robot I's brief topic and on the monitor's announcement topic (under the
+//!    run's truth key, from `ENCLOSE_TRUTH_KEY`), a payload that fails to decode and a
+//!    message of another protocol version (each from its own publisher, so that both stay
+//!    in the topic's history for late joiners);
 //! 2. once the world's `status` file shows `--after-step`, for each of robot I's first
 //!    `--count` readings: a command of the wrong protocol version, one for the previous
 //!    step, one with v = NaN, one with omega = inf, and one for a robot the run does not
@@ -17,16 +18,18 @@
 //! 3. it stays until the world's status says the run finished (its samples live in its
 //!    memory).
 //!
-//! With `--garbage-only` there is no world: it offers only undecodable announcements.
+//! With `--garbage-only` there is no world: it offers only undecodable payloads on
+//! robot I's brief topic and the monitor's announcement topic.
 //! Every wait is bounded by `--timeout`.
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use enclose_common::ipc::{self, Names, Reach};
+use enclose_bus::{self as ipc, Names, Reach, TruthKey, TruthNames};
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
 use enclose_common::msg::codec;
-use enclose_common::msg::world_to_agent::{RunAnnouncement, SensorReading};
-use enclose_common::msg::world_to_monitor::{FrameHeader, RobotTruth};
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_truth::scenario::paper_section4;
+use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth, RunAnnouncement};
 use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -64,35 +67,41 @@ fn main() -> anyhow::Result<()> {
     ipc::quiet_iceoryx_logs();
     let node = ipc::node(&args.run, "injector")?;
     let names = Names::new(&args.run);
+    let truth = TruthNames::new(&args.run, &TruthKey::from_env()?);
     let limit = Duration::from_secs_f64(args.timeout);
     let deadline = Instant::now() + limit;
+    let topics = [names.brief(args.robot), truth.announcement()];
 
     if args.garbage_only {
-        let service = node.service_builder(&names.announcement()).publish_subscribe::<[u8]>().history_size(1).open_or_create()?;
-        let garbage = service.publisher_builder().initial_max_slice_len(16).create()?;
+        let mut garbage = Vec::new();
+        for t in &topics {
+            let service = node.service_builder(t).publish_subscribe::<[u8]>().history_size(1).open_or_create()?;
+            garbage.push(service.publisher_builder().initial_max_slice_len(16).create()?);
+        }
         while Instant::now() < deadline {
-            garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
-            garbage.update_connections()?;
+            for g in &garbage {
+                g.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
+                g.update_connections()?;
+            }
             std::thread::sleep(Duration::from_millis(10));
         }
         return Ok(());
     }
-    let announcement = ipc::retry(&node, &args.run, "the announcement topic", limit, || {
-        node.service_builder(&names.announcement()).publish_subscribe::<[u8]>().open()
-    })?
-    .context("terminated")?;
-    let garbage = announcement.publisher_builder().initial_max_slice_len(16).create()?;
-    garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
-    let foreign = RunAnnouncement {
-        version: PROTOCOL_VERSION + 1,
-        run: args.run.clone(),
-        epoch: 0,
-        snapshot_every: 0,
-        scenario_toml: String::new(),
-    };
-    let bytes = codec::encode("run announcement", &foreign)?;
-    let other_version = announcement.publisher_builder().initial_max_slice_len(bytes.len()).create()?;
-    other_version.loan_slice_uninit(bytes.len())?.write_from_slice(&bytes).send()?;
+    // One brief of robot I and one run announcement, both of another protocol version.
+    let mut brief = paper_section4().brief(&args.run, args.robot.min(5));
+    brief.version = PROTOCOL_VERSION + 1;
+    let announcement = RunAnnouncement { version: PROTOCOL_VERSION + 1, run: args.run.clone(), epoch: 0, snapshot_every: 0, scenario_toml: String::new() };
+    let foreign = [codec::encode("robot brief", &brief)?, codec::encode("run announcement", &announcement)?];
+    let mut keep = Vec::new();
+    for (t, bytes) in topics.iter().zip(&foreign) {
+        let service = ipc::retry(&node, &args.run, &format!("topic {t}"), limit, || node.service_builder(t).publish_subscribe::<[u8]>().open())?
+            .context("terminated")?;
+        let garbage = service.publisher_builder().initial_max_slice_len(16).create()?;
+        garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
+        let other_version = service.publisher_builder().initial_max_slice_len(bytes.len()).create()?;
+        other_version.loan_slice_uninit(bytes.len())?.write_from_slice(bytes).send()?;
+        keep.push((garbage, other_version));
+    }
     std::fs::write(args.run_dir.join("inject.ready"), "announcement\n")?;
 
     wait_for_step(&args.run_dir, args.after_step, deadline)?;
@@ -103,7 +112,7 @@ fn main() -> anyhow::Result<()> {
     let commands = node.service_builder(&names.commands()).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
     let ready = ipc::event_notifier(&node, &names.commands_ready(), Reach::Open)?;
     let frames = node
-        .service_builder(&names.frames())
+        .service_builder(&truth.frames())
         .publish_subscribe::<[RobotTruth]>()
         .user_header::<FrameHeader>()
         .open()?

@@ -1,0 +1,132 @@
+//! The Rust launcher end to end: exact, reproducible fault injection; Ctrl-C at a
+//! terminal; and what an agent is (not) given.
+
+use enclose_tests::swarm::{launcher, processes_of, wait_until_step};
+use enclose_tests::{summary, unique_run, Guarded};
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+/// The fields of an event that a rerun of the same schedule must reproduce (not its wall
+/// time, nor the status-file time of a restart the world's wall-clock down time sets).
+fn exact_events(v: &serde_json::Value) -> Vec<(String, String, Option<u64>)> {
+    v["chaos_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["event"].as_str().unwrap().to_string(), e["process"].as_str().unwrap().to_string(), e["step"].as_u64()))
+        .collect()
+}
+
+#[test]
+fn the_same_chaos_schedule_gives_the_same_faults_steps_and_trajectory() {
+    // Seed 10 kills agent 1, agent 2, the monitor and the world, at 2, 4, 6 and 8 s.
+    let runs: Vec<serde_json::Value> = (0..2)
+        .map(|_| {
+            let dir = tempfile::tempdir().unwrap();
+            let run = unique_run("repro");
+            let mut l = Guarded::spawn(
+                launcher().args(["--run", &run, "--duration", "10", "--chaos", "kill-every=2s,down=0.5s,target=any,seed=10", "--out"]).arg(dir.path()),
+            );
+            l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
+            assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+            summary(dir.path())
+        })
+        .collect();
+    let (a, b) = (&runs[0], &runs[1]);
+    let events = exact_events(a);
+    let kills: Vec<(&str, Option<u64>)> = events.iter().filter(|e| e.0 == "kill").map(|e| (e.1.as_str(), e.2)).collect();
+    assert_eq!(
+        kills,
+        vec![("agent-1", Some(20_000)), ("agent-2", Some(40_000)), ("monitor", Some(60_000)), ("world", Some(80_000))],
+        "every kill at its exact step: {events:?}"
+    );
+    assert_eq!(events, exact_events(b), "the same events at the same steps");
+    for key in ["faults", "fingerprint", "unchecked_gaps", "world_restarts", "violations", "steps", "frames_seen"] {
+        assert_eq!(a[key], b[key], "{key} differs between two runs of the same schedule");
+    }
+    // The agents' outages are exactly the down time: 0.5 s = 5 000 steps each.
+    let outages: Vec<(u64, u64, u64)> = a["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(outages, vec![(1, 20_000, 24_999), (2, 40_000, 44_999)]);
+}
+
+#[test]
+fn ctrl_c_at_a_terminal_stops_everything_world_first_with_a_summary() {
+    // `script` gives the launcher a pseudo-terminal whose foreground process group it is
+    // in; a ^C typed there is the terminal's SIGINT to that group. The launcher's children
+    // sit in groups of their own, so only the launcher gets it, and stops the world first:
+    // the world ends the run and the monitor writes the summary of what was done.
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("pty");
+    let launch = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/launch_swarm.sh");
+    let line = format!("{} --run {run} --duration 200 --out {}", launch.display(), dir.path().display());
+    let mut term = Guarded::spawn_with_stdin(Command::new("script").args(["-qfec", &line, "/dev/null"]).stdout(Stdio::null()));
+    wait_until_step(dir.path(), 5_000);
+    assert!(processes_of(&run).len() >= 7, "{:?}", processes_of(&run));
+    let stdin = term.stdin().expect("a pipe to the terminal");
+    stdin.write_all(b"\x03").unwrap();
+    stdin.flush().unwrap();
+    let status = term.wait_for(Duration::from_secs(20)).expect("the launcher stops on ^C");
+    assert!(!status.success(), "{status:?}");
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    let v = summary(dir.path());
+    assert_eq!(v["mode"], "distributed", "the monitor had the world's own report: the world ended first ({})", v["mode"]);
+    assert_eq!(v["verdict"], "incomplete");
+    assert!(v["steps"].as_u64().unwrap() >= 5_000 && v["steps"].as_u64().unwrap() < 2_000_000);
+}
+
+#[test]
+fn an_agent_cannot_open_the_ground_truth_under_a_name_it_can_guess() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("ntk");
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "20", "--out"]).arg(dir.path()));
+    wait_until_step(dir.path(), 2_000);
+    enclose_bus::quiet_iceoryx_logs();
+    let node = enclose_bus::node(&run, "probe").unwrap();
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
+    use iceoryx2::prelude::ServiceName;
+    let open_frames = |name: &str| {
+        node.service_builder(&ServiceName::new(name).unwrap()).publish_subscribe::<[RobotTruth]>().user_header::<FrameHeader>().open().is_ok()
+    };
+    // The public services are there (the probe works) ...
+    let sensor = enclose_bus::Names::new(&run).sensor(1);
+    let reading = node.service_builder(&sensor).publish_subscribe::<enclose_common::msg::world_to_agent::SensorReading>().open();
+    assert!(reading.is_ok(), "robot 1's sensor topic opens: {:?}", reading.err());
+    // ... the ground truth is not, under the name it had, nor under another key.
+    assert!(!open_frames(&format!("enclose/{run}/monitor/frames")), "the old public frame topic");
+    let guess = enclose_bus::TruthNames::new(&run, &enclose_bus::TruthKey::random());
+    assert!(!open_frames(&guess.frames().to_string()), "a frame topic under a guessed key");
+    drop(reading);
+    drop(node);
+    let _ = Command::new("kill").args(["-TERM", &l.pid().to_string()]).status();
+    l.wait_for(Duration::from_secs(10)).expect("launcher stops");
+}
+
+#[test]
+fn nothing_in_the_agent_names_the_ground_truth() {
+    // The agent crate does not depend on enclose-truth (so this cannot compile there);
+    // this keeps it from creeping back through a comment or a test.
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../agent");
+    let mut stack = vec![src];
+    let mut read = 0;
+    while let Some(p) = stack.pop() {
+        for e in std::fs::read_dir(&p).unwrap().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|x| x == "rs" || x == "toml") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                for word in ["Scenario", "enclose_truth", "enclose-truth", "world_to_monitor"] {
+                    assert!(!text.contains(word), "{} names {word}", path.display());
+                }
+                read += 1;
+            }
+        }
+    }
+    assert!(read >= 5, "read the agent's sources ({read} files)");
+}
