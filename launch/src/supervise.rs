@@ -173,6 +173,7 @@ impl<'a> Supervisor<'a> {
     fn pass_gate(&mut self, step: u64) -> std::io::Result<()> {
         let gates = self.pending.remove(&step).unwrap_or_default();
         let mut release = true;
+        let mut done = Vec::new();
         for g in gates {
             use enclose_world::gate::GateAction::*;
             let (p, down) = match g.action {
@@ -189,6 +190,7 @@ impl<'a> Supervisor<'a> {
                 }
                 self.child(p).kill_and_reap();
                 self.event("kill", p, Some(step), "SIGKILL by the chaos schedule".into());
+                done.push(g.action);
                 if p == Proc::World {
                     release = false;
                     let down = self.setup.args.chaos.map_or(0.0, |c| c.down);
@@ -199,10 +201,11 @@ impl<'a> Supervisor<'a> {
             } else if self.down.remove(&p) {
                 self.start(p)?;
                 self.event("restart", p, Some(step), "chaos schedule".into());
+                done.push(g.action);
             }
         }
         if release {
-            self.tell_world(&ToWorld::Release { step });
+            self.tell_world(&ToWorld::Release { step, done });
         }
         Ok(())
     }

@@ -130,3 +130,24 @@ fn nothing_in_the_agent_names_the_ground_truth() {
     }
     assert!(read >= 5, "read the agent's sources ({read} files)");
 }
+
+#[test]
+fn a_scheduled_kill_of_a_process_that_already_exited_signals_nothing() {
+    // Agent 2 is killed by hand and, with --restart no, not restarted: the launcher has
+    // reaped it, so the kill the schedule planned for it at 3 s is skipped, not sent to
+    // whatever process may have its PID by then.
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("skip");
+    let mut l = Guarded::spawn(
+        launcher().args(["--run", &run, "--duration", "6", "--chaos", "kill-every=3s,down=1s,target=agent-2", "--out"]).arg(dir.path()),
+    );
+    wait_until_step(dir.path(), 2_000);
+    let victim = processes_of(&run).iter().find(|p| p.contains("--robot 2 ")).and_then(|p| p.split_whitespace().next()?.parse::<u32>().ok());
+    assert!(Command::new("kill").args(["-KILL", &victim.expect("agent 2 runs").to_string()]).status().unwrap().success());
+    l.wait_for(Duration::from_secs(120)).expect("launcher finishes");
+    let v = summary(dir.path());
+    let events = exact_events(&v);
+    assert_eq!(events[0].0, "exited", "{events:?}");
+    assert_eq!(events[1], ("skip".to_string(), "agent-2".to_string(), Some(30_000)), "{events:?}");
+    assert!(!events.iter().any(|e| e.0 == "kill"), "{events:?}");
+}

@@ -177,3 +177,29 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scenario_comes_from_the_file_the_ring_or_the_paper_and_must_fit_the_mode() {
+        let paper = load_scenario(&ScenarioChoice::default()).unwrap();
+        assert_eq!(paper, paper_section4());
+        let ring = load_scenario(&ScenarioChoice { robots: Some(100), duration: Some(2.0), ..ScenarioChoice::default() }).unwrap();
+        assert_eq!((ring.robot_count(), ring.duration), (100, 2.0));
+        assert!(check_fits_ipc(&paper).is_ok());
+        let e = check_fits_ipc(&ring).unwrap_err().to_string();
+        assert!(e.contains("100 robots") && e.contains("at most 64"), "{e}");
+        let e = load_scenario(&ScenarioChoice { robots: Some(1), ..ScenarioChoice::default() }).unwrap_err().to_string();
+        assert!(e.contains("-n 1") && e.contains("n >= 2"), "{e}");
+        let dir = std::env::temp_dir().join(format!("enclose-app-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("s.toml");
+        std::fs::write(&file, paper.to_toml()).unwrap();
+        let from_file = load_scenario(&ScenarioChoice { file: Some(file.clone()), duration: Some(3.0), ..ScenarioChoice::default() }).unwrap();
+        assert_eq!(from_file.duration, 3.0);
+        assert!(ScenarioChoice { file: Some(file), ..ScenarioChoice::default() }.given() && !ScenarioChoice::default().given());
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

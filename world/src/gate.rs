@@ -56,8 +56,9 @@ pub struct Gate {
 pub enum ToWorld {
     /// The gates of the run still to come (the first line).
     Plan { gates: Vec<Gate> },
-    /// Done what the gates of `step` say: go on.
-    Release { step: u64 },
+    /// Done what the gates of `step` say, or the part of it in `done` (a kill is skipped
+    /// when its victim is not running, and then so is its restart): go on.
+    Release { step: u64, done: Vec<GateAction> },
 }
 
 /// World to launcher, one JSON object per line on the world's stdout.
@@ -143,22 +144,22 @@ impl Gatekeeper {
         self.pending.remove(&step)
     }
 
-    /// Tells the launcher the world is held at `step` and waits for its release; false
-    /// when `stop()` (a termination signal) came first.
-    pub fn hold(&mut self, step: u64, stop: impl Fn() -> bool) -> Result<bool, GateError> {
+    /// Tells the launcher the world is held at `step` and waits for its release: what the
+    /// launcher did there, or None when `stop()` (a termination signal) came first.
+    pub fn hold(&mut self, step: u64, stop: impl Fn() -> bool) -> Result<Option<Vec<GateAction>>, GateError> {
         let line = serde_json::to_string(&ToLauncher::Held { step }).expect("serializes");
         writeln!(self.out, "{line}")?;
         self.out.flush()?;
         let deadline = std::time::Instant::now() + self.patience;
         loop {
             if stop() {
-                return Ok(false);
+                return Ok(None);
             }
             let slice = deadline.saturating_duration_since(std::time::Instant::now()).min(Duration::from_millis(50));
             match self.lines.recv_timeout(slice) {
                 Ok(line) => {
                     return match serde_json::from_str::<ToWorld>(&line) {
-                        Ok(ToWorld::Release { step: s }) if s == step => Ok(true),
+                        Ok(ToWorld::Release { step: s, done }) if s == step => Ok(Some(done)),
                         Ok(other) => Err(GateError::Garbled { line: format!("{other:?}"), message: format!("expected the release of step {step}") }),
                         Err(e) => Err(GateError::Garbled { line, message: e.to_string() }),
                     }
@@ -208,14 +209,14 @@ mod tests {
         assert_eq!(g.take(9), None);
         assert_eq!(g.take(10), Some(vec![GateAction::AgentDown { robot: 3 }, GateAction::MonitorUp]));
         assert_eq!(g.take(10), None, "taken once");
-        tx.send(r#"{"kind":"release","step":10}"#.into()).unwrap();
-        assert!(g.hold(10, || false).unwrap());
+        tx.send(r#"{"kind":"release","step":10,"done":[{"action":"agent_down","robot":3}]}"#.into()).unwrap();
+        assert_eq!(g.hold(10, || false).unwrap(), Some(vec![GateAction::AgentDown { robot: 3 }]));
         assert_eq!(String::from_utf8(out.0.lock().unwrap().clone()).unwrap(), "{\"kind\":\"held\",\"step\":10}\n");
         assert!(GateAction::WorldDown.needs_drained_monitor() && !GateAction::AgentUp { robot: 1 }.needs_drained_monitor());
         // A release of another step, then a closed pipe: errors, not hangs.
-        tx.send(r#"{"kind":"release","step":11}"#.into()).unwrap();
+        tx.send(r#"{"kind":"release","step":11,"done":[]}"#.into()).unwrap();
         assert!(matches!(g.hold(30, || false), Err(GateError::Garbled { .. })));
-        assert!(!g.hold(30, || true).unwrap(), "a termination signal ends the hold");
+        assert_eq!(g.hold(30, || true).unwrap(), None, "a termination signal ends the hold");
         drop(tx);
         assert!(matches!(g.hold(30, || false), Err(GateError::LauncherGone)));
     }

@@ -242,10 +242,8 @@ fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[
         return Ok(Flow::Stop);
     }
     tracing::info!(step, ?actions, "held at a gate");
-    if !gates.hold(step, enclose_bus::termination_requested)? {
-        return Ok(Flow::Stop);
-    }
-    for a in actions {
+    let Some(done) = gates.hold(step, enclose_bus::termination_requested)? else { return Ok(Flow::Stop) };
+    for a in done.iter().filter(|a| actions.contains(a)) {
         if link.apply_gate(*a, step)? == Flow::Stop {
             return Ok(Flow::Stop);
         }
