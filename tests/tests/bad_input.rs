@@ -108,7 +108,7 @@ fn infeasible_scenarios_and_a_bad_safety_table() {
 
 #[test]
 fn a_distributed_run_of_more_robots_than_the_ipc_limits_is_refused_up_front() {
-    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "65", "--print-scenario"]), Duration::from_secs(20));
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "65", "--duration", "1"]), Duration::from_secs(20));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("65 robots") && err.contains("at most 64") && err.contains("--in-process"), "{err}");

@@ -110,14 +110,14 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // The scenario that would run must fit the mode it would run in.
-    if let Err(e) = app::check_fits_ipc(&scenario) {
-        eprintln!("enclose-world: {e}");
-        return ExitCode::from(2);
-    }
     if args.print_scenario {
         print!("{}", scenario.to_toml());
         return ExitCode::SUCCESS;
+    }
+    // The scenario must fit the distributed mode this process runs.
+    if let Err(e) = app::check_fits_ipc(&scenario) {
+        eprintln!("enclose-world: {e}");
+        return ExitCode::from(2);
     }
     let key = match TruthKey::from_env() {
         Ok(k) => k,
