@@ -284,8 +284,9 @@ fn launcher_sigterm_during_a_restart_backoff_stops_within_five_seconds() {
     wait_until_step(dir.path(), 2_000);
     let victim = pid_of(&run, "--robot 3 ").expect("agent 3 runs");
     assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
-    // The supervisor notices and enters its 30 s backoff.
+    // The supervisor notices and enters its 30 s backoff; the world notices the agent gone.
     wait_for_event(dir.path(), "died");
+    wait_for_log(dir.path(), "world.jsonl", "agent gone");
     let t = Instant::now();
     assert!(Command::new("kill").args(["-TERM", &l.pid().to_string()]).status().unwrap().success());
     l.wait_for(Duration::from_secs(10)).expect("launcher exits");
