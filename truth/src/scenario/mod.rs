@@ -9,7 +9,7 @@ mod validate;
 pub use error::{ScenarioError, Violation};
 pub use generate::{ring_radius, ring_scenario};
 pub use paper::paper_section4;
-pub use validate::{proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
+pub use validate::{limits, proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
 
 pub use enclose_common::brief::{Gains, RobotParams, SafetySpec};
 

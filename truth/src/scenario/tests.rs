@@ -67,7 +67,7 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     let v = broken(|s| s.safety.rate = 1.5);
     assert!(names(&v, "safety.rate", "(0, 1]"), "{v:?}");
     let v = broken(|s| s.safety.distance = -0.1);
-    assert!(names(&v, "safety.distance", ">= 0"), "{v:?}");
+    assert!(names(&v, "safety.distance", "[0, 10] m"), "{v:?}");
     let mut wide = ring_scenario(256);
     wide.safety.proximity_range = 6.0;
     let v = wide.validate().unwrap_err();
@@ -144,4 +144,53 @@ fn unknown_keys_and_wrong_types_are_refused_with_their_name() {
     let text = paper_section4().to_toml().replace("k2 = 1.0", "k2 = \"one\"");
     let e = Scenario::from_toml_str(&text, "x.toml").unwrap_err().to_string();
     assert!(e.contains("k2"), "{e}");
+}
+
+#[test]
+fn absurd_but_finite_numbers_are_refused_with_field_value_and_limit() {
+    let circle = |s: &mut Scenario| match &mut s.obstacles[1].motion {
+        Motion::Circular { angular_velocity, .. } => *angular_velocity = 5e3,
+        _ => unreachable!(),
+    };
+    let cases: Vec<(Box<dyn Fn(&mut Scenario)>, &str, &str)> = vec![
+        (Box::new(|s| s.target.motion = match s.target.motion {
+            Motion::SinusoidalVelocity { position, amplitude, angular_frequency, phase, .. } => {
+                Motion::SinusoidalVelocity { position, mean_velocity: [1e308, -1e308], amplitude, angular_frequency, phase }
+            }
+            m => m,
+        }), "target.motion", "top speed must lie in [0, 100] m/s"),
+        (Box::new(|s| s.robots[0].radius = 1e-320), "robots[0].radius", "[0.001, 1e5] m"),
+        (Box::new(|s| s.gains.k2 = 1e308), "gains.k2", "[1e-6, 1e6]"),
+        (Box::new(|s| s.gains.encircling_rate = 1e-320), "gains.encircling_rate", "[1e-6, 1000] 1/s"),
+        (Box::new(|s| s.obstacles[0].motion = Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [1e308, 0.0] }), "obstacles[0].motion", "top speed"),
+        (Box::new(|s| s.robots[2].pose[0] = 3e6), "robots[2].pose[0]", "[-1e6, 1e6] m"),
+        (Box::new(|s| s.step = 5.0), "step", "[1e-6, 1] s"),
+        (Box::new(circle), "obstacles[1].motion.angular_velocity", "|angular velocity|"),
+        (Box::new(|s| s.duration = 1e7), "duration", "[0, 1e6] s"),
+    ];
+    for (edit, field, limit) in cases {
+        let v = broken(edit);
+        assert!(v.iter().any(|x| x.field == field && x.rule.contains(limit)), "{field}: {v:?}");
+        assert!(v.iter().all(|x| !x.value.is_empty()), "the value is named: {v:?}");
+    }
+    // A speed within its limit that still carries the target too far over the run.
+    let v = broken(|s| {
+        s.duration = 9e5;
+        s.step = 1.0;
+        s.target.motion = Motion::ConstantVelocity { position: [5.0, 5.0], velocity: [50.0, 0.0] };
+    });
+    assert!(names(&v, "target.motion", "would travel"), "{v:?}");
+}
+
+#[test]
+fn a_first_command_that_would_overflow_is_refused() {
+    // Robot 1's sensor point a hair outside rho_lo = 1.5 m: the distance barrier's terms
+    // there are ~1e36, far beyond any speed.
+    let v = broken(|s| {
+        let target = s.target.motion.position(0.0);
+        let at = target + Vec2::new(1.5 + 1e-12, 0.0) - Vec2::new(s.sensor_offset, 0.0);
+        s.robots[0].pose = [at.x, at.y, 0.0];
+        s.robots[0].angle_min = None;
+    });
+    assert!(v.iter().any(|x| x.field == "robots[0]" && x.rule.contains("first command")), "{v:?}");
 }

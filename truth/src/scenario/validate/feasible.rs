@@ -33,11 +33,8 @@ pub fn proximity_capacity_needed(s: &Scenario) -> usize {
 
 /// The `[safety]` table and what it implies for the sensor reading and the obstacles.
 pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
+    // (The proximity range and the safety distance are within their limits, limits.rs.)
     let k = &s.safety;
-    c.positive("safety.proximity_range", k.proximity_range, "range of the proximity sensor (m)");
-    if c.finite("safety.distance", k.distance) && k.distance < 0.0 {
-        c.fail("safety.distance", k.distance, "must be >= 0 (the gap kept between two discs beyond contact, m)");
-    }
     if c.finite("safety.rate", k.rate) && !(k.rate > 0.0 && k.rate <= 1.0) {
         c.fail("safety.rate", k.rate, "must lie in (0, 1]: the share of the gap a pair of discs may close in one hold (discrete-time barrier)");
     }

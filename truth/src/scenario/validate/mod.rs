@@ -4,6 +4,7 @@
 //! equation or assumption it breaks.
 
 mod feasible;
+pub mod limits;
 
 pub use feasible::proximity_capacity_needed;
 
@@ -49,6 +50,7 @@ pub fn validate(s: &Scenario) -> Result<(), Vec<Violation>> {
         return Err(c.out); // geometry below would only repeat NaN errors
     }
     check_counts(&mut c, s);
+    limits::check_limits(&mut c, s);
     if !c.out.is_empty() {
         return Err(c.out);
     }
@@ -60,6 +62,9 @@ pub fn validate(s: &Scenario) -> Result<(), Vec<Violation>> {
     if c.out.is_empty() {
         check_initial_state(&mut c, s);
         feasible::check_initial_discs(&mut c, s);
+    }
+    if c.out.is_empty() {
+        limits::check_first_commands(&mut c, s);
     }
     if c.out.is_empty() {
         Ok(())
