@@ -307,8 +307,68 @@ impl Monitor {
         let path = self.dir.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
         std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
-        plots::render_all(&self.dir.join("plots"), &self.plot).map_err(|e| MonitorError::Plot(format!("{e:#}")))?;
+        let plots = self.dir.join("plots");
+        match render_bounded(plots.clone(), std::mem::take(&mut self.plot), RENDER_LIMIT, enclose_bus::termination_requested) {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => return Err(MonitorError::Plot(format!("{e:#}"))),
+            Err(why) => {
+                tracing::warn!(why, "plots not rendered");
+                eprintln!("enclose: {}: not rendered ({why}); summary.json, margins.csv and record.bin are complete", plots.display());
+            }
+        }
         Ok(summary)
+    }
+}
+
+/// How long the end-of-run plots may take before the run ends without them.
+pub const RENDER_LIMIT: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Renders the plots on a thread of their own, waiting at most `limit` and no longer
+/// than until `stop()` (a termination signal): the run's end never hangs on its
+/// figures. `Err(why)` when it gave up waiting (the thread is left to the process's end).
+///
+/// `ENCLOSE_TEST_RENDER_DELAY` (seconds) delays the rendering: a test hook, to stop a run
+/// while it renders.
+pub fn render_bounded(
+    dir: PathBuf,
+    data: PlotData,
+    limit: std::time::Duration,
+    stop: fn() -> bool,
+) -> Result<anyhow::Result<Vec<PathBuf>>, String> {
+    let delay = std::env::var("ENCLOSE_TEST_RENDER_DELAY").ok().and_then(|d| d.parse::<f64>().ok()).filter(|d| d.is_finite() && *d >= 0.0);
+    tracing::info!(dir = %dir.display(), "rendering plots");
+    bounded(
+        move || {
+            if let Some(d) = delay {
+                std::thread::sleep(std::time::Duration::from_secs_f64(d.min(3600.0)));
+            }
+            plots::render_all(&dir, &data)
+        },
+        limit,
+        stop,
+    )
+}
+
+/// Runs `job` on a thread of its own; its result, or `Err(why)` once `limit` has passed
+/// or `stop()` holds.
+fn bounded<T: Send + 'static>(job: impl FnOnce() -> T + Send + 'static, limit: std::time::Duration, stop: fn() -> bool) -> Result<T, String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(job());
+    });
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        match rx.recv_timeout(std::time::Duration::from_millis(50)) {
+            Ok(result) => return Ok(result),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return Err("it failed (see the log)".into()),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if stop() {
+            return Err("stopped by a termination signal".into());
+        }
+        if std::time::Instant::now() >= deadline {
+            return Err(format!("it did not finish within {} s", limit.as_secs_f64()));
+        }
     }
 }
 
@@ -332,6 +392,21 @@ mod tests {
         };
         let robots = (1..=5).map(|i| RobotTruth { pose: [5.0 * (i as f64).cos(), 5.0 * (i as f64).sin(), 0.0], ..RobotTruth::default() });
         Frame { header, robots: robots.collect() }
+    }
+
+    #[test]
+    fn end_of_run_work_is_bounded_in_time_and_by_a_termination_signal() {
+        let slow = || {
+            std::thread::sleep(std::time::Duration::from_secs(30));
+            1
+        };
+        let t = std::time::Instant::now();
+        assert_eq!(bounded(|| 7, std::time::Duration::from_secs(5), || false), Ok(7));
+        let e = bounded(slow, std::time::Duration::from_millis(200), || false).unwrap_err();
+        assert!(e.contains("did not finish within 0.2 s"), "{e}");
+        let e = bounded(slow, std::time::Duration::from_secs(30), || true).unwrap_err();
+        assert!(e.contains("termination signal"), "{e}");
+        assert!(t.elapsed() < std::time::Duration::from_secs(5), "neither wait ran its job's 30 s");
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `record.bin`: the run's ground-truth frames, append-only.
 //!
-//! Layout: the 8 magic bytes `ENCLREC2`, then entries, each a little-endian `u32` byte
+//! Layout: the 8 magic bytes `ENCLREC3`, then entries, each a little-endian `u32` byte
 //! length followed by that many bytes of one bincode-encoded [`Entry`] (standard config,
 //! see `enclose_common::msg::codec`). The first entry is [`Entry::Start`]. Entries are
 //! flushed as they are written, so a killed monitor loses at most the entry in flight;
@@ -15,7 +15,7 @@ use std::io::{BufWriter, Read, Write};
 use std::path::Path;
 
 /// File magic of `record.bin`.
-pub const MAGIC: &[u8; 8] = b"ENCLREC2";
+pub const MAGIC: &[u8; 8] = b"ENCLREC3";
 
 /// One entry of `record.bin`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

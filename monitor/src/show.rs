@@ -34,6 +34,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         num(&v, &["simulated_seconds"]).unwrap_or(f64::NAN),
         num(&v, &["wall_seconds"]).unwrap_or(f64::NAN)
     );
+    if let Some(why) = v["aborted"].as_str() {
+        let _ = writeln!(s, "ABORTED: the world stopped the run: {why}");
+    }
     let _ = writeln!(s, "fingerprint {}", v["fingerprint"].as_str().unwrap_or(""));
     let collisions = count("collision_robots") + count("collision_obstacles");
     let collision_line = format!(

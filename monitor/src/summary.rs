@@ -166,6 +166,9 @@ pub struct Summary {
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
     pub fingerprint: String,
+    /// Why the world stopped the run because it went numerically wild, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aborted: Option<String>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
@@ -375,7 +378,7 @@ impl SummaryBuilder {
             && self.world_restarts.iter().all(|r| r.exact)
             && fallbacks.world_stop_steps == 0
             && fallbacks.agent_fallback_steps == 0;
-        let verdict = match (clean, complete) {
+        let verdict = match (clean && report.aborted.is_none(), complete) {
             (true, true) => "pass",
             (true, false) => "incomplete",
             (false, _) => "fail",
@@ -400,6 +403,7 @@ impl SummaryBuilder {
             dropped_messages: report.dropped.iter().cloned().collect(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
+            aborted: report.aborted.clone(),
             verdict: verdict.to_string(),
         }
     }

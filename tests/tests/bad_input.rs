@@ -100,7 +100,7 @@ fn non_positive_gain_and_step() {
 fn infeasible_scenarios_and_a_bad_safety_table() {
     // Robot 2's sensor point 0.36 m from robot 1's: their 0.5 m discs overlap.
     expect(&edit("pose = [6.0, 12.0, -1.0471975511965976]", "pose = [9.3, 7.2, 0.0]"), &["robots[1].pose", "robots 1 and 2", "overlap"]);
-    expect(&edit("rate = 1.0", "rate = 0.0"), &["safety.rate", "(0, 1]"]);
+    expect(&edit("rate = 1.0", "rate = 0.0"), &["safety.rate", "[1e-6, 1]"]);
     expect(&edit("proximity_range = 1.0", "proximity_range = -1.0"), &["safety.proximity_range", "[0.001, 100] m"]);
     expect(&edit("radius = 0.5", "radius = 0.5\nmax_speed = -1.0"), &["robots[0].max_speed", "> 0"]);
     expect(&edit("enabled = true", "enabled = true\nmargin = 0.1"), &["unknown field", "margin"]);

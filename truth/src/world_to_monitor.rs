@@ -122,6 +122,9 @@ pub struct RunReport {
     pub unmonitored_frames: u64,
     /// Steps the run was resumed from, one per world restart (empty: never restarted).
     pub resumed_from: Vec<u64>,
+    /// Why the world stopped the run early because it went numerically wild (a robot,
+    /// a step, a quantity), if it did.
+    pub aborted: Option<String>,
 }
 
 mod diag_serde {

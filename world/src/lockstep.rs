@@ -275,6 +275,7 @@ fn run_loop(
     let mut extra = Vec::new();
     let mut applied = vec![Applied::Stop; n];
     let mut frame = world.frame(&applied);
+    let mut aborted = None;
     let dt = world.scenario().step;
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, false);
@@ -354,15 +355,25 @@ fn run_loop(
                 }
             };
         }
+        // A run gone numerically wild is stopped, not integrated on.
+        if let Some(why) = world.wild_inputs(&applied) {
+            tracing::error!(step, "{why}: the run is stopped");
+            aborted = Some(why);
+        }
         world.frame_into(&applied, &mut frame);
         frame.header.incarnation = resumed_from.len() as u32;
-        if link.send_frame(&frame)? == Flow::Stop {
+        if link.send_frame(&frame)? == Flow::Stop || aborted.is_some() {
             break;
         }
         if step >= last {
             break;
         }
         world.advance(&applied);
+        if let Some(why) = world.wild_state() {
+            tracing::error!(step = world.step(), "{why}: the run is stopped");
+            aborted = Some(why);
+            break;
+        }
         if let Some(path) = options.status_file.as_deref() {
             if step.is_multiple_of(64) && last_status.elapsed().as_millis() >= 50 {
                 last_status = Instant::now();
@@ -395,6 +406,7 @@ fn run_loop(
         dropped: ledger.dropped.kinds(),
         unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
         resumed_from,
+        aborted,
     };
     link.finish(&report)?;
     Ok(report)
@@ -464,6 +476,17 @@ mod tests {
             assert_eq!((r(k).v, r(k).omega), (r(4).v, r(4).omega), "step {k} holds step 4's inputs");
         }
         assert_eq!((r(8).v, r(8).omega), (0.0, 0.0), "after the hold limit the robot stops");
+    }
+
+    #[test]
+    fn a_run_gone_wild_is_stopped_with_the_robot_step_and_quantity() {
+        let (report, frames) = run_with(|step, c| if step == 5 { c.v = 3e12 });
+        let why = report.aborted.expect("aborted");
+        assert!(why.contains("robot 2 at step 5") && why.contains("speed 3e12 m/s"), "{why}");
+        assert_eq!(frames.len(), 6, "steps 0-5 recorded, nothing integrated after");
+        assert_eq!(report.steps, 5);
+        let (report, _) = run_with(|_, c| c.v = 1e8);
+        assert!(report.aborted.is_none(), "fast but not wild");
     }
 
     #[test]

@@ -12,6 +12,14 @@ use crate::fingerprint::Fingerprint;
 use serde::{Deserialize, Serialize};
 use enclose_common::Vec2;
 
+/// Fastest a sensor point may be commanded to move (m/s) before the run counts as gone
+/// numerically wild: far beyond any robot, short of an overflow.
+pub const WILD_SPEED: f64 = 1e9;
+
+/// Farthest a robot may be from the origin (m) before the run counts as gone wild
+/// (validation keeps every start within 1e6 m).
+pub const WILD_POSITION: f64 = 1e9;
+
 /// What the world applies to one robot over a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Applied {
@@ -224,6 +232,43 @@ impl World {
         }
         r.proximity_count = count as u8;
         r.proximity_overflow = (found.len() > MAX_PROXIMITY_DISCS) as u8;
+    }
+
+    /// Why the inputs `applied` over this step are numerically wild, if they are: a robot's
+    /// sensor point asked to move faster than [`WILD_SPEED`].
+    pub fn wild_inputs(&self, applied: &[Applied]) -> Option<String> {
+        let d = self.scenario.sensor_offset;
+        applied.iter().enumerate().find_map(|(i, a)| {
+            let (v, omega) = a.inputs();
+            let speed = (v * v + (d * omega).powi(2)).sqrt();
+            (!(speed <= WILD_SPEED)).then(|| {
+                format!(
+                    "robot {} at step {} (t = {} s): commanded sensor-point speed {speed:e} m/s (v = {v:e} m/s, omega = {omega:e} rad/s) beyond {WILD_SPEED:e} m/s",
+                    i + 1,
+                    self.step,
+                    self.time()
+                )
+            })
+        })
+    }
+
+    /// Why the state is numerically wild, if it is: a robot beyond [`WILD_POSITION`] of the
+    /// origin (or not finite).
+    pub fn wild_state(&self) -> Option<String> {
+        self.poses.iter().enumerate().find_map(|(i, p)| {
+            let far = !(p.x.abs() <= WILD_POSITION && p.y.abs() <= WILD_POSITION && p.theta.is_finite());
+            far.then(|| {
+                format!(
+                    "robot {} at step {} (t = {} s): pose ({:e} m, {:e} m, {:e} rad) beyond {WILD_POSITION:e} m of the origin or not finite",
+                    i + 1,
+                    self.step,
+                    self.time(),
+                    p.x,
+                    p.y,
+                    p.theta
+                )
+            })
+        })
     }
 
     /// Robot `id`'s command within its input limits (`max_speed`, `max_turn_rate`):

@@ -115,10 +115,36 @@ mod tests {
             assert!(svg.contains("robot 3"), "{name}.svg lacks its legend");
         }
         let empty = render_all(&dir.path().join("empty"), &PlotData::default()).unwrap();
+        assert_eq!(empty.len(), 6);
         assert_eq!(empty.len(), 6, "a run without samples still gets (empty) figures");
         // To look at the figures: ENCLOSE_KEEP_PLOTS=/some/dir cargo test -p enclose-monitor plots
         if let Ok(keep) = std::env::var("ENCLOSE_KEEP_PLOTS") {
             render_all(Path::new(&keep), &synthetic()).unwrap();
         }
+    }
+
+    #[test]
+    fn absurd_values_are_left_out_and_rendering_ends() {
+        // A run gone wild: a robot at 1e308 m, infinite and NaN values, an input of -1e308.
+        let mut data = synthetic();
+        for (k, s) in data.samples.iter_mut().enumerate() {
+            if k > 700 {
+                s.robots[1] = (1e308, -1e308 * (k as f64 / 1500.0));
+                s.e_rho[0] = 1e300;
+                s.e_alpha[2] = f64::INFINITY;
+                s.v[2] = -1e308;
+                s.omega[0] = f64::NAN;
+                s.target = (f64::NEG_INFINITY, 3.0);
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("plots");
+        let (tx, rx) = std::sync::mpsc::channel();
+        let target = out.clone();
+        std::thread::spawn(move || tx.send(render_all(&target, &data).map(|f| f.len())).unwrap());
+        let rendered = rx.recv_timeout(std::time::Duration::from_secs(60)).expect("rendering ends");
+        assert_eq!(rendered.unwrap(), 6);
+        let svg = std::fs::read_to_string(out.join("fig2-trajectories.svg")).unwrap();
+        assert!(svg.contains("left out"), "the figure says values were left out");
     }
 }

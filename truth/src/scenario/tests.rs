@@ -65,7 +65,9 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     assert!(v.iter().any(|x| x.field == "constraints.desired_angle" && x.rule.contains("robots 20 and 1")), "the leader's closing angle: {v:?}");
     // The safety table.
     let v = broken(|s| s.safety.rate = 1.5);
-    assert!(names(&v, "safety.rate", "(0, 1]"), "{v:?}");
+    assert!(names(&v, "safety.rate", "[0.000001, 1]") || names(&v, "safety.rate", "[1e-6, 1]"), "{v:?}");
+    let v = broken(|s| s.safety.rate = 1e-320);
+    assert!(names(&v, "safety.rate", "[1e-6, 1]"), "a subnormal rate: {v:?}");
     let v = broken(|s| s.safety.distance = -0.1);
     assert!(names(&v, "safety.distance", "[0, 10] m"), "{v:?}");
     let mut wide = ring_scenario(256);

@@ -11,6 +11,11 @@ const Y_LABEL_AREA: u32 = 78;
 /// Font family for every text (the embedded font is registered under this name).
 pub const FONT: FontFamily<'static> = FontFamily::SansSerif;
 
+/// Largest magnitude a plotted value or axis end may have: beyond it a value is left out
+/// (and the panel says so), and plotters never sees an axis it cannot divide into ticks
+/// (an axis near 1e308 made its tick search spin for ever).
+pub const PLOT_LIMIT: f64 = 1e9;
+
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Colour of robot `i` (0-based), consistent across the figures.
@@ -100,12 +105,68 @@ pub fn plot_dims<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>) -> (u32, u32
     (w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1), h.saturating_sub(2 * MARGIN + X_LABEL_AREA).max(1))
 }
 
-/// Draws `panel` into `area`.
+/// An axis range plotters can draw: finite, within [`PLOT_LIMIT`], in order and not
+/// empty (at least a millionth of its magnitude, or 1e-9).
+pub fn bounded_range((lo, hi): (f64, f64)) -> (f64, f64) {
+    let clamp = |v: f64, fallback: f64| if v.is_finite() { v.clamp(-PLOT_LIMIT, PLOT_LIMIT) } else { fallback };
+    let (mut lo, mut hi) = (clamp(lo, -1.0), clamp(hi, 1.0));
+    if lo > hi {
+        std::mem::swap(&mut lo, &mut hi);
+    }
+    let min_span = 1e-6 * lo.abs().max(hi.abs()).max(1e-3);
+    if hi - lo < min_span {
+        let mid = 0.5 * (lo + hi);
+        (lo, hi) = (mid - min_span, mid + min_span);
+    }
+    (lo, hi)
+}
+
+/// `panel` with its ranges bounded and its points beyond [`PLOT_LIMIT`] or not finite
+/// left out (gaps); whether any point was left out.
+fn sanitized(panel: &Panel) -> (Panel, bool) {
+    let mut cut = false;
+    let lines = panel
+        .lines
+        .iter()
+        .map(|l| {
+            let points = l
+                .points
+                .iter()
+                .map(|&(x, y)| {
+                    let wild = |v: f64| v.is_infinite() || v.abs() > PLOT_LIMIT;
+                    if wild(x) || wild(y) {
+                        cut = true;
+                        (f64::NAN, f64::NAN)
+                    } else {
+                        (x, y)
+                    }
+                })
+                .collect();
+            Line { points, ..l.clone() }
+        })
+        .collect();
+    let notes = panel.notes.iter().filter(|n| n.at.0.abs() <= PLOT_LIMIT && n.at.1.abs() <= PLOT_LIMIT).map(|n| Note { at: n.at, text: n.text.clone() }).collect();
+    let safe = Panel {
+        caption: panel.caption.clone(),
+        x_desc: panel.x_desc.clone(),
+        y_desc: panel.y_desc.clone(),
+        x_range: bounded_range(panel.x_range),
+        y_range: bounded_range(panel.y_range),
+        lines,
+        notes,
+    };
+    (safe, cut)
+}
+
+/// Draws `panel` into `area`. Values that are not finite or beyond [`PLOT_LIMIT`] are
+/// left out and the panel says so.
 pub fn draw_panel<DB>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> anyhow::Result<()>
 where
     DB: DrawingBackend,
     DB::ErrorType: 'static,
 {
+    let (safe, cut) = sanitized(panel);
+    let panel = &safe;
     let area = match panel.caption.as_str() {
         "" => area.clone(),
         caption => area.titled(caption, (FONT, 17))?,
@@ -123,6 +184,13 @@ where
     }
     for note in &panel.notes {
         chart.draw_series(std::iter::once(Text::new(note.text.clone(), note.at, (FONT, 13))))?;
+    }
+    if cut {
+        let (x0, x1) = panel.x_range;
+        let (y0, y1) = panel.y_range;
+        let at = (x0 + 0.02 * (x1 - x0), y0 + 0.04 * (y1 - y0));
+        let text = format!("values beyond +-{PLOT_LIMIT:e} or not finite are left out");
+        chart.draw_series(std::iter::once(Text::new(text, at, (FONT, 13).into_font().color(&RED))))?;
     }
     if panel.lines.iter().any(|l| l.label.is_some() && l.has_data()) {
         chart

@@ -1,6 +1,6 @@
 //! Fig. 2: phase-plane trajectories of the robots, the target and the obstacles.
 
-use super::chart::{draw_panel, plot_dims, robot_colour, Line, Note, Panel, FONT};
+use super::chart::{draw_panel, plot_dims, robot_colour, Line, Note, Panel, FONT, PLOT_LIMIT};
 use super::series::{closest_approach, finite_range, padded, path};
 use super::Figure;
 use crate::plots::data::PlotData;
@@ -118,7 +118,7 @@ fn circle(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
 }
 
 fn bounding_box(lines: &[Line]) -> ((f64, f64), (f64, f64)) {
-    let points = || lines.iter().flat_map(|l| l.points.iter().copied()).filter(|(x, y)| x.is_finite() && y.is_finite());
+    let points = || lines.iter().flat_map(|l| l.points.iter().copied()).filter(|(x, y)| x.abs() <= PLOT_LIMIT && y.abs() <= PLOT_LIMIT);
     let x = padded(finite_range(points().map(|p| p.0)), 0.05);
     let y = padded(finite_range(points().map(|p| p.1)), 0.05);
     (x, y)

@@ -34,11 +34,11 @@ pub fn split_gaps(points: &[(f64, f64)]) -> Vec<&[(f64, f64)]> {
         .collect()
 }
 
-/// Smallest and largest finite value, if any.
+/// Smallest and largest plottable value (finite, within [`super::chart::PLOT_LIMIT`]), if any.
 pub fn finite_range(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
     values
         .into_iter()
-        .filter(|v| v.is_finite())
+        .filter(|v| v.abs() <= super::chart::PLOT_LIMIT)
         .fold(None, |acc, v| match acc {
             None => Some((v, v)),
             Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
@@ -62,7 +62,7 @@ pub fn padded(range: Option<(f64, f64)>, frac: f64) -> (f64, f64) {
 /// of its magnitude, so that a constant input is not magnified into noise).
 /// Also tells whether any value falls outside it.
 pub fn robust_range(values: impl IntoIterator<Item = f64>) -> ((f64, f64), bool) {
-    let mut v: Vec<f64> = values.into_iter().filter(|v| v.is_finite()).collect();
+    let mut v: Vec<f64> = values.into_iter().filter(|v| v.abs() <= super::chart::PLOT_LIMIT).collect();
     if v.is_empty() {
         return (padded(None, 0.0), false);
     }

@@ -51,6 +51,8 @@ pub const MAX_TURN_RATE: Limit = Limit { lo: 1e-6, hi: 1e4, unit: "rad/s" };
 /// The proximity range and the safety distance (m).
 pub const PROXIMITY_RANGE: Limit = Limit { lo: 1e-3, hi: 100.0, unit: "m" };
 pub const SAFETY_DISTANCE: Limit = Limit { lo: 0.0, hi: 10.0, unit: "m" };
+/// The safety filter's barrier rate (a share of the gap per hold).
+pub const SAFETY_RATE: Limit = Limit { lo: 1e-6, hi: 1.0, unit: "" };
 /// The largest sensor-point speed the law may ask for at t = 0 (m/s): a gain times a
 /// barrier term beyond it is an overflow waiting to happen, not a swarm.
 pub const FIRST_COMMAND: f64 = 1e9;
@@ -112,6 +114,7 @@ pub(super) fn check_limits(c: &mut Checker, s: &Scenario) {
     }
     c.within("safety.proximity_range", s.safety.proximity_range, PROXIMITY_RANGE, "the proximity range");
     c.within("safety.distance", s.safety.distance, SAFETY_DISTANCE, "the safety distance");
+    c.within("safety.rate", s.safety.rate, SAFETY_RATE, "the barrier rate gamma");
     for (i, r) in s.robots.iter().enumerate() {
         c.within(&format!("robots[{i}].pose[0]"), r.pose[0], POSITION, "a position");
         c.within(&format!("robots[{i}].pose[1]"), r.pose[1], POSITION, "a position");
