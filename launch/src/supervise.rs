@@ -29,8 +29,9 @@ pub enum Ended {
 /// How often the supervisor looks at its children when nothing else wakes it.
 const TICK: Duration = Duration::from_millis(10);
 
-/// How long the monitor may take to write its outputs after the world ended the run.
-const MONITOR_FINISH: Duration = Duration::from_secs(60);
+/// How long the monitor may take to write its outputs after the world ended the run (its
+/// plots have a 60 s limit of their own).
+const MONITOR_FINISH: Duration = Duration::from_secs(90);
 
 /// The world process with its gate pipe.
 struct WorldProc {
@@ -300,10 +301,23 @@ impl<'a> Supervisor<'a> {
     /// monitor's exit code (None if it did not finish in time).
     pub fn wind_down(&mut self) -> Option<i32> {
         let monitor = if self.monitor.running() {
-            let s = self.monitor.wait_for(MONITOR_FINISH);
-            if s.is_none() {
-                eprintln!("enclose-launch: the monitor did not finish within {} s", MONITOR_FINISH.as_secs());
-            }
+            // A Ctrl-C meanwhile reaches only the launcher: pass it on, so that the monitor
+            // stops rendering at once (its summary is already written).
+            let deadline = Instant::now() + MONITOR_FINISH;
+            let mut passed_on = false;
+            let s = loop {
+                if let Some(s) = self.monitor.wait_for(Duration::from_millis(50)) {
+                    break Some(s);
+                }
+                if !passed_on && self.stop.load(Ordering::Relaxed) {
+                    self.monitor.signal(nix::sys::signal::Signal::SIGTERM);
+                    passed_on = true;
+                }
+                if Instant::now() >= deadline {
+                    eprintln!("enclose-launch: the monitor did not finish within {} s", MONITOR_FINISH.as_secs());
+                    break None;
+                }
+            };
             s.map(exit_code)
         } else {
             self.monitor.status().map(exit_code).or(Some(0))
