@@ -183,7 +183,7 @@ fn distributed(setup: &Setup) -> i32 {
             return 1;
         }
     }
-    let mut sup = match Supervisor::new(setup, stop) {
+    let mut sup = match Supervisor::new(setup, stop.clone()) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("enclose-launch: {}: {e}", setup.out.display());
@@ -193,7 +193,9 @@ fn distributed(setup: &Setup) -> i32 {
     match sup.run() {
         Ok(Ended::World(code)) => {
             let monitor = sup.wind_down();
-            if code != 0 {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                INTERRUPTED
+            } else if code != 0 {
                 code
             } else {
                 monitor.unwrap_or(1)
