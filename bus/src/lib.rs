@@ -145,10 +145,35 @@ pub fn check_run_name(run: &str) -> Result<(), BadRunName> {
     }
 }
 
+/// File prefix of every iceoryx2 file of run `run` (its [`run_config`]).
+fn file_prefix(run: &str) -> String {
+    format!("iox2_enclose_{run}_")
+}
+
+/// Removes what iceoryx2 leaves in `/dev/shm` and `/tmp/iceoryx2` for run `run` once all
+/// its processes are gone (a small management segment even after a clean exit), so that
+/// nothing is ever left to clean up by hand.
+pub fn remove_leftovers(run: &str) {
+    fn walk(dir: &std::path::Path, prefix: &str) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(std::path::Path::new(dir), &file_prefix(run));
+    }
+}
+
 /// The iceoryx2 configuration of run `run` (a checked run name).
 pub fn run_config(run: &str) -> Config {
     let mut c = Config::default();
-    c.global.prefix = FileName::new(format!("iox2_enclose_{run}_").as_bytes()).expect("checked run name");
+    c.global.prefix = FileName::new(file_prefix(run).as_bytes()).expect("checked run name");
     let slots = MAX_IPC_ROBOTS + 8;
     let ps = &mut c.defaults.publish_subscribe;
     ps.max_subscribers = 8;

@@ -122,26 +122,6 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
     Ok(if enclose_bus::termination_requested() { INTERRUPTED } else { 0 })
 }
 
-/// Removes what iceoryx2 leaves for run `run` once all its processes are gone (a small
-/// management segment even after a clean exit): nothing is ever left to clean by hand.
-fn remove_leftovers(run: &str) {
-    let prefix = format!("iox2_enclose_{run}_");
-    fn walk(dir: &Path, prefix: &str) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                let _ = std::fs::remove_file(p);
-            }
-        }
-    }
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(Path::new(dir), &prefix);
-    }
-}
-
 /// Runs the launch the command line asks for; the process's exit status.
 pub fn launch(args: Args) -> i32 {
     let setup = match Setup::new(args) {
@@ -163,7 +143,7 @@ pub fn launch(args: Args) -> i32 {
         }
     };
     let status = if setup.args.in_process { in_process(&setup) } else { distributed(&setup) };
-    remove_leftovers(&setup.run);
+    enclose_bus::remove_leftovers(&setup.run);
     finish(&setup, status)
 }
 

@@ -28,26 +28,10 @@ pub fn unique_run(tag: &str) -> String {
     format!("t-{tag}-{}-{nanos}", std::process::id())
 }
 
-/// Removes what iceoryx2 leaves in /dev/shm and /tmp/iceoryx2 for run `run` once all
-/// its processes are gone (a 16-byte management segment even after a clean exit), as
-/// `scripts/launch_swarm.sh` does after a run.
+/// Removes what iceoryx2 leaves for run `run` once its processes are gone (as the
+/// launcher does after a run).
 pub fn remove_run_leftovers(run: &str) {
-    let prefix = format!("iox2_enclose_{run}_");
-    for dir in [Path::new("/dev/shm"), Path::new("/tmp/iceoryx2")] {
-        remove_matching(dir, &prefix);
-    }
-}
-
-fn remove_matching(dir: &Path, prefix: &str) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
-    for e in entries.flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            remove_matching(&p, prefix);
-        } else if e.file_name().to_string_lossy().starts_with(prefix) {
-            let _ = std::fs::remove_file(p);
-        }
-    }
+    enclose_bus::remove_leftovers(run);
 }
 
 /// Stops `child` the way the launcher stops its processes: SIGTERM (which the launcher
