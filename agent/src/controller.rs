@@ -292,6 +292,7 @@ mod tests {
             robots: 5,
             direction: Direction::Clockwise,
             step: 1e-4,
+            period_steps: 1,
             sensor_offset: 0.2,
             params: RobotParams {
                 id,

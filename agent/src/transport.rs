@@ -105,7 +105,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
         }
         if let Some(reading) = newest {
             watch.heard(reading.step);
-            if last_step.is_some_and(|k| reading.step != k + 1) {
+            if last_step.is_some_and(|k| reading.step != k + brief.period_steps) {
                 // A resumed world (or a gap): the observer and dead reckoning no longer
                 // match what was applied. Start afresh, as a restarted agent does.
                 tracing::warn!(step = reading.step, previous = last_step, "readings jumped: fresh observer and dead reckoning");

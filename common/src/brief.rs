@@ -101,8 +101,11 @@ pub struct RobotBrief {
     pub robots: usize,
     /// Encircling direction `s` (PAPER-NOTES section 1).
     pub direction: Direction,
-    /// How long each command is held (s): the world's step.
+    /// How long each command is held (s): the control period.
     pub step: f64,
+    /// World steps between two readings (the control period in steps): a reading whose
+    /// step does not follow the last one by this many means a gap or a resumed world.
+    pub period_steps: u64,
     /// Sensor offset `d` (m), (2)-(3).
     pub sensor_offset: f64,
     /// This robot's own constraints; `params.id` is its number, `params.leader` whether it
@@ -123,6 +126,9 @@ impl RobotBrief {
         let p = &self.params;
         if self.version != crate::msg::PROTOCOL_VERSION {
             out.push(format!("protocol version {} (this program speaks {})", self.version, crate::msg::PROTOCOL_VERSION));
+        }
+        if self.period_steps == 0 {
+            out.push("period_steps = 0: readings would never follow each other".into());
         }
         if p.id != robot || !(1..=self.robots).contains(&robot) {
             out.push(format!("it is for robot {} of {}, not robot {robot}", p.id, self.robots));

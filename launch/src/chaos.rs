@@ -139,13 +139,16 @@ pub struct Kill {
 }
 
 /// The kills `spec` gives for a run of `robots` robots, `duration` simulated seconds at
-/// `step` s per step: one every `every` seconds (no earlier than the last victim's return),
-/// none at or after `until` nor less than `down` before the end; victims from a ChaCha8
-/// generator seeded with `seed`, so the same spec gives the same plan on any machine.
-pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64) -> Vec<Kill> {
+/// `step` s per step and `per_control` steps per control period: one every `every`
+/// seconds (no earlier than the last victim's return), none at or after `until` nor less
+/// than `down` before the end, each kill and return at a control instant; victims from a
+/// ChaCha8 generator seeded with `seed`, so the same spec gives the same plan on any
+/// machine.
+pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64, per_control: u64) -> Vec<Kill> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let last = (duration - spec.down).min(spec.until.unwrap_or(f64::INFINITY));
-    let at = |t: f64| (t / step).round() as u64;
+    let k = per_control.max(1);
+    let at = |t: f64| (t / (step * k as f64)).round() as u64 * k;
     let mut kills = Vec::new();
     let mut free_from = 0u64;
     for k in 1.. {
@@ -168,10 +171,10 @@ pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64) -> Vec<Ki
         if kill_step as f64 * step >= last {
             break;
         }
-        let back = (victim != Proc::World).then(|| kill_step + at(spec.down).max(1));
+        let back = (victim != Proc::World).then(|| kill_step + at(spec.down).max(k));
         // The next victim falls no earlier than this one's return (for the world: the
-        // next step, since simulated time stands still while it is down).
-        free_from = back.unwrap_or(kill_step + 1);
+        // next control instant, since simulated time stands still while it is down).
+        free_from = back.unwrap_or(kill_step + k);
         kills.push(Kill { step: kill_step, victim, back });
     }
     kills
@@ -226,25 +229,29 @@ mod tests {
     #[test]
     fn the_plan_is_exact_in_steps_and_the_same_for_a_seed() {
         let spec = ChaosSpec::parse("kill-every=10s,down=2s,seed=7").unwrap();
-        let a = plan(&spec, 5, 200.0, 1e-4);
-        assert_eq!(a, plan(&spec, 5, 200.0, 1e-4), "same seed, same plan");
+        let a = plan(&spec, 5, 200.0, 1e-4, 1);
+        assert_eq!(a, plan(&spec, 5, 200.0, 1e-4, 1), "same seed, same plan");
         assert_eq!(a.len(), 19, "10, 20, ... 190 s: none less than down = 2 s before the end");
         for (i, k) in a.iter().enumerate() {
             assert_eq!(k.step, (i as u64 + 1) * 100_000);
             assert_eq!(k.back, Some(k.step + 20_000));
             assert!(matches!(k.victim, Proc::Agent(1..=5)));
         }
-        let other = plan(&ChaosSpec { seed: 8, ..spec }, 5, 200.0, 1e-4);
+        let other = plan(&ChaosSpec { seed: 8, ..spec }, 5, 200.0, 1e-4, 1);
         assert_ne!(a.iter().map(|k| k.victim).collect::<Vec<_>>(), other.iter().map(|k| k.victim).collect::<Vec<_>>());
         // until= cuts the schedule; a long down time delays the next kill to the return.
         let s = ChaosSpec::parse("kill-every=4s,down=5s,seed=3,until=13s,target=monitor").unwrap();
-        let steps: Vec<(u64, Option<u64>)> = plan(&s, 5, 22.0, 1e-4).iter().map(|k| (k.step, k.back)).collect();
+        let steps: Vec<(u64, Option<u64>)> = plan(&s, 5, 22.0, 1e-4, 1).iter().map(|k| (k.step, k.back)).collect();
         assert_eq!(steps, vec![(40_000, Some(90_000)), (90_000, Some(140_000))]);
-        let g = gates(&plan(&s, 5, 22.0, 1e-4));
+        let g = gates(&plan(&s, 5, 22.0, 1e-4, 1));
         assert_eq!(g.iter().map(|g| g.step).collect::<Vec<_>>(), vec![40_000, 90_000, 90_000, 140_000]);
         // The world comes back in wall time: no return gate, the next kill the step after.
-        let w = plan(&ChaosSpec::parse("kill-every=2s,down=0.5s,target=world").unwrap(), 5, 7.0, 1e-4);
+        let w = plan(&ChaosSpec::parse("kill-every=2s,down=0.5s,target=world").unwrap(), 5, 7.0, 1e-4, 1);
         assert_eq!(w.iter().map(|k| (k.step, k.back)).collect::<Vec<_>>(), vec![(20_000, None), (40_000, None), (60_000, None)]);
         assert_eq!(gates(&w).len(), 3);
+        // With a control period of 30 steps, kills and returns fall on control instants.
+        let c = plan(&ChaosSpec::parse("kill-every=1s,down=0.25s").unwrap(), 5, 4.0, 1e-4, 30);
+        assert!(c.iter().all(|k| k.step % 30 == 0 && k.back.is_some_and(|b| b % 30 == 0)), "{c:?}");
+        assert_eq!(c[0].step, 9_990, "1 s is the control instant nearest to step 10 000");
     }
 }

@@ -72,7 +72,7 @@ impl<'a> Supervisor<'a> {
         let kills: Vec<Kill> = setup
             .args
             .chaos
-            .map(|c| plan(&c, n, setup.scenario.duration, setup.scenario.step))
+            .map(|c| plan(&c, n, setup.scenario.duration, setup.scenario.step, setup.scenario.steps_per_control()))
             .unwrap_or_default();
         let mut pending: BTreeMap<u64, Vec<Gate>> = BTreeMap::new();
         for g in gates(&kills) {

@@ -95,11 +95,13 @@ fn options(c: &Config) -> RunOptions {
     }
 }
 
-/// Snapshots every `snapshot_every` simulated seconds (none for 0).
-fn snapshot_plan(c: &Config, dt: f64, epoch: u64) -> Option<SnapshotPlan> {
+/// Snapshots every `snapshot_every` simulated seconds (none for 0), at control instants
+/// (a resumed world starts with every robot's command to collect).
+fn snapshot_plan(c: &Config, s: &Scenario, epoch: u64) -> Option<SnapshotPlan> {
+    let k = s.steps_per_control();
     (c.snapshot_every > 0.0).then(|| SnapshotPlan {
         dir: c.run_dir.clone(),
-        every: ((c.snapshot_every / dt).round() as u64).max(1),
+        every: ((c.snapshot_every / s.step).round() as u64).max(1).div_ceil(k) * k,
         run: c.run.clone(),
         epoch,
     })
@@ -152,7 +154,7 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
     let node = ipc::node(&c.run, "world").context("creating the iceoryx2 node")?;
-    let plan = snapshot_plan(c, scenario.step, epoch);
+    let plan = snapshot_plan(c, &scenario, epoch);
     let announcement = RunAnnouncement {
         version: PROTOCOL_VERSION,
         run: c.run.clone(),

@@ -77,6 +77,15 @@ impl Ledger {
         o.last_step = step;
     }
 
+    /// Robot `robot`'s outage, if one is open, goes on through `step` (a step between
+    /// control instants, under the same fallback).
+    fn extend(&mut self, robot: u32, step: u64) {
+        if let Some(o) = self.open.get_mut(&robot) {
+            self.fallback_steps += 1;
+            o.last_step = step;
+        }
+    }
+
     fn resume(&mut self, robot: u32, step: u64) {
         if let Some(o) = self.open.remove(&robot) {
             tracing::info!(robot, step, first = o.first_step, "robot back under its own command");
@@ -235,6 +244,43 @@ pub fn run_gated(world: &mut World, link: &mut dyn Link, options: &RunOptions, s
     run_loop(world, link, options, state, Some(gates))
 }
 
+/// The buffers of a control instant.
+struct ControlIo<'a> {
+    readings: &'a mut Vec<SensorReading>,
+    commands: &'a mut [Option<Command>],
+    extra: &'a mut Vec<Command>,
+}
+
+/// A control instant: every robot's reading out, the commands answering `step` in
+/// (bounded by the link), every stray message counted. `Stop` on a termination signal
+/// (then nothing of `step` is applied, nor anyone stopped).
+fn control_step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, ledger: &mut Ledger, step: u64, trace_every: u64) -> anyhow::Result<Flow> {
+    let n = world.scenario().robot_count();
+    let traced = trace_every > 0 && step.is_multiple_of(trace_every);
+    let _span = traced.then(|| tracing::info_span!("step", step).entered());
+    world.sense_all(io.readings);
+    if traced {
+        tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "sensor_publish");
+    }
+    if link.send_readings(io.readings)? == Flow::Stop {
+        return Ok(Flow::Stop);
+    }
+    io.commands.iter_mut().for_each(|c| *c = None);
+    io.extra.clear();
+    let flow = link.collect_commands(step, io.commands, io.extra)?;
+    for c in io.extra.iter() {
+        let kind = match c.robot {
+            r if r >= 1 && r as usize <= n => c.refusal(r, step).unwrap_or("duplicate_command"),
+            _ => "unknown_robot",
+        };
+        ledger.drop_message(kind);
+    }
+    if traced {
+        tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "commands_received");
+    }
+    Ok(flow)
+}
+
 /// Holds the world at `step` for the gates `actions`: the monitor drained first when
 /// needed, then the launcher acts, then the link takes the change into account.
 fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[GateAction]) -> anyhow::Result<Flow> {
@@ -307,53 +353,45 @@ fn run_loop(
                 save_snapshot(plan, &scenario_toml, world, state)?;
             }
         }
-        let traced = trace_every > 0 && step.is_multiple_of(trace_every);
-        let _span = traced.then(|| tracing::info_span!("step", step).entered());
-        world.sense_all(&mut readings);
-        if traced {
-            tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "sensor_publish");
-        }
-        if link.send_readings(&readings)? == Flow::Stop {
+        if step.is_multiple_of(1024) && enclose_bus::termination_requested() {
             break;
         }
-        commands.iter_mut().for_each(|c| *c = None);
-        extra.clear();
-        let flow = link.collect_commands(step, &mut commands, &mut extra)?;
-        for c in &extra {
-            let kind = match c.robot {
-                r if r >= 1 && r as usize <= n => c.refusal(r, step).unwrap_or("duplicate_command"),
-                _ => "unknown_robot",
-            };
-            ledger.drop_message(kind);
-        }
-        if traced {
-            tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "commands_received");
-        }
-        if flow == Flow::Stop {
-            // Terminated while collecting: step `step` is not applied, nor anyone stopped.
+        if !(world.scenario().is_control_step(step) || step == first_step) {
+            // Between control instants every robot keeps what it was given: its command,
+            // held, or its fallback (a hold that runs out turns into a stop).
+            for (i, a) in applied.iter_mut().enumerate() {
+                if !matches!(a, Applied::Command(_)) {
+                    ledger.extend((i + 1) as u32, step);
+                    *a = fallback(last_valid[i], step);
+                }
+            }
+        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, commands: &mut commands, extra: &mut extra }, &mut ledger, step, trace_every)?
+            == Flow::Stop
+        {
             break;
-        }
-        for (i, slot) in commands.iter().enumerate() {
-            let robot = (i + 1) as u32;
-            applied[i] = match slot {
-                Some(c) => match c.refusal(robot, step) {
+        } else {
+            for (i, slot) in commands.iter().enumerate() {
+                let robot = (i + 1) as u32;
+                applied[i] = match slot {
+                    Some(c) => match c.refusal(robot, step) {
+                        None => {
+                            ledger.resume(robot, step);
+                            let c = world.saturate(i + 1, *c);
+                            last_valid[i] = Some((c.v, c.omega, step));
+                            Applied::Command(c)
+                        }
+                        Some(kind) => {
+                            ledger.drop_message(kind);
+                            ledger.stop(robot, step, kind);
+                            fallback(last_valid[i], step)
+                        }
+                    },
                     None => {
-                        ledger.resume(robot, step);
-                        let c = world.saturate(i + 1, *c);
-                        last_valid[i] = Some((c.v, c.omega, step));
-                        Applied::Command(c)
-                    }
-                    Some(kind) => {
-                        ledger.drop_message(kind);
-                        ledger.stop(robot, step, kind);
+                        ledger.stop(robot, step, link.missing_reason(i + 1));
                         fallback(last_valid[i], step)
                     }
-                },
-                None => {
-                    ledger.stop(robot, step, link.missing_reason(i + 1));
-                    fallback(last_valid[i], step)
-                }
-            };
+                };
+            }
         }
         // A run gone numerically wild is stopped, not integrated on.
         if let Some(why) = world.wild_inputs(&applied) {

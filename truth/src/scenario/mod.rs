@@ -33,8 +33,13 @@ pub struct Scenario {
     /// Robot (1-based) that carries the encircling speed, law (27); default: robot n.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leader: Option<usize>,
-    /// Control and integration step (s).
+    /// Integration step of the world (s): every step is integrated exactly and checked.
     pub step: f64,
+    /// Each agent's control period (s), a whole multiple of `step`; default `step`. The
+    /// world senses and waits for commands only at control instants and holds each
+    /// command over the period.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_period: Option<f64>,
     /// Simulated duration (s).
     pub duration: f64,
     /// Sensor offset `d` along the heading (m), (2)-(3).
@@ -186,10 +191,20 @@ impl Scenario {
         id % self.robots.len() + 1
     }
 
-    /// How long an agent's command is held (s): one step. The safety filter plans over
-    /// exactly this.
+    /// How long an agent's command is held (s): the control period. The agents' laws,
+    /// their sampled-data guard and the safety filter plan over exactly this.
     pub fn hold(&self) -> f64 {
-        self.step
+        self.control_period.unwrap_or(self.step)
+    }
+
+    /// World steps per control period (1 when the agents answer every step).
+    pub fn steps_per_control(&self) -> u64 {
+        ((self.hold() / self.step).round() as u64).max(1)
+    }
+
+    /// Whether world step `k` is a control instant (the world senses and collects).
+    pub fn is_control_step(&self, k: u64) -> bool {
+        k.is_multiple_of(self.steps_per_control())
     }
 
     /// Number of steps of the run.
@@ -241,6 +256,7 @@ impl Scenario {
             robots: self.robot_count(),
             direction: self.direction,
             step: self.hold(),
+            period_steps: self.steps_per_control(),
             sensor_offset: self.sensor_offset,
             params: self.robot_params(id),
             funnel: self.funnel(id),

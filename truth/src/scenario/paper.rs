@@ -16,6 +16,7 @@ pub fn paper_section4() -> Scenario {
         direction: Direction::Clockwise,
         leader: Some(5),
         step: 1e-4,
+        control_period: None,
         duration: 200.0,
         sensor_offset: 0.2,
         target: Target {

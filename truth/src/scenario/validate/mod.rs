@@ -74,7 +74,10 @@ pub fn validate(s: &Scenario) -> Result<(), Vec<Violation>> {
 }
 
 fn check_numbers(c: &mut Checker, s: &Scenario) {
-    c.positive("step", s.step, "the control and integration step");
+    c.positive("step", s.step, "the integration step");
+    if let Some(cp) = s.control_period {
+        c.positive("control_period", cp, "the agents' control period");
+    }
     c.positive("duration", s.duration, "the simulated duration");
     if c.finite("sensor_offset", s.sensor_offset) && s.sensor_offset == 0.0 {
         c.fail("sensor_offset", s.sensor_offset, "must be non-zero: det H_i = d (3) makes H_i invertible only for d != 0");
