@@ -6,10 +6,27 @@
 use crate::math::{BarrierBounds, Direction, ObstaclePotential, PrecisionFunnel};
 use serde::{Deserialize, Serialize};
 
+/// Which control law the agents run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Law {
+    /// The paper's (26)/(27), as printed: for reproduction (safe when the command is held
+    /// for about 1e-4 s, PAPER-NOTES section 4).
+    #[default]
+    Paper,
+    /// The sampled-data law of [`crate::math::sampled`]: the same constraints, planned over
+    /// the hold, for control periods of 1e-3 to 1e-2 s and more.
+    Sampled,
+}
+
 /// Gains of (25)-(27).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
+    /// The law the agents run: `paper` (default) or `sampled`. (Always written: the brief
+    /// travels as bincode, which has no optional fields.)
+    #[serde(default)]
+    pub law: Law,
     /// `k_1i` of `u_1i`.
     pub k1: f64,
     /// `k_2i` of `u_2i`.

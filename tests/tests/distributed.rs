@@ -13,6 +13,18 @@ fn world_args(cmd: &mut Command, run: &str, dir: &std::path::Path, duration: &st
 }
 
 fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+    let n = robots.map(|n| n.to_string());
+    let extra: Vec<&str> = n.iter().flat_map(|n| ["-n", n.as_str()]).collect();
+    distributed_run_with(dir, duration, &extra)
+}
+
+/// The real binaries for `duration` simulated seconds with `extra` world flags (`-n N` or
+/// `--scenario FILE`).
+fn distributed_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> serde_json::Value {
+    let robots = match extra {
+        ["-n", n] => Some(n.parse::<usize>().unwrap()),
+        _ => None,
+    };
     let run = unique_run("e2e");
     let key = truth_key();
     let n = robots.unwrap_or(5);
@@ -26,10 +38,7 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
         .collect();
     let mut cmd = Command::new(bin("enclose-world"));
     world_args(&mut cmd, &run, dir, duration);
-    cmd.env(TRUTH_KEY_VAR, &key);
-    if let Some(n) = robots {
-        cmd.args(["-n", &n.to_string()]);
-    }
+    cmd.env(TRUTH_KEY_VAR, &key).args(extra);
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(out.status.success(), "world failed: {}", String::from_utf8_lossy(&out.stderr));
     let status = monitor.wait_for(Duration::from_secs(30)).expect("monitor exits after the run");
@@ -43,11 +52,14 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
 }
 
 fn in_process_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+    let n = robots.map(|n| n.to_string());
+    let extra: Vec<&str> = n.iter().flat_map(|n| ["-n", n.as_str()]).collect();
+    in_process_run_with(dir, duration, &extra)
+}
+
+fn in_process_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> serde_json::Value {
     let mut cmd = Command::new(bin("enclose-launch"));
-    cmd.args(["--in-process", "--run", &unique_run("inproc"), "--duration", duration, "--out"]).arg(dir);
-    if let Some(n) = robots {
-        cmd.args(["-n", &n.to_string()]);
-    }
+    cmd.args(["--in-process", "--run", &unique_run("inproc"), "--duration", duration, "--out"]).arg(dir).args(extra);
     let out = run_bounded(&mut cmd, Duration::from_secs(60));
     let v = summary(dir);
     let verdict_status = if v["verdict"] == "pass" { Some(0) } else { Some(1) };
@@ -77,6 +89,20 @@ fn distributed_paper_scenario_short_run_matches_in_process_fingerprint() {
     let record = enclose_monitor::record::read_record(&a.path().join("record.bin")).unwrap();
     assert_eq!(record.truncated_tail, 0);
     assert!(matches!(record.entries.last(), Some(enclose_monitor::record::Entry::End(_))));
+}
+
+#[test]
+fn at_a_control_period_of_ten_steps_distributed_and_in_process_runs_are_identical() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let text = run_bounded(Command::new(bin("enclose-world")).arg("--print-default-scenario"), Duration::from_secs(20)).stdout;
+    let text = String::from_utf8(text).unwrap().replace("step = 0.0001\n", "step = 0.0001\ncontrol_period = 0.001\n");
+    let file = enclose_tests::write_scenario(a.path(), "cp.toml", &text);
+    let dist = distributed_run_with(a.path(), "3", &["--scenario", file.to_str().unwrap()]);
+    let local = in_process_run_with(b.path(), "3", &["--scenario", file.to_str().unwrap()]);
+    assert_eq!(dist["steps"], 30_000);
+    assert_eq!(dist["frames_seen"], 30_001, "every world step checked, not only the control instants");
+    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
+    assert_eq!(dist["fingerprint"], local["fingerprint"]);
 }
 
 #[test]

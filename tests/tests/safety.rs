@@ -132,3 +132,22 @@ fn input_limits_are_respected_by_the_filter_and_enforced_by_the_world() {
     }
     assert!(flagged > 0, "margins.csv flags the rows the filter changed");
 }
+
+/// Section IV with the sampled-data law at control period `cp` (s), step 1e-4 s.
+fn sampled_at(cp: f64) -> Scenario {
+    let mut s = paper_section4();
+    s.control_period = Some(cp);
+    s.gains.law = enclose_common::brief::Law::Sampled;
+    s
+}
+
+#[test]
+fn the_sampled_law_keeps_every_constraint_at_1e_3_s_and_the_hard_ones_at_1e_2_s() {
+    let v = run(&sampled_at(1e-3), Fallback::Stop, None);
+    assert_eq!(v.verdict, "pass", "{:?} {:?}", v.violations, v.extremes.min_funnel_margin_14);
+    assert_eq!(v.steps, 2_000_000);
+    let v = run(&sampled_at(1e-2), Fallback::Stop, None);
+    let x = &v.violations;
+    assert_eq!((x.distance_6, x.closing_angle_10, x.angle_11, x.obstacle_18), (0, 0, 0, 0), "{x:?}");
+    assert_eq!(x.collisions(), 0);
+}

@@ -516,6 +516,53 @@ mod tests {
         assert_eq!((r(8).v, r(8).omega), (0.0, 0.0), "after the hold limit the robot stops");
     }
 
+    /// Counts control instants; every robot answers (1, 0.1 i) + 0.01 step.
+    struct Counting {
+        instants: Vec<u64>,
+        frames: Vec<Frame>,
+    }
+
+    impl Link for Counting {
+        fn send_readings(&mut self, r: &[SensorReading]) -> anyhow::Result<Flow> {
+            self.instants.push(r[0].step);
+            Ok(Flow::Continue)
+        }
+        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            for (i, slot) in out.iter_mut().enumerate() {
+                let robot = i as u32 + 1;
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, diagnostics: Default::default() });
+            }
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
+            self.frames.push(f.clone());
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn two_rates_sense_at_control_instants_and_integrate_the_held_command_exactly() {
+        let mut s = paper_section4();
+        s.control_period = Some(10.0 * s.step);
+        s.duration = 30.0 * s.step;
+        let mut link = Counting { instants: vec![], frames: vec![] };
+        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None };
+        run(&mut World::new(s.clone()), &mut link, &options).unwrap();
+        assert_eq!(link.instants, vec![0, 10, 20, 30], "readings and commands only at control instants");
+        assert_eq!(link.frames.len(), 31, "every world step is sent to the monitor");
+        // Robot 2 holds (1.0, 0.2) over steps 0-9 and (1.1, 0.2) over 10-19: its pose at step
+        // 20 is the exact unicycle update over each whole period.
+        let start = s.initial_pose(2);
+        let exact = enclose_common::kinematics::unicycle_step;
+        let after = exact(&exact(&start, 1.0, 0.2, 10.0 * s.step), 1.1, 0.2, 10.0 * s.step);
+        let p = link.frames[20].robots[1].pose;
+        assert!((p[0] - after.x).abs() < 1e-12 && (p[1] - after.y).abs() < 1e-12 && (p[2] - after.theta).abs() < 1e-12, "{p:?} vs {after:?}");
+        assert!(link.frames[15].robots[1].v == 1.1 && link.frames[9].robots[1].v == 1.0, "the held command is what each frame records");
+    }
+
     #[test]
     fn a_run_gone_wild_is_stopped_with_the_robot_step_and_quantity() {
         let (report, frames) = run_with(|step, c| if step == 5 { c.v = 3e12 });

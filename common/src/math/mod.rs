@@ -9,6 +9,7 @@ pub mod funnel;
 pub mod geometry;
 pub mod observer;
 pub mod potential;
+pub mod sampled;
 
 pub use barrier::BarrierBounds;
 pub use funnel::{ExpFunnel, PrecisionFunnel};

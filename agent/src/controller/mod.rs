@@ -11,7 +11,9 @@ use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_common::brief::{Gains, RobotBrief, RobotParams};
+mod sampled;
+
+use enclose_common::brief::{Gains, Law, RobotBrief, RobotParams};
 use enclose_common::safety::{Action, FilterParams, SafetyLayer};
 use enclose_common::Vec2;
 
@@ -67,6 +69,8 @@ pub struct Controller {
     funnel_reseeds: u64,
     /// The safety filter after the law (None: `[safety] enabled = false`).
     safety: Option<SafetyLayer>,
+    /// What the sampled-data law remembers from the last reading.
+    memory: sampled::Memory,
 }
 
 impl Controller {
@@ -85,6 +89,7 @@ impl Controller {
             odometry: None,
             funnel_reseeds: 0,
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief))),
+            memory: sampled::Memory::default(),
         }
     }
 
@@ -105,7 +110,10 @@ impl Controller {
     /// filter.
     pub fn step(&mut self, reading: &SensorReading) -> Output {
         let position = self.dead_reckon(reading.time);
-        let (nominal, mut d) = self.law(reading, position);
+        let (nominal, mut d) = match self.gains.law {
+            Law::Paper => self.law(reading, position),
+            Law::Sampled => self.sampled(reading, position),
+        };
         let (v, omega) = self.protect(reading, position, nominal, &mut d);
         self.odometry = Some(Odometry { position, heading: reading.heading, v, omega, time: reading.time });
         Output { v, omega, diagnostics: d }
@@ -128,7 +136,7 @@ impl Controller {
         (f.v, f.omega)
     }
 
-    /// The law's command `(v, omega)` for `reading`, with the robot's dead-reckoned
+    /// The paper law's command `(v, omega)` for `reading`, with the robot's dead-reckoned
     /// sensor point at `position`.
     fn law(&mut self, reading: &SensorReading, position: Vec2) -> ((f64, f64), Diagnostics) {
         let t = reading.time;
@@ -309,7 +317,7 @@ mod tests {
                 max_turn_rate: None,
             },
             funnel: PrecisionFunnel { lower: side(des - min), upper: side(max - des) },
-            gains: Gains { k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0; 2], observer_k: [80.0; 2] },
+            gains: Gains { law: Default::default(), k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0; 2], observer_k: [80.0; 2] },
             safety: SafetySpec::default(),
         }
     }
