@@ -31,23 +31,8 @@ ring_duration=60 chaos_duration=200 paper_duration=200
 [ $quick = 1 ] && ring_duration=5 chaos_duration=30 paper_duration=20
 
 # row NAME DIR: one line of the table from DIR/summary.json.
-row() {
-  python3 - "$1" "$2" <<'EOF'
-import json, sys
-name, d = sys.argv[1], sys.argv[2]
-try:
-    s = json.load(open(d + "/summary.json"))
-except Exception as e:
-    print(f"{name:<34} no summary.json ({e})"); sys.exit(0)
-v, x, f = s["violations"], s["extremes"], s["safety"]
-paper = f'{v["distance_6"]}/{v["angle_11"]}/{v["closing_angle_10"]}/{v["funnel_14"]}/{v["obstacle_18"]}'
-clear = lambda k: x[k]["value"] if x[k]["value"] is not None else float("inf")
-print(f'{name:<34} {v["collision_robots"]:>9} {v["collision_obstacles"]:>9} {clear("min_clearance_robots"):>8.3f} {clear("min_clearance_obstacles"):>8.3f}'
-      f' {f["filter_steps"]:>9} {f["brake_steps"]:>7} {f["guard_steps"]:>8}  {paper:<32} {s["verdict"]:<10} {s["wall_seconds"]:>7.1f}')
-EOF
-}
-
-printf '%-34s %9s %9s %8s %8s %9s %7s %8s  %-32s %-10s %7s\n' run "coll r-r" "coll r-o" "clr r-r" "clr r-o" filter brake guard "(6)/(11)/(10)/(14)/(18)" verdict wall
+row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
+python3 "$repo/scripts/lib/summary_row.py" --header
 world() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 
 "$bin/enclose-world" --print-default-scenario > "$out/paper.toml"

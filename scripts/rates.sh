@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# Control rates (README, "Control rates"): Section IV (200 s) and the generated 20-robot ring
+# (60 s) in-process at control periods of 1e-4, 1e-3, 1e-2 and 3e-2 s (step 1e-4 s), with
+# the paper's law and the sampled-data law; the smallest funnel limit each law holds at
+# 1e-2 s; and Section IV distributed at 1e-3 s against its in-process fingerprint.
+#
+#   scripts/rates.sh [--out DIR]
+#
+# One table row per run from its summary.json; about 8 minutes on 2 cores.
+set -uo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+out=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "rates.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+cd "$repo" && cargo build --release --quiet --bins || exit 1
+target=${CARGO_TARGET_DIR:-target}
+case "$target" in /*) ;; *) target="$repo/$target" ;; esac
+bin="$target/release"
+out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-rates.XXXXXX")}
+mkdir -p "$out" || exit 1
+row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
+inproc() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
+# variant BASE PERIOD LAW [LIMIT]: BASE with a control period, a law and a funnel limit.
+variant() {
+  sed -e "s/^step = 0.0001$/step = 0.0001\ncontrol_period = $2/" -e "s/^law = \"paper\"$/law = \"$3\"/" \
+      ${4:+-e "/^\[funnel\]$/,/^\[/ s/^limit = .*/limit = $4/"} "$1"
+}
+
+"$bin/enclose-world" --print-default-scenario > "$out/paper.toml"
+"$bin/enclose-world" -n 20 --duration 60 --print-scenario > "$out/ring-20.toml"
+python3 "$repo/scripts/lib/summary_row.py" --header
+for base in paper ring-20; do
+  for law in paper sampled; do
+    for cp in 0.0001 0.001 0.01 0.03; do
+      name="$base-$law-$cp"
+      variant "$out/$base.toml" "$cp" "$law" > "$out/$name.toml"
+      inproc --scenario "$out/$name.toml" --out "$out/$name" --run "rates-${name//./}"
+      row "$base, $law, $cp s" "$out/$name"
+    done
+  done
+done
+
+# The smallest funnel limit that holds at 1e-2 s: no (14) violation after the first 10 s.
+for law in paper sampled; do
+  for limit in 0.18 0.1 0.05 0.02 0.01 0.005 0.002 0.001 0.0005 0.0002 0.0001 0.00001 0.000001; do
+    name="limit-$law-$limit"
+    variant "$out/paper.toml" 0.01 "$law" "$limit" > "$out/$name.toml"
+    "$bin/enclose-world" --scenario "$out/$name.toml" --print-scenario > /dev/null 2>&1 || continue
+    inproc --scenario "$out/$name.toml" --out "$out/$name" --run "rates-${name//./}"
+    row "Section IV, $law, 1e-2 s, limit $limit" "$out/$name"
+  done
+done
+
+variant "$out/paper.toml" 0.001 paper > "$out/dist.toml"
+start=$(date +%s.%N)
+"$repo/scripts/launch_swarm.sh" --scenario "$out/dist.toml" --out "$out/distributed" > "$out/distributed.log" 2>&1
+end=$(date +%s.%N)
+row "Section IV distributed, paper, 1e-3 s" "$out/distributed"
+fp() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["fingerprint"])' "$1/summary.json" 2>/dev/null; }
+echo "  distributed at 1e-3 s: $(awk "BEGIN{printf \"%.1f\", $end - $start}") s of wall time in all; fingerprint $(fp "$out/distributed")"
+echo "  in-process  at 1e-3 s: fingerprint $(fp "$out/paper-paper-0.001")"
+echo "run directories: $out"
