@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use enclose_agent::transport::{self, AgentTimeouts, Ending};
+use enclose_agent::transport::{self, AgentOptions, AgentTimeouts, Ending};
 use enclose_bus as ipc;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,6 +31,10 @@ struct Args {
     /// Log the timing events of every N-th step (0: none).
     #[arg(long, default_value_t = 10_000)]
     trace_every: u64,
+    /// Do not time every answer (by default its hops go into timing/agent-<I>.hlog of
+    /// the run directory).
+    #[arg(long)]
+    no_timing: bool,
 }
 
 fn main() -> ExitCode {
@@ -60,7 +64,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         connect: Duration::from_secs_f64(args.connect_timeout),
         world_silence: Duration::from_secs_f64(args.world_timeout),
     };
-    match transport::run(&node, &args.run, args.robot, timeouts, args.trace_every)? {
+    let options = AgentOptions { timeouts, trace_every: args.trace_every, timing: (!args.no_timing).then(|| args.run_dir.clone()) };
+    match transport::run(&node, &args.run, args.robot, &options)? {
         Ending::RunEnded => tracing::info!("run ended"),
         Ending::Terminated => tracing::info!("terminated by signal"),
     }

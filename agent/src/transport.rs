@@ -9,6 +9,7 @@ use enclose_common::drops::DropCounts;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::timing::Hops;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -30,6 +31,27 @@ pub struct AgentTimeouts {
     /// agent gives up on the run.
     pub world_silence: Duration,
 }
+
+/// How an agent runs and reports on itself.
+#[derive(Debug, Clone)]
+pub struct AgentOptions {
+    pub timeouts: AgentTimeouts,
+    /// Log the timing events of every N-th step (0: none).
+    pub trace_every: u64,
+    /// Run directory the timing of every answer goes into, as `timing/agent-<I>.hlog`
+    /// (none: no timing).
+    pub timing: Option<std::path::PathBuf>,
+}
+
+/// The agent's hops, for every reading it answers.
+pub const HOPS: [&str; 3] = [
+    "reading_age", // the world's publish (its wall stamp) -> the agent has the reading
+    "compute",     // law and safety filter
+    "publish",     // command published and the world notified
+];
+const READING_AGE: usize = 0;
+const COMPUTE: usize = 1;
+const PUBLISH: usize = 2;
 
 /// Proof that this process is the only agent of one robot of one run: an exclusive
 /// `flock` on a file in the temp directory, released by the kernel when the process
@@ -56,8 +78,23 @@ pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
     }
 }
 
-/// Runs robot `robot` of run `run` until the run ends or a termination signal.
-pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTimeouts, trace_every: u64) -> anyhow::Result<Ending> {
+/// Runs robot `robot` of run `run` until the run ends or a termination signal; then
+/// (however it ended) writes its timing.
+pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOptions) -> anyhow::Result<Ending> {
+    let mut hops = options.timing.as_ref().map(|_| Hops::new(&HOPS));
+    let ending = serve(node, run, robot, options, &mut hops);
+    if let (Some(h), Some(dir)) = (&hops, &options.timing) {
+        match h.write(dir, &format!("agent-{robot}")) {
+            Ok(path) => tracing::info!(path = %path.display(), "timing of every answer written"),
+            // The run's own ending (perhaps an error) is what the exit status tells.
+            Err(e) => tracing::warn!("the timing of robot {robot}'s answers is lost: {e}"),
+        }
+    }
+    ending
+}
+
+fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOptions, hops: &mut Option<Hops>) -> anyhow::Result<Ending> {
+    let (timeouts, trace_every) = (options.timeouts, options.trace_every);
     let names = Names::new(run);
     let Some(joined) = bus::receive_announcement(node, run, &names.brief(robot), bus::ROBOT_BRIEF, timeouts.connect)? else {
         return Ok(Ending::Terminated);
@@ -104,6 +141,9 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
             }
         }
         if let Some(reading) = newest {
+            if let Some(h) = hops.as_mut().filter(|_| reading.published_ns > 0) {
+                h.record(READING_AGE, enclose_common::logging::wall_ns().saturating_sub(reading.published_ns));
+            }
             watch.heard(reading.step);
             if last_step.is_some_and(|k| reading.step != k + brief.period_steps) {
                 // A resumed world (or a gap): the observer and dead reckoning no longer
@@ -112,7 +152,8 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, timeouts: AgentTi
                 controller = Controller::new(&brief);
             }
             last_step = Some(reading.step);
-            answer(&mut controller, &reading, &commands, &ready, robot, trace_every)?;
+            let ports = Ports { commands: &commands, ready: &ready };
+            answer(&mut controller, &reading, &ports, robot, trace_every, hops)?;
         }
         if ended {
             log_drops(&dropped);
@@ -133,16 +174,15 @@ fn log_drops(dropped: &DropCounts) {
     }
 }
 
+/// The ports an answer goes out on.
+struct Ports<'a> {
+    commands: &'a iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>,
+    ready: &'a iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
 /// Computes and publishes the command answering `reading` (one that
 /// [`reading::refusal`] let through).
-fn answer(
-    controller: &mut Controller,
-    reading: &SensorReading,
-    commands: &iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>,
-    ready: &iceoryx2::port::notifier::Notifier<ipc::Service>,
-    robot: usize,
-    trace_every: u64,
-) -> anyhow::Result<()> {
+fn answer(controller: &mut Controller, reading: &SensorReading, ports: &Ports<'_>, robot: usize, trace_every: u64, hops: &mut Option<Hops>) -> anyhow::Result<()> {
     let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "reading_received");
@@ -150,16 +190,22 @@ fn answer(
     let started = Instant::now();
     let out = controller.step(reading);
     let mut diagnostics = out.diagnostics;
-    diagnostics.compute_ns = started.elapsed().as_nanos() as u64;
-    commands.send_copy(Command {
+    let computed = Instant::now();
+    diagnostics.compute_ns = computed.duration_since(started).as_nanos() as u64;
+    ports.commands.send_copy(Command {
         version: PROTOCOL_VERSION,
         robot: robot as u32,
         step: reading.step,
+        sent_ns: enclose_common::logging::wall_ns(),
         v: out.v,
         omega: out.omega,
         diagnostics,
     })?;
-    ready.notify_with_custom_event_id(EventId::new(robot))?;
+    ports.ready.notify_with_custom_event_id(EventId::new(robot))?;
+    if let Some(h) = hops.as_mut() {
+        h.record(COMPUTE, diagnostics.compute_ns);
+        h.lap(PUBLISH, computed);
+    }
     if traced {
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "command_published");
     }

@@ -16,6 +16,7 @@ pub mod math;
 pub mod msg;
 pub mod safety;
 pub mod spatial;
+pub mod timing;
 
 /// 2-vector on the world's axes (metres, or metres per second).
 pub type Vec2 = nalgebra::Vector2<f64>;

@@ -23,6 +23,13 @@ pub struct Args {
     /// Overrides the scenario's duration (simulated seconds).
     #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
     pub duration: Option<f64>,
+    /// Override the scenario's control period: the agents' period (seconds, a whole
+    /// multiple of the step; default the step).
+    #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
+    pub control_period: Option<f64>,
+    /// Override the scenario's control law: paper ((26)/(27) as printed) or sampled.
+    #[arg(long, value_name = "LAW", value_parser = enclose_world::app::parse_law)]
+    pub law: Option<enclose_common::brief::Law>,
     /// The run directory (default: runs/<time>-<run> under --runs).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -32,6 +39,10 @@ pub struct Args {
     /// World, agents and monitor in this one process, no IPC.
     #[arg(long)]
     pub in_process: bool,
+    /// Do not time every step (by default world and agents write the hops of every step
+    /// into timing/*.hlog of the run directory; enclose-monitor --latency DIR merges them).
+    #[arg(long)]
+    pub no_timing: bool,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,

@@ -43,6 +43,7 @@ impl Link for InProcessLink {
                 version: PROTOCOL_VERSION,
                 robot: reading.robot,
                 step: reading.step,
+                sent_ns: 0,
                 v: o.v,
                 omega: o.omega,
                 diagnostics: o.diagnostics,

@@ -18,6 +18,7 @@ use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::scenario::Scenario;
 use enclose_world::app::{check_fits_ipc, load_scenario, ScenarioChoice};
 use enclose_world::lockstep::{self, Fallback, RunOptions};
+use enclose_world::hops::Detail;
 use enclose_world::World;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -56,7 +57,13 @@ impl Setup {
         if args.in_process && (args.chaos.is_some() || args.restart.on_failure) {
             return Err(bad("--chaos and --restart need the distributed mode (not --in-process)".into()));
         }
-        let choice = ScenarioChoice { file: args.scenario.clone(), robots: if args.scenario.is_some() { None } else { args.robots }, duration: args.duration };
+        let choice = ScenarioChoice {
+            file: args.scenario.clone(),
+            robots: if args.scenario.is_some() { None } else { args.robots },
+            duration: args.duration,
+            control_period: args.control_period,
+            law: args.law,
+        };
         let scenario = load_scenario(&choice).map_err(|e| bad(e.to_string()))?;
         if !args.in_process {
             check_fits_ipc(&scenario).map_err(|e| bad(e.to_string()))?;
@@ -77,6 +84,8 @@ impl Setup {
         for stale in ["status", "chaos.jsonl", "world-snapshot.bin", "monitor-state.bin", "summary.json"] {
             let _ = std::fs::remove_file(out.join(stale));
         }
+        // ... and its timing would be merged into this one's.
+        let _ = std::fs::remove_dir_all(out.join("timing"));
         std::fs::write(out.join("scenario.toml"), scenario.to_toml()).with_context(|| format!("writing {}/scenario.toml", out.display()))?;
         let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random() })
@@ -116,6 +125,7 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
         status_file: Some(s.out.join("status")),
         fallback: s.fallback(),
         snapshot: None,
+        timing: (!s.args.no_timing).then(|| (s.out.clone(), Detail::Steps)),
     };
     let report = lockstep::run(&mut World::new(s.scenario.clone()), &mut link, &options)?;
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");

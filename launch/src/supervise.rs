@@ -137,6 +137,9 @@ impl<'a> Supervisor<'a> {
             Proc::Agent(i) => {
                 let mut cmd = Command::new(bin("enclose-agent"));
                 cmd.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(&s.out).env_remove(TRUTH_KEY_VAR);
+                if s.args.no_timing {
+                    cmd.arg("--no-timing");
+                }
                 cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&format!("agent-{i}")));
                 self.agents[i - 1] = Child::spawn(&mut cmd)?;
             }
@@ -148,6 +151,9 @@ impl<'a> Supervisor<'a> {
                 cmd.args(["--progress", "--gated", "--fallback", &s.args.fallback]);
                 if resume {
                     cmd.arg("--resume");
+                }
+                if s.args.no_timing {
+                    cmd.arg("--no-timing");
                 }
                 cmd.env(TRUTH_KEY_VAR, s.key.expose()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit());
                 let mut child = Child::spawn(&mut cmd)?;

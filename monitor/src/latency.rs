@@ -1,6 +1,10 @@
-//! Timing of the lockstep path from the tracing logs of a run directory
-//! (`enclose-monitor --latency DIR`): sensor publish (world) -> reading received (agent)
-//! -> command published (agent) -> commands received (world), for every traced step.
+//! Timing of a run directory (`enclose-monitor --latency DIR`).
+//!
+//! First the timing of every step: the HdrHistogram logs `timing/*.hlog` each process
+//! wrote ([`enclose_common::timing`]), merged per process kind (the world, restarted or
+//! not; all agents) and hop. Then, from the tracing logs, the path sensor publish (world)
+//! -> reading received (agent) -> command published (agent) -> commands received (world)
+//! of every traced step (each traced step also pays for its own log writes).
 
 use serde_json::Value;
 use std::collections::HashMap;
@@ -39,8 +43,20 @@ fn percentiles(name: &str, mut us: Vec<f64>) -> String {
     )
 }
 
-/// The latency report of the run directory `dir`.
+/// The latency report of the run directory `dir`: the timing of every step (when the
+/// run wrote any) and the traced steps (when the logs have any).
 pub fn report(dir: &Path) -> anyhow::Result<String> {
+    let mut s = crate::hops::report(dir)?;
+    if dir.join("logs/world.jsonl").exists() {
+        s += &traced_report(dir)?;
+    } else if s.is_empty() {
+        anyhow::bail!("{}: neither timing/*.hlog nor logs/world.jsonl: no timing to report (is it a run directory?)", dir.display());
+    }
+    Ok(s)
+}
+
+/// The hops of the traced steps, from the tracing logs.
+fn traced_report(dir: &Path) -> anyhow::Result<String> {
     let logs = dir.join("logs");
     let world = read_events(&logs.join("world.jsonl"))?;
     let mut agents = Vec::new();

@@ -6,6 +6,7 @@
 pub mod checkpoint;
 pub mod checks;
 pub mod faults;
+pub mod hops;
 pub mod latency;
 pub mod margins_csv;
 pub mod plots;

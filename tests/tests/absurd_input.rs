@@ -51,7 +51,7 @@ fn short_run(mut s: Scenario) -> Option<String> {
         let dir = tempfile::tempdir().unwrap();
         let monitor = Monitor::create(dir.path(), &s, OutputRates::default(), "absurd").unwrap();
         let mut link = InProcessLink::new(&s, monitor);
-        let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None };
+        let options = RunOptions { mode: "in-process".into(), ..RunOptions::default() };
         lockstep::run(&mut World::new(s.clone()), &mut link, &options).unwrap();
         let _ = tx.send(link.summary().map(|x| x.verdict.clone()).unwrap_or_default());
     });

@@ -89,6 +89,24 @@ fn distributed_paper_scenario_short_run_matches_in_process_fingerprint() {
     let record = enclose_monitor::record::read_record(&a.path().join("record.bin")).unwrap();
     assert_eq!(record.truncated_tail, 0);
     assert!(matches!(record.entries.last(), Some(enclose_monitor::record::Entry::End(_))));
+    // Every step timed, by every process: the world's hops, each agent's answers.
+    let t = enclose_monitor::hops::merge(a.path()).unwrap();
+    assert_eq!(t.kinds["agents"].0, 5, "one timing log per agent");
+    assert_eq!(t.get("world", "step").unwrap().len(), 15_001);
+    assert_eq!(t.get("world", "round_trip").unwrap().len(), 15_001);
+    assert_eq!(t.get("world", "command_age").unwrap().len(), 5 * 15_001);
+    assert_eq!(t.get("agents", "compute").unwrap().len(), 5 * 15_001);
+    assert_eq!(t.get("agents", "reading_age").unwrap().len(), 5 * 15_001);
+    let round_trip = t.get("world", "round_trip").unwrap().value_at_quantile(0.5);
+    let step = t.get("world", "step").unwrap().value_at_quantile(0.5);
+    assert!(round_trip > 0 && round_trip <= step, "a round trip (p50 {round_trip} ns) is part of the step (p50 {step} ns)");
+    let report = run_bounded(Command::new(bin("enclose-monitor")).arg("--latency").arg(a.path()), Duration::from_secs(20));
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(report.status.success() && text.contains("the world timed 15001 steps of the run's 15001"), "{text}");
+    // In-process: the whole step, every step.
+    let t = enclose_monitor::hops::merge(b.path()).unwrap();
+    assert_eq!(t.get("world", "step").unwrap().len(), 15_001);
+    assert!(t.get("world", "round_trip").is_none() && !t.kinds.contains_key("agents"));
 }
 
 #[test]
@@ -103,6 +121,10 @@ fn at_a_control_period_of_ten_steps_distributed_and_in_process_runs_are_identica
     assert_eq!(dist["frames_seen"], 30_001, "every world step checked, not only the control instants");
     assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
     assert_eq!(dist["fingerprint"], local["fingerprint"]);
+    let t = enclose_monitor::hops::merge(a.path()).unwrap();
+    assert_eq!(t.get("world", "step").unwrap().len(), 30_001, "every world step timed");
+    assert_eq!(t.get("world", "sense").unwrap().len(), 3_001, "the hops of the control instants");
+    assert_eq!(t.get("agents", "compute").unwrap().len(), 5 * 3_001);
 }
 
 #[test]

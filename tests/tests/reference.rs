@@ -35,7 +35,7 @@ fn paper_run(scenario: &enclose_truth::scenario::Scenario, dir: &std::path::Path
     let monitor = Monitor::create(dir, scenario, OutputRates::default(), "reference").unwrap();
     let mut link = InProcessLink::new(scenario, monitor);
     let mut world = World::new(scenario.clone());
-    let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback: lockstep::Fallback::Stop, snapshot: None };
+    let options = RunOptions { mode: "in-process".into(), ..RunOptions::default() };
     let report = lockstep::run(&mut world, &mut link, &options).unwrap();
     assert_eq!(report.steps, 2_000_000);
     link.summary().expect("summary").clone()

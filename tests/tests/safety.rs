@@ -54,7 +54,7 @@ fn run_in(dir: &tempfile::TempDir, s: &Scenario, fallback: Fallback, cut: Option
     let (robot, from, to) = cut.unwrap_or((1, 1.0, 0.0));
     let steps = (from / s.step).round() as u64..=(to / s.step).round() as u64;
     let mut link = CutOff { inner: InProcessLink::new(s, monitor), robot, steps };
-    let options = RunOptions { mode: "in-process".into(), trace_every: 0, progress: false, status_file: None, fallback, snapshot: None };
+    let options = RunOptions { mode: "in-process".into(), fallback, ..RunOptions::default() };
     lockstep::run(&mut World::new(s.clone()), &mut link, &options).unwrap();
     link.inner.summary().expect("summary").clone()
 }

@@ -2,12 +2,14 @@
 //! its snapshot), and the distributed run over iceoryx2. `main.rs` only parses flags.
 
 use crate::gate::Gatekeeper;
+use crate::hops::Detail;
 use crate::lockstep::{self, Fallback, Flow, LoopState, RunOptions, SnapshotPlan};
 use crate::snapshot::{self, Snapshot, SnapshotError};
 use crate::transport::{IpcLink, Timeouts};
 use crate::World;
 use anyhow::Context;
 use enclose_bus::{self as ipc, TruthKey};
+use enclose_common::brief::Law;
 use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
 use enclose_truth::world_to_monitor::RunAnnouncement;
@@ -22,12 +24,25 @@ pub struct ScenarioChoice {
     pub robots: Option<usize>,
     /// Overrides the scenario's duration (simulated seconds).
     pub duration: Option<f64>,
+    /// Overrides the scenario's control period (seconds, a whole multiple of its step).
+    pub control_period: Option<f64>,
+    /// Overrides the scenario's control law (`[gains] law`).
+    pub law: Option<Law>,
+}
+
+/// The law a command line names: "paper" or "sampled".
+pub fn parse_law(s: &str) -> Result<Law, String> {
+    match s {
+        "paper" => Ok(Law::Paper),
+        "sampled" => Ok(Law::Sampled),
+        _ => Err(format!("{s:?} is no control law: \"paper\" (26)/(27) as printed, or \"sampled\" (the sampled-data law)")),
+    }
 }
 
 impl ScenarioChoice {
     /// Whether anything was chosen (otherwise a resume takes the snapshot's scenario).
     pub fn given(&self) -> bool {
-        self.file.is_some() || self.robots.is_some() || self.duration.is_some()
+        self.file.is_some() || self.robots.is_some() || self.duration.is_some() || self.control_period.is_some() || self.law.is_some()
     }
 }
 
@@ -41,6 +56,12 @@ pub fn load_scenario(choice: &ScenarioChoice) -> Result<Scenario, ScenarioError>
     };
     if let Some(d) = choice.duration {
         s.duration = d;
+    }
+    if let Some(cp) = choice.control_period {
+        s.control_period = Some(cp);
+    }
+    if let Some(law) = choice.law {
+        s.gains.law = law;
     }
     s.validate().map_err(|violations| ScenarioError::Invalid { path: origin, violations })?;
     Ok(s)
@@ -70,6 +91,8 @@ pub struct Config {
     /// Log the timing events of every N-th step (0: none).
     pub trace_every: u64,
     pub progress: bool,
+    /// Time every step into `timing/world.hlog` of the run directory.
+    pub timing: bool,
     pub fallback: Fallback,
     /// Simulated seconds between snapshots (0: none).
     pub snapshot_every: f64,
@@ -92,6 +115,7 @@ fn options(c: &Config) -> RunOptions {
         status_file: Some(c.run_dir.join("status")),
         fallback: c.fallback,
         snapshot: None,
+        timing: c.timing.then(|| (c.run_dir.clone(), Detail::Hops)),
     }
 }
 

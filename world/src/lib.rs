@@ -6,6 +6,7 @@
 pub mod app;
 pub mod fingerprint;
 pub mod gate;
+pub mod hops;
 pub mod lockstep;
 pub mod sim;
 pub mod snapshot;

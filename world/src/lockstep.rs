@@ -2,6 +2,7 @@
 //! publish the frame, integrate.
 
 use crate::gate::{GateAction, Gatekeeper};
+use crate::hops::{Detail, Hop, StepClock};
 use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::drops::DropCounts;
@@ -175,6 +176,17 @@ pub struct RunOptions {
     pub fallback: Fallback,
     /// Snapshots for a restart (none: no snapshot is written).
     pub snapshot: Option<SnapshotPlan>,
+    /// Run directory the timing of every step goes into, as `timing/world.hlog`, and how
+    /// much of a step is timed (none: no timing, no clock read).
+    pub timing: Option<(PathBuf, Detail)>,
+}
+
+impl Default for RunOptions {
+    /// A quiet run: no tracing, progress, status file, snapshot or timing; the stop
+    /// fallback.
+    fn default() -> Self {
+        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None }
+    }
 }
 
 /// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then
@@ -244,11 +256,12 @@ pub fn run_gated(world: &mut World, link: &mut dyn Link, options: &RunOptions, s
     run_loop(world, link, options, state, Some(gates))
 }
 
-/// The buffers of a control instant.
+/// The buffers of a control instant, and the clock that times it.
 struct ControlIo<'a> {
     readings: &'a mut Vec<SensorReading>,
     commands: &'a mut [Option<Command>],
     extra: &'a mut Vec<Command>,
+    clock: &'a mut StepClock,
 }
 
 /// A control instant: every robot's reading out, the commands answering `step` in
@@ -259,15 +272,19 @@ fn control_step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, 
     let traced = trace_every > 0 && step.is_multiple_of(trace_every);
     let _span = traced.then(|| tracing::info_span!("step", step).entered());
     world.sense_all(io.readings);
+    io.clock.lap(Hop::Sense);
     if traced {
         tracing::info!(step, wall_ns = enclose_common::logging::wall_ns(), "sensor_publish");
     }
     if link.send_readings(io.readings)? == Flow::Stop {
         return Ok(Flow::Stop);
     }
+    io.clock.lap(Hop::ReadingsOut);
     io.commands.iter_mut().for_each(|c| *c = None);
     io.extra.clear();
     let flow = link.collect_commands(step, io.commands, io.extra)?;
+    io.clock.lap(Hop::RoundTrip);
+    io.clock.command_ages(io.commands);
     for c in io.extra.iter() {
         let kind = match c.robot {
             r if r >= 1 && r as usize <= n => c.refusal(r, step).unwrap_or("duplicate_command"),
@@ -326,6 +343,7 @@ fn run_loop(
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, false);
     }
+    let mut clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
     let fallback = |last: Option<(f64, f64, u64)>, step: u64| match (options.fallback, last) {
         (Fallback::Hold { limit }, Some((v, omega, at))) if step.saturating_sub(at) <= (limit / dt).round() as u64 => {
             Applied::Hold { v, omega }
@@ -356,6 +374,7 @@ fn run_loop(
         if step.is_multiple_of(1024) && enclose_bus::termination_requested() {
             break;
         }
+        clock.start_step();
         if !(world.scenario().is_control_step(step) || step == first_step) {
             // Between control instants every robot keeps what it was given: its command,
             // held, or its fallback (a hold that runs out turns into a stop).
@@ -365,7 +384,7 @@ fn run_loop(
                     *a = fallback(last_valid[i], step);
                 }
             }
-        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, commands: &mut commands, extra: &mut extra }, &mut ledger, step, trace_every)?
+        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, commands: &mut commands, extra: &mut extra, clock: &mut clock }, &mut ledger, step, trace_every)?
             == Flow::Stop
         {
             break;
@@ -398,15 +417,20 @@ fn run_loop(
             tracing::error!(step, "{why}: the run is stopped");
             aborted = Some(why);
         }
+        clock.lap(Hop::Checks);
         world.frame_into(&applied, &mut frame);
         frame.header.incarnation = resumed_from.len() as u32;
         if link.send_frame(&frame)? == Flow::Stop || aborted.is_some() {
             break;
         }
+        clock.lap(Hop::FrameOut);
         if step >= last {
+            clock.end_step();
             break;
         }
         world.advance(&applied);
+        clock.lap(Hop::Integrate);
+        clock.end_step();
         if let Some(why) = world.wild_state() {
             tracing::error!(step = world.step(), "{why}: the run is stopped");
             aborted = Some(why);
@@ -431,6 +455,9 @@ fn run_loop(
     }
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, true);
+    }
+    if let Some(path) = clock.write()? {
+        tracing::info!(path = %path.display(), "timing of every step written");
     }
     let mut outages = ledger.closed;
     outages.extend(ledger.open.into_values());
@@ -471,7 +498,7 @@ mod tests {
             for (i, slot) in out.iter_mut().enumerate() {
                 let (robot, k) = (i as u32 + 1, step as f64);
                 let v = 0.5 + 0.01 * k + 0.1 * robot as f64;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, v, omega: 0.2 - 0.01 * k, diagnostics: Default::default() });
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.2 - 0.01 * k, diagnostics: Default::default() });
             }
             if let Some(c) = out[1].as_mut() {
                 (self.twist)(step, c);
@@ -499,7 +526,7 @@ mod tests {
         s.duration = 10.0 * s.step;
         let mut link = Scripted { twist, frames: vec![] };
         let mut world = World::new(s);
-        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback, snapshot: None };
+        let options = RunOptions { fallback, ..RunOptions::default() };
         let report = run(&mut world, &mut link, &options).unwrap();
         (report, link.frames)
     }
@@ -530,7 +557,7 @@ mod tests {
         fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let robot = i as u32 + 1;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, diagnostics: Default::default() });
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, diagnostics: Default::default() });
             }
             Ok(Flow::Continue)
         }
@@ -549,7 +576,7 @@ mod tests {
         s.control_period = Some(10.0 * s.step);
         s.duration = 30.0 * s.step;
         let mut link = Counting { instants: vec![], frames: vec![] };
-        let options = RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None };
+        let options = RunOptions::default();
         run(&mut World::new(s.clone()), &mut link, &options).unwrap();
         assert_eq!(link.instants, vec![0, 10, 20, 30], "readings and commands only at control instants");
         assert_eq!(link.frames.len(), 31, "every world step is sent to the monitor");
@@ -619,7 +646,7 @@ mod tests {
                 let robot = i as u32 + 1;
                 let bad = robot == 2 && (7..=9).contains(&step);
                 let v = if bad { f64::NAN } else { 1.0 };
-                let c = Command { version: PROTOCOL_VERSION, robot, step, v, omega: 0.1 * robot as f64, diagnostics: Default::default() };
+                let c = Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.1 * robot as f64, diagnostics: Default::default() };
                 *slot = Some(c);
                 if robot == 2 && step == 5 {
                     extra.push(Command { step: 4, ..c });
@@ -647,7 +674,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let plan = SnapshotPlan { dir: dir.path().to_path_buf(), every: 4, run: "r".into(), epoch: 7 };
         let hold = Fallback::Hold { limit: 1.0 };
-        let options = |snapshot| RunOptions { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: hold, snapshot };
+        let options = |snapshot| RunOptions { fallback: hold, snapshot, ..RunOptions::default() };
         let mut whole = Stateless { frames: vec![] };
         let want = run(&mut World::new(s.clone()), &mut whole, &options(Some(plan.clone()))).unwrap();
 

@@ -27,6 +27,12 @@ struct Args {
     /// Override the scenario's duration (simulated seconds).
     #[arg(long)]
     duration: Option<f64>,
+    /// Override the scenario's control period (seconds, a whole multiple of its step).
+    #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
+    control_period: Option<f64>,
+    /// Override the scenario's control law: paper or sampled.
+    #[arg(long, value_parser = enclose_world::app::parse_law)]
+    law: Option<enclose_common::brief::Law>,
     /// Print the default scenario (Section IV) as TOML and exit.
     #[arg(long)]
     print_default_scenario: bool,
@@ -54,6 +60,10 @@ struct Args {
     /// Print progress to stderr while running.
     #[arg(long)]
     progress: bool,
+    /// Do not time every step (by default the hops of every step go into
+    /// timing/world.hlog of the run directory; see enclose-monitor --latency).
+    #[arg(long)]
+    no_timing: bool,
     /// Safe fallback for a robot without a valid command: "stop", or "hold" (keep its
     /// last valid inputs for at most --hold-limit simulated seconds, then stop).
     #[arg(long, default_value = "stop", value_parser = ["stop", "hold"])]
@@ -80,7 +90,13 @@ impl Args {
         Config {
             run: self.run.clone(),
             run_dir: self.run_dir.clone(),
-            scenario: ScenarioChoice { file: self.scenario.clone(), robots: self.robots, duration: self.duration },
+            scenario: ScenarioChoice {
+                file: self.scenario.clone(),
+                robots: self.robots,
+                duration: self.duration,
+                control_period: self.control_period,
+                law: self.law,
+            },
             timeouts: Timeouts {
                 connect: Duration::from_secs_f64(self.connect_timeout),
                 command: Duration::from_secs_f64(self.command_timeout),
@@ -88,6 +104,7 @@ impl Args {
             },
             trace_every: self.trace_every,
             progress: self.progress,
+            timing: !self.no_timing,
             fallback: if self.fallback == "hold" { Fallback::Hold { limit: self.hold_limit } } else { Fallback::Stop },
             snapshot_every: self.snapshot_every,
             resume: self.resume,

@@ -311,7 +311,9 @@ impl IpcLink {
 impl Link for IpcLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
         for (r, ports) in readings.iter().zip(&self.robots) {
-            ports.sensor.send_copy(*r)?;
+            let mut r = *r;
+            r.published_ns = enclose_common::logging::wall_ns();
+            ports.sensor.send_copy(r)?;
             ports.wake.notify_with_custom_event_id(EventId::new(event::DATA))?;
         }
         Ok(Flow::Continue)

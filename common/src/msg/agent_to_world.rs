@@ -71,6 +71,9 @@ pub struct Command {
     pub robot: u32,
     /// The step of the sensor reading this command answers.
     pub step: u64,
+    /// Wall clock when the agent published this command (ns since the Unix epoch; 0 when
+    /// not stamped). For timing only.
+    pub sent_ns: u64,
     /// Linear velocity `v_i` (m/s).
     pub v: f64,
     /// Angular velocity `omega_i` (rad/s).

@@ -27,6 +27,9 @@ pub struct SensorReading {
     pub step: u64,
     /// Simulated time `t_k` (s).
     pub time: f64,
+    /// Wall clock when the world published this reading (ns since the Unix epoch; 0 when
+    /// not stamped, as in-process). For timing only: no law reads it.
+    pub published_ns: u64,
     /// Own heading `theta_i` from the compass (rad, unwrapped).
     pub heading: f64,
     /// Vector from the sensor point to the target, world axes (m): `p0 - p_si`.
@@ -60,6 +63,7 @@ impl SensorReading {
             robot,
             step,
             time,
+            published_ns: 0,
             heading,
             target: [0.0; 2],
             neighbour: [0.0; 2],
@@ -82,6 +86,7 @@ impl SensorReading {
         self.robot = robot;
         self.step = step;
         self.time = time;
+        self.published_ns = 0;
         self.heading = heading;
         self.target = [0.0; 2];
         self.neighbour = [0.0; 2];

@@ -158,6 +158,7 @@ fn main() -> anyhow::Result<()> {
                 version: PROTOCOL_VERSION,
                 robot: args.robot as u32,
                 step: r.step,
+                sent_ns: 0,
                 v: 0.1,
                 omega: 0.0,
                 diagnostics: Diagnostics::default(),

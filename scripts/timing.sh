@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Timing of every step (README, "Control rates and real time"): what it covers and what
+# it costs.
+#  1. Section IV distributed (world + monitor + 5 agents, 2e6 lockstep steps): the merged
+#     report of enclose-monitor --latency, with the number of steps the world timed.
+#  2. The cost of the clock calls per step (criterion bench step_clock), against the
+#     measured step.
+#  3. End to end, Section IV distributed at a 1e-3 s control period, three times with
+#     and three times without timing (--no-timing), alternating: the loop's wall time.
+#
+#   scripts/timing.sh [--out DIR] [--quick]    (--quick: skip part 1; about 2 min)
+#
+# About 5 minutes on 2 cores.
+set -uo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+out="" quick=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    --quick) quick=1; shift ;;
+    -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "timing.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+cd "$repo" && cargo build --release --quiet --bins || exit 1
+target=${CARGO_TARGET_DIR:-target}
+case "$target" in /*) ;; *) target="$repo/$target" ;; esac
+bin="$target/release"
+out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-timing.XXXXXX")}
+mkdir -p "$out" || exit 1
+wall() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["wall_seconds"])' "$1/summary.json"; }
+
+if [ $quick = 0 ]; then
+  echo "== 1. Section IV distributed, every step timed"
+  "$bin/enclose-launch" --out "$out/paper" --run timing-paper > "$out/paper.log" 2>&1
+  echo "exit status $?, loop wall $(wall "$out/paper") s"
+  "$bin/enclose-monitor" --latency "$out/paper"
+fi
+
+echo "== 2. cost of the clock calls per step (criterion)"
+cargo bench --quiet -p enclose-world --bench step_clock 2>/dev/null | grep -E '^step_clock/|time:' | paste - - | sed 's/  */ /g'
+
+echo "== 3. Section IV distributed at control_period 1e-3 s, with and without timing"
+for k in 1 2 3; do
+  for t in on off; do
+    flag=""; [ $t = off ] && flag=--no-timing
+    "$bin/enclose-launch" --control-period 0.001 $flag --out "$out/cp-$t-$k" --run "timing-cp-$t-$k" > "$out/cp-$t-$k.log" 2>&1
+    printf 'timing %-3s run %d: loop wall %s s\n' "$t" "$k" "$(wall "$out/cp-$t-$k")"
+  done
+done
+python3 - "$out" <<'PY'
+import json, statistics, sys
+w = {t: [json.load(open(f"{sys.argv[1]}/cp-{t}-{k}/summary.json"))["wall_seconds"] for k in (1, 2, 3)] for t in ("on", "off")}
+on, off = statistics.median(w["on"]), statistics.median(w["off"])
+print(f"median loop wall: timing on {on:.2f} s, off {off:.2f} s: {100 * (on - off) / off:+.1f}% (run-to-run spread {min(w['off']):.2f}-{max(w['off']):.2f} s off)")
+PY
+echo "run directories: $out"
