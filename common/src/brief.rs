@@ -132,6 +132,9 @@ pub struct RobotBrief {
     pub funnel: PrecisionFunnel,
     pub gains: Gains,
     pub safety: SafetySpec,
+    /// How the run keeps time: in lockstep the agent answers each reading as it comes;
+    /// in real time it runs on its own timer at `step / speed` of wall time.
+    pub clock: crate::clock::Clock,
 }
 
 impl RobotBrief {
@@ -143,6 +146,9 @@ impl RobotBrief {
         let p = &self.params;
         if self.version != crate::msg::PROTOCOL_VERSION {
             out.push(format!("protocol version {} (this program speaks {})", self.version, crate::msg::PROTOCOL_VERSION));
+        }
+        if let Some(p) = self.clock.problem() {
+            out.push(p);
         }
         if self.period_steps == 0 {
             out.push("period_steps = 0: readings would never follow each other".into());

@@ -9,6 +9,7 @@
 
 pub mod brief;
 pub mod cli;
+pub mod clock;
 pub mod drops;
 pub mod kinematics;
 pub mod logging;

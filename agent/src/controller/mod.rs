@@ -1,7 +1,6 @@
 //! One robot's controller: the observer (25) and the law (26) or (27), computed from a
 //! [`SensorReading`] only: relative vectors, its own compass heading and its own commands.
 
-use enclose_common::kinematics::sensor_point_change;
 use enclose_common::math::control::{
     encircling_speed, radial_drive, radial_input, sensor_velocity, tangential_input, TangentialInputs,
 };
@@ -11,7 +10,10 @@ use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
+mod odometry;
 mod sampled;
+
+use odometry::Odometry;
 
 use enclose_common::brief::{Gains, Law, RobotBrief, RobotParams};
 use enclose_common::safety::{Action, FilterParams, SafetyLayer};
@@ -44,17 +46,6 @@ pub struct Output {
     pub diagnostics: Diagnostics,
 }
 
-/// Dead reckoning of the agent's own sensor point, from its compass and its commands.
-#[derive(Debug, Clone, Copy)]
-struct Odometry {
-    /// Estimated sensor point, in the agent's own frame (offset from truth unknown).
-    position: Vec2,
-    heading: f64,
-    v: f64,
-    omega: f64,
-    time: f64,
-}
-
 /// Per-robot controller state.
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -65,7 +56,7 @@ pub struct Controller {
     step: f64,
     funnel: PrecisionFunnel,
     observer: VelocityObserver,
-    odometry: Option<Odometry>,
+    odometry: Odometry,
     funnel_reseeds: u64,
     /// The safety filter after the law (None: `[safety] enabled = false`).
     safety: Option<SafetyLayer>,
@@ -86,7 +77,7 @@ impl Controller {
             step: brief.step,
             observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
             gains: g,
-            odometry: None,
+            odometry: Odometry::default(),
             funnel_reseeds: 0,
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief))),
             memory: sampled::Memory::default(),
@@ -98,24 +89,23 @@ impl Controller {
         self.funnel_reseeds
     }
 
-    /// Dead-reckons the sensor point up to the reading's time.
-    fn dead_reckon(&mut self, time: f64) -> Vec2 {
-        match self.odometry {
-            Some(o) => o.position + sensor_point_change(o.heading, o.v, o.omega, time - o.time, self.offset),
-            None => Vec2::zeros(),
-        }
+    /// Computes the command answering `reading`, in effect from the time the world sent
+    /// the reading (lockstep: the agent answers at once).
+    pub fn step(&mut self, reading: &SensorReading) -> Output {
+        self.step_at(reading, reading.sent_time)
     }
 
-    /// Computes the command answering `reading`: the law (26)/(27), then the safety
-    /// filter.
-    pub fn step(&mut self, reading: &SensorReading) -> Output {
-        let position = self.dead_reckon(reading.time);
+    /// Computes the command answering `reading`: the law (26)/(27) (or the sampled-data
+    /// law), then the safety filter. `now` is the agent's own clock (simulated s) as it
+    /// answers: the command's effect from then on is what dead reckoning counts.
+    pub fn step_at(&mut self, reading: &SensorReading, now: f64) -> Output {
+        let position = self.odometry.position_at(reading.time, self.offset);
         let (nominal, mut d) = match self.gains.law {
             Law::Paper => self.law(reading, position),
             Law::Sampled => self.sampled(reading, position),
         };
         let (v, omega) = self.protect(reading, position, nominal, &mut d);
-        self.odometry = Some(Odometry { position, heading: reading.heading, v, omega, time: reading.time });
+        self.odometry.record(position, reading.heading, reading.time, now.max(reading.time), v, omega);
         Output { v, omega, diagnostics: d }
     }
 
@@ -301,6 +291,7 @@ mod tests {
             direction: Direction::Clockwise,
             step: 1e-4,
             period_steps: 1,
+            clock: enclose_common::clock::Clock::Lockstep,
             sensor_offset: 0.2,
             params: RobotParams {
                 id,

@@ -12,7 +12,7 @@ pub mod codec;
 pub mod world_to_agent;
 
 /// Version of the message layouts below; a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;

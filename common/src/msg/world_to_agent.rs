@@ -25,8 +25,11 @@ pub struct SensorReading {
     pub robot: u32,
     /// Step index `k` this reading belongs to; the command must answer it.
     pub step: u64,
-    /// Simulated time `t_k` (s).
+    /// Simulated time `t_k` (s) the reading was sampled at.
     pub time: f64,
+    /// Simulated time the world handed the reading to the link (s): `time`, later by a
+    /// link delay. An agent answering at once (lockstep) answers at this time.
+    pub sent_time: f64,
     /// Wall clock when the world published this reading (ns since the Unix epoch; 0 when
     /// not stamped, as in-process). For timing only: no law reads it.
     pub published_ns: u64,
@@ -63,6 +66,7 @@ impl SensorReading {
             robot,
             step,
             time,
+            sent_time: time,
             published_ns: 0,
             heading,
             target: [0.0; 2],
@@ -86,6 +90,7 @@ impl SensorReading {
         self.robot = robot;
         self.step = step;
         self.time = time;
+        self.sent_time = time;
         self.published_ns = 0;
         self.heading = heading;
         self.target = [0.0; 2];

@@ -262,6 +262,7 @@ impl Scenario {
             funnel: self.funnel(id),
             gains: self.gains.clone(),
             safety: self.safety.clone(),
+            clock: Default::default(),
         }
     }
 
