@@ -5,6 +5,7 @@ use crate::{reading, Controller};
 use anyhow::{bail, Context};
 use enclose_bus::watch::WorldWatch;
 use enclose_bus::{self as bus, event, Names, Reach};
+use enclose_common::clock::Clock;
 use enclose_common::drops::DropCounts;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
@@ -125,13 +126,21 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
     let mut watch = WorldWatch::new("publishing nothing until it is back");
     let mut last_step: Option<u64> = None;
     let mut dropped = DropCounts::default();
+    // Real time: the agent's own timer, at its control period in wall time.
+    let mut timer = brief.clock.wall(brief.step).map(Timer::new);
     loop {
         if bus::termination_requested() {
             log_drops(&dropped);
             return Ok(Ending::Terminated);
         }
         let mut ended = false;
-        bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
+        match timer.as_mut() {
+            None => bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?,
+            Some(t) => {
+                t.wait();
+                wake.try_wait(|e| ended |= e.id.as_value() == event::END)?;
+            }
+        }
         // Only the newest valid reading matters; older ones are stale.
         let mut newest = None;
         while let Some(s) = sensor.receive().with_context(|| format!("receiving on {}", names.sensor(robot)))? {
@@ -140,12 +149,20 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
                 None => newest = Some(*s.payload()),
             }
         }
-        if let Some(reading) = newest {
+        // In real time a tick may find no new reading (the world's instant fell after it):
+        // nothing new to answer.
+        let fresh = newest.filter(|r| timer.is_none() || last_step.is_none_or(|k| r.step > k));
+        if let Some(reading) = fresh {
             if let Some(h) = hops.as_mut().filter(|_| reading.published_ns > 0) {
                 h.record(READING_AGE, enclose_common::logging::wall_ns().saturating_sub(reading.published_ns));
             }
             watch.heard(reading.step);
-            if last_step.is_some_and(|k| reading.step != k + brief.period_steps) {
+            let expected = |k: u64| match timer {
+                None => reading.step == k + brief.period_steps,
+                // On its own timer an agent may miss a reading now and then.
+                Some(_) => reading.step > k && reading.step - k <= REALTIME_GAP_PERIODS * brief.period_steps,
+            };
+            if last_step.is_some_and(|k| !expected(k)) {
                 // A resumed world (or a gap): the observer and dead reckoning no longer
                 // match what was applied. Start afresh, as a restarted agent does.
                 tracing::warn!(step = reading.step, previous = last_step, "readings jumped: fresh observer and dead reckoning");
@@ -153,16 +170,76 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
             }
             last_step = Some(reading.step);
             let ports = Ports { commands: &commands, ready: &ready };
-            answer(&mut controller, &reading, &ports, robot, trace_every, hops)?;
+            let now = agent_time(&reading, brief.clock);
+            answer(&mut controller, &reading, now, &ports, robot, trace_every, hops)?;
         }
         if ended {
             log_drops(&dropped);
+            if let Some(t) = &timer {
+                tracing::info!(ticks = t.ticks, overruns = t.overruns, "agent timer over the run");
+            }
             return Ok(Ending::RunEnded);
         }
         watch.check(node, || sensor_service.dynamic_config().number_of_publishers());
         if watch.silence() > timeouts.world_silence {
             log_drops(&dropped);
             bail!("no sensor reading for {:?}: the world of run {run:?} is gone and did not come back", timeouts.world_silence);
+        }
+    }
+}
+
+/// The agent's clock in simulated time as it answers `reading`: in lockstep the time the
+/// world sent it; in real time that plus the wall time since the world's publish stamp,
+/// scaled by the clock's speed (one wall clock on the machine, as synchronised clocks on
+/// a robot network).
+fn agent_time(reading: &SensorReading, clock: Clock) -> f64 {
+    match clock.speed() {
+        Some(speed) if reading.published_ns > 0 => {
+            let wall = enclose_common::logging::wall_ns().saturating_sub(reading.published_ns) as f64 * 1e-9;
+            reading.sent_time + wall * speed
+        }
+        _ => reading.sent_time,
+    }
+}
+
+/// Real time: control periods between two readings beyond which an agent starts afresh.
+const REALTIME_GAP_PERIODS: u64 = 10;
+
+/// The agent's own timer in real time: ticks `period` apart on the wall clock, from its
+/// start (a tick that overran is not made up: the next is a period after it). It sleeps
+/// on the high-resolution timer (`thread::sleep`): an iceoryx2 listener's timed wait
+/// rounds up to the kernel's tick (4 ms here, longer than a period at speed 4).
+struct Timer {
+    period: Duration,
+    next: Instant,
+    ticks: u64,
+    overruns: u64,
+}
+
+impl Timer {
+    fn new(period: Duration) -> Self {
+        Self { period, next: Instant::now() + period, ticks: 0, overruns: 0 }
+    }
+
+    /// Sleeps until the next tick, in slices of at most 200 ms; returns early on a
+    /// termination signal.
+    fn wait(&mut self) {
+        loop {
+            let now = Instant::now();
+            if now >= self.next {
+                break;
+            }
+            std::thread::sleep((self.next - now).min(Duration::from_millis(200)));
+            if bus::termination_requested() {
+                return;
+            }
+        }
+        self.ticks += 1;
+        self.next += self.period;
+        let now = Instant::now();
+        if self.next <= now {
+            self.overruns += 1;
+            self.next = now + self.period;
         }
     }
 }
@@ -182,13 +259,13 @@ struct Ports<'a> {
 
 /// Computes and publishes the command answering `reading` (one that
 /// [`reading::refusal`] let through).
-fn answer(controller: &mut Controller, reading: &SensorReading, ports: &Ports<'_>, robot: usize, trace_every: u64, hops: &mut Option<Hops>) -> anyhow::Result<()> {
+fn answer(controller: &mut Controller, reading: &SensorReading, now: f64, ports: &Ports<'_>, robot: usize, trace_every: u64, hops: &mut Option<Hops>) -> anyhow::Result<()> {
     let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "reading_received");
     }
     let started = Instant::now();
-    let out = controller.step(reading);
+    let out = controller.step_at(reading, now);
     let mut diagnostics = out.diagnostics;
     let computed = Instant::now();
     diagnostics.compute_ns = computed.duration_since(started).as_nanos() as u64;

@@ -39,6 +39,12 @@ pub struct Args {
     /// World, agents and monitor in this one process, no IPC.
     #[arg(long)]
     pub in_process: bool,
+    /// How the run keeps time: lockstep (the world waits for every command; the
+    /// default), or realtime[,speed=X]: the world against the wall clock at X times real
+    /// time, each agent on its own timer at its control period (distributed only; no
+    /// --chaos).
+    #[arg(long, value_name = "CLOCK", default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
+    pub clock: enclose_common::clock::Clock,
     /// Do not time every step (by default world and agents write the hops of every step
     /// into timing/*.hlog of the run directory; enclose-monitor --latency DIR merges them).
     #[arg(long)]

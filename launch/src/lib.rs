@@ -18,6 +18,7 @@ use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::scenario::Scenario;
 use enclose_world::app::{check_fits_ipc, load_scenario, ScenarioChoice};
 use enclose_world::lockstep::{self, Fallback, RunOptions};
+use enclose_common::clock::Clock;
 use enclose_world::hops::Detail;
 use enclose_world::World;
 use std::path::{Path, PathBuf};
@@ -67,6 +68,12 @@ impl Setup {
         let scenario = load_scenario(&choice).map_err(|e| bad(e.to_string()))?;
         if !args.in_process {
             check_fits_ipc(&scenario).map_err(|e| bad(e.to_string()))?;
+        }
+        if args.clock != Clock::Lockstep && args.in_process {
+            return Err(bad(format!("--clock {} needs the distributed mode (agents on their own timers): drop --in-process", args.clock)));
+        }
+        if args.clock != Clock::Lockstep && args.chaos.is_some() {
+            return Err(bad(format!("--clock {} cannot be combined with --chaos: its kills are held at exact steps, and a real-time world is never held", args.clock)));
         }
         let n = scenario.robot_count();
         if let Some(chaos::Target::Agent(i)) = args.chaos.map(|c| c.target) {
@@ -126,6 +133,7 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
         fallback: s.fallback(),
         snapshot: None,
         timing: (!s.args.no_timing).then(|| (s.out.clone(), Detail::Steps)),
+        clock: Clock::Lockstep,
     };
     let report = lockstep::run(&mut World::new(s.scenario.clone()), &mut link, &options)?;
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");

@@ -8,6 +8,7 @@ use crate::children::Child;
 use crate::events::{wall_now, Event, EventLog};
 use crate::Setup;
 use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_common::clock::Clock;
 use enclose_world::gate::{line_channel, Gate, ToLauncher, ToWorld};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -148,14 +149,20 @@ impl<'a> Supervisor<'a> {
                 let mut cmd = Command::new(bin("enclose-world"));
                 cmd.args(["--run", &s.run, "--run-dir"]).arg(&s.out);
                 cmd.arg("--scenario").arg(s.out.join("scenario.toml"));
-                cmd.args(["--progress", "--gated", "--fallback", &s.args.fallback]);
+                cmd.args(["--progress", "--fallback", &s.args.fallback, "--clock", &s.args.clock.to_string()]);
+                // A real-time world is never held: it has no gates (chaos is refused).
+                let gated = s.args.clock == Clock::Lockstep;
+                if gated {
+                    cmd.arg("--gated");
+                }
                 if resume {
                     cmd.arg("--resume");
                 }
                 if s.args.no_timing {
                     cmd.arg("--no-timing");
                 }
-                cmd.env(TRUTH_KEY_VAR, s.key.expose()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit());
+                let pipe = || if gated { Stdio::piped() } else { Stdio::null() };
+                cmd.env(TRUTH_KEY_VAR, s.key.expose()).stdin(pipe()).stdout(pipe()).stderr(Stdio::inherit());
                 let mut child = Child::spawn(&mut cmd)?;
                 let (stdin, stdout) = child.pipes();
                 self.world = WorldProc { child, to_world: stdin, from_world: stdout.map(|o| line_channel(std::io::BufReader::new(o))) };

@@ -4,7 +4,7 @@
 use enclose_launch::inprocess::InProcessLink;
 use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::scenario::{paper_section4, Scenario};
-use enclose_world::lockstep::{self, Fallback, RunOptions};
+use enclose_world::lockstep::{self, RunOptions};
 use enclose_world::World;
 use proptest::prelude::*;
 use std::time::Duration;

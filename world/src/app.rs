@@ -9,7 +9,8 @@ use crate::transport::{IpcLink, Timeouts};
 use crate::World;
 use anyhow::Context;
 use enclose_bus::{self as ipc, TruthKey};
-use enclose_common::brief::Law;
+use enclose_common::brief::{Law, RobotBrief};
+use enclose_common::clock::Clock;
 use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
 use enclose_truth::world_to_monitor::RunAnnouncement;
@@ -101,6 +102,8 @@ pub struct Config {
     /// Hold the launcher's gates (its fault schedule) at their exact steps, reading the
     /// plan on stdin and answering on stdout ([`crate::gate`]).
     pub gated: bool,
+    /// Lockstep or real time.
+    pub clock: Clock,
 }
 
 /// How long a gated world waits for its launcher's plan or release.
@@ -116,6 +119,7 @@ fn options(c: &Config) -> RunOptions {
         fallback: c.fallback,
         snapshot: None,
         timing: c.timing.then(|| (c.run_dir.clone(), Detail::Hops)),
+        clock: c.clock,
     }
 }
 
@@ -168,7 +172,10 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
         anyhow::bail!("--snapshot-every must be a finite number of simulated seconds >= 0 (0: none), got {}", c.snapshot_every);
     }
     ipc::check_run_name(&c.run)?;
-    tracing::info!(run = %c.run, resume = c.resume, "world starting");
+    if c.clock != Clock::Lockstep && (c.resume || c.gated) {
+        anyhow::bail!("--clock {} cannot be combined with {}: a real-time world is never held or rewound", c.clock, if c.resume { "--resume" } else { "--gated" });
+    }
+    tracing::info!(run = %c.run, resume = c.resume, clock = %c.clock, "world starting");
     let (mut world, epoch, state) = if c.resume { resume(c, &scenario)? } else { fresh(c, scenario)? };
     let scenario = world.scenario().clone();
     check_fits_ipc(&scenario)?;
@@ -178,7 +185,7 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
     let node = ipc::node(&c.run, "world").context("creating the iceoryx2 node")?;
-    let plan = snapshot_plan(c, &scenario, epoch);
+    let plan = if c.clock == Clock::Lockstep { snapshot_plan(c, &scenario, epoch) } else { None };
     let announcement = RunAnnouncement {
         version: PROTOCOL_VERSION,
         run: c.run.clone(),
@@ -186,7 +193,7 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
         snapshot_every: plan.as_ref().map_or(0, |p| p.every),
         scenario_toml: scenario.to_toml(),
     };
-    let briefs: Vec<_> = (1..=scenario.robot_count()).map(|id| scenario.brief(&c.run, id)).collect();
+    let briefs: Vec<_> = (1..=scenario.robot_count()).map(|id| RobotBrief { clock: c.clock, ..scenario.brief(&c.run, id) }).collect();
     let mut link = IpcLink::create(node, &c.run, key, &announcement, &briefs, c.timeouts)?;
     if c.resume {
         link.adopt_peers(world.step());

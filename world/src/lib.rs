@@ -4,10 +4,12 @@
 //! in-process runner). [`app`] is the process itself, testable without spawning it.
 
 pub mod app;
+mod bookkeeping;
 pub mod fingerprint;
 pub mod gate;
 pub mod hops;
 pub mod lockstep;
+pub mod realtime;
 pub mod sim;
 pub mod snapshot;
 pub mod transport;

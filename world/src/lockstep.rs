@@ -3,13 +3,13 @@
 
 use crate::gate::{GateAction, Gatekeeper};
 use crate::hops::{Detail, Hop, StepClock};
+use crate::bookkeeping::{write_status, Ledger, Progress};
 use crate::sim::{Applied, World};
+use enclose_common::clock::Clock;
 use enclose_common::msg::agent_to_world::Command;
-use enclose_common::drops::DropCounts;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_truth::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_truth::world_to_monitor::{Frame, RunReport};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -51,51 +51,16 @@ pub trait Link {
     fn drain_monitor(&mut self, _step: u64) -> anyhow::Result<Flow> {
         Ok(Flow::Continue)
     }
+    /// Real time: every command received since the last call, at once (none waiting).
+    /// `Stop` on a termination signal.
+    fn poll_commands(&mut self, _out: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        anyhow::bail!("this link carries no real-time run (--clock realtime needs the distributed mode)")
+    }
     /// Takes into account, from `step` on, what the launcher did at a gate: an agent or
     /// the monitor killed (absent at once) or started again (waited for, bounded). A link
     /// that knows no processes has nothing to do.
     fn apply_gate(&mut self, _action: GateAction, _step: u64) -> anyhow::Result<Flow> {
         Ok(Flow::Continue)
-    }
-}
-
-/// Bookkeeping of fallbacks and dropped messages.
-#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
-struct Ledger {
-    open: BTreeMap<u32, Outage>,
-    closed: Vec<Outage>,
-    fallback_steps: u64,
-    dropped: DropCounts,
-}
-
-impl Ledger {
-    fn stop(&mut self, robot: u32, step: u64, reason: &str) {
-        self.fallback_steps += 1;
-        let o = self.open.entry(robot).or_insert_with(|| {
-            tracing::warn!(robot, step, reason, "robot stopped: no valid command");
-            Outage { robot, first_step: step, last_step: step, reason: reason.to_string() }
-        });
-        o.last_step = step;
-    }
-
-    /// Robot `robot`'s outage, if one is open, goes on through `step` (a step between
-    /// control instants, under the same fallback).
-    fn extend(&mut self, robot: u32, step: u64) {
-        if let Some(o) = self.open.get_mut(&robot) {
-            self.fallback_steps += 1;
-            o.last_step = step;
-        }
-    }
-
-    fn resume(&mut self, robot: u32, step: u64) {
-        if let Some(o) = self.open.remove(&robot) {
-            tracing::info!(robot, step, first = o.first_step, "robot back under its own command");
-            self.closed.push(o);
-        }
-    }
-
-    fn drop_message(&mut self, kind: &str) {
-        self.dropped.add("world", kind, 1);
     }
 }
 
@@ -179,58 +144,15 @@ pub struct RunOptions {
     /// Run directory the timing of every step goes into, as `timing/world.hlog`, and how
     /// much of a step is timed (none: no timing, no clock read).
     pub timing: Option<(PathBuf, Detail)>,
+    /// Lockstep, or real time ([`crate::realtime`]).
+    pub clock: Clock,
 }
 
 impl Default for RunOptions {
     /// A quiet run: no tracing, progress, status file, snapshot or timing; the stop
     /// fallback.
     fn default() -> Self {
-        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None }
-    }
-}
-
-/// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then
-/// rename).
-fn write_status(path: &std::path::Path, world: &World, finished: bool) {
-    let tmp = path.with_extension("tmp");
-    let state = if finished { "finished" } else { "running" };
-    if std::fs::write(&tmp, format!("{} {} {state}\n", world.step(), world.time())).is_ok() {
-        let _ = std::fs::rename(&tmp, path);
-    }
-}
-
-/// How progress is shown: in place on a terminal, else a whole line now and then (a log
-/// file or a pipe gets no carriage returns).
-#[derive(Debug, Clone, Copy)]
-struct Progress {
-    terminal: bool,
-    every: std::time::Duration,
-}
-
-impl Progress {
-    fn new() -> Self {
-        use std::io::IsTerminal;
-        let terminal = std::io::stderr().is_terminal();
-        Progress { terminal, every: std::time::Duration::from_secs(if terminal { 1 } else { 5 }) }
-    }
-
-    /// Prints one progress report.
-    fn print(&self, world: &World, first: u64, last: u64, started: Instant) {
-        let elapsed = started.elapsed().as_secs_f64();
-        let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
-        let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
-        let text = format!(
-            "  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
-            world.time(),
-            last as f64 * world.scenario().step,
-            rate,
-            left
-        );
-        if self.terminal {
-            eprint!("\r{text}");
-        } else {
-            eprintln!("{}", text.trim_end());
-        }
+        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None, clock: Clock::Lockstep }
     }
 }
 
@@ -321,6 +243,12 @@ fn run_loop(
     state: LoopState,
     mut gates: Option<&mut Gatekeeper>,
 ) -> anyhow::Result<RunReport> {
+    if let Clock::Realtime { speed } = options.clock {
+        if gates.is_some() || options.snapshot.is_some() || state != LoopState::default() {
+            anyhow::bail!("--clock realtime runs without gates, snapshots or a resume (they hold or rewind the world)");
+        }
+        return crate::realtime::run(world, link, options, speed);
+    }
     let n = world.scenario().robot_count();
     let last = world.scenario().step_count();
     let trace_every = options.trace_every;
@@ -472,6 +400,7 @@ fn run_loop(
         unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
         resumed_from,
         aborted,
+        timing: None,
     };
     link.finish(&report)?;
     Ok(report)
@@ -482,6 +411,7 @@ mod tests {
     use super::*;
     use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_truth::scenario::paper_section4;
+    use std::collections::BTreeMap;
 
     /// A link whose agents answer every reading with a command that varies with the step
     /// and the robot, robot 2's with a scripted twist.

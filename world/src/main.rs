@@ -79,6 +79,11 @@ struct Args {
     /// was killed): agents and monitor still running carry on with it.
     #[arg(long)]
     resume: bool,
+    /// How the run keeps time: lockstep (the world waits for every command), or
+    /// realtime[,speed=X] (against the wall clock at X times real time; agents on their
+    /// own timers).
+    #[arg(long, default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
+    clock: enclose_common::clock::Clock,
     /// Hold the launcher's fault schedule at exact steps: read its plan of gates on stdin,
     /// answer on stdout (enclose-launch passes this; see enclose_world::gate).
     #[arg(long)]
@@ -109,6 +114,7 @@ impl Args {
             snapshot_every: self.snapshot_every,
             resume: self.resume,
             gated: self.gated,
+            clock: self.clock,
         }
     }
 }

@@ -29,6 +29,9 @@ pub enum Applied {
     Stop,
     /// The alternative fallback: keep the robot's last valid inputs `(v, omega)`.
     Hold { v: f64, omega: f64 },
+    /// Real time, before the robot's first command took effect: it stands still
+    /// (`v = omega = 0`), which is no fallback.
+    Awaiting,
 }
 
 impl Applied {
@@ -36,7 +39,7 @@ impl Applied {
     pub fn inputs(&self) -> (f64, f64) {
         match *self {
             Applied::Command(c) => (c.v, c.omega),
-            Applied::Stop => (0.0, 0.0),
+            Applied::Stop | Applied::Awaiting => (0.0, 0.0),
             Applied::Hold { v, omega } => (v, omega),
         }
     }
@@ -314,7 +317,8 @@ impl World {
             let (v, omega) = a.inputs();
             let (fallback, diagnostics) = match a {
                 Applied::Command(c) => (0, c.diagnostics),
-                _ => (1, Diagnostics::default()),
+                Applied::Awaiting => (0, Diagnostics::default()),
+                Applied::Stop | Applied::Hold { .. } => (1, Diagnostics::default()),
             };
             RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
         }));

@@ -67,6 +67,8 @@ pub struct IpcLink {
     /// Whether the monitor is known to be gone (frames are then not sent).
     monitor_absent: bool,
     frames_unmonitored: u64,
+    /// Real time: calls of [`Link::poll_commands`] so far.
+    polls: u64,
 }
 
 fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
@@ -179,6 +181,7 @@ impl IpcLink {
             absent: vec![false; n],
             monitor_absent: false,
             frames_unmonitored: 0,
+            polls: 0,
         })
     }
 
@@ -379,6 +382,21 @@ impl Link for IpcLink {
                 return Ok(Flow::Stop);
             }
         }
+    }
+
+    fn poll_commands(&mut self, out: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        if bus::termination_requested() {
+            return Ok(Flow::Stop);
+        }
+        self.polls += 1;
+        if self.polls.is_multiple_of(ANNOUNCE_EVERY) {
+            // Hands the briefs and announcement (history) to agents that (re)joined.
+            self.hand_over_history()?;
+        }
+        while let Some(sample) = self.commands.receive()? {
+            out.push(*sample.payload());
+        }
+        Ok(Flow::Continue)
     }
 
     fn drain_monitor(&mut self, step: u64) -> anyhow::Result<Flow> {

@@ -1,0 +1,95 @@
+//! Bookkeeping both world loops share: the ledger of fallbacks and dropped messages, the
+//! status file, the progress line.
+
+use crate::sim::World;
+use enclose_common::drops::DropCounts;
+use enclose_truth::world_to_monitor::Outage;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// Bookkeeping of fallbacks and dropped messages.
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Ledger {
+    pub(crate) open: BTreeMap<u32, Outage>,
+    pub(crate) closed: Vec<Outage>,
+    pub(crate) fallback_steps: u64,
+    pub(crate) dropped: DropCounts,
+}
+
+impl Ledger {
+    pub(crate) fn stop(&mut self, robot: u32, step: u64, reason: &str) {
+        self.fallback_steps += 1;
+        let o = self.open.entry(robot).or_insert_with(|| {
+            tracing::warn!(robot, step, reason, "robot stopped: no valid command");
+            Outage { robot, first_step: step, last_step: step, reason: reason.to_string() }
+        });
+        o.last_step = step;
+    }
+
+    /// Robot `robot`'s outage, if one is open, goes on through `step` (a step between
+    /// control instants, under the same fallback).
+    pub(crate) fn extend(&mut self, robot: u32, step: u64) {
+        if let Some(o) = self.open.get_mut(&robot) {
+            self.fallback_steps += 1;
+            o.last_step = step;
+        }
+    }
+
+    pub(crate) fn resume(&mut self, robot: u32, step: u64) {
+        if let Some(o) = self.open.remove(&robot) {
+            tracing::info!(robot, step, first = o.first_step, "robot back under its own command");
+            self.closed.push(o);
+        }
+    }
+
+    pub(crate) fn drop_message(&mut self, kind: &str) {
+        self.dropped.add("world", kind, 1);
+    }
+}
+
+/// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then
+/// rename).
+pub(crate) fn write_status(path: &std::path::Path, world: &World, finished: bool) {
+    let tmp = path.with_extension("tmp");
+    let state = if finished { "finished" } else { "running" };
+    if std::fs::write(&tmp, format!("{} {} {state}\n", world.step(), world.time())).is_ok() {
+        let _ = std::fs::rename(&tmp, path);
+    }
+}
+
+/// How progress is shown: in place on a terminal, else a whole line now and then (a log
+/// file or a pipe gets no carriage returns).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Progress {
+    pub(crate) terminal: bool,
+    pub(crate) every: std::time::Duration,
+}
+
+impl Progress {
+    pub(crate) fn new() -> Self {
+        use std::io::IsTerminal;
+        let terminal = std::io::stderr().is_terminal();
+        Progress { terminal, every: std::time::Duration::from_secs(if terminal { 1 } else { 5 }) }
+    }
+
+    /// Prints one progress report.
+    pub(crate) fn print(&self, world: &World, first: u64, last: u64, started: Instant) {
+        let elapsed = started.elapsed().as_secs_f64();
+        let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
+        let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
+        let text = format!(
+            "  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
+            world.time(),
+            last as f64 * world.scenario().step,
+            rate,
+            left
+        );
+        if self.terminal {
+            eprint!("\r{text}");
+        } else {
+            eprintln!("{}", text.trim_end());
+        }
+    }
+}
+

@@ -1,0 +1,404 @@
+//! The real-time loop (`--clock realtime[,speed=X]`): the world integrates against the
+//! wall clock at X times real time and never waits for an agent. At each control instant
+//! it senses and publishes every robot's reading; a command takes effect at the step its
+//! arrival falls in (zero-order hold until the next one); a robot whose commands stop
+//! coming gets the fallback after [`WATCHDOG_PERIODS`] control periods. Every step is
+//! still integrated exactly and sent to the monitor.
+//!
+//! The world sleeps between control instants (a plain `thread::sleep`: a high-resolution
+//! timer, where an iceoryx2 listener's timed wait rounds up to the kernel's tick, 4 ms
+//! here) and integrates the steps due at each wake. A command is on its robot the moment
+//! it is published in shared memory, so its arrival is its publish stamp on the
+//! machine's one clock, not the moment the world looks.
+//!
+//! Measured (in the report's `timing`): per robot the sensor-to-actuation latency (the
+//! reading's sampling to its command taking effect), deadline misses (a control period
+//! with no fresh command) and stale commands; the world's lateness at its control
+//! instants against the wall-clock schedule (its tick jitter).
+
+use crate::bookkeeping::{write_status, Ledger, Progress};
+use crate::hops::{Hop, StepClock};
+use crate::lockstep::{Fallback, Flow, Link, RunOptions};
+use crate::sim::{Applied, World};
+use enclose_common::msg::agent_to_world::Command;
+use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_truth::world_to_monitor::{Quantiles, RealtimeTiming, RobotTiming, RunReport};
+use hdrhistogram::Histogram;
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Control periods without a fresh command after which a robot gets the fallback (its
+/// motor watchdog).
+pub const WATCHDOG_PERIODS: u64 = 5;
+
+/// Control instants whose publish time is kept for the latency of late commands.
+const PUBLISHED_KEPT: usize = 4096;
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 3_600_000_000_000, 3).expect("valid bounds")
+}
+
+fn quantiles(h: &Histogram<u64>) -> Quantiles {
+    let ms = |ns: u64| ns as f64 / 1e6;
+    if h.is_empty() {
+        return Quantiles::default();
+    }
+    Quantiles { count: h.len(), p50: ms(h.value_at_quantile(0.5)), p99: ms(h.value_at_quantile(0.99)), max: ms(h.max()) }
+}
+
+/// A command that arrived, waiting for the step its arrival falls in.
+#[derive(Debug, Clone, Copy)]
+struct Arrived {
+    effective: u64,
+    command: Command,
+    at: Instant,
+}
+
+/// One robot's actuation and its measurements.
+struct Actuator {
+    pending: VecDeque<Arrived>,
+    /// Reading step of the newest command accepted (pending or applied).
+    newest: Option<u64>,
+    /// Step the last command took effect.
+    last_fresh: Option<u64>,
+    fresh_in_period: bool,
+    applied: u64,
+    latency: Histogram<u64>,
+    latency_wall: Histogram<u64>,
+    misses: u64,
+    periods: u64,
+    stale: u64,
+    first: Option<u64>,
+}
+
+impl Actuator {
+    fn new() -> Self {
+        Self {
+            pending: VecDeque::new(),
+            newest: None,
+            last_fresh: None,
+            fresh_in_period: false,
+            applied: 0,
+            latency: histogram(),
+            latency_wall: histogram(),
+            misses: 0,
+            periods: 0,
+            stale: 0,
+            first: None,
+        }
+    }
+}
+
+/// The wall-clock schedule: step `k` is due `k dt / speed` after the start.
+struct Schedule {
+    start: Instant,
+    /// `start` on the system clock that stamps commands (ns since the Unix epoch).
+    start_wall_ns: u64,
+    /// Wall seconds per step.
+    per_step: f64,
+}
+
+impl Schedule {
+    /// The schedule of a run whose step `first` is due now.
+    fn new(first: u64, per_step: f64) -> Self {
+        let (now, wall) = (Instant::now(), enclose_common::logging::wall_ns());
+        let behind = Duration::from_secs_f64(first as f64 * per_step);
+        Self { start: now - behind, start_wall_ns: wall.saturating_sub(behind.as_nanos() as u64), per_step }
+    }
+
+    /// When a command stamped `sent_ns` reached its robot: its publish stamp, never
+    /// before the start nor after `received` (when the world took it).
+    fn arrival(&self, sent_ns: u64, received: Instant) -> Instant {
+        (self.start + Duration::from_nanos(sent_ns.saturating_sub(self.start_wall_ns))).min(received)
+    }
+
+    fn due(&self, step: u64) -> Instant {
+        self.start + Duration::from_secs_f64(step as f64 * self.per_step)
+    }
+
+    /// The step the instant `at` falls in (the first not due before it).
+    fn step_at(&self, at: Instant) -> u64 {
+        (at.saturating_duration_since(self.start).as_secs_f64() / self.per_step).ceil() as u64
+    }
+
+    /// The last step due by `at`.
+    fn due_by(&self, at: Instant) -> u64 {
+        (at.saturating_duration_since(self.start).as_secs_f64() / self.per_step).floor() as u64
+    }
+}
+
+/// Everything the loop keeps besides the world.
+struct Loop<'a> {
+    options: &'a RunOptions,
+    schedule: Schedule,
+    robots: Vec<Actuator>,
+    applied: Vec<Applied>,
+    last_valid: Vec<Option<(f64, f64, u64)>>,
+    ledger: Ledger,
+    /// (control step, wall instant of its readings' publish), oldest first.
+    published: VecDeque<(u64, Instant)>,
+    lateness: Histogram<u64>,
+    inbox: Vec<Command>,
+    readings: Vec<SensorReading>,
+    period_steps: u64,
+    dt: f64,
+}
+
+impl Loop<'_> {
+    /// Takes in the commands that arrived, each effective from the step its arrival falls
+    /// in (never before the current step).
+    fn take_in(&mut self, link: &mut dyn Link, world: &World) -> anyhow::Result<Flow> {
+        self.inbox.clear();
+        let flow = link.poll_commands(&mut self.inbox)?;
+        let now = Instant::now();
+        let n = self.robots.len();
+        for c in std::mem::take(&mut self.inbox) {
+            let robot = c.robot;
+            if !(1..=n as u32).contains(&robot) {
+                self.ledger.drop_message("unknown_robot");
+                continue;
+            }
+            // Everything but the step is checked as in lockstep; the step must be a
+            // control instant published, newer than the robot's last accepted answer.
+            if let Some(kind) = c.refusal(robot, c.step) {
+                self.ledger.drop_message(kind);
+                continue;
+            }
+            let published = self.published.back().is_some_and(|&(k, _)| c.step <= k) && c.step.is_multiple_of(self.period_steps);
+            let a = &mut self.robots[robot as usize - 1];
+            if !published {
+                self.ledger.drop_message("wrong_step");
+            } else if a.newest.is_some_and(|k| c.step <= k) {
+                a.stale += 1;
+                self.ledger.drop_message("stale_command");
+            } else {
+                a.newest = Some(c.step);
+                let at = self.schedule.arrival(c.sent_ns, now);
+                // Never before the first step not yet integrated.
+                let effective = self.schedule.step_at(at).max(world.step());
+                a.pending.push_back(Arrived { effective, command: c, at });
+            }
+        }
+        Ok(flow)
+    }
+
+    /// The wall instant robot readings of control step `k` were published, if still kept.
+    fn published_at(&self, k: u64) -> Option<Instant> {
+        let i = self.published.binary_search_by_key(&k, |&(s, _)| s).ok()?;
+        Some(self.published[i].1)
+    }
+
+    /// What each robot gets over step `step`: a command whose arrival falls in it, the
+    /// one held, or, past the watchdog, the fallback.
+    fn actuate(&mut self, world: &World, step: u64) {
+        let watchdog = WATCHDOG_PERIODS * self.period_steps;
+        for i in 0..self.robots.len() {
+            let robot = (i + 1) as u32;
+            let mut newest = None;
+            while self.robots[i].pending.front().is_some_and(|p| p.effective <= step) {
+                newest = self.robots[i].pending.pop_front();
+            }
+            if let Some(p) = newest {
+                let sampled = self.published_at(p.command.step);
+                let a = &mut self.robots[i];
+                a.applied += 1;
+                a.last_fresh = Some(step);
+                a.fresh_in_period = true;
+                a.first.get_or_insert(step);
+                a.latency.saturating_record(((step - p.command.step) as f64 * self.dt * 1e9) as u64 + 1);
+                if let Some(at) = sampled {
+                    a.latency_wall.saturating_record(p.at.saturating_duration_since(at).as_nanos() as u64 + 1);
+                }
+                self.ledger.resume(robot, step);
+                let c = world.saturate(i + 1, p.command);
+                self.last_valid[i] = Some((c.v, c.omega, step));
+                self.applied[i] = Applied::Command(c);
+            } else if self.robots[i].last_fresh.is_some_and(|f| step - f > watchdog) {
+                self.ledger.stop(robot, step, "deadline");
+                self.applied[i] = fallback(self.options.fallback, self.last_valid[i], step, self.dt);
+            }
+        }
+    }
+
+    /// A control instant: deadline misses counted, every reading published.
+    fn control_instant(&mut self, world: &mut World, link: &mut dyn Link, clock: &mut StepClock, step: u64) -> anyhow::Result<Flow> {
+        if step > 0 {
+            for a in self.robots.iter_mut().filter(|a| a.first.is_some()) {
+                a.periods += 1;
+                a.misses += u64::from(!a.fresh_in_period);
+                a.fresh_in_period = false;
+            }
+        }
+        world.sense_all(&mut self.readings);
+        clock.lap(Hop::Sense);
+        let flow = link.send_readings(&self.readings)?;
+        clock.lap(Hop::ReadingsOut);
+        let now = Instant::now();
+        self.lateness.saturating_record(now.saturating_duration_since(self.schedule.due(step)).as_nanos() as u64 + 1);
+        if self.published.len() == PUBLISHED_KEPT {
+            self.published.pop_front();
+        }
+        self.published.push_back((step, now));
+        Ok(flow)
+    }
+
+    fn timing(&self, speed: f64, control_period: f64) -> RealtimeTiming {
+        let mut all = histogram();
+        for a in &self.robots {
+            let _ = all.add(&a.latency);
+        }
+        let mut latency_histogram = Vec::new();
+        if !all.is_empty() {
+            // Bins of a tenth of the control period, up to the largest latency.
+            let bin = ((control_period * 1e9 / 10.0) as u64).max(1);
+            latency_histogram = all
+                .iter_linear(bin)
+                .map(|v| (v.value_iterated_to() as f64 / 1e6, v.count_since_last_iteration()))
+                .collect();
+        }
+        RealtimeTiming {
+            speed,
+            control_period,
+            watchdog_periods: WATCHDOG_PERIODS,
+            tick_lateness_ms: quantiles(&self.lateness),
+            latency_ms: quantiles(&all),
+            robots: self
+                .robots
+                .iter()
+                .enumerate()
+                .map(|(i, a)| RobotTiming {
+                    robot: (i + 1) as u32,
+                    commands_applied: a.applied,
+                    latency_ms: quantiles(&a.latency),
+                    latency_wall_ms: quantiles(&a.latency_wall),
+                    deadline_misses: a.misses,
+                    periods: a.periods,
+                    stale_commands: a.stale,
+                    first_command_s: a.first.map(|k| k as f64 * self.dt),
+                })
+                .collect(),
+            latency_histogram,
+        }
+    }
+}
+
+/// The fallback for a robot past its watchdog.
+fn fallback(policy: Fallback, last: Option<(f64, f64, u64)>, step: u64, dt: f64) -> Applied {
+    match (policy, last) {
+        (Fallback::Hold { limit }, Some((v, omega, at))) if step.saturating_sub(at) <= (limit / dt).round() as u64 => Applied::Hold { v, omega },
+        _ => Applied::Stop,
+    }
+}
+
+/// Runs the scenario against the wall clock at `speed` times real time, from the world's
+/// current step; returns the report (also handed to [`Link::finish`]).
+pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: f64) -> anyhow::Result<RunReport> {
+    let s = world.scenario().clone();
+    let n = s.robot_count();
+    let last = s.step_count();
+    let first_step = world.step();
+    let started = Instant::now();
+    let per_step = s.step / speed;
+    let mut lp = Loop {
+        options,
+        schedule: Schedule::new(first_step, per_step),
+        robots: (0..n).map(|_| Actuator::new()).collect(),
+        // Until its first command a robot stands still: not a fallback.
+        applied: vec![Applied::Awaiting; n],
+        last_valid: vec![None; n],
+        ledger: Ledger::default(),
+        published: VecDeque::with_capacity(PUBLISHED_KEPT),
+        lateness: histogram(),
+        inbox: Vec::with_capacity(4 * n),
+        readings: Vec::with_capacity(n),
+        period_steps: s.steps_per_control(),
+        dt: s.step,
+    };
+    let mut clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
+    let mut frame = world.frame(&lp.applied);
+    let (progress, mut last_print, mut last_status) = (Progress::new(), started, started);
+    let mut aborted = None;
+    'run: loop {
+        if lp.take_in(link, world)? == Flow::Stop {
+            break;
+        }
+        // Through the control instant due next, if it is due (a late wake catches up one
+        // control period at a time, taking in commands in between).
+        let instant = world.step().next_multiple_of(lp.period_steps).min(last);
+        let due = lp.schedule.due_by(Instant::now()).min(instant);
+        while world.step() <= due {
+            let step = world.step();
+            clock.start_step();
+            lp.actuate(world, step);
+            if s.is_control_step(step) && lp.control_instant(world, link, &mut clock, step)? == Flow::Stop {
+                break 'run;
+            }
+            if let Some(why) = world.wild_inputs(&lp.applied) {
+                tracing::error!(step, "{why}: the run is stopped");
+                aborted = Some(why);
+            }
+            clock.lap(Hop::Checks);
+            world.frame_into(&lp.applied, &mut frame);
+            if link.send_frame(&frame)? == Flow::Stop || aborted.is_some() {
+                break 'run;
+            }
+            clock.lap(Hop::FrameOut);
+            if step >= last {
+                clock.end_step();
+                break 'run;
+            }
+            world.advance(&lp.applied);
+            clock.lap(Hop::Integrate);
+            clock.end_step();
+            if let Some(why) = world.wild_state() {
+                tracing::error!(step = world.step(), "{why}: the run is stopped");
+                aborted = Some(why);
+                break 'run;
+            }
+        }
+        if let Some(path) = options.status_file.as_deref() {
+            if last_status.elapsed() >= Duration::from_millis(50) {
+                last_status = Instant::now();
+                write_status(path, world, false);
+            }
+        }
+        if options.progress && last_print.elapsed() >= progress.every {
+            last_print = Instant::now();
+            progress.print(world, first_step, last, started);
+        }
+        // Sleep until the next control instant is due (in slices, to notice a signal).
+        let next = world.step().next_multiple_of(lp.period_steps).min(last);
+        let wait = lp.schedule.due(next).saturating_duration_since(Instant::now());
+        std::thread::sleep(wait.min(Duration::from_millis(50)));
+    }
+    if options.progress {
+        progress.print(world, first_step, last, started);
+        if progress.terminal {
+            eprintln!();
+        }
+    }
+    if let Some(path) = options.status_file.as_deref() {
+        write_status(path, world, true);
+    }
+    if let Some(path) = clock.write()? {
+        tracing::info!(path = %path.display(), "timing of every step written");
+    }
+    let timing = lp.timing(speed, s.hold());
+    let mut outages = lp.ledger.closed;
+    outages.extend(lp.ledger.open.into_values());
+    let report = RunReport {
+        steps: world.step(),
+        fingerprint: world.fingerprint(),
+        mode: options.mode.clone(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        fallback_steps: lp.ledger.fallback_steps,
+        outages,
+        dropped: lp.ledger.dropped.kinds(),
+        unmonitored_frames: link.unmonitored_frames(),
+        resumed_from: Vec::new(),
+        aborted,
+        timing: Some(timing),
+    };
+    link.finish(&report)?;
+    Ok(report)
+}
