@@ -158,6 +158,7 @@ impl Monitor {
             distance_bounds: (-db.lower, db.upper),
             angle_bounds: (-ab.lower, ab.upper),
             samples: Vec::new(),
+            latency: None,
         };
         let mut checker = Checker::new(scenario);
         let plot = if resumed.is_some() { replot(&record_path, &mut checker, plot, every.2) } else { plot };
@@ -309,6 +310,7 @@ impl Monitor {
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
         std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
         let plots = self.dir.join("plots");
+        self.plot.latency = report.timing.as_ref().and_then(plots::LatencyPlot::of);
         match render_bounded(plots.clone(), std::mem::take(&mut self.plot), RENDER_LIMIT, enclose_bus::termination_requested) {
             Ok(Ok(_)) => {}
             Ok(Err(e)) => return Err(MonitorError::Plot(format!("{e:#}"))),

@@ -16,6 +16,44 @@ fn extreme(v: &Value, key: &str, unit: &str) -> String {
     }
 }
 
+/// p50 / p99 / max of a quantiles object (ms).
+fn quantiles(q: &Value) -> String {
+    let f = |k: &str| q[k].as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+    format!("p50 {} / p99 {} / max {} ms", f("p50"), f("p99"), f("max"))
+}
+
+/// The lines of a real-time run's `timing`.
+fn timing_lines(s: &mut String, t: &Value) {
+    let robots = t["robots"].as_array().map_or(&[][..], Vec::as_slice);
+    let sum = |k: &str| robots.iter().filter_map(|r| r[k].as_u64()).sum::<u64>();
+    let (misses, periods) = (sum("deadline_misses"), sum("periods"));
+    let share = if periods > 0 { 100.0 * misses as f64 / periods as f64 } else { 0.0 };
+    let _ = writeln!(
+        s,
+        "real time at speed {} (control period {} s): sensor-to-actuation latency {} (simulated)",
+        t["speed"],
+        t["control_period"],
+        quantiles(&t["latency_ms"])
+    );
+    let _ = writeln!(
+        s,
+        "  deadline misses {misses} of {periods} robot-periods ({share:.1}%), stale commands {}; world tick lateness {} (wall)",
+        sum("stale_commands"),
+        quantiles(&t["tick_lateness_ms"])
+    );
+    for r in robots {
+        let _ = writeln!(
+            s,
+            "  robot {}: {} commands, latency {}, wall {}, misses {}",
+            r["robot"],
+            r["commands_applied"],
+            quantiles(&r["latency_ms"]),
+            quantiles(&r["latency_wall_ms"]),
+            r["deadline_misses"]
+        );
+    }
+}
+
 /// Renders `summary.json` of `dir` as text; returns it with whether the verdict is "pass".
 pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let path = dir.join("summary.json");
@@ -96,6 +134,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         steps("guard_steps"),
         steps("proximity_overflow_steps")
     );
+    if let Some(t) = v.get("timing").filter(|t| t.is_object()) {
+        timing_lines(&mut s, t);
+    }
     if let Some(faults) = v["faults"].as_array().filter(|f| !f.is_empty()) {
         let _ = writeln!(s, "faults (from ground truth): {} outage(s)", faults.len());
         for f in faults.iter().take(12) {
@@ -146,5 +187,29 @@ mod tests {
         assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
+    }
+
+    #[test]
+    fn a_real_time_run_shows_latency_misses_and_tick_lateness() {
+        let dir = tempfile::tempdir().unwrap();
+        let q = |p50: f64, p99: f64, max: f64| serde_json::json!({ "count": 10, "p50": p50, "p99": p99, "max": max });
+        let robot = |i: u32, misses: u64| serde_json::json!({
+            "robot": i, "commands_applied": 990, "latency_ms": q(6.0, 9.0, 12.0), "latency_wall_ms": q(1.5, 2.3, 3.0),
+            "deadline_misses": misses, "periods": 1000, "stale_commands": 0, "first_command_s": 0.01 });
+        let v = serde_json::json!({
+            "scenario": "s", "mode": "distributed", "n": 2, "steps": 10, "verdict": "pass", "violations": {},
+            "timing": { "speed": 4.0, "control_period": 0.01, "watchdog_periods": 5, "tick_lateness_ms": q(0.2, 0.5, 5.8),
+                        "latency_ms": q(6.4, 10.9, 24.8), "robots": [robot(1, 10), robot(2, 30)], "latency_histogram": [] },
+        });
+        std::fs::write(dir.path().join("summary.json"), v.to_string()).unwrap();
+        let text = summary_text(dir.path()).unwrap().0;
+        for line in [
+            "real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50 6.40 / p99 10.90 / max 24.80 ms (simulated)",
+            "deadline misses 40 of 2000 robot-periods (2.0%), stale commands 0; world tick lateness p50 0.20 / p99 0.50 / max 5.80 ms (wall)",
+            "robot 2: 990 commands, latency p50 6.00 / p99 9.00 / max 12.00 ms, wall p50 1.50 / p99 2.30 / max 3.00 ms, misses 30",
+        ] {
+            assert!(text.contains(line), "{line:?} not in\n{text}");
+        }
+        assert!(!shown(0).contains("real time"), "a lockstep run has no timing lines");
     }
 }

@@ -3,7 +3,7 @@
 use crate::checks::RobotMargins;
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
-use enclose_truth::world_to_monitor::{Frame, Outage, RunReport};
+use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport};
 use enclose_truth::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -169,6 +169,9 @@ pub struct Summary {
     /// Why the world stopped the run because it went numerically wild, if it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub aborted: Option<String>,
+    /// A real-time run's latency, deadline misses and tick jitter (absent in lockstep).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timing: Option<RealtimeTiming>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
@@ -404,6 +407,7 @@ impl SummaryBuilder {
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
             aborted: report.aborted.clone(),
+            timing: report.timing.clone(),
             verdict: verdict.to_string(),
         }
     }

@@ -125,6 +125,60 @@ pub struct RunReport {
     /// Why the world stopped the run early because it went numerically wild (a robot,
     /// a step, a quantity), if it did.
     pub aborted: Option<String>,
+    /// What a real-time run measured (none in lockstep).
+    pub timing: Option<RealtimeTiming>,
+}
+
+/// p50, p99 and the largest of a set of durations (ms).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quantiles {
+    pub count: u64,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// One robot's timing in a real-time run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotTiming {
+    pub robot: u32,
+    /// Commands the world applied (each answering a newer reading than the last).
+    pub commands_applied: u64,
+    /// Sensor-to-actuation latency in simulated ms: the reading's sampling step to the
+    /// step its command took effect.
+    pub latency_ms: Quantiles,
+    /// The same in wall ms: the reading's publish to the command's application.
+    pub latency_wall_ms: Quantiles,
+    /// Control periods that ended with no fresh command applied in them.
+    pub deadline_misses: u64,
+    /// Control periods of the run (the first one, before any command, not counted).
+    pub periods: u64,
+    /// Commands that came after a newer one of the same robot (dropped as stale).
+    pub stale_commands: u64,
+    /// Simulated time the robot's first command took effect (s); until then it stood
+    /// still (not a fallback).
+    pub first_command_s: Option<f64>,
+}
+
+/// What a real-time run measured: per robot, its latency and deadline misses; the
+/// world's lateness at its control instants; the latency distribution for the plot.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeTiming {
+    /// `--clock realtime,speed=X`: the X.
+    pub speed: f64,
+    /// The agents' control period (simulated s).
+    pub control_period: f64,
+    /// Control periods without a fresh command after which the world applies its
+    /// fallback to a robot (its motor watchdog).
+    pub watchdog_periods: u64,
+    /// The world's tick jitter: how late (wall ms) it sensed at each control instant
+    /// against the wall-clock schedule.
+    pub tick_lateness_ms: Quantiles,
+    /// Every robot's latency together (simulated ms).
+    pub latency_ms: Quantiles,
+    pub robots: Vec<RobotTiming>,
+    /// Latency histogram of all robots (simulated ms): `(upper bound of the bin, count)`.
+    pub latency_histogram: Vec<(f64, u64)>,
 }
 
 mod diag_serde {

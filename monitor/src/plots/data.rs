@@ -35,6 +35,36 @@ pub struct PlotData {
     /// Hard angle-error bounds (13): `(-e_alpha_lo, e_alpha_hi)` (rad), of robot 1.
     pub angle_bounds: (f64, f64),
     pub samples: Vec<PlotSample>,
+    /// A real-time run's latency distribution (none in lockstep: no latency figure).
+    pub latency: Option<LatencyPlot>,
+}
+
+/// The latency histogram of a real-time run and what is marked on it (simulated ms).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LatencyPlot {
+    pub speed: f64,
+    pub control_period_ms: f64,
+    /// Width of a bin.
+    pub bin_ms: f64,
+    /// `(upper bound of the bin, commands)`.
+    pub bins: Vec<(f64, u64)>,
+    pub p50: f64,
+    pub p99: f64,
+}
+
+impl LatencyPlot {
+    /// From a run report's timing, if it has any latency.
+    pub fn of(t: &enclose_truth::world_to_monitor::RealtimeTiming) -> Option<Self> {
+        let bin_ms = t.control_period * 1e3 / 10.0;
+        (!t.latency_histogram.is_empty()).then(|| Self {
+            speed: t.speed,
+            control_period_ms: t.control_period * 1e3,
+            bin_ms,
+            bins: t.latency_histogram.clone(),
+            p50: t.latency_ms.p50,
+            p99: t.latency_ms.p99,
+        })
+    }
 }
 
 impl PlotData {

@@ -1,7 +1,8 @@
-//! The paper's Figures 2-4 from a run, as SVG (and PNG where text renders).
+//! The paper's Figures 2-4 from a run, as SVG (and PNG where text renders); for a
+//! real-time run also its latency histogram.
 
 mod data;
 mod render;
 
-pub use data::PlotData;
+pub use data::{LatencyPlot, PlotData};
 pub use render::render_all;

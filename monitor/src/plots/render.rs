@@ -8,6 +8,7 @@
 mod chart;
 mod fig2;
 mod fig34;
+mod latency;
 mod series;
 
 use super::PlotData;
@@ -38,6 +39,9 @@ pub fn render_all(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = write::<fig2::Trajectories>(dir, data)?;
     files.extend(write::<fig34::Errors>(dir, data)?);
     files.extend(write::<fig34::Inputs>(dir, data)?);
+    if data.latency.is_some() {
+        files.extend(write::<latency::Latency>(dir, data)?);
+    }
     Ok(files)
 }
 
@@ -72,7 +76,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plots::data::PlotSample;
+    use crate::plots::data::{LatencyPlot, PlotSample};
 
     /// Three robots circling a moving target, one obstacle passing by, start-up spikes.
     fn synthetic() -> PlotData {
@@ -97,7 +101,7 @@ mod tests {
                 }
             })
             .collect();
-        PlotData { title: "synthetic".into(), leader: 1, distance_bounds: (-1.5, 1.2), angle_bounds: (-0.8, 0.8), samples }
+        PlotData { title: "synthetic".into(), leader: 1, distance_bounds: (-1.5, 1.2), angle_bounds: (-0.8, 0.8), samples, latency: None }
     }
 
     #[test]
@@ -115,12 +119,26 @@ mod tests {
             assert!(svg.contains("robot 3"), "{name}.svg lacks its legend");
         }
         let empty = render_all(&dir.path().join("empty"), &PlotData::default()).unwrap();
-        assert_eq!(empty.len(), 6);
         assert_eq!(empty.len(), 6, "a run without samples still gets (empty) figures");
         // To look at the figures: ENCLOSE_KEEP_PLOTS=/some/dir cargo test -p enclose-monitor plots
         if let Ok(keep) = std::env::var("ENCLOSE_KEEP_PLOTS") {
             render_all(Path::new(&keep), &synthetic()).unwrap();
         }
+    }
+
+    #[test]
+    fn a_real_time_run_gets_its_latency_histogram() {
+        let mut data = synthetic();
+        let bins = (1..=30).map(|k| (k as f64, (100.0 * (-(k as f64 - 8.0).powi(2) / 10.0).exp()) as u64)).collect();
+        data.latency = Some(LatencyPlot { speed: 4.0, control_period_ms: 10.0, bin_ms: 1.0, bins, p50: 8.0, p99: 14.0 });
+        let dir = tempfile::tempdir().unwrap();
+        let files = render_all(dir.path(), &data).unwrap();
+        assert_eq!(files.len(), 8);
+        let svg = std::fs::read_to_string(dir.path().join("latency.svg")).unwrap();
+        for text in ["speed 4", "p50 8.00 ms", "p99 14.00 ms", "control period 10.0 ms", "simulated ms"] {
+            assert!(svg.contains(text), "latency.svg lacks {text:?}");
+        }
+        assert!(svg.matches("<rect").count() >= 25, "one bar per non-empty bin");
     }
 
     #[test]

@@ -1,0 +1,88 @@
+//! End-to-end: a short real-time run (`--clock realtime,speed=4`) through the launcher.
+//! What it asserts is the shape of the timing report and the relations that must hold
+//! between its figures, never an absolute time: the machine (and the tests beside this
+//! one) decide how fast a wall second goes.
+
+use enclose_tests::{bin, run_bounded, summary, unique_run};
+use std::process::Command;
+use std::time::Duration;
+
+const DURATION: f64 = 4.0;
+const CONTROL_PERIOD: f64 = 0.01;
+
+fn quantiles(q: &serde_json::Value, what: &str) -> (u64, f64, f64, f64) {
+    let f = |k: &str| q[k].as_f64().unwrap_or_else(|| panic!("{what}.{k} missing in {q}"));
+    let count = q["count"].as_u64().unwrap_or_else(|| panic!("{what}.count missing"));
+    let (p50, p99, max) = (f("p50"), f("p99"), f("max"));
+    assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{what}: p50 {p50} <= p99 {p99} <= max {max}");
+    (count, p50, p99, max)
+}
+
+#[test]
+fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cmd = Command::new(bin("enclose-launch"));
+    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run("rt")])
+        .args(["--duration", &DURATION.to_string(), "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
+        .arg(dir.path());
+    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(dir.path());
+    assert_eq!(s["mode"], "distributed");
+    assert_eq!(s["steps"], 40_000);
+    assert_eq!(s["frames_seen"], 40_001, "every step integrated and checked");
+    let t = &s["timing"];
+    assert_eq!(t["speed"], 4.0);
+    assert_eq!(t["control_period"], CONTROL_PERIOD);
+    let periods = (DURATION / CONTROL_PERIOD) as u64;
+    let (ticks, _, _, late_max) = quantiles(&t["tick_lateness_ms"], "tick_lateness_ms");
+    assert_eq!(ticks, periods + 1, "the world's lateness at every control instant");
+    let mut applied_all = 0;
+    for r in t["robots"].as_array().expect("timing.robots") {
+        let what = format!("robot {}", r["robot"]);
+        let applied = r["commands_applied"].as_u64().unwrap();
+        let (count, p50, _, _) = quantiles(&r["latency_ms"], &format!("{what} latency_ms"));
+        let (wall_count, wall_p50, _, _) = quantiles(&r["latency_wall_ms"], &format!("{what} latency_wall_ms"));
+        assert_eq!(count, applied, "{what}: one latency per command applied");
+        assert!(wall_count <= applied, "{what}: a wall latency per applied command whose reading is still known");
+        // The simulated latency is the wall latency at speed 4 rounded up to a step (0.1
+        // ms), later by at most the world's lateness (it takes a command in at its wake).
+        assert!(p50 >= 4.0 * wall_p50 - 0.01, "{what}: simulated p50 {p50} ms against wall p50 {wall_p50} ms");
+        assert!(p50 <= 4.0 * (wall_p50 + late_max) + 0.11, "{what}: simulated p50 {p50} ms, wall p50 {wall_p50} ms, lateness {late_max} ms");
+        let robot_periods = r["periods"].as_u64().unwrap();
+        assert!(robot_periods <= periods && robot_periods + 10 >= periods, "{what}: {robot_periods} periods of {periods}");
+        let misses = r["deadline_misses"].as_u64().unwrap();
+        assert!(misses <= robot_periods, "{what}: {misses} misses in {robot_periods} periods");
+        // A command per period at most, bar the odd one whose arrival shares a period.
+        assert!(applied <= robot_periods + misses + 1, "{what}: {applied} commands in {robot_periods} periods");
+        assert!(r["first_command_s"].as_f64().unwrap() < 1.0, "{what} answered in its first simulated second");
+        applied_all += applied;
+    }
+    assert_eq!(t["robots"].as_array().unwrap().len(), 5);
+    let (count, ..) = quantiles(&t["latency_ms"], "latency_ms");
+    assert_eq!(count, applied_all, "the run's latency counts every robot's");
+    let binned: u64 = t["latency_histogram"].as_array().unwrap().iter().map(|b| b[1].as_u64().unwrap()).sum();
+    assert_eq!(binned, applied_all, "the histogram holds every command");
+    assert!(dir.path().join("plots/latency.svg").exists(), "the latency histogram is drawn");
+    assert!(stdout.contains("real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50"), "{stdout}");
+    assert!(stdout.contains("deadline misses"), "{stdout}");
+}
+
+#[test]
+fn real_time_refuses_what_it_cannot_keep() {
+    for (extra, says) in [
+        (&["--in-process"][..], "needs the distributed mode"),
+        (&["--chaos", "kill-every=1"][..], "cannot be combined with --chaos"),
+    ] {
+        let mut cmd = Command::new(bin("enclose-launch"));
+        cmd.args(["--clock", "realtime", "--duration", "1", "--run", &unique_run("rt-refused")]).args(extra);
+        let out = run_bounded(&mut cmd, Duration::from_secs(20));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains(says), "{extra:?}: {stderr}");
+    }
+    let out = run_bounded(Command::new(bin("enclose-launch")).args(["--clock", "realtime,speed=1000"]), Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("speed=1000 must be within [0.01, 100]"));
+}
