@@ -45,6 +45,14 @@ pub struct Args {
     /// --chaos).
     #[arg(long, value_name = "CLOCK", default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
     pub clock: enclose_common::clock::Clock,
+
+    /// Link faults on every robot's reading and command paths (or robot I's only):
+    /// delay=MS[,jitter=MS][,loss=P][,robot=I][,seed=N], in simulated milliseconds, each
+    /// message drawn on its own (uniform jitter), seeded: the same lockstep run again. Both
+    /// clocks; with --chaos only on agents or the monitor (a world restart would lose the
+    /// messages on their way)
+    #[arg(long, value_name = "SPEC", value_parser = enclose_truth::link::LinkSpec::parse)]
+    pub link: Option<enclose_truth::link::LinkSpec>,
     /// Do not time every step (by default world and agents write the hops of every step
     /// into timing/*.hlog of the run directory; enclose-monitor --latency DIR merges them).
     #[arg(long)]

@@ -37,8 +37,8 @@ impl Link for InProcessLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
         // Each agent answers at once: the readings are not copied.
         self.answers.clear();
-        for (agent, reading) in self.agents.iter_mut().zip(readings) {
-            let o = agent.step(reading);
+        for reading in readings {
+            let o = self.agents[reading.robot as usize - 1].step(reading);
             self.answers.push(Command {
                 version: PROTOCOL_VERSION,
                 robot: reading.robot,
@@ -52,13 +52,13 @@ impl Link for InProcessLink {
         Ok(Flow::Continue)
     }
 
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+    fn collect_commands(&mut self, step: u64, _expect: &[Option<u64>], out: &mut [Option<Command>], _extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         // Ctrl-C or SIGTERM: stop, and the monitor writes the summary so far.
         if step.is_multiple_of(1024) && enclose_bus::termination_requested() {
             return Ok(Flow::Stop);
         }
-        for (answer, slot) in self.answers.iter().zip(out.iter_mut()) {
-            *slot = Some(*answer);
+        for answer in &self.answers {
+            out[answer.robot as usize - 1] = Some(*answer);
         }
         Ok(Flow::Continue)
     }

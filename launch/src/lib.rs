@@ -76,6 +76,15 @@ impl Setup {
             return Err(bad(format!("--clock {} cannot be combined with --chaos: its kills are held at exact steps, and a real-time world is never held", args.clock)));
         }
         let n = scenario.robot_count();
+        if let Some(spec) = args.link {
+            spec.check(n).map_err(bad)?;
+            if let Some(c) = args.chaos.filter(|c| matches!(c.target, chaos::Target::World | chaos::Target::Any)) {
+                let target = if c.target == chaos::Target::World { "world" } else { "any" };
+                return Err(bad(format!(
+                    "--link {spec} cannot be combined with --chaos target={target}: a restarted world resumes from a snapshot, which does not hold the messages on the link's way"
+                )));
+            }
+        }
         if let Some(chaos::Target::Agent(i)) = args.chaos.map(|c| c.target) {
             if i > n {
                 return Err(bad(format!("--chaos target=agent-{i}: the scenario has {n} robots (agent-1 to agent-{n})")));
@@ -134,6 +143,7 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
         snapshot: None,
         timing: (!s.args.no_timing).then(|| (s.out.clone(), Detail::Steps)),
         clock: Clock::Lockstep,
+        link: s.args.link,
     };
     let report = lockstep::run(&mut World::new(s.scenario.clone()), &mut link, &options)?;
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");

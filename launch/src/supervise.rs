@@ -161,6 +161,9 @@ impl<'a> Supervisor<'a> {
                 if s.args.no_timing {
                     cmd.arg("--no-timing");
                 }
+                if let Some(spec) = s.args.link {
+                    cmd.args(["--link", &spec.to_string()]);
+                }
                 let pipe = || if gated { Stdio::piped() } else { Stdio::null() };
                 cmd.env(TRUTH_KEY_VAR, s.key.expose()).stdin(pipe()).stdout(pipe()).stderr(Stdio::inherit());
                 let mut child = Child::spawn(&mut cmd)?;

@@ -54,6 +54,30 @@ fn timing_lines(s: &mut String, t: &Value) {
     }
 }
 
+/// The lines of a run's link faults.
+fn link_lines(s: &mut String, l: &Value) {
+    let spec = &l["spec"];
+    let robot = spec["robot"].as_u64().map_or("every robot".to_string(), |i| format!("robot {i}"));
+    let _ = writeln!(
+        s,
+        "link faults on {robot}: delay {} ms, jitter {} ms, loss {}, seed {} (simulated ms)",
+        spec["delay_ms"], spec["jitter_ms"], spec["loss"], spec["seed"]
+    );
+    for path in ["readings", "commands"] {
+        let p = &l[path];
+        let f = |k: &str| p[k].as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+        let _ = writeln!(
+            s,
+            "  {path}: {} sent, {} delivered, {} lost; delay mean {} / max {} ms",
+            p["sent"],
+            p["delivered"],
+            p["lost"],
+            f("delay_ms_mean"),
+            f("delay_ms_max")
+        );
+    }
+}
+
 /// Renders `summary.json` of `dir` as text; returns it with whether the verdict is "pass".
 pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let path = dir.join("summary.json");
@@ -136,6 +160,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     );
     if let Some(t) = v.get("timing").filter(|t| t.is_object()) {
         timing_lines(&mut s, t);
+    }
+    if let Some(l) = v.get("link").filter(|l| l.is_object()) {
+        link_lines(&mut s, l);
     }
     if let Some(faults) = v["faults"].as_array().filter(|f| !f.is_empty()) {
         let _ = writeln!(s, "faults (from ground truth): {} outage(s)", faults.len());

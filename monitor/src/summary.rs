@@ -172,6 +172,10 @@ pub struct Summary {
     /// A real-time run's latency, deadline misses and tick jitter (absent in lockstep).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub timing: Option<RealtimeTiming>,
+    /// The link faults applied (`--link`): the spec and what each path delivered, lost
+    /// and delayed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<enclose_truth::link::LinkReport>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
@@ -408,6 +412,7 @@ impl SummaryBuilder {
             fingerprint: report.fingerprint.clone(),
             aborted: report.aborted.clone(),
             timing: report.timing.clone(),
+            link: report.link,
             verdict: verdict.to_string(),
         }
     }

@@ -24,8 +24,8 @@ impl Link for CutOff {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
         self.inner.send_readings(readings)
     }
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
-        let flow = self.inner.collect_commands(step, out, extra)?;
+    fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        let flow = self.inner.collect_commands(step, expect, out, extra)?;
         if self.steps.contains(&step) {
             out[self.robot - 1] = None;
         }

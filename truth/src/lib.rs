@@ -5,6 +5,7 @@
 //! is told is a [`enclose_common::brief::RobotBrief`], made here by
 //! [`scenario::Scenario::brief`].
 
+pub mod link;
 pub mod motion;
 pub mod scenario;
 pub mod world_to_monitor;

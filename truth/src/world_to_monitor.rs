@@ -127,6 +127,8 @@ pub struct RunReport {
     pub aborted: Option<String>,
     /// What a real-time run measured (none in lockstep).
     pub timing: Option<RealtimeTiming>,
+    /// The link faults applied (`--link`), if any.
+    pub link: Option<crate::link::LinkReport>,
 }
 
 /// p50, p99 and the largest of a set of durations (ms).

@@ -11,6 +11,7 @@ use anyhow::Context;
 use enclose_bus::{self as ipc, TruthKey};
 use enclose_common::brief::{Law, RobotBrief};
 use enclose_common::clock::Clock;
+use enclose_truth::link::LinkSpec;
 use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
 use enclose_truth::world_to_monitor::RunAnnouncement;
@@ -104,6 +105,8 @@ pub struct Config {
     pub gated: bool,
     /// Lockstep or real time.
     pub clock: Clock,
+    /// Link faults on the reading and command paths.
+    pub link: Option<LinkSpec>,
 }
 
 /// How long a gated world waits for its launcher's plan or release.
@@ -120,6 +123,7 @@ fn options(c: &Config) -> RunOptions {
         snapshot: None,
         timing: c.timing.then(|| (c.run_dir.clone(), Detail::Hops)),
         clock: c.clock,
+        link: c.link,
     }
 }
 
@@ -175,17 +179,24 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
     if c.clock != Clock::Lockstep && (c.resume || c.gated) {
         anyhow::bail!("--clock {} cannot be combined with {}: a real-time world is never held or rewound", c.clock, if c.resume { "--resume" } else { "--gated" });
     }
+    if let Some(spec) = c.link.filter(|_| c.resume) {
+        anyhow::bail!("--link {spec} cannot be combined with --resume: the messages on the link's way are not in a snapshot");
+    }
     tracing::info!(run = %c.run, resume = c.resume, clock = %c.clock, "world starting");
     let (mut world, epoch, state) = if c.resume { resume(c, &scenario)? } else { fresh(c, scenario)? };
     let scenario = world.scenario().clone();
     check_fits_ipc(&scenario)?;
+    if let Some(spec) = c.link {
+        spec.check(scenario.robot_count()).map_err(anyhow::Error::msg)?;
+    }
     tracing::info!(n = scenario.robot_count(), steps = scenario.step_count(), from_step = world.step(), "scenario");
     let toml_path = c.run_dir.join("scenario.toml");
     std::fs::write(&toml_path, scenario.to_toml()).with_context(|| format!("writing {}", toml_path.display()))?;
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
     let node = ipc::node(&c.run, "world").context("creating the iceoryx2 node")?;
-    let plan = if c.clock == Clock::Lockstep { snapshot_plan(c, &scenario, epoch) } else { None };
+    // A real-time world is never rewound; the messages on a faulted link are not saved.
+    let plan = if c.clock == Clock::Lockstep && c.link.is_none() { snapshot_plan(c, &scenario, epoch) } else { None };
     let announcement = RunAnnouncement {
         version: PROTOCOL_VERSION,
         run: c.run.clone(),

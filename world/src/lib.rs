@@ -8,6 +8,8 @@ mod bookkeeping;
 pub mod fingerprint;
 pub mod gate;
 pub mod hops;
+pub mod link_faults;
+mod faulted;
 pub mod lockstep;
 pub mod realtime;
 pub mod sim;

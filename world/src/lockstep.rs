@@ -8,6 +8,9 @@ use crate::sim::{Applied, World};
 use enclose_common::clock::Clock;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use crate::faulted::{self, Actuation, Faulted};
+use crate::link_faults::LinkLines;
+use enclose_truth::link::LinkSpec;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -23,14 +26,17 @@ pub enum Flow {
 
 /// A transport between the world and its agents and monitor.
 pub trait Link {
-    /// Delivers each robot's reading of the current step.
+    /// Delivers each reading to its robot (`reading.robot`): every robot's at a control
+    /// instant, or, under link faults, those whose delay ends at this step.
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow>;
-    /// Collects the commands answering `step` into `out` (index = robot - 1), within the
-    /// link's bounded wait. Slots left `None` get the safe fallback. A message goes into
+    /// Collects at world step `step` the commands answering the readings just delivered
+    /// into `out` (index = robot - 1), within the link's bounded wait: robot `i + 1`'s
+    /// answers the reading of step `expect[i]` (`None`: it got no reading, nothing is
+    /// waited for). Expected slots left `None` get the safe fallback. A message goes into
     /// its robot's slot as it came (the loop checks it); every other message received
     /// (a second one for a robot, one for no robot of the run) goes into `extra`, which
     /// the loop refuses and counts.
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow>;
+    fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow>;
     /// Why robot `robot` (1-based) sent no command in the last collection: "timeout", or
     /// "agent_absent" when the link knows its agent is gone.
     fn missing_reason(&self, _robot: usize) -> &'static str {
@@ -146,13 +152,15 @@ pub struct RunOptions {
     pub timing: Option<(PathBuf, Detail)>,
     /// Lockstep, or real time ([`crate::realtime`]).
     pub clock: Clock,
+    /// Link faults on the reading and command paths (none: a perfect link).
+    pub link: Option<LinkSpec>,
 }
 
 impl Default for RunOptions {
     /// A quiet run: no tracing, progress, status file, snapshot or timing; the stop
     /// fallback.
     fn default() -> Self {
-        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None, clock: Clock::Lockstep }
+        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None, clock: Clock::Lockstep, link: None }
     }
 }
 
@@ -179,11 +187,13 @@ pub fn run_gated(world: &mut World, link: &mut dyn Link, options: &RunOptions, s
 }
 
 /// The buffers of a control instant, and the clock that times it.
-struct ControlIo<'a> {
-    readings: &'a mut Vec<SensorReading>,
-    commands: &'a mut [Option<Command>],
-    extra: &'a mut Vec<Command>,
-    clock: &'a mut StepClock,
+pub(crate) struct ControlIo<'a> {
+    pub(crate) readings: &'a mut Vec<SensorReading>,
+    /// The reading step each robot answers (all the same at a control instant).
+    pub(crate) expect: &'a mut Vec<Option<u64>>,
+    pub(crate) commands: &'a mut [Option<Command>],
+    pub(crate) extra: &'a mut Vec<Command>,
+    pub(crate) clock: &'a mut StepClock,
 }
 
 /// A control instant: every robot's reading out, the commands answering `step` in
@@ -204,7 +214,9 @@ fn control_step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, 
     io.clock.lap(Hop::ReadingsOut);
     io.commands.iter_mut().for_each(|c| *c = None);
     io.extra.clear();
-    let flow = link.collect_commands(step, io.commands, io.extra)?;
+    io.expect.clear();
+    io.expect.resize(n, Some(step));
+    let flow = link.collect_commands(step, io.expect, io.commands, io.extra)?;
     io.clock.lap(Hop::RoundTrip);
     io.clock.command_ages(io.commands);
     for c in io.extra.iter() {
@@ -249,6 +261,9 @@ fn run_loop(
         }
         return crate::realtime::run(world, link, options, speed);
     }
+    if options.link.is_some() && (options.snapshot.is_some() || state != LoopState::default()) {
+        anyhow::bail!("--link runs without snapshots or a resume (the messages on their way are not saved)");
+    }
     let n = world.scenario().robot_count();
     let last = world.scenario().step_count();
     let trace_every = options.trace_every;
@@ -264,10 +279,13 @@ fn run_loop(
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut extra = Vec::new();
-    let mut applied = vec![Applied::Stop; n];
+    let mut expect = Vec::with_capacity(n);
+    let dt = world.scenario().step;
+    let mut faults = options.link.map(|spec| Faulted::new(LinkLines::new(spec, n, dt), n));
+    // Under link faults a robot stands still until its first command reaches it.
+    let mut applied = vec![if faults.is_some() { Applied::Awaiting } else { Applied::Stop }; n];
     let mut frame = world.frame(&applied);
     let mut aborted = None;
-    let dt = world.scenario().step;
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, false);
     }
@@ -303,7 +321,13 @@ fn run_loop(
             break;
         }
         clock.start_step();
-        if !(world.scenario().is_control_step(step) || step == first_step) {
+        if let Some(f) = faults.as_mut() {
+            let mut io = ControlIo { readings: &mut readings, expect: &mut expect, commands: &mut commands, extra: &mut extra, clock: &mut clock };
+            let mut act = Actuation { ledger: &mut ledger, applied: &mut applied, last_valid: &mut last_valid, fallback: &fallback };
+            if faulted::step(world, link, &mut io, f, &mut act, step)? == Flow::Stop {
+                break;
+            }
+        } else if !(world.scenario().is_control_step(step) || step == first_step) {
             // Between control instants every robot keeps what it was given: its command,
             // held, or its fallback (a hold that runs out turns into a stop).
             for (i, a) in applied.iter_mut().enumerate() {
@@ -312,7 +336,7 @@ fn run_loop(
                     *a = fallback(last_valid[i], step);
                 }
             }
-        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, commands: &mut commands, extra: &mut extra, clock: &mut clock }, &mut ledger, step, trace_every)?
+        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, expect: &mut expect, commands: &mut commands, extra: &mut extra, clock: &mut clock }, &mut ledger, step, trace_every)?
             == Flow::Stop
         {
             break;
@@ -401,6 +425,7 @@ fn run_loop(
         resumed_from,
         aborted,
         timing: None,
+        link: faults.map(|f| f.lines.report()),
     };
     link.finish(&report)?;
     Ok(report)
@@ -424,7 +449,7 @@ mod tests {
         fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
             Ok(Flow::Continue)
         }
-        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        fn collect_commands(&mut self, step: u64, _: &[Option<u64>], out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let (robot, k) = (i as u32 + 1, step as f64);
                 let v = 0.5 + 0.01 * k + 0.1 * robot as f64;
@@ -484,7 +509,7 @@ mod tests {
             self.instants.push(r[0].step);
             Ok(Flow::Continue)
         }
-        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        fn collect_commands(&mut self, step: u64, _: &[Option<u64>], out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let robot = i as u32 + 1;
                 *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, diagnostics: Default::default() });
@@ -518,6 +543,87 @@ mod tests {
         let p = link.frames[20].robots[1].pose;
         assert!((p[0] - after.x).abs() < 1e-12 && (p[1] - after.y).abs() < 1e-12 && (p[2] - after.theta).abs() < 1e-12, "{p:?} vs {after:?}");
         assert!(link.frames[15].robots[1].v == 1.1 && link.frames[9].robots[1].v == 1.0, "the held command is what each frame records");
+    }
+
+    /// Answers each reading it is given with v = 0.01 (sample step), and notes (robot,
+    /// sample step, world step it came at).
+    struct Echo {
+        deliveries: Vec<(u32, u64, u64)>,
+        pending: Vec<SensorReading>,
+        frames: Vec<Frame>,
+    }
+
+    impl Link for Echo {
+        fn send_readings(&mut self, r: &[SensorReading]) -> anyhow::Result<Flow> {
+            self.pending = r.to_vec();
+            Ok(Flow::Continue)
+        }
+        fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            for r in self.pending.drain(..) {
+                assert_eq!(expect[r.robot as usize - 1], Some(r.step), "the world waits for the answer to what it delivered");
+                assert_eq!(r.sent_time, step as f64 * 1e-4, "stamped with the time it was handed over");
+                self.deliveries.push((r.robot, r.step, step));
+                let v = 0.01 * r.step as f64;
+                out[r.robot as usize - 1] = Some(Command { version: PROTOCOL_VERSION, robot: r.robot, step: r.step, sent_ns: 0, v, omega: 0.0, diagnostics: Default::default() });
+            }
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
+            self.frames.push(f.clone());
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+
+    fn echo_run(spec: LinkSpec) -> (RunReport, Echo) {
+        let mut s = paper_section4();
+        s.control_period = Some(10.0 * s.step);
+        s.duration = 100.0 * s.step;
+        let mut link = Echo { deliveries: vec![], pending: vec![], frames: vec![] };
+        let options = RunOptions { link: Some(spec), ..RunOptions::default() };
+        let report = run(&mut World::new(s), &mut link, &options).unwrap();
+        (report, link)
+    }
+
+    #[test]
+    fn link_delays_shift_readings_and_commands_by_whole_steps() {
+        // 0.3 ms = 3 steps each way, robot 2's link only.
+        let spec = LinkSpec { delay_ms: 0.3, jitter_ms: 0.0, loss: 0.0, robot: Some(2), seed: 1 };
+        let (report, link) = echo_run(spec);
+        for &(robot, sampled, at) in &link.deliveries {
+            assert_eq!(at - sampled, if robot == 2 { 3 } else { 0 }, "robot {robot}'s reading of step {sampled}");
+        }
+        let v = |k: usize, robot: usize| link.frames[k].robots[robot - 1].v;
+        assert_eq!((v(0, 1), v(5, 2)), (0.0, 0.0), "robot 2 stands still until its first command arrives");
+        assert_eq!(link.frames[5].robots[1].fallback, 0, "waiting for the first command is no fallback");
+        assert_eq!(v(6, 2), 0.0, "the answer to step 0 arrives 3 + 3 steps on");
+        assert_eq!((v(15, 2), v(16, 2), v(25, 2)), (0.0, 0.1, 0.1), "then each answer 6 steps after its reading");
+        assert_eq!((v(10, 1), v(19, 1)), (0.1, 0.1), "robot 1's link is perfect");
+        let l = report.link.unwrap();
+        assert_eq!((l.readings.sent, l.readings.lost), (11, 0));
+        assert!((l.readings.delay_ms_max - 0.3).abs() < 1e-12 && (l.commands.delay_ms_mean - 0.3).abs() < 1e-12, "{l:?}");
+        assert_eq!(report.fallback_steps, 0);
+    }
+
+    #[test]
+    fn lost_messages_hold_the_last_command_and_the_watchdog_stops_the_robot() {
+        let spec = LinkSpec { delay_ms: 0.0, jitter_ms: 0.0, loss: 0.5, robot: Some(3), seed: 11 };
+        let (report, link) = echo_run(spec);
+        let got: Vec<u64> = link.deliveries.iter().filter(|d| d.0 == 3).map(|d| d.1).collect();
+        assert!(got.len() < 11 && !got.is_empty(), "robot 3 got {got:?} of 11 readings");
+        assert_eq!(echo_run(spec).1.deliveries, link.deliveries, "the same seed loses the same messages");
+        let l = report.link.unwrap();
+        assert_eq!(l.readings.sent, 11);
+        assert_eq!(l.readings.lost + l.readings.delivered, 11);
+        // Between arrivals robot 3 holds the last command that reached it.
+        let v3: Vec<f64> = link.frames.iter().map(|f| f.robots[2].v).collect();
+        for w in v3.windows(2).filter(|w| w[0] != w[1]) {
+            assert!(w[1] > w[0] || w[1] == 0.0, "a change is a newer command (or the watchdog's stop): {w:?}");
+        }
+        let deadline: Vec<_> = report.outages.iter().filter(|o| o.reason == "deadline").collect();
+        assert!(deadline.iter().all(|o| o.robot == 3), "only robot 3 can miss its deadline");
     }
 
     #[test]
@@ -571,7 +677,7 @@ mod tests {
         fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
             Ok(Flow::Continue)
         }
-        fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+        fn collect_commands(&mut self, step: u64, _: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let robot = i as u32 + 1;
                 let bad = robot == 2 && (7..=9).contains(&step);

@@ -84,6 +84,10 @@ struct Args {
     /// own timers).
     #[arg(long, default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
     clock: enclose_common::clock::Clock,
+    /// Link faults on the reading and command paths: delay=MS[,jitter=MS][,loss=P][,robot=I][,seed=N]
+    /// (simulated ms; seeded, the same run again in lockstep).
+    #[arg(long, value_name = "SPEC", value_parser = enclose_truth::link::LinkSpec::parse)]
+    link: Option<enclose_truth::link::LinkSpec>,
     /// Hold the launcher's fault schedule at exact steps: read its plan of gates on stdin,
     /// answer on stdout (enclose-launch passes this; see enclose_world::gate).
     #[arg(long)]
@@ -115,6 +119,7 @@ impl Args {
             resume: self.resume,
             gated: self.gated,
             clock: self.clock,
+            link: self.link,
         }
     }
 }

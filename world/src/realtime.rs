@@ -5,6 +5,9 @@
 //! coming gets the fallback after [`WATCHDOG_PERIODS`] control periods. Every step is
 //! still integrated exactly and sent to the monitor.
 //!
+//! Under link faults (`--link`) a reading reaches its agent, and a command its robot, later
+//! by the link's delay (or never), drawn as in lockstep.
+//!
 //! The world sleeps between control instants (a plain `thread::sleep`: a high-resolution
 //! timer, where an iceoryx2 listener's timed wait rounds up to the kernel's tick, 4 ms
 //! here) and integrates the steps due at each wake. A command is on its robot the moment
@@ -18,6 +21,7 @@
 
 use crate::bookkeeping::{write_status, Ledger, Progress};
 use crate::hops::{Hop, StepClock};
+use crate::link_faults::LinkLines;
 use crate::lockstep::{Fallback, Flow, Link, RunOptions};
 use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
@@ -140,6 +144,10 @@ struct Loop<'a> {
     lateness: Histogram<u64>,
     inbox: Vec<Command>,
     readings: Vec<SensorReading>,
+    /// Link faults: the delay lines (none: a perfect link).
+    lines: Option<LinkLines>,
+    /// Readings whose link delay ends at the current step.
+    due: Vec<SensorReading>,
     period_steps: u64,
     dt: f64,
 }
@@ -175,7 +183,9 @@ impl Loop<'_> {
                 a.newest = Some(c.step);
                 let at = self.schedule.arrival(c.sent_ns, now);
                 // Never before the first step not yet integrated.
-                let effective = self.schedule.step_at(at).max(world.step());
+                let arrived = self.schedule.step_at(at).max(world.step());
+                // Then the link's delay, or its loss.
+                let Some(effective) = self.lines.as_mut().map_or(Some(arrived), |l| l.delay_command(robot, arrived)) else { continue };
                 a.pending.push_back(Arrived { effective, command: c, at });
             }
         }
@@ -220,7 +230,26 @@ impl Loop<'_> {
         }
     }
 
-    /// A control instant: deadline misses counted, every reading published.
+    /// Publishes the readings whose link delay ends at `step` (under link faults).
+    fn deliver(&mut self, link: &mut dyn Link, step: u64) -> anyhow::Result<Flow> {
+        let Some(lines) = self.lines.as_mut() else { return Ok(Flow::Continue) };
+        self.due.clear();
+        lines.due_readings(step, &mut self.due);
+        if self.due.is_empty() {
+            return Ok(Flow::Continue);
+        }
+        link.send_readings(&self.due)
+    }
+
+    /// The next step the world must be awake at: the next control instant from `step`
+    /// or, under link faults, the next reading due, if sooner.
+    fn next_wake(&self, step: u64) -> u64 {
+        let instant = step.next_multiple_of(self.period_steps);
+        self.lines.as_ref().and_then(LinkLines::next_reading_due).map_or(instant, |due| instant.min(due.max(step)))
+    }
+
+    /// A control instant: deadline misses counted, every reading published (under link
+    /// faults: handed to the reading path).
     fn control_instant(&mut self, world: &mut World, link: &mut dyn Link, clock: &mut StepClock, step: u64) -> anyhow::Result<Flow> {
         if step > 0 {
             for a in self.robots.iter_mut().filter(|a| a.first.is_some()) {
@@ -231,9 +260,15 @@ impl Loop<'_> {
         }
         world.sense_all(&mut self.readings);
         clock.lap(Hop::Sense);
-        let flow = link.send_readings(&self.readings)?;
-        clock.lap(Hop::ReadingsOut);
         let now = Instant::now();
+        let flow = match self.lines.as_mut() {
+            Some(lines) => {
+                lines.send_readings(&self.readings, step);
+                Flow::Continue
+            }
+            None => link.send_readings(&self.readings)?,
+        };
+        clock.lap(Hop::ReadingsOut);
         self.lateness.saturating_record(now.saturating_duration_since(self.schedule.due(step)).as_nanos() as u64 + 1);
         if self.published.len() == PUBLISHED_KEPT {
             self.published.pop_front();
@@ -311,6 +346,8 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
         lateness: histogram(),
         inbox: Vec::with_capacity(4 * n),
         readings: Vec::with_capacity(n),
+        lines: options.link.map(|spec| LinkLines::new(spec, n, s.step)),
+        due: Vec::with_capacity(n),
         period_steps: s.steps_per_control(),
         dt: s.step,
     };
@@ -324,13 +361,16 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
         }
         // Through the control instant due next, if it is due (a late wake catches up one
         // control period at a time, taking in commands in between).
-        let instant = world.step().next_multiple_of(lp.period_steps).min(last);
+        let instant = lp.next_wake(world.step()).min(last);
         let due = lp.schedule.due_by(Instant::now()).min(instant);
         while world.step() <= due {
             let step = world.step();
             clock.start_step();
             lp.actuate(world, step);
             if s.is_control_step(step) && lp.control_instant(world, link, &mut clock, step)? == Flow::Stop {
+                break 'run;
+            }
+            if lp.deliver(link, step)? == Flow::Stop {
                 break 'run;
             }
             if let Some(why) = world.wild_inputs(&lp.applied) {
@@ -367,7 +407,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
             progress.print(world, first_step, last, started);
         }
         // Sleep until the next control instant is due (in slices, to notice a signal).
-        let next = world.step().next_multiple_of(lp.period_steps).min(last);
+        let next = lp.next_wake(world.step()).min(last);
         let wait = lp.schedule.due(next).saturating_duration_since(Instant::now());
         std::thread::sleep(wait.min(Duration::from_millis(50)));
     }
@@ -398,6 +438,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
         resumed_from: Vec::new(),
         aborted,
         timing: Some(timing),
+        link: lp.lines.as_ref().map(LinkLines::report),
     };
     link.finish(&report)?;
     Ok(report)

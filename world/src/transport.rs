@@ -246,10 +246,10 @@ impl IpcLink {
 
     /// Marks robots whose agents died as absent (after iceoryx2's dead-node clean-up
     /// their sensor topic has no subscriber), so later steps do not wait for them.
-    fn notice_gone(&mut self, step: u64, out: &[Option<Command>]) {
+    fn notice_gone(&mut self, step: u64, expect: &[Option<u64>], out: &[Option<Command>]) {
         let _ = self.node.try_cleanup_dead_nodes();
         for (i, r) in self.robots.iter().enumerate() {
-            let answered = matches!(out[i], Some(c) if c.step == step);
+            let answered = matches!((out[i], expect[i]), (Some(c), Some(k)) if c.step == k);
             if !self.absent[i] && !answered && r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
                 self.absent[i] = true;
                 tracing::warn!(robot = i + 1, step, "agent gone: the robot is stopped until an agent rejoins");
@@ -313,7 +313,10 @@ impl IpcLink {
 
 impl Link for IpcLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
-        for (r, ports) in readings.iter().zip(&self.robots) {
+        for r in readings {
+            let Some(ports) = (r.robot as usize).checked_sub(1).and_then(|i| self.robots.get(i)) else {
+                anyhow::bail!("a reading for robot {} of a run of {} robots", r.robot, self.robots.len());
+            };
             let mut r = *r;
             r.published_ns = enclose_common::logging::wall_ns();
             ports.sensor.send_copy(r)?;
@@ -322,7 +325,7 @@ impl Link for IpcLink {
         Ok(Flow::Continue)
     }
 
-    fn collect_commands(&mut self, step: u64, out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
+    fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         // Checked every step, not only in waits: with every agent absent no step waits.
         if bus::termination_requested() {
             return Ok(Flow::Stop);
@@ -338,15 +341,16 @@ impl Link for IpcLink {
         loop {
             while let Some(sample) = self.commands.receive()? {
                 let c = *sample.payload();
-                // Keep the first message per robot, replaced by a valid answer to this
-                // step; the lockstep loop refuses (and counts) the slot if invalid and
+                // Keep the first message per robot, replaced by a valid answer to its
+                // reading; the lockstep loop refuses (and counts) the slot if invalid and
                 // every message in `extra`.
-                let Some(slot) = (c.robot as usize).checked_sub(1).and_then(|i| out.get_mut(i)) else {
+                let index = (c.robot as usize).checked_sub(1).filter(|&i| i < out.len());
+                let Some((slot, Some(answers))) = index.map(|i| (&mut out[i], expect[i])) else {
                     extra.push(c);
                     continue;
                 };
                 match slot {
-                    Some(kept) if kept.refusal(c.robot, step).is_some() && c.refusal(c.robot, step).is_none() => {
+                    Some(kept) if kept.refusal(c.robot, answers).is_some() && c.refusal(c.robot, answers).is_none() => {
                         extra.push(std::mem::replace(kept, c));
                     }
                     Some(_) => extra.push(c),
@@ -359,9 +363,10 @@ impl Link for IpcLink {
             // cost more than that per step.
             let patient = Instant::now() < started + LIVENESS_CHECK;
             let waiting = |absent: &[bool]| {
-                out.iter().enumerate().zip(absent).any(|((i, c), &gone)| {
-                    !gone
-                        && !matches!(c, Some(c) if c.step == step && (!patient || c.refusal(i as u32 + 1, step).is_none()))
+                out.iter().enumerate().zip(absent).zip(expect).any(|(((i, c), &gone), &answers)| {
+                    answers.is_some_and(|k| {
+                        !gone && !matches!(c, Some(c) if c.step == k && (!patient || c.refusal(i as u32 + 1, k).is_none()))
+                    })
                 })
             };
             if !waiting(&self.absent) {
@@ -369,7 +374,7 @@ impl Link for IpcLink {
             }
             let now = Instant::now();
             if now >= next_check {
-                self.notice_gone(step, out);
+                self.notice_gone(step, expect, out);
                 next_check = now + LIVENESS_CHECK;
                 if !waiting(&self.absent) {
                     return Ok(Flow::Continue);

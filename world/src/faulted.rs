@@ -1,0 +1,133 @@
+//! One world step of the lockstep loop under link faults (`--link`): readings sensed at
+//! a control instant go onto the reading path; those that reach their agents at this
+//! step are delivered and answered at once (lockstep); each answer goes onto the command
+//! path; each robot takes the newest command that reached it and holds it (zero-order
+//! hold). A robot whose commands stop reaching it gets the world's fallback after
+//! [`WATCHDOG_PERIODS`] control periods (reason "deadline"); a robot whose agent did not
+//! answer gets it at once, as without faults.
+
+use crate::bookkeeping::Ledger;
+use crate::hops::Hop;
+use crate::link_faults::LinkLines;
+use crate::lockstep::{ControlIo, Flow, Link};
+use crate::realtime::WATCHDOG_PERIODS;
+use crate::sim::{Applied, World};
+use enclose_common::msg::world_to_agent::SensorReading;
+
+/// The faulted loop's own state.
+pub(crate) struct Faulted {
+    pub(crate) lines: LinkLines,
+    /// Step each robot's last command reached it.
+    last_fresh: Vec<Option<u64>>,
+    /// Readings delivered at the current step.
+    due: Vec<SensorReading>,
+    /// Why a robot's agent did not answer at the current step.
+    missing: Vec<Option<&'static str>>,
+}
+
+impl Faulted {
+    pub(crate) fn new(lines: LinkLines, n: usize) -> Self {
+        Self { lines, last_fresh: vec![None; n], due: Vec::with_capacity(n), missing: vec![None; n] }
+    }
+}
+
+/// What a step decides for each robot, and the books it keeps.
+pub(crate) struct Actuation<'a> {
+    pub(crate) ledger: &'a mut Ledger,
+    pub(crate) applied: &'a mut [Applied],
+    pub(crate) last_valid: &'a mut [Option<(f64, f64, u64)>],
+    /// The world's fallback for a robot (its last valid inputs, the step).
+    pub(crate) fallback: &'a dyn Fn(Option<(f64, f64, u64)>, u64) -> Applied,
+}
+
+/// Runs the exchange of world step `step` under link faults and decides what each robot
+/// gets over it. `Stop` on a termination signal.
+pub(crate) fn step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, f: &mut Faulted, act: &mut Actuation<'_>, step: u64) -> anyhow::Result<Flow> {
+    let n = world.scenario().robot_count();
+    if world.scenario().is_control_step(step) {
+        world.sense_all(io.readings);
+        io.clock.lap(Hop::Sense);
+        f.lines.send_readings(io.readings, step);
+    }
+    f.due.clear();
+    f.lines.due_readings(step, &mut f.due);
+    f.missing.iter_mut().for_each(|m| *m = None);
+    if !f.due.is_empty() && exchange(link, io, f, act.ledger, step, n)? == Flow::Stop {
+        return Ok(Flow::Stop);
+    }
+    let watchdog = WATCHDOG_PERIODS * world.scenario().steps_per_control();
+    for i in 0..n {
+        let robot = (i + 1) as u32;
+        let arrived = f.lines.due_command(i, step);
+        if let Some(reason) = f.missing[i] {
+            act.ledger.stop(robot, step, reason);
+            act.applied[i] = (act.fallback)(act.last_valid[i], step);
+        } else if let Some(c) = arrived {
+            act.ledger.resume(robot, step);
+            let c = world.saturate(i + 1, c);
+            act.last_valid[i] = Some((c.v, c.omega, step));
+            act.applied[i] = Applied::Command(c);
+            f.last_fresh[i] = Some(step);
+        } else {
+            match act.applied[i] {
+                // Before its first command a robot stands still: no fallback.
+                Applied::Awaiting => {}
+                Applied::Command(_) if f.last_fresh[i].is_some_and(|s| step - s > watchdog) => {
+                    act.ledger.stop(robot, step, "deadline");
+                    act.applied[i] = (act.fallback)(act.last_valid[i], step);
+                }
+                Applied::Command(_) => {}
+                Applied::Stop | Applied::Hold { .. } => {
+                    act.ledger.extend(robot, step);
+                    act.applied[i] = (act.fallback)(act.last_valid[i], step);
+                }
+            }
+        }
+    }
+    Ok(Flow::Continue)
+}
+
+/// Delivers the readings due at `step`, collects their answers and puts the valid ones
+/// on the command path; notes in `f.missing` each robot whose agent did not answer (or
+/// answered with an invalid command).
+fn exchange(link: &mut dyn Link, io: &mut ControlIo<'_>, f: &mut Faulted, ledger: &mut Ledger, step: u64, n: usize) -> anyhow::Result<Flow> {
+    if link.send_readings(&f.due)? == Flow::Stop {
+        return Ok(Flow::Stop);
+    }
+    io.clock.lap(Hop::ReadingsOut);
+    io.expect.clear();
+    io.expect.resize(n, None);
+    for r in &f.due {
+        io.expect[r.robot as usize - 1] = Some(r.step);
+    }
+    io.commands.iter_mut().for_each(|c| *c = None);
+    io.extra.clear();
+    if link.collect_commands(step, io.expect, io.commands, io.extra)? == Flow::Stop {
+        return Ok(Flow::Stop);
+    }
+    io.clock.lap(Hop::RoundTrip);
+    for c in io.extra.iter() {
+        let kind = match (c.robot as usize).checked_sub(1).and_then(|i| io.expect.get(i)) {
+            Some(Some(k)) => c.refusal(c.robot, *k).unwrap_or("duplicate_command"),
+            Some(None) => "unexpected_command",
+            None => "unknown_robot",
+        };
+        ledger.drop_message(kind);
+    }
+    for i in 0..n {
+        let Some(k) = io.expect[i] else { continue };
+        match io.commands[i] {
+            Some(c) => match c.refusal((i + 1) as u32, k) {
+                None => {
+                    f.lines.send_command(c, step);
+                }
+                Some(kind) => {
+                    ledger.drop_message(kind);
+                    f.missing[i] = Some(kind);
+                }
+            },
+            None => f.missing[i] = Some(link.missing_reason(i + 1)),
+        }
+    }
+    Ok(Flow::Continue)
+}
