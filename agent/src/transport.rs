@@ -153,15 +153,17 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
         // nothing new to answer.
         let fresh = newest.filter(|r| timer.is_none() || last_step.is_none_or(|k| r.step > k));
         if let Some(reading) = fresh {
-            if let Some(h) = hops.as_mut().filter(|_| reading.published_ns > 0) {
-                h.record(READING_AGE, enclose_common::logging::wall_ns().saturating_sub(reading.published_ns));
+            let age = (reading.published_ns > 0).then(|| enclose_common::logging::wall_ns().saturating_sub(reading.published_ns));
+            if let (Some(h), Some(age)) = (hops.as_mut(), age) {
+                h.record(READING_AGE, age);
+            }
+            if let (Some(t), Some(age)) = (timer.as_mut(), age) {
+                t.trim(Duration::from_nanos(age));
             }
             watch.heard(reading.step);
-            let expected = |k: u64| match timer {
-                None => reading.step == k + brief.period_steps,
-                // On its own timer an agent may miss a reading now and then.
-                Some(_) => reading.step > k && reading.step - k <= REALTIME_GAP_PERIODS * brief.period_steps,
-            };
+            // The next reading, or one a few periods on: on its own timer (real time) an
+            // agent may miss a reading now and then, and a faulty link may lose some.
+            let expected = |k: u64| reading.step > k && reading.step - k <= GAP_PERIODS * brief.period_steps;
             if last_step.is_some_and(|k| !expected(k)) {
                 // A resumed world (or a gap): the observer and dead reckoning no longer
                 // match what was applied. Start afresh, as a restarted agent does.
@@ -202,13 +204,18 @@ fn agent_time(reading: &SensorReading, clock: Clock) -> f64 {
     }
 }
 
-/// Real time: control periods between two readings beyond which an agent starts afresh.
-const REALTIME_GAP_PERIODS: u64 = 10;
+/// Control periods between two readings beyond which an agent starts afresh.
+const GAP_PERIODS: u64 = 10;
 
 /// The agent's own timer in real time: ticks `period` apart on the wall clock, from its
 /// start (a tick that overran is not made up: the next is a period after it). It sleeps
 /// on the high-resolution timer (`thread::sleep`): an iceoryx2 listener's timed wait
 /// rounds up to the kernel's tick (4 ms here, longer than a period at speed 4).
+///
+/// Its phase is trimmed toward [`PHASE_TARGET`] of a period after the readings arrive
+/// (a phase lock, as a robot synchronises its control loop to its sensor): on a free
+/// phase a reading waits up to a whole period for its tick, and the law answers it that
+/// much later.
 struct Timer {
     period: Duration,
     next: Instant,
@@ -216,9 +223,25 @@ struct Timer {
     overruns: u64,
 }
 
+/// Where in its period the timer aims to tick after a reading arrives (a quarter: clear
+/// of the world's publish jitter, 0.5 ms at p99 here).
+const PHASE_TARGET: f64 = 0.25;
+/// Share of the phase error corrected per tick (at most a quarter period a tick).
+const PHASE_GAIN: f64 = 0.3;
+
 impl Timer {
     fn new(period: Duration) -> Self {
         Self { period, next: Instant::now() + period, ticks: 0, overruns: 0 }
+    }
+
+    /// Trims the next tick by the answered reading's wait `age` (wall, since its publish)
+    /// against the target phase, the error wrapped into half a period either way.
+    fn trim(&mut self, age: Duration) {
+        let p = self.period.as_secs_f64();
+        let error = (age.as_secs_f64() - PHASE_TARGET * p + 0.5 * p).rem_euclid(p) - 0.5 * p;
+        let shift = (PHASE_GAIN * error).clamp(-0.25 * p, 0.25 * p);
+        // A reading that waited too long: tick earlier; one just in: later.
+        self.next = if shift >= 0.0 { self.next - Duration::from_secs_f64(shift) } else { self.next + Duration::from_secs_f64(-shift) };
     }
 
     /// Sleeps until the next tick, in slices of at most 200 ms; returns early on a
@@ -287,4 +310,33 @@ fn answer(controller: &mut Controller, reading: &SensorReading, now: f64, ports:
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "command_published");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_timer_locks_its_phase_a_quarter_period_after_the_readings() {
+        let period = Duration::from_millis(4);
+        let p = period.as_secs_f64();
+        // Readings arrive at phase 0; the timer ticks at phase `tick` (s into the period).
+        let mut tick = 0.9 * p;
+        for _ in 0..40 {
+            let mut t = Timer::new(period);
+            let before = t.next;
+            // The reading it answers arrived `tick` ago (at phase 0).
+            t.trim(Duration::from_secs_f64(tick));
+            let shift = before.duration_since(t.next).as_secs_f64() - t.next.duration_since(before).as_secs_f64();
+            assert!(shift.abs() <= 0.25 * p + 1e-12, "at most a quarter period per tick");
+            tick = (tick - shift).rem_euclid(p);
+        }
+        assert!((tick - 0.25 * p).abs() < 1e-6 * p, "locked at {} of a period", tick / p);
+        // A reading that came just after the tick (it waited almost a period): later, not
+        // three quarters earlier.
+        let mut t = Timer::new(period);
+        let before = t.next;
+        t.trim(Duration::from_secs_f64(0.99 * p));
+        assert!(t.next > before);
+    }
 }

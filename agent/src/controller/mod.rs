@@ -11,6 +11,7 @@ use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
 mod odometry;
+mod predict;
 mod sampled;
 
 use odometry::Odometry;
@@ -97,16 +98,49 @@ impl Controller {
 
     /// Computes the command answering `reading`: the law (26)/(27) (or the sampled-data
     /// law), then the safety filter. `now` is the agent's own clock (simulated s) as it
-    /// answers: the command's effect from then on is what dead reckoning counts.
+    /// answers.
+    ///
+    /// The command takes effect at `now`, later by the link's delay, taken to be the same
+    /// both ways (the reading's own is known: handed over at `sent_time`, sampled at
+    /// `time`). The sampled-data law and the filter plan from the reading carried forward
+    /// to that time ([`predict`]), its estimators run on the reading as sensed, the target
+    /// velocity smoothed (see `sampled::Memory::smoothed`); the paper's law, for
+    /// reproduction, answers the reading as it is. In lockstep on a perfect link the
+    /// effect is at the reading's time: no prediction, and the result is bit for bit what
+    /// it was.
     pub fn step_at(&mut self, reading: &SensorReading, now: f64) -> Output {
         let position = self.odometry.position_at(reading.time, self.offset);
-        let (nominal, mut d) = match self.gains.law {
-            Law::Paper => self.law(reading, position),
-            Law::Sampled => self.sampled(reading, position),
+        let effect = (now + (reading.sent_time - reading.time)).max(reading.time);
+        let (nominal, mut d, ahead) = match self.gains.law {
+            Law::Paper => {
+                let (nominal, d) = self.law(reading, position);
+                (nominal, d, None)
+            }
+            Law::Sampled => {
+                let est = self.estimate(reading, position, effect > reading.time);
+                let ahead = (effect > reading.time).then(|| self.ahead(reading, position, effect, est.as_ref()));
+                let sensed = ahead.as_ref().map_or(reading, |(r, _)| r);
+                let (nominal, d) = self.sampled(sensed, est.as_ref());
+                (nominal, d, ahead)
+            }
         };
-        let (v, omega) = self.protect(reading, position, nominal, &mut d);
-        self.odometry.record(position, reading.heading, reading.time, now.max(reading.time), v, omega);
+        let (sensed, at) = ahead.as_ref().map_or((reading, position), |(r, p)| (r, *p));
+        let (v, omega) = self.protect(sensed, at, nominal, &mut d);
+        self.odometry.record(position, reading.heading, reading.time, effect, v, omega);
         Output { v, omega, diagnostics: d }
+    }
+
+    /// `reading` (the sensor point dead-reckoned at `position`) carried forward to `to`.
+    fn ahead(&self, reading: &SensorReading, position: Vec2, to: f64, est: Option<&sampled::Estimates>) -> (SensorReading, Vec2) {
+        let (moved, turned) = self.odometry.motion(reading.time, reading.heading, to, self.offset);
+        let lead = predict::Lead {
+            lead: to - reading.time,
+            moved,
+            turned,
+            target_velocity: est.map_or(Vec2::zeros(), |e| e.vhat),
+            neighbour_rate: self.direction.sign() * est.map_or(0.0, |e| e.neighbour_rate),
+        };
+        (predict::reading_ahead(reading, &lead), position + moved)
     }
 
     /// The safety filter's verdict on the law's command, recorded in the diagnostics.

@@ -31,14 +31,26 @@ impl Odometry {
     ///
     /// where: `offset` is the sensor offset `d` (m); before the first reading, the origin.
     pub(super) fn position_at(&self, time: f64, offset: f64) -> Vec2 {
-        let Some((mut p, mut heading, t0)) = self.last else { return Vec2::zeros() };
-        let (mut t, (mut v, mut omega)) = (t0, self.inputs_at(t0));
-        for &(effect, v_next, omega_next) in self.commands.iter().filter(|c| c.0 > t0 && c.0 < time) {
-            p += sensor_point_change(heading, v, omega, effect - t, offset);
-            heading += omega * (effect - t);
+        let Some((p, heading, t0)) = self.last else { return Vec2::zeros() };
+        // With no command taking effect in between (lockstep), `0 + change`: the one
+        // segment update, bit for bit.
+        p + self.motion(t0, heading, time, offset).0
+    }
+
+    /// How the sensor point moves from time `from` (heading `heading`) to `to` through
+    /// each command in effect over that time: its displacement (m) and the heading change
+    /// (rad), with the exact sensor-point motion (2).
+    ///
+    /// where: `offset` is the sensor offset `d` (m).
+    pub(super) fn motion(&self, from: f64, heading: f64, to: f64, offset: f64) -> (Vec2, f64) {
+        let (mut t, (mut v, mut omega)) = (from, self.inputs_at(from));
+        let (mut moved, mut h) = (Vec2::zeros(), heading);
+        for &(effect, v_next, omega_next) in self.commands.iter().filter(|c| c.0 > from && c.0 < to) {
+            moved += sensor_point_change(h, v, omega, effect - t, offset);
+            h += omega * (effect - t);
             (t, v, omega) = (effect, v_next, omega_next);
         }
-        p + sensor_point_change(heading, v, omega, time - t, offset)
+        (moved + sensor_point_change(h, v, omega, to - t, offset), h + omega * (to - t) - heading)
     }
 
     /// Records the estimate at a reading (`position`, its compass `heading`, its `time`)

@@ -15,11 +15,32 @@ const ANGLE_RATE_CAP: f64 = 2.0;
 pub(super) struct Memory {
     /// Time (s) and the next neighbour's bearing about the target (rad).
     neighbour: Option<(f64, f64)>,
+
     /// Time (s) and each sensed obstacle's radius and position relative to the target (m).
     obstacles: Option<(f64, Vec<(f64, Vec2)>)>,
+    /// Time (s) and the smoothed target velocity (m/s).
+    target_velocity: Option<(f64, Vec2)>,
 }
 
+/// Time constant of the smoothed target velocity, in holds (see [`Memory::smoothed`]).
+const SMOOTHING_HOLDS: f64 = 5.0;
+
 impl Memory {
+    /// The target velocity `vhat` smoothed over [`SMOOTHING_HOLDS`] holds of `hold` s:
+    /// `v_f <- v_f + (1 - e^(-dt/tau)) (vhat - v_f)`. The observer at the paper's gains
+    /// is the raw difference of successive target estimates (its decay over a hold of
+    /// 1e-2 s is e^-48); when commands take effect at times the robot only predicts, its
+    /// dead reckoning is off by mm, which that difference turns into tenths of m/s.
+    fn smoothed(&mut self, t: f64, vhat: Vec2, hold: f64) -> Vec2 {
+        let v = match self.target_velocity {
+            Some((t0, v0)) if t > t0 => v0 + (vhat - v0) * (1.0 - (-(t - t0) / (SMOOTHING_HOLDS * hold)).exp()),
+            Some((_, v0)) => v0,
+            None => vhat,
+        };
+        self.target_velocity = Some((t, v));
+        v
+    }
+
     /// The next neighbour's angular rate about the target (rad/s, encircling sense `s`),
     /// from its bearing now and at the last reading; 0 without one.
     fn neighbour_rate(&mut self, t: f64, bearing_now: f64, s: f64) -> f64 {
@@ -54,10 +75,54 @@ impl Memory {
     }
 }
 
+/// What the estimators make of a reading, at the time it was sampled: the law's rates.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Estimates {
+    /// The target's velocity (m/s), from the observer (25) without its barrier drive.
+    pub(super) vhat: Vec2,
+    /// The next neighbour's angular rate about the target (rad/s, encircling sense); 0
+    /// without one.
+    pub(super) neighbour_rate: f64,
+    /// Each sensed obstacle's rate of `rho_0c` (m/s), in the reading's order.
+    pub(super) obstacle_rates: Vec<f64>,
+}
+
 impl Controller {
-    /// The sampled-data law's command for `reading`, with the robot's dead-reckoned sensor
-    /// point at `position`.
-    pub(super) fn sampled(&mut self, reading: &SensorReading, position: Vec2) -> ((f64, f64), Diagnostics) {
+    /// Runs the estimators on `reading` as sensed (never on a prediction: a rate estimated
+    /// from predicted values would feed on itself), the sensor point dead-reckoned at
+    /// `position`; `lagging`: the command takes effect after the reading's time (the
+    /// target velocity is then smoothed). `None` when the target is not sensed or no
+    /// bearing to it exists.
+    pub(super) fn estimate(&mut self, reading: &SensorReading, position: Vec2, lagging: bool) -> Option<Estimates> {
+        let t = reading.time;
+        let Some(to_target) = reading.target_vector().filter(|v| v.norm() > 1e-9) else {
+            self.observer.forget_sample();
+            return None;
+        };
+        let rel = -to_target;
+        let rho = rel.norm();
+        let target_estimate = position + to_target;
+        // The observer (25) without its barrier drive: a plain estimate of the target's
+        // velocity from its successive positions (PAPER-NOTES section 3).
+        let raw = self.observer.advance(t, target_estimate);
+        self.observer.hold(t, target_estimate, rel / rho, 0.0);
+        let vhat = if lagging { self.memory.smoothed(t, raw, self.step) } else { raw };
+        let neighbour_rate = match reading.neighbour_vector() {
+            Some(to_next) => self.memory.neighbour_rate(t, bearing(&(to_next - to_target)), self.direction.sign()),
+            None => {
+                self.memory.neighbour = None;
+                0.0
+            }
+        };
+        let sensed: Vec<(f64, Vec2)> = reading.sensed_obstacles().iter().map(|o| (o.radius, Vec2::from(o.offset) - to_target)).collect();
+        let obstacle_rates = self.memory.obstacle_rates(t, sensed).into_iter().map(|(_, _, rate)| rate).collect();
+        Some(Estimates { vhat, neighbour_rate, obstacle_rates })
+    }
+
+    /// The sampled-data law's command for `reading` (as sensed, or carried forward to when
+    /// the command takes effect), with the rates `est` estimated from the reading as
+    /// sensed (none: the target is not sensed).
+    pub(super) fn sampled(&mut self, reading: &SensorReading, est: Option<&Estimates>) -> ((f64, f64), Diagnostics) {
         let (t, hold, p) = (reading.time, self.step, self.params);
         let mut d = Diagnostics {
             e_rho: f64::NAN,
@@ -72,21 +137,18 @@ impl Controller {
         };
         let rel = -to_target;
         let rho = rel.norm();
-        if rho.is_nan() || rho <= 1e-9 {
+        let Some(est) = est.filter(|_| !(rho.is_nan() || rho <= 1e-9)) else {
             return self.stop(d, status::DISTANCE_OUTSIDE);
-        }
+        };
         let phi = bearing(&rel);
-        let target_estimate = position + to_target;
-        // The observer (25) without its barrier drive: a plain estimate of the target's
-        // velocity from its successive positions (PAPER-NOTES section 3).
-        let vhat = self.observer.advance(t, target_estimate);
+        let vhat = est.vhat;
         d.e_rho = rho - p.desired_radius;
         if !(rho > p.rho_min && rho < p.rho_max) {
             d.status |= status::DISTANCE_OUTSIDE;
         }
-        let sensed: Vec<(f64, Vec2)> = reading.sensed_obstacles().iter().map(|o| (o.radius, Vec2::from(o.offset) - to_target)).collect();
-        let mut limits = Vec::with_capacity(sensed.len());
-        for (r_ob, rho_0c, rate) in self.memory.obstacle_rates(t, sensed) {
+        let mut limits = Vec::with_capacity(reading.sensed_obstacles().len());
+        for (o, rate) in reading.sensed_obstacles().iter().zip(est.obstacle_rates.iter().chain(std::iter::repeat(&0.0))) {
+            let (r_ob, rho_0c) = (o.radius, (Vec2::from(o.offset) - to_target).norm());
             let r_c = p.radius + r_ob;
             let margin = rho_0c - rho - r_c;
             d.obstacle_margin = d.obstacle_margin.min(margin);
@@ -101,25 +163,22 @@ impl Controller {
         let turn = if p.leader {
             self.gains.encircling_rate * hold
         } else {
-            self.sampled_turn(reading, &to_target, rho, rho_next, t, &mut d)
+            self.sampled_turn(reading, &to_target, (rho, rho_next), est.neighbour_rate, t, &mut d)
         };
         let step = displacement(phi, rho, rho_next, s * turn, vhat, hold);
         let command = hold_inputs(reading.heading, self.offset, step, hold);
-        self.observer.hold(t, target_estimate, rel / rho, 0.0);
         d.vhat = vhat.into();
         (command, d)
     }
 
     /// The turn about the target (rad, in the encircling sense) a follower makes over the
     /// hold: its neighbour's, plus what brings `e_alpha` to its next target.
-    fn sampled_turn(&mut self, reading: &SensorReading, to_target: &Vec2, rho: f64, rho_next: f64, t: f64, d: &mut Diagnostics) -> f64 {
+    fn sampled_turn(&self, reading: &SensorReading, to_target: &Vec2, (rho, rho_next): (f64, f64), omega_next: f64, t: f64, d: &mut Diagnostics) -> f64 {
         let hold = self.step;
         let Some(to_next) = reading.neighbour_vector() else {
             d.status |= status::NEIGHBOUR_LOST;
-            self.memory.neighbour = None;
             return 0.0;
         };
-        let s = self.direction.sign();
         let neighbour_bearing = bearing(&(to_next - to_target));
         let alpha = included_angle(bearing(&-to_target), neighbour_bearing, self.direction);
         let e = alpha - self.params.desired_angle;
@@ -130,10 +189,32 @@ impl Controller {
         if !self.params.angle_bounds().contains(e) {
             d.status |= status::ANGLE_OUTSIDE_HARD;
         }
-        let omega_next = self.memory.neighbour_rate(t, neighbour_bearing, s);
         let target = next_angle_error(e, decay(self.gains.k2 + 1.0, hold), self.funnel.bounds(t + hold));
         let e_next = e + (target - e).clamp(-ANGLE_RATE_CAP * hold, ANGLE_RATE_CAP * hold);
         let rho_mid = 0.5 * (rho + rho_next);
         tangential_speed(rho_mid, omega_next, e, e_next, hold) * hold / rho_mid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_smoothed_target_velocity_follows_a_step_with_its_time_constant_and_ignores_a_spike() {
+        let (hold, mut m) = (0.01, Memory::default());
+        assert_eq!(m.smoothed(0.0, Vec2::new(1.0, 0.0), hold), Vec2::new(1.0, 0.0), "the first estimate as it is");
+        // A step to 0: after one time constant (5 holds) 1/e of it is left.
+        let mut v = Vec2::zeros();
+        for k in 1..=5 {
+            v = m.smoothed(k as f64 * hold, Vec2::zeros(), hold);
+        }
+        assert!((v.x - (-1.0f64).exp()).abs() < 1e-12, "{v}");
+        // One raw estimate off by 0.3 m/s (dead reckoning off by 3 mm over a hold) moves it
+        // by a fifth of that at most.
+        let before = m.smoothed(0.06, Vec2::zeros(), hold);
+        let after = m.smoothed(0.07, Vec2::new(0.3, 0.0), hold);
+        assert!((after - before).norm() < 0.3 * (1.0 - (-0.2f64).exp()) + 1e-12);
+        assert_eq!(m.smoothed(0.07, Vec2::new(9.0, 9.0), hold), after, "no time passed: unchanged");
     }
 }
