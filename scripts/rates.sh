@@ -17,12 +17,7 @@ while [ $# -gt 0 ]; do
     *) echo "rates.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-cd "$repo" && cargo build --release --quiet --bins || exit 1
-target=${CARGO_TARGET_DIR:-target}
-case "$target" in /*) ;; *) target="$repo/$target" ;; esac
-bin="$target/release"
-out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-rates.XXXXXX")}
-mkdir -p "$out" || exit 1
+. "$repo/scripts/lib/prelude.sh" rates
 row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
 inproc() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 # variant BASE PERIOD LAW [LIMIT]: BASE with a control period, a law and a funnel limit.

@@ -21,12 +21,7 @@ while [ $# -gt 0 ]; do
     *) echo "safety.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-cd "$repo" && cargo build --release --quiet --bins || exit 1
-target=${CARGO_TARGET_DIR:-target}
-case "$target" in /*) ;; *) target="$repo/$target" ;; esac
-bin="$target/release"
-out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-safety.XXXXXX")}
-mkdir -p "$out" || exit 1
+. "$repo/scripts/lib/prelude.sh" safety
 ring_duration=60 chaos_duration=200 paper_duration=200
 [ $quick = 1 ] && ring_duration=5 chaos_duration=30 paper_duration=20
 

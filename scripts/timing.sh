@@ -7,10 +7,11 @@
 #     measured step.
 #  3. End to end, Section IV distributed at a 1e-3 s control period, three times with
 #     and three times without timing (--no-timing), alternating: the loop's wall time.
+#  4. The same for the paper run in-process, four pairs, each pair's order swapped.
 #
-#   scripts/timing.sh [--out DIR] [--quick]    (--quick: skip part 1; about 2 min)
+#   scripts/timing.sh [--out DIR] [--quick]    (--quick: skip part 1; about 3 min)
 #
-# About 5 minutes on 2 cores.
+# About 6 minutes on 2 cores.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 out="" quick=0
@@ -18,16 +19,11 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --quick) quick=1; shift ;;
-    -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "timing.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-cd "$repo" && cargo build --release --quiet --bins || exit 1
-target=${CARGO_TARGET_DIR:-target}
-case "$target" in /*) ;; *) target="$repo/$target" ;; esac
-bin="$target/release"
-out=${out:-$(mktemp -d "${TMPDIR:-/tmp}/enclose-timing.XXXXXX")}
-mkdir -p "$out" || exit 1
+. "$repo/scripts/lib/prelude.sh" timing
 wall() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["wall_seconds"])' "$1/summary.json"; }
 
 if [ $quick = 0 ]; then
@@ -53,5 +49,20 @@ import json, statistics, sys
 w = {t: [json.load(open(f"{sys.argv[1]}/cp-{t}-{k}/summary.json"))["wall_seconds"] for k in (1, 2, 3)] for t in ("on", "off")}
 on, off = statistics.median(w["on"]), statistics.median(w["off"])
 print(f"median loop wall: timing on {on:.2f} s, off {off:.2f} s: {100 * (on - off) / off:+.1f}% (run-to-run spread {min(w['off']):.2f}-{max(w['off']):.2f} s off)")
+PY
+echo "== 4. Section IV in-process, with and without timing, each pair's order swapped"
+for k in 1 2 3 4; do
+  order="on off"; [ $((k % 2)) = 0 ] && order="off on"
+  for t in $order; do
+    flag=""; [ $t = off ] && flag=--no-timing
+    "$bin/enclose-launch" --in-process $flag --out "$out/ip-$t-$k" --run "timing-ip-$t-$k" > "$out/ip-$t-$k.log" 2>&1
+    printf 'timing %-3s pair %d: loop wall %s s\n' "$t" "$k" "$(wall "$out/ip-$t-$k")"
+  done
+done
+python3 - "$out" <<'PY'
+import json, statistics, sys
+w = {t: [json.load(open(f"{sys.argv[1]}/ip-{t}-{k}/summary.json"))["wall_seconds"] for k in (1, 2, 3, 4)] for t in ("on", "off")}
+on, off = statistics.median(w["on"]), statistics.median(w["off"])
+print(f"median loop wall: timing on {on:.2f} s, off {off:.2f} s: {100 * (on - off) / off:+.1f}% (spread {min(w['off']):.2f}-{max(w['off']):.2f} s off, {min(w['on']):.2f}-{max(w['on']):.2f} s on)")
 PY
 echo "run directories: $out"

@@ -164,14 +164,7 @@ impl Controller {
     /// sensor point at `position`.
     fn law(&mut self, reading: &SensorReading, position: Vec2) -> ((f64, f64), Diagnostics) {
         let t = reading.time;
-        let mut d = Diagnostics {
-            e_rho: f64::NAN,
-            e_alpha: f64::NAN,
-            eta_rho: f64::NAN,
-            eta_alpha: f64::NAN,
-            obstacle_margin: f64::INFINITY,
-            ..Diagnostics::default()
-        };
+        let mut d = unmeasured();
         let Some(to_target) = reading.target_vector() else {
             // Without the target nothing of (25)-(27) is defined: stop and wait.
             return self.stop(d, status::TARGET_LOST);
@@ -303,6 +296,18 @@ impl Controller {
             d.status |= status::GUARDED;
         }
         guarded
+    }
+}
+
+/// Diagnostics before a law measured anything: errors unknown (NaN), no obstacle.
+fn unmeasured() -> Diagnostics {
+    Diagnostics {
+        e_rho: f64::NAN,
+        e_alpha: f64::NAN,
+        eta_rho: f64::NAN,
+        eta_alpha: f64::NAN,
+        obstacle_margin: f64::INFINITY,
+        ..Diagnostics::default()
     }
 }
 

@@ -124,14 +124,7 @@ impl Controller {
     /// sensed (none: the target is not sensed).
     pub(super) fn sampled(&mut self, reading: &SensorReading, est: Option<&Estimates>) -> ((f64, f64), Diagnostics) {
         let (t, hold, p) = (reading.time, self.step, self.params);
-        let mut d = Diagnostics {
-            e_rho: f64::NAN,
-            e_alpha: f64::NAN,
-            eta_rho: f64::NAN,
-            eta_alpha: f64::NAN,
-            obstacle_margin: f64::INFINITY,
-            ..Diagnostics::default()
-        };
+        let mut d = super::unmeasured();
         let Some(to_target) = reading.target_vector() else {
             return self.stop(d, status::TARGET_LOST);
         };
