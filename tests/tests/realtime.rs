@@ -70,6 +70,31 @@ fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
 }
 
 #[test]
+fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cmd = Command::new(bin("enclose-launch"));
+    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run("rt-link"), "--link", "delay=5,jitter=2"])
+        .args(["--duration", "2", "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
+        .arg(dir.path());
+    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(dir.path());
+    let l = &s["link"];
+    assert_eq!(l["readings"]["sent"], 5 * 201, "every reading of every control instant went onto the link");
+    assert_eq!(l["readings"]["lost"], 0);
+    let max = l["readings"]["delay_ms_max"].as_f64().unwrap();
+    assert!((3.0..=7.0 + 1e-9).contains(&max), "delays of 5 +- 2 ms, the largest {max}");
+    // Reading path and command path at least 3 ms each: no command acts sooner than 6 ms
+    // after its reading was sampled.
+    let (count, p50, _, _) = quantiles(&s["timing"]["latency_ms"], "latency_ms");
+    assert!(count > 0 && p50 >= 6.0, "latency p50 {p50} ms over a link of 5 +- 2 ms each way");
+    for r in s["timing"]["robots"].as_array().unwrap() {
+        let (_, p50, _, _) = quantiles(&r["latency_ms"], "robot latency");
+        assert!(p50 >= 6.0, "robot {}: latency p50 {p50} ms", r["robot"]);
+    }
+}
+
+#[test]
 fn real_time_refuses_what_it_cannot_keep() {
     for (extra, says) in [
         (&["--in-process"][..], "needs the distributed mode"),

@@ -1,6 +1,8 @@
 //! Bookkeeping both world loops share: the ledger of fallbacks and dropped messages, the
 //! status file, the progress line.
 
+use crate::hops::StepClock;
+use crate::lockstep::RunOptions;
 use crate::sim::World;
 use enclose_common::drops::DropCounts;
 use enclose_truth::world_to_monitor::Outage;
@@ -46,6 +48,31 @@ impl Ledger {
     pub(crate) fn drop_message(&mut self, kind: &str) {
         self.dropped.add("world", kind, 1);
     }
+
+    /// Every outage of the run, closed ones first, then those still open at its end.
+    pub(crate) fn outages(&mut self) -> Vec<Outage> {
+        let mut all = std::mem::take(&mut self.closed);
+        all.extend(std::mem::take(&mut self.open).into_values());
+        all
+    }
+}
+
+/// The end of a run, in either loop: the last progress line, the status file marked
+/// finished, the timing of every step written.
+pub(crate) fn close_out(options: &RunOptions, world: &World, clock: &StepClock, progress: &Progress, (first, last, started): (u64, u64, Instant)) -> anyhow::Result<()> {
+    if options.progress {
+        progress.print(world, first, last, started);
+        if progress.terminal {
+            eprintln!();
+        }
+    }
+    if let Some(path) = options.status_file.as_deref() {
+        write_status(path, world, true);
+    }
+    if let Some(path) = clock.write()? {
+        tracing::info!(path = %path.display(), "timing of every step written");
+    }
+    Ok(())
 }
 
 /// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then

@@ -3,7 +3,7 @@
 
 use crate::gate::{GateAction, Gatekeeper};
 use crate::hops::{Detail, Hop, StepClock};
-use crate::bookkeeping::{write_status, Ledger, Progress};
+use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
 use crate::sim::{Applied, World};
 use enclose_common::clock::Clock;
 use enclose_common::msg::agent_to_world::Command;
@@ -399,20 +399,8 @@ fn run_loop(
             progress.print(world, first_step, last, started);
         }
     }
-    if options.progress {
-        progress.print(world, first_step, last, started);
-        if progress.terminal {
-            eprintln!();
-        }
-    }
-    if let Some(path) = options.status_file.as_deref() {
-        write_status(path, world, true);
-    }
-    if let Some(path) = clock.write()? {
-        tracing::info!(path = %path.display(), "timing of every step written");
-    }
-    let mut outages = ledger.closed;
-    outages.extend(ledger.open.into_values());
+    close_out(options, world, &clock, &progress, (first_step, last, started))?;
+    let outages = ledger.outages();
     let report = RunReport {
         steps: world.step(),
         fingerprint: world.fingerprint(),

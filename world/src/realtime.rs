@@ -19,7 +19,7 @@
 //! with no fresh command) and stale commands; the world's lateness at its control
 //! instants against the wall-clock schedule (its tick jitter).
 
-use crate::bookkeeping::{write_status, Ledger, Progress};
+use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
 use crate::hops::{Hop, StepClock};
 use crate::link_faults::LinkLines;
 use crate::lockstep::{Fallback, Flow, Link, RunOptions};
@@ -411,21 +411,9 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
         let wait = lp.schedule.due(next).saturating_duration_since(Instant::now());
         std::thread::sleep(wait.min(Duration::from_millis(50)));
     }
-    if options.progress {
-        progress.print(world, first_step, last, started);
-        if progress.terminal {
-            eprintln!();
-        }
-    }
-    if let Some(path) = options.status_file.as_deref() {
-        write_status(path, world, true);
-    }
-    if let Some(path) = clock.write()? {
-        tracing::info!(path = %path.display(), "timing of every step written");
-    }
+    close_out(options, world, &clock, &progress, (first_step, last, started))?;
     let timing = lp.timing(speed, s.hold());
-    let mut outages = lp.ledger.closed;
-    outages.extend(lp.ledger.open.into_values());
+    let outages = lp.ledger.outages();
     let report = RunReport {
         steps: world.step(),
         fingerprint: world.fingerprint(),
