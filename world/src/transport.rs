@@ -111,9 +111,8 @@ impl IpcLink {
         let truth = TruthNames::new(run, key);
         let n = briefs.len();
         let mut robots = Vec::with_capacity(n);
-        for (id, b) in (1..=n).zip(briefs) {
+        for id in 1..=n {
             let brief = bytes_service(&node, &names.brief(id), 4096)?;
-            publish_bytes(&brief, &codec::encode("robot brief", b)?)?;
             let sensor_service = node
                 .service_builder(&names.sensor(id))
                 .publish_subscribe::<SensorReading>()
@@ -161,6 +160,12 @@ impl IpcLink {
             .with_context(|| format!("creating service {}", truth.monitor_checked()))?
             .subscriber_builder()
             .create()?;
+        // Only now the briefs: an agent that has its brief opens its sensor, wake, commands
+        // and commands-ready services at once, so every one of them must exist (robot 21
+        // of 64 once found no commands service and gave up).
+        for (ports, b) in robots.iter().zip(briefs) {
+            publish_bytes(&ports.brief, &codec::encode("robot brief", b)?)?;
+        }
         let report = bytes_service(&node, &truth.report(), 4096)?;
         let announce = bytes_service(&node, &truth.announcement(), 16 * 1024)?;
         publish_bytes(&announce, &codec::encode("run announcement", announcement)?)?;
