@@ -1,23 +1,139 @@
 #!/usr/bin/env bash
-# Benchmark: wall time of the paper's Section IV (200 s simulated, dt = 1e-4 s, 2e6
-# steps) distributed (world + monitor + 5 agent processes over iceoryx2) and in-process.
-# Prints the figures; targets on a 2-core machine: distributed <= 180 s, in-process <= 5 s.
-#   scripts/bench.sh [--duration SECONDS] [-n N]
+# Benchmark (issue 10): prints a table and writes bench.json into the output directory.
+#  1. The paper's Section IV (2e6 steps) in-process and distributed (world + monitor + 5
+#     agent processes): loop wall, steps/s, their ratio, both fingerprints.
+#  2. Lockstep at n = 5, 20, 50, 64, 100, 256 robots (generated rings), distributed and
+#     in-process: steps/s, and per step CPU seconds, context switches and syscalls of the
+#     whole process tree (perf stat). Each is the difference of two runs of the same n
+#     (durations d and 2d), so start-up and connection costs cancel. A distributed n above
+#     the IPC cap is reported as refused, with the launcher's message.
+#
+#   scripts/bench.sh [--out DIR] [--skip-paper]
+#
+# About 5 minutes on 2 cores (2 with --skip-paper). Needs perf (linux-tools) for part 2's
+# counters; without it the counters are left empty.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-cd "$repo" && cargo build --release --quiet --bins || exit 1
-out=$(mktemp -d "${TMPDIR:-/tmp}/enclose-bench.XXXXXX")
-wall() { grep -m1 '"wall_seconds"' "$1/summary.json" | tr -dc '0-9.'; }
-steps() { grep -m1 '"steps"' "$1/summary.json" | tr -dc '0-9'; }
-for mode in in-process distributed; do
-  flag=""; [ $mode = in-process ] && flag=--in-process
-  start=$(date +%s.%N)
-  "$repo/scripts/launch_swarm.sh" "$@" $flag --out "$out/$mode" > "$out/$mode.log" 2>&1
-  status=$?
-  end=$(date +%s.%N)
-  w=$(wall "$out/$mode"); s=$(steps "$out/$mode")
-  printf '%-12s status %d  steps %s  loop wall %8.2f s  (%6.0f steps/s)  launcher total %7.2f s\n' \
-    "$mode" "$status" "$s" "$w" "$(awk "BEGIN{print $s / $w}")" "$(awk "BEGIN{print $end - $start}")"
+out="" paper=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    --skip-paper) paper=0; shift ;;
+    -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
 done
-grep -h '"fingerprint"' "$out"/*/summary.json | sort | uniq -c | sed 's/^/fingerprints: /'
-echo "run directories: $out"
+. "$repo/scripts/lib/prelude.sh" bench
+perf_ok=0
+perf stat -e context-switches -x, -- true > /dev/null 2>&1 && perf_ok=1
+
+# run NAME ARGS...: one launch under perf stat (when available); its counters in NAME.perf.
+run() {
+  local name=$1; shift
+  if [ $perf_ok = 1 ]; then
+    perf stat -x, -o "$out/$name.perf" -e task-clock,context-switches,raw_syscalls:sys_enter -- \
+      "$bin/enclose-launch" "$@" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
+  else
+    "$bin/enclose-launch" "$@" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
+  fi
+  echo $? > "$out/$name.status"
+}
+
+if [ $paper = 1 ]; then
+  echo "== 1. Section IV, 2e6 steps"
+  run paper-in-process --in-process
+  run paper-distributed
+fi
+
+echo "== 2. lockstep by robot count (two durations each; per step = their difference)"
+for n in 5 20 50 64 100 256; do
+  case $n in 5) d=1 ;; 20) d=0.5 ;; 50|64) d=0.2 ;; *) d=0.1 ;; esac
+  d2=$(awk "BEGIN{print 2 * $d}")
+  for mode in distributed in-process; do
+    flag=""; [ $mode = in-process ] && flag=--in-process
+    run "n$n-$mode-1" -n $n --duration $d $flag
+    run "n$n-$mode-2" -n $n --duration $d2 $flag
+  done
+done
+
+python3 - "$out" "$paper" "$(nproc)" <<'PY'
+import json, os, sys
+out, paper, cores = sys.argv[1], sys.argv[2] == "1", int(sys.argv[3])
+
+def summary(name):
+    try:
+        return json.load(open(f"{out}/{name}/summary.json"))
+    except Exception:
+        return None
+
+def counters(name):
+    c = {}
+    try:
+        for line in open(f"{out}/{name}.perf"):
+            f = line.strip().split(",")
+            if len(f) > 2 and f[0] and f[0][0].isdigit():
+                c[f[2]] = float(f[0])
+    except OSError:
+        pass
+    return c
+
+def refusal(name):
+    try:
+        status = int(open(f"{out}/{name}.status").read())
+    except Exception:
+        return None
+    if status != 2:
+        return None
+    lines = [l.strip() for l in open(f"{out}/{name}.log") if l.strip()]
+    return lines[-1] if lines else "exit 2"
+
+result = {"cores": cores, "paper": None, "lockstep": []}
+if paper:
+    a, b = summary("paper-in-process"), summary("paper-distributed")
+    if a and b:
+        ra, rb = a["steps"] / a["wall_seconds"], b["steps"] / b["wall_seconds"]
+        result["paper"] = {
+            "in_process": {"wall_s": a["wall_seconds"], "steps_per_s": ra, "robot_steps_per_s": ra * a["n"], "fingerprint": a["fingerprint"]},
+            "distributed": {"wall_s": b["wall_seconds"], "steps_per_s": rb, "fingerprint": b["fingerprint"]},
+            "ratio": b["wall_seconds"] / a["wall_seconds"],
+            "same_fingerprint": a["fingerprint"] == b["fingerprint"],
+        }
+for n in (5, 20, 50, 64, 100, 256):
+    for mode in ("distributed", "in-process"):
+        one, two = f"n{n}-{mode}-1", f"n{n}-{mode}-2"
+        row = {"n": n, "mode": mode}
+        why = refusal(one)
+        s1, s2 = summary(one), summary(two)
+        if why:
+            row["refused"] = why
+        elif s1 and s2 and s2["steps"] > s1["steps"]:
+            steps = s2["steps"] - s1["steps"]
+            wall = s2["wall_seconds"] - s1["wall_seconds"]
+            row["steps_per_s"] = steps / wall if wall > 0 else None
+            c1, c2 = counters(one), counters(two)
+            per = lambda k: (c2[k] - c1[k]) / steps if k in c1 and k in c2 else None
+            cpu = per("task-clock")
+            row["cpu_s_per_step"] = cpu / 1e3 if cpu is not None else None
+            row["context_switches_per_step"] = per("context-switches")
+            row["syscalls_per_step"] = per("raw_syscalls:sys_enter")
+            row["verdicts"] = [s1["verdict"], s2["verdict"]]
+        else:
+            row["error"] = "no summary (see the .log files)"
+        result["lockstep"].append(row)
+json.dump(result, open(f"{out}/bench.json", "w"), indent=2)
+
+print(f"machine: {cores} cores")
+if result["paper"]:
+    p = result["paper"]
+    print(f'paper run in-process: {p["in_process"]["wall_s"]:.2f} s, {p["in_process"]["steps_per_s"]:.0f} steps/s ({p["in_process"]["robot_steps_per_s"] / 1e6:.2f} M robot-steps/s)')
+    print(f'paper run distributed: {p["distributed"]["wall_s"]:.2f} s, {p["distributed"]["steps_per_s"]:.0f} steps/s; {p["ratio"]:.1f}x in-process; same fingerprint: {p["same_fingerprint"]}')
+fmt = lambda x, f: "-" if x is None else format(x, f)
+print(f'{"n":>4} {"mode":<12} {"steps/s":>10} {"CPU us/step":>12} {"ctx sw/step":>12} {"syscalls/step":>14}')
+for r in result["lockstep"]:
+    if "refused" in r or "error" in r:
+        print(f'{r["n"]:>4} {r["mode"]:<12} {r.get("refused") or r.get("error")}')
+    else:
+        cpu = r["cpu_s_per_step"] * 1e6 if r["cpu_s_per_step"] is not None else None
+        print(f'{r["n"]:>4} {r["mode"]:<12} {fmt(r["steps_per_s"], ".0f"):>10} {fmt(cpu, ".1f"):>12} {fmt(r["context_switches_per_step"], ".2f"):>12} {fmt(r["syscalls_per_step"], ".1f"):>14}')
+print(f"bench.json and run directories: {out}")
+PY
