@@ -24,9 +24,30 @@ pub mod event {
 }
 
 /// Most robots a distributed run supports: the iceoryx2 limits below are sized for it
-/// (and a robot's number is its event id on the commands-ready service, at most 255).
-/// Larger scenarios (up to `enclose_truth::scenario::MAX_ROBOTS`) run in-process.
-pub const MAX_IPC_ROBOTS: usize = 64;
+/// (and a robot's number is its event id on the commands-ready service, at most 511): as
+/// many as a scenario may have (`enclose_truth::scenario::MAX_ROBOTS`).
+pub const MAX_IPC_ROBOTS: usize = 256;
+
+/// Open files a world holds per robot (iceoryx2 keeps the descriptors of each robot's
+/// brief, sensor and wake-up services open: 4 397 measured at n = 256), and besides.
+pub const WORLD_FILES_PER_ROBOT: u64 = 18;
+pub const WORLD_FILES_BASE: u64 = 256;
+
+/// Raises this process's soft limit of open files to its hard limit (children inherit
+/// it) and says whether a world of `robots` robots fits under it: `Err` names both
+/// figures. The common soft limit of 1 024 holds about 40 robots.
+pub fn make_room_for_files(robots: usize) -> Result<(), String> {
+    use nix::sys::resource::{getrlimit, setrlimit, Resource};
+    let need = WORLD_FILES_PER_ROBOT * robots as u64 + WORLD_FILES_BASE;
+    let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE) else { return Ok(()) };
+    let soft = if soft < hard && setrlimit(Resource::RLIMIT_NOFILE, hard, hard).is_ok() { hard } else { soft };
+    if need > soft {
+        return Err(format!(
+            "{robots} robots: a distributed world holds about {need} open files, and this process may open {soft} (hard limit {hard}); raise it (ulimit -n {need}) or run in-process"
+        ));
+    }
+    Ok(())
+}
 
 static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -183,7 +204,7 @@ pub fn run_config(run: &str) -> Config {
     ev.max_listeners = 8;
     ev.max_notifiers = slots + 8;
     ev.max_nodes = slots + 8;
-    ev.event_id_max_value = 255;
+    ev.event_id_max_value = 511;
     c
 }
 

@@ -13,8 +13,7 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, Parser)]
 #[command(name = "enclose-launch", version)]
 pub struct Args {
-    /// Without --scenario: a generated ring scenario for N robots (2..=256; more than 64
-    /// need --in-process).
+    /// Without --scenario: a generated ring scenario for N robots (2..=256).
     #[arg(short = 'n', value_name = "N", value_parser = whole_number)]
     pub robots: Option<usize>,
     /// A scenario TOML file.

@@ -107,16 +107,16 @@ fn infeasible_scenarios_and_a_bad_safety_table() {
 }
 
 #[test]
-fn a_distributed_run_of_more_robots_than_the_ipc_limits_is_refused_up_front() {
-    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "65", "--duration", "1"]), Duration::from_secs(20));
+fn more_robots_than_supported_are_refused_up_front_and_256_run_in_process() {
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "257", "--duration", "1"]), Duration::from_secs(20));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("65 robots") && err.contains("at most 64") && err.contains("--in-process"), "{err}");
+    assert!(err.contains("-n 257") && err.contains("at most 256 robots"), "{err}");
     let dir = tempfile::tempdir().unwrap();
-    let out = run_bounded(Command::new(bin("enclose-launch")).args(["-n", "65", "--duration", "1", "--out"]).arg(dir.path()), Duration::from_secs(20));
+    let out = run_bounded(Command::new(bin("enclose-launch")).args(["-n", "257", "--duration", "1", "--out"]).arg(dir.path()), Duration::from_secs(20));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("at most 64") && !dir.path().join("logs/world.jsonl").exists(), "refused before anything starts: {err}");
+    assert!(err.contains("at most 256 robots") && !dir.path().join("logs/world.jsonl").exists(), "refused before anything starts: {err}");
     let out = run_bounded(
         Command::new(bin("enclose-launch")).args(["-n", "256", "--in-process", "--duration", "0.01", "--out"]).arg(dir.path()),
         Duration::from_secs(60),

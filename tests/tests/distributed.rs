@@ -128,6 +128,16 @@ fn at_a_control_period_of_ten_steps_distributed_and_in_process_runs_are_identica
 }
 
 #[test]
+fn a_ring_of_more_robots_than_the_old_cap_of_64_runs_distributed_as_in_process() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let dist = distributed_run(a.path(), "0.05", Some(80));
+    let local = in_process_run(b.path(), "0.05", Some(80));
+    assert_eq!((dist["n"].as_u64(), dist["steps"].as_u64(), dist["frames_seen"].as_u64()), (Some(80), Some(500), Some(501)));
+    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0, "every one of the 80 agents answered every step");
+    assert_eq!(dist["fingerprint"], local["fingerprint"]);
+}
+
+#[test]
 fn generated_ring_of_eight_runs_distributed() {
     let a = tempfile::tempdir().unwrap();
     let s = distributed_run(a.path(), "0.5", Some(8));

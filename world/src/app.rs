@@ -69,18 +69,23 @@ pub fn load_scenario(choice: &ScenarioChoice) -> Result<Scenario, ScenarioError>
     Ok(s)
 }
 
-/// A scenario larger than the distributed mode's iceoryx2 limits: bad input (status 2).
+/// A scenario the distributed mode cannot carry here: bad input (status 2).
 #[derive(Debug, thiserror::Error)]
-#[error("{0} robots: a distributed run supports at most {max} (the iceoryx2 limits of enclose-bus are sized for it); run it in-process (enclose-launch --in-process)", max = ipc::MAX_IPC_ROBOTS)]
-pub struct TooManyForIpc(pub usize);
+pub enum TooManyForIpc {
+    #[error("{0} robots: a distributed run supports at most {max} (the iceoryx2 limits of enclose-bus are sized for it); run it in-process (enclose-launch --in-process)", max = ipc::MAX_IPC_ROBOTS)]
+    Robots(usize),
+    #[error("{0}")]
+    OpenFiles(String),
+}
 
-/// Refuses a scenario the distributed mode cannot carry.
+/// Refuses a scenario the distributed mode cannot carry: more robots than its iceoryx2
+/// limits, or more open files than this process may have (after raising its soft limit
+/// to the hard one, which the processes it starts inherit).
 pub fn check_fits_ipc(s: &Scenario) -> Result<(), TooManyForIpc> {
     if s.robot_count() > ipc::MAX_IPC_ROBOTS {
-        Err(TooManyForIpc(s.robot_count()))
-    } else {
-        Ok(())
+        return Err(TooManyForIpc::Robots(s.robot_count()));
     }
+    ipc::make_room_for_files(s.robot_count()).map_err(TooManyForIpc::OpenFiles)
 }
 
 /// Everything a world process is told on its command line.
@@ -233,8 +238,9 @@ mod tests {
         let ring = load_scenario(&ScenarioChoice { robots: Some(100), duration: Some(2.0), ..ScenarioChoice::default() }).unwrap();
         assert_eq!((ring.robot_count(), ring.duration), (100, 2.0));
         assert!(check_fits_ipc(&paper).is_ok());
-        let e = check_fits_ipc(&ring).unwrap_err().to_string();
-        assert!(e.contains("100 robots") && e.contains("at most 64"), "{e}");
+        assert!(check_fits_ipc(&ring).is_ok(), "100 robots run distributed");
+        let most = load_scenario(&ScenarioChoice { robots: Some(256), duration: Some(0.1), ..ScenarioChoice::default() }).unwrap();
+        assert!(check_fits_ipc(&most).is_ok(), "as many as a scenario may have");
         let e = load_scenario(&ScenarioChoice { robots: Some(1), ..ScenarioChoice::default() }).unwrap_err().to_string();
         assert!(e.contains("-n 1") && e.contains("n >= 2"), "{e}");
         let dir = std::env::temp_dir().join(format!("enclose-app-{}", std::process::id()));
