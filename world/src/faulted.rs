@@ -70,7 +70,13 @@ pub(crate) fn step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_
             f.last_fresh[i] = Some(step);
         } else {
             match act.applied[i] {
-                // Before its first command a robot stands still: no fallback.
+                // Before its first command a robot stands still: no fallback, as long as
+                // the first comes within the watchdog (one that never comes is a missed
+                // deadline, not a robot at rest).
+                Applied::Awaiting if step > watchdog => {
+                    act.ledger.stop(robot, step, "deadline");
+                    act.applied[i] = (act.fallback)(act.last_valid[i], step);
+                }
                 Applied::Awaiting => {}
                 Applied::Command(_) if f.last_fresh[i].is_some_and(|s| step - s > watchdog) => {
                     act.ledger.stop(robot, step, "deadline");

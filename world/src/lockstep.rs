@@ -424,6 +424,7 @@ mod tests {
     use super::*;
     use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_truth::scenario::paper_section4;
+    use crate::realtime::WATCHDOG_PERIODS;
     use std::collections::BTreeMap;
 
     /// A link whose agents answer every reading with a command that varies with the step
@@ -593,6 +594,21 @@ mod tests {
         assert_eq!((l.readings.sent, l.readings.lost), (11, 0));
         assert!((l.readings.delay_ms_max - 0.3).abs() < 1e-12 && (l.commands.delay_ms_mean - 0.3).abs() < 1e-12, "{l:?}");
         assert_eq!(report.fallback_steps, 0);
+    }
+
+    #[test]
+    fn a_robot_whose_first_command_never_comes_misses_its_deadline_and_the_run_cannot_pass() {
+        // Robot 4's link delays by 100 ms, the whole run of 10 ms: it never gets a command.
+        let spec = LinkSpec { delay_ms: 100.0, jitter_ms: 0.0, loss: 0.0, robot: Some(4), seed: 1 };
+        let (report, link) = echo_run(spec);
+        let watchdog = WATCHDOG_PERIODS * 10;
+        let o: Vec<_> = report.outages.iter().filter(|o| o.robot == 4).collect();
+        assert_eq!(o.len(), 1, "{:?}", report.outages);
+        assert_eq!((o[0].first_step, o[0].reason.as_str()), (watchdog + 1, "deadline"));
+        assert_eq!(link.frames[watchdog as usize].robots[3].fallback, 0, "waiting within the watchdog is no fallback");
+        assert_eq!(link.frames[watchdog as usize + 1].robots[3].fallback, 1);
+        assert_eq!(report.fallback_steps, 100 - watchdog, "every step after the watchdog counts");
+        assert!(report.outages.iter().all(|o| o.robot == 4));
     }
 
     #[test]

@@ -223,7 +223,9 @@ impl Loop<'_> {
                 let c = world.saturate(i + 1, p.command);
                 self.last_valid[i] = Some((c.v, c.omega, step));
                 self.applied[i] = Applied::Command(c);
-            } else if self.robots[i].last_fresh.is_some_and(|f| step - f > watchdog) {
+            } else if self.robots[i].last_fresh.map_or(step > watchdog, |f| step - f > watchdog) {
+                // Past the watchdog since its last command, or since the start without any:
+                // a robot whose agent never answers is a missed deadline, not one at rest.
                 self.ledger.stop(robot, step, "deadline");
                 self.applied[i] = fallback(self.options.fallback, self.last_valid[i], step, self.dt);
             }
@@ -430,4 +432,55 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
     };
     link.finish(&report)?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_truth::scenario::paper_section4;
+    use enclose_truth::world_to_monitor::Frame;
+
+    /// Agents that never answer.
+    struct Silent {
+        frames: u64,
+        fallbacks_at_end: u32,
+    }
+
+    impl Link for Silent {
+        fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn collect_commands(&mut self, _: u64, _: &[Option<u64>], _: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            unreachable!("a real-time world never collects")
+        }
+        fn poll_commands(&mut self, _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
+            self.frames += 1;
+            self.fallbacks_at_end = f.robots.iter().map(|r| r.fallback).sum();
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn robots_whose_agents_never_answer_miss_their_deadline() {
+        let mut s = paper_section4();
+        s.control_period = Some(0.01);
+        s.duration = 0.1;
+        let mut link = Silent { frames: 0, fallbacks_at_end: 0 };
+        // 1000 steps at 100 times real time: 1 ms of wall time.
+        let report = run(&mut World::new(s), &mut link, &RunOptions::default(), 100.0).unwrap();
+        assert_eq!(link.frames, 1001, "every step integrated and sent");
+        let watchdog = WATCHDOG_PERIODS * 100;
+        assert_eq!(report.outages.len(), 5, "{:?}", report.outages);
+        for o in &report.outages {
+            assert_eq!((o.first_step, o.reason.as_str()), (watchdog + 1, "deadline"), "robot {}", o.robot);
+        }
+        assert_eq!(link.fallbacks_at_end, 5, "on the fallback at the end");
+        assert_eq!(report.fallback_steps, 5 * (1000 - watchdog));
+    }
 }
