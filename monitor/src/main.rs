@@ -24,8 +24,9 @@ struct Args {
     /// (status 0 when its verdict is pass, 1 otherwise).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir"])]
     show: Option<PathBuf>,
-    /// Print the lockstep timing (sensor -> agent -> command -> world) of an existing run
-    /// directory from its tracing logs and exit.
+    /// Print the timing of an existing run directory and exit: every step's hops per
+    /// process (merged from timing/*.hlog), then the traced lockstep steps (sensor ->
+    /// agent -> command -> world) from its tracing logs.
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show"])]
     latency: Option<PathBuf>,
     /// Seconds to look for the run before giving up.
