@@ -115,10 +115,10 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
     let sensor = sensor_service.subscriber_builder().create()?;
     let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
     let commands = node
-        .service_builder(&names.commands())
+        .service_builder(&names.commands(robot))
         .publish_subscribe::<Command>()
         .open()
-        .with_context(|| format!("opening service {}", names.commands()))?
+        .with_context(|| format!("opening service {}", names.commands(robot)))?
         .publisher_builder()
         .create()?;
     let ready = bus::event_notifier(node, &names.commands_ready(), Reach::Open)?;
@@ -135,7 +135,11 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
         }
         let mut ended = false;
         match timer.as_mut() {
-            None => bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?,
+            None => {
+                if !bus::spin_until(bus::SPIN, || sensor.has_samples().unwrap_or(true)) {
+                    bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
+                }
+            }
             Some(t) => {
                 t.wait();
                 wake.try_wait(|e| ended |= e.id.as_value() == event::END)?;
@@ -301,7 +305,7 @@ fn answer(controller: &mut Controller, reading: &SensorReading, now: f64, ports:
         omega: out.omega,
         diagnostics,
     })?;
-    ports.ready.notify_with_custom_event_id(EventId::new(robot))?;
+    ports.ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
     if let Some(h) = hops.as_mut() {
         h.record(COMPUTE, diagnostics.compute_ns);
         h.lap(PUBLISH, computed);

@@ -23,8 +23,7 @@ pub mod event {
     pub const END: usize = 1;
 }
 
-/// Most robots a distributed run supports: the iceoryx2 limits below are sized for it
-/// (and a robot's number is its event id on the commands-ready service, at most 511): as
+/// Most robots a distributed run supports: the iceoryx2 limits below are sized for it, as
 /// many as a scenario may have (`enclose_truth::scenario::MAX_ROBOTS`).
 pub const MAX_IPC_ROBOTS: usize = 256;
 
@@ -84,14 +83,56 @@ pub fn node_wait(node: &Node<ipc::Service>, d: std::time::Duration) -> bool {
 /// Waits up to `timeout` for events on `listener`, calling `on_event` for each. A signal
 /// interrupting the wait is not an error: the caller's loop checks
 /// [`termination_requested`] next.
+///
+/// It blocks in one `ppoll(2)` on the listener's socket and then drains the listener
+/// without blocking, as iceoryx2's WaitSet does (epoll, then `try_wait`). The listener's
+/// own `timed_wait` costs seven system calls a wake-up (it makes the socket blocking, sets
+/// a receive timeout, receives, makes it non-blocking again, receives once more); this
+/// costs two, and the lockstep makes n + 1 wake-ups a step.
 pub fn timed_wait(
     listener: &iceoryx2::port::listener::Listener<ipc::Service>,
     timeout: std::time::Duration,
     on_event: impl FnMut(iceoryx2::port::EventActivation),
 ) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
-    match listener.timed_wait(on_event, timeout) {
-        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+    use iceoryx2::port::listener::ListenerWaitError;
+    use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+    use nix::poll::{ppoll, PollFd, PollFlags};
+    // SAFETY: the descriptor belongs to `listener`, which outlives this borrow.
+    let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+    let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+    match ppoll(&mut fds, Some(nix::sys::time::TimeSpec::from_duration(timeout)), None) {
+        Ok(_) | Err(nix::errno::Errno::EINTR) => {}
+        Err(_) => return Err(ListenerWaitError::InternalFailure),
+    }
+    match listener.try_wait(on_event) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
         Err(e) => Err(e),
+    }
+}
+
+/// How long a lockstep process yields the core, polling for its next message in shared
+/// memory, before it blocks on its listener.
+pub const SPIN: std::time::Duration = std::time::Duration::from_micros(100);
+
+/// Polls `ready` between `sched_yield`s for at most `budget`; true as soon as it holds.
+///
+/// On one core a lockstep step hands the core from process to process: the world to each
+/// agent and back. A process that blocks is woken through its listener's socket and the
+/// scheduler (a few microseconds each here); one that yields lets the next runnable process
+/// run and finds its message by looking at shared memory. Its notifier skips the socket
+/// while a notification is pending, so a peer that spins costs its notifiers nothing. After
+/// `budget` without the message (a slow or dead peer, the end of a run) the caller blocks:
+/// no process spins while idle.
+pub fn spin_until(budget: std::time::Duration, mut ready: impl FnMut() -> bool) -> bool {
+    let until = std::time::Instant::now() + budget;
+    loop {
+        if ready() {
+            return true;
+        }
+        if std::time::Instant::now() >= until {
+            return false;
+        }
+        std::thread::yield_now();
     }
 }
 
@@ -204,7 +245,9 @@ pub fn run_config(run: &str) -> Config {
     ev.max_listeners = 8;
     ev.max_notifiers = slots + 8;
     ev.max_nodes = slots + 8;
-    ev.event_id_max_value = 511;
+    // Every event service carries only DATA and END: a listener's drain scans every id up
+    // to the maximum at each wake-up (with ids to 511, a fifth of an agent's CPU).
+    ev.event_id_max_value = event::END;
     c
 }
 
@@ -235,6 +278,6 @@ mod tests {
         assert!(check_run_name("a/b").is_err());
         assert!(check_run_name(&"x".repeat(65)).is_err());
         let n = Names::new(&"x".repeat(64));
-        let _ = (n.sensor(64), n.commands_ready(), n.brief(64));
+        let _ = (n.sensor(64), n.commands(64), n.commands_ready(), n.brief(64));
     }
 }

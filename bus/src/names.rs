@@ -40,11 +40,13 @@ impl Names {
     pub fn robot_wake(&self, id: usize) -> ServiceName {
         self.name(&format!("robot/{id}/wake"))
     }
-    /// Agents to world: commands of every robot.
-    pub fn commands(&self) -> ServiceName {
-        self.name("world/commands")
+    /// Robot `id` to world: its commands. One service a robot, not one for all: a
+    /// subscriber's receive scans every publisher of its service, so one shared service
+    /// made the world's collection of a step quadratic in the robots.
+    pub fn commands(&self, id: usize) -> ServiceName {
+        self.name(&format!("robot/{id}/commands"))
     }
-    /// Agents to world: "my command is out" (event id = robot number).
+    /// Agents to world: "a command is out" ([`crate::event::DATA`]).
     pub fn commands_ready(&self) -> ServiceName {
         self.name("world/commands-ready")
     }

@@ -44,13 +44,19 @@ struct RobotPorts {
     sensor: Pub<SensorReading>,
     wake: iceoryx2::port::notifier::Notifier<ipc::Service>,
     sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SensorReading, ()>,
+    commands: iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
 }
+
+/// Commands a robot's command topic holds for the world: its agent's one a step, and
+/// room for what a broken or foreign peer adds (the bad-input tests send five a reading,
+/// and may answer two readings before the world looks). Beyond it the oldest are lost
+/// uncounted: iceoryx2 overwrites them.
+const COMMAND_BUFFER: usize = 16;
 
 /// The world's iceoryx2 ports.
 pub struct IpcLink {
     node: Node<ipc::Service>,
     robots: Vec<RobotPorts>,
-    commands: iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
     commands_ready: iceoryx2::port::listener::Listener<ipc::Service>,
     frames: iceoryx2::port::publisher::Publisher<ipc::Service, [RobotTruth], FrameHeader>,
     frames_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [RobotTruth], FrameHeader>,
@@ -122,18 +128,18 @@ impl IpcLink {
                 .with_context(|| format!("creating service {}", names.sensor(id)))?;
             let sensor = sensor_service.publisher_builder().create()?;
             let wake = bus::event_notifier(&node, &names.robot_wake(id), Reach::OpenOrCreate)?;
-            robots.push(RobotPorts { brief, sensor, wake, sensor_service });
+            let commands = node
+                .service_builder(&names.commands(id))
+                .publish_subscribe::<Command>()
+                .subscriber_max_buffer_size(COMMAND_BUFFER)
+                .history_size(0)
+                .open_or_create()
+                .with_context(|| format!("creating service {}", names.commands(id)))?
+                .subscriber_builder()
+                .buffer_size(COMMAND_BUFFER)
+                .create()?;
+            robots.push(RobotPorts { brief, sensor, wake, sensor_service, commands });
         }
-        let commands = node
-            .service_builder(&names.commands())
-            .publish_subscribe::<Command>()
-            .subscriber_max_buffer_size(4 * n.max(2))
-            .history_size(0)
-            .open_or_create()
-            .with_context(|| format!("creating service {}", names.commands()))?
-            .subscriber_builder()
-            .buffer_size(4 * n.max(2))
-            .create()?;
         let commands_ready = bus::event_listener(&node, &names.commands_ready(), Reach::OpenOrCreate)?;
         let frames_service = node
             .service_builder(&truth.frames())
@@ -172,7 +178,6 @@ impl IpcLink {
         Ok(Self {
             node,
             robots,
-            commands,
             commands_ready,
             frames,
             frames_service,
@@ -307,6 +312,36 @@ impl IpcLink {
         }
     }
 
+    /// Files every message on the command topic of robot `index + 1` into `out` by the
+    /// robot it names: the first per robot, replaced by a valid answer to its reading;
+    /// the lockstep loop refuses (and counts) the slot if invalid and every message in
+    /// `extra`.
+    fn receive_commands(&self, index: usize, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<()> {
+        while let Some(sample) = self.robots[index].commands.receive()? {
+            let c = *sample.payload();
+            let slot = (c.robot as usize).checked_sub(1).filter(|&i| i < out.len());
+            let Some((slot, Some(answers))) = slot.map(|i| (&mut out[i], expect[i])) else {
+                extra.push(c);
+                continue;
+            };
+            match slot {
+                Some(kept) if kept.refusal(c.robot, answers).is_some() && c.refusal(c.robot, answers).is_none() => {
+                    extra.push(std::mem::replace(kept, c));
+                }
+                Some(_) => extra.push(c),
+                None => *slot = Some(c),
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether robot `index + 1` needs nothing more this step: no reading to answer, an
+    /// absent agent, or its command for the step (valid, while `patient`).
+    fn satisfied(&self, index: usize, patient: bool, expect: &[Option<u64>], out: &[Option<Command>]) -> bool {
+        let Some(k) = expect[index] else { return true };
+        self.absent[index] || matches!(out[index], Some(c) if c.step == k && (!patient || c.refusal(index as u32 + 1, k).is_none()))
+    }
+
     fn subscribers_of_robot(&self, robot: usize) -> usize {
         self.robots[robot - 1].sensor_service.dynamic_config().number_of_subscribers()
     }
@@ -342,51 +377,43 @@ impl Link for IpcLink {
             self.hand_over_history()?;
         }
         self.notice_rejoined(step);
+        let n = self.robots.len();
         let mut next_check = started + LIVENESS_CHECK;
+        // Robots before the cursor need nothing more this step: the world looks at one
+        // robot's topic at a time, so a step costs O(n) however the agents' answers
+        // interleave (answered robots only become more, absent ones too).
+        let mut cursor = 0;
         loop {
-            while let Some(sample) = self.commands.receive()? {
-                let c = *sample.payload();
-                // Keep the first message per robot, replaced by a valid answer to its
-                // reading; the lockstep loop refuses (and counts) the slot if invalid and
-                // every message in `extra`.
-                let index = (c.robot as usize).checked_sub(1).filter(|&i| i < out.len());
-                let Some((slot, Some(answers))) = index.map(|i| (&mut out[i], expect[i])) else {
-                    extra.push(c);
-                    continue;
-                };
-                match slot {
-                    Some(kept) if kept.refusal(c.robot, answers).is_some() && c.refusal(c.robot, answers).is_none() => {
-                        extra.push(std::mem::replace(kept, c));
-                    }
-                    Some(_) => extra.push(c),
-                    None => *slot = Some(c),
-                }
-            }
-            // A robot has answered with a valid command for this step; an invalid one
-            // for this step counts only once LIVENESS_CHECK has passed, so that a
-            // foreign message does not pre-empt the agent's own, nor a broken agent
-            // cost more than that per step.
+            // An invalid command for this step counts as the robot's answer only once
+            // LIVENESS_CHECK has passed, so that a foreign message does not pre-empt the
+            // agent's own, nor a broken agent cost more than that per step.
             let patient = Instant::now() < started + LIVENESS_CHECK;
-            let waiting = |absent: &[bool]| {
-                out.iter().enumerate().zip(absent).zip(expect).any(|(((i, c), &gone), &answers)| {
-                    answers.is_some_and(|k| {
-                        !gone && !matches!(c, Some(c) if c.step == k && (!patient || c.refusal(i as u32 + 1, k).is_none()))
-                    })
-                })
-            };
-            if !waiting(&self.absent) {
+            while cursor < n {
+                self.receive_commands(cursor, expect, out, extra)?;
+                if !self.satisfied(cursor, patient, expect, out) {
+                    break;
+                }
+                cursor += 1;
+            }
+            if cursor == n {
                 return Ok(Flow::Continue);
             }
             let now = Instant::now();
-            if now >= next_check {
-                self.notice_gone(step, expect, out);
-                next_check = now + LIVENESS_CHECK;
-                if !waiting(&self.absent) {
+            if now >= next_check || now >= deadline {
+                // Everything that came, so that only robots without an answer are missing.
+                for i in cursor..n {
+                    self.receive_commands(i, expect, out, extra)?;
+                }
+                if now >= deadline {
                     return Ok(Flow::Continue);
                 }
+                self.notice_gone(step, expect, out);
+                next_check = now + LIVENESS_CHECK;
+                continue;
             }
-            if now >= deadline {
-                return Ok(Flow::Continue);
+            let waited_for = &self.robots[cursor].commands;
+            if bus::spin_until(bus::SPIN, || waited_for.has_samples().unwrap_or(true)) {
+                continue;
             }
             if Self::wait_on(&self.commands_ready, (deadline - now).min(LIVENESS_CHECK))? == Flow::Stop {
                 return Ok(Flow::Stop);
@@ -403,8 +430,10 @@ impl Link for IpcLink {
             // Hands the briefs and announcement (history) to agents that (re)joined.
             self.hand_over_history()?;
         }
-        while let Some(sample) = self.commands.receive()? {
-            out.push(*sample.payload());
+        for r in &self.robots {
+            while let Some(sample) = r.commands.receive()? {
+                out.push(*sample.payload());
+            }
         }
         Ok(Flow::Continue)
     }

@@ -109,7 +109,7 @@ fn main() -> anyhow::Result<()> {
     let sensor = sensor_service.subscriber_builder().create()?;
     let fake_readings = sensor_service.publisher_builder().create()?;
     let wake = ipc::event_listener(&node, &names.robot_wake(args.robot), Reach::Open)?;
-    let commands = node.service_builder(&names.commands()).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
+    let commands = node.service_builder(&names.commands(args.robot)).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
     let ready = ipc::event_notifier(&node, &names.commands_ready(), Reach::Open)?;
     let frames = node
         .service_builder(&truth.frames())
@@ -172,7 +172,7 @@ fn main() -> anyhow::Result<()> {
             ] {
                 commands.send_copy(bad)?;
             }
-            ready.notify_with_custom_event_id(EventId::new(args.robot))?;
+            ready.notify_with_custom_event_id(EventId::new(enclose_bus::event::DATA))?;
             answered += 1;
         }
     }
