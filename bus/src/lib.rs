@@ -28,8 +28,8 @@ pub mod event {
 pub const MAX_IPC_ROBOTS: usize = 256;
 
 /// Open files a world holds per robot (iceoryx2 keeps the descriptors of each robot's
-/// brief, sensor and wake-up services open: 4 397 measured at n = 256), and besides.
-pub const WORLD_FILES_PER_ROBOT: u64 = 18;
+/// brief, sensor, wake-up and command services open: 5 163 measured at n = 256), and besides.
+pub const WORLD_FILES_PER_ROBOT: u64 = 20;
 pub const WORLD_FILES_BASE: u64 = 256;
 
 /// Raises this process's soft limit of open files to its hard limit (children inherit
