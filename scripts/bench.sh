@@ -1,25 +1,30 @@
 #!/usr/bin/env bash
 # Benchmark (issue 10): prints a table and writes bench.json into the output directory.
+#  0. The floor: a same-core wake-up between two processes (perf bench sched pipe, both
+#     on CPU 0; a lockstep step makes n + 1 of them).
 #  1. The paper's Section IV (2e6 steps) in-process and distributed (world + monitor + 5
 #     agent processes): loop wall, steps/s, their ratio, both fingerprints.
 #  2. Lockstep at n = 5, 20, 50, 64, 100, 256 robots (generated rings), distributed and
 #     in-process: steps/s, and per step CPU seconds, context switches and syscalls of the
 #     whole process tree (perf stat). Each is the difference of two runs of the same n
-#     (durations d and 2d), so start-up and connection costs cancel. A distributed n above
-#     the IPC cap is reported as refused, with the launcher's message.
+#     (durations d and 2d; 10 d and 20 d in-process), so start-up and connection costs
+#     cancel. A distributed n above the IPC cap is reported as refused, with the
+#     launcher's message.
 #
-#   scripts/bench.sh [--out DIR] [--skip-paper]
+#   scripts/bench.sh [--out DIR] [--skip-paper] [--cpus LIST|all]
 #
+# --cpus goes to every launch (default: the launcher's, all cores); bench.json says which.
 # About 5 minutes on 2 cores (2 with --skip-paper). Needs perf (linux-tools) for part 2's
 # counters; without it the counters are left empty.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-out="" paper=1
+out="" paper=1 cpus=all
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --skip-paper) paper=0; shift ;;
-    -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --cpus) cpus="${2:?--cpus needs a CPU list or all}"; shift 2 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -32,12 +37,17 @@ run() {
   local name=$1; shift
   if [ $perf_ok = 1 ]; then
     perf stat -x, -o "$out/$name.perf" -e task-clock,context-switches,raw_syscalls:sys_enter -- \
-      "$bin/enclose-launch" "$@" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
+      "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
   else
-    "$bin/enclose-launch" "$@" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
+    "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1
   fi
   echo $? > "$out/$name.status"
 }
+
+echo "== 0. wake-up floor (perf bench sched pipe on CPU 0)"
+if [ $perf_ok = 1 ]; then
+  taskset -c 0 perf bench sched pipe -l 200000 > "$out/floor.txt" 2>&1
+fi
 
 if [ $paper = 1 ]; then
   echo "== 1. Section IV, 2e6 steps"
@@ -50,15 +60,17 @@ for n in 5 20 50 64 100 256; do
   case $n in 5) d=1 ;; 20) d=0.5 ;; 50|64) d=0.2 ;; *) d=0.1 ;; esac
   d2=$(awk "BEGIN{print 2 * $d}")
   for mode in distributed in-process; do
-    flag=""; [ $mode = in-process ] && flag=--in-process
-    run "n$n-$mode-1" -n $n --duration $d $flag
-    run "n$n-$mode-2" -n $n --duration $d2 $flag
+    flag="" a=$d b=$d2
+    # In-process runs 10x the simulated time: short ones are all start-up and noise.
+    [ $mode = in-process ] && flag=--in-process a=$(awk "BEGIN{print 10 * $d}") b=$(awk "BEGIN{print 10 * $d2}")
+    run "n$n-$mode-1" -n $n --duration $a $flag
+    run "n$n-$mode-2" -n $n --duration $b $flag
   done
 done
 
-python3 - "$out" "$paper" "$(nproc)" <<'PY'
+python3 - "$out" "$paper" "$(nproc)" "$cpus" <<'PY'
 import json, os, sys
-out, paper, cores = sys.argv[1], sys.argv[2] == "1", int(sys.argv[3])
+out, paper, cores, cpus = sys.argv[1], sys.argv[2] == "1", int(sys.argv[3]), sys.argv[4]
 
 def summary(name):
     try:
@@ -87,7 +99,14 @@ def refusal(name):
     lines = [l.strip() for l in open(f"{out}/{name}.log") if l.strip()]
     return lines[-1] if lines else "exit 2"
 
-result = {"cores": cores, "paper": None, "lockstep": []}
+result = {"cores": cores, "cpus": cpus, "wakeup_floor_us": None, "paper": None, "lockstep": []}
+try:
+    # usecs/op of a pipe round trip: two wake-ups.
+    for line in open(f"{out}/floor.txt"):
+        if "usecs/op" in line:
+            result["wakeup_floor_us"] = float(line.split()[0]) / 2
+except OSError:
+    pass
 if paper:
     a, b = summary("paper-in-process"), summary("paper-distributed")
     if a and b:
@@ -122,7 +141,9 @@ for n in (5, 20, 50, 64, 100, 256):
         result["lockstep"].append(row)
 json.dump(result, open(f"{out}/bench.json", "w"), indent=2)
 
-print(f"machine: {cores} cores")
+print(f"machine: {cores} cores; processes on CPUs: {cpus}")
+if result["wakeup_floor_us"]:
+    print(f'wake-up floor: {result["wakeup_floor_us"]:.2f} us (same core, pipe; a lockstep step makes n + 1)')
 if result["paper"]:
     p = result["paper"]
     print(f'paper run in-process: {p["in_process"]["wall_s"]:.2f} s, {p["in_process"]["steps_per_s"]:.0f} steps/s ({p["in_process"]["robot_steps_per_s"] / 1e6:.2f} M robot-steps/s)')

@@ -60,9 +60,11 @@ pub struct Args {
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,
     /// CPUs the processes share: a list such as 0 or 0,1 or 0-1, or "all" (no pinning).
-    /// On a 2-core VM a cross-core wake-up costs about 40 us, so the lockstep runs 2-3x
-    /// faster with every process on one core.
-    #[arg(long, value_name = "LIST|all", default_value = "0", value_parser = cpu_list)]
+    /// In lockstep world and agents poll shared memory for a bounded 100 us before they
+    /// block, so on several cores they hand a step on without wake-ups: on this 2-core VM
+    /// the paper run takes 38 s on both cores and about 62 s on one (scripts/bench.sh).
+    /// A process that had to block costs a cross-core wake-up (about 40 us here).
+    #[arg(long, value_name = "LIST|all", default_value = "all", value_parser = cpu_list)]
     pub cpus: CpuChoice,
     /// What the world applies to a robot without a valid command: stop, or hold (its last
     /// valid inputs for at most 5 simulated seconds, then stop).
