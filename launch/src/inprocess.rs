@@ -1,6 +1,7 @@
 //! In-process mode: the same world loop, agent controllers and monitor in one process,
-//! with no IPC. The determinism yardstick for the distributed run. Each agent is built
-//! from its robot's brief, exactly as a distributed agent is.
+//! with no IPC (the monitor on a thread of its own). The determinism yardstick for the
+//! distributed run. Each agent is built from its robot's brief, exactly as a distributed
+//! agent is.
 
 use enclose_world::lockstep::{Flow, Link};
 use enclose_agent::Controller;
@@ -9,6 +10,7 @@ use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::Scenario;
+use crate::monitor_thread::MonitorThread;
 use enclose_monitor::summary::Summary;
 use enclose_monitor::Monitor;
 
@@ -17,14 +19,16 @@ pub struct InProcessLink {
     agents: Vec<Controller>,
     /// Each agent's answer to the readings of the current step.
     answers: Vec<Command>,
-    monitor: Option<Monitor>,
+    monitor: Option<MonitorThread>,
     summary: Option<Summary>,
 }
 
 impl InProcessLink {
-    pub fn new(scenario: &Scenario, monitor: Monitor) -> Self {
+    /// The agents of `scenario` and `monitor`, started on its thread.
+    pub fn new(scenario: &Scenario, monitor: Monitor) -> anyhow::Result<Self> {
         let agents = (1..=scenario.robot_count()).map(|id| Controller::new(&scenario.brief("in-process", id))).collect();
-        Self { agents, answers: Vec::new(), monitor: Some(monitor), summary: None }
+        let monitor = MonitorThread::start(monitor).map_err(|e| anyhow::anyhow!("starting the monitor's thread: {e}"))?;
+        Ok(Self { agents, answers: Vec::new(), monitor: Some(monitor), summary: None })
     }
 
     /// The monitor's summary, once the run finished.

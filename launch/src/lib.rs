@@ -9,6 +9,7 @@ pub mod children;
 pub mod cli;
 pub mod events;
 pub mod inprocess;
+pub mod monitor_thread;
 pub mod supervise;
 
 use anyhow::Context;
@@ -133,7 +134,7 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
     enclose_bus::install_signal_handling();
     let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     let monitor = Monitor::create(&s.out, &s.scenario, OutputRates::default(), &format!("{}#{epoch}", s.run))?;
-    let mut link = inprocess::InProcessLink::new(&s.scenario, monitor);
+    let mut link = inprocess::InProcessLink::new(&s.scenario, monitor)?;
     let options = RunOptions {
         mode: "in-process".into(),
         trace_every: 0,

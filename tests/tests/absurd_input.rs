@@ -50,7 +50,7 @@ fn short_run(mut s: Scenario) -> Option<String> {
     std::thread::spawn(move || {
         let dir = tempfile::tempdir().unwrap();
         let monitor = Monitor::create(dir.path(), &s, OutputRates::default(), "absurd").unwrap();
-        let mut link = InProcessLink::new(&s, monitor);
+        let mut link = InProcessLink::new(&s, monitor).unwrap();
         let options = RunOptions { mode: "in-process".into(), ..RunOptions::default() };
         lockstep::run(&mut World::new(s.clone()), &mut link, &options).unwrap();
         let _ = tx.send(link.summary().map(|x| x.verdict.clone()).unwrap_or_default());

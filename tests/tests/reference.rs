@@ -33,7 +33,7 @@ fn rows(dir: &std::path::Path) -> HashMap<(i64, usize), HashMap<String, String>>
 /// The whole Section IV run in-process into `dir`.
 fn paper_run(scenario: &enclose_truth::scenario::Scenario, dir: &std::path::Path) -> enclose_monitor::summary::Summary {
     let monitor = Monitor::create(dir, scenario, OutputRates::default(), "reference").unwrap();
-    let mut link = InProcessLink::new(scenario, monitor);
+    let mut link = InProcessLink::new(scenario, monitor).unwrap();
     let mut world = World::new(scenario.clone());
     let options = RunOptions { mode: "in-process".into(), ..RunOptions::default() };
     let report = lockstep::run(&mut world, &mut link, &options).unwrap();

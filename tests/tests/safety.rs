@@ -53,7 +53,7 @@ fn run_in(dir: &tempfile::TempDir, s: &Scenario, fallback: Fallback, cut: Option
     let monitor = Monitor::create(dir.path(), s, OutputRates::default(), "safety").unwrap();
     let (robot, from, to) = cut.unwrap_or((1, 1.0, 0.0));
     let steps = (from / s.step).round() as u64..=(to / s.step).round() as u64;
-    let mut link = CutOff { inner: InProcessLink::new(s, monitor), robot, steps };
+    let mut link = CutOff { inner: InProcessLink::new(s, monitor).unwrap(), robot, steps };
     let options = RunOptions { mode: "in-process".into(), fallback, ..RunOptions::default() };
     lockstep::run(&mut World::new(s.clone()), &mut link, &options).unwrap();
     link.inner.summary().expect("summary").clone()
