@@ -84,7 +84,7 @@ pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
 pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOptions) -> anyhow::Result<Ending> {
     let mut hops = options.timing.as_ref().map(|_| Hops::new(&HOPS));
     let ending = serve(node, run, robot, options, &mut hops);
-    if let (Some(h), Some(dir)) = (&hops, &options.timing) {
+    if let (Some(h), Some(dir)) = (&mut hops, &options.timing) {
         match h.write(dir, &format!("agent-{robot}")) {
             Ok(path) => tracing::info!(path = %path.display(), "timing of every answer written"),
             // The run's own ending (perhaps an error) is what the exit status tells.

@@ -4,8 +4,11 @@
 //! hop, tagged with the hop's name), readable by the HdrHistogram tools as well as by
 //! [`read_log`]. `enclose-monitor --latency` merges the logs of a run.
 //!
-//! Recording costs one clock read per hop end and a counter increment: the overhead is
-//! measured by `scripts/bench.sh` (with and without `--no-timing`).
+//! Recording costs one clock read per hop end and an append to a small buffer, folded
+//! into the histograms every [`PENDING`] values: a histogram of 1 ns .. 60 s at 3 digits
+//! is about 200 KB, and a record straight into it costs a cache and TLB miss whenever
+//! the process runs cold (hundreds of agents taking turns on a core). The overhead is
+//! measured by `scripts/timing.sh` (with and without `--no-timing`).
 
 use hdrhistogram::serialization::interval_log::{IntervalLogIterator, IntervalLogWriterBuilder, LogEntry, Tag};
 use hdrhistogram::serialization::{Deserializer, V2Serializer};
@@ -18,6 +21,9 @@ pub const MAX_NS: u64 = 60_000_000_000;
 
 /// Significant decimal digits of the histograms.
 const DIGITS: u8 = 3;
+
+/// Values buffered before they are folded into the histograms.
+pub const PENDING: usize = 512;
 
 /// Errors of writing or reading a timing log.
 #[derive(Debug, thiserror::Error)]
@@ -33,6 +39,8 @@ pub enum TimingError {
 pub struct Hops {
     names: Vec<&'static str>,
     hists: Vec<Histogram<u64>>,
+    /// Recorded, not yet folded in: (hop, ns).
+    pending: Vec<(usize, u64)>,
     started: SystemTime,
 }
 
@@ -43,14 +51,25 @@ fn histogram() -> Histogram<u64> {
 impl Hops {
     /// Empty histograms for the hops `names`.
     pub fn new(names: &[&'static str]) -> Self {
-        Self { names: names.to_vec(), hists: names.iter().map(|_| histogram()).collect(), started: SystemTime::now() }
+        let hists = names.iter().map(|_| histogram()).collect();
+        Self { names: names.to_vec(), hists, pending: Vec::with_capacity(PENDING), started: SystemTime::now() }
     }
 
     /// Records `ns` nanoseconds for hop `hop` (its index in the names). A value beyond
     /// [`MAX_NS`] counts as `MAX_NS`, zero as 1 ns.
     #[inline]
     pub fn record(&mut self, hop: usize, ns: u64) {
-        self.hists[hop].saturating_record(ns.clamp(1, MAX_NS));
+        self.pending.push((hop, ns));
+        if self.pending.len() == PENDING {
+            self.fold();
+        }
+    }
+
+    /// Folds the buffered values into the histograms.
+    fn fold(&mut self) {
+        for (hop, ns) in self.pending.drain(..) {
+            self.hists[hop].saturating_record(ns.clamp(1, MAX_NS));
+        }
     }
 
     /// Records the time since `since` for hop `hop` and returns now (the start of the
@@ -62,15 +81,17 @@ impl Hops {
         now
     }
 
-    /// The histogram of hop `name`.
-    pub fn get(&self, name: &str) -> Option<&Histogram<u64>> {
+    /// The histogram of hop `name`, with every value recorded so far.
+    pub fn get(&mut self, name: &str) -> Option<&Histogram<u64>> {
+        self.fold();
         self.names.iter().position(|n| *n == name).map(|i| &self.hists[i])
     }
 
     /// Writes the histograms into `<run_dir>/timing/<process>.hlog` and returns its path.
     /// A process started again in the same run (a restarted agent or world) writes
     /// `<process>.2.hlog`, `.3`, ...: no earlier log is replaced.
-    pub fn write(&self, run_dir: &Path, process: &str) -> Result<PathBuf, TimingError> {
+    pub fn write(&mut self, run_dir: &Path, process: &str) -> Result<PathBuf, TimingError> {
+        self.fold();
         let dir = run_dir.join("timing");
         let tmp = dir.join(format!(".{process}.{}.tmp", std::process::id()));
         let io = |source| TimingError::Io { path: tmp.clone(), source };

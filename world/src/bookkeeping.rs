@@ -59,7 +59,7 @@ impl Ledger {
 
 /// The end of a run, in either loop: the last progress line, the status file marked
 /// finished, the timing of every step written.
-pub(crate) fn close_out(options: &RunOptions, world: &World, clock: &StepClock, progress: &Progress, (first, last, started): (u64, u64, Instant)) -> anyhow::Result<()> {
+pub(crate) fn close_out(options: &RunOptions, world: &World, clock: &mut StepClock, progress: &Progress, (first, last, started): (u64, u64, Instant)) -> anyhow::Result<()> {
     if options.progress {
         progress.print(world, first, last, started);
         if progress.terminal {

@@ -138,8 +138,8 @@ impl StepClock {
     }
 
     /// Writes the histograms as `timing/world*.hlog` of the run directory.
-    pub fn write(&self) -> anyhow::Result<Option<PathBuf>> {
-        match (&self.hops, &self.dir) {
+    pub fn write(&mut self) -> anyhow::Result<Option<PathBuf>> {
+        match (&mut self.hops, &self.dir) {
             (Some(h), Some(dir)) => Ok(Some(h.write(dir, "world")?)),
             _ => Ok(None),
         }

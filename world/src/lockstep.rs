@@ -399,7 +399,7 @@ fn run_loop(
             progress.print(world, first_step, last, started);
         }
     }
-    close_out(options, world, &clock, &progress, (first_step, last, started))?;
+    close_out(options, world, &mut clock, &progress, (first_step, last, started))?;
     let outages = ledger.outages();
     let report = RunReport {
         steps: world.step(),

@@ -413,7 +413,7 @@ pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: 
         let wait = lp.schedule.due(next).saturating_duration_since(Instant::now());
         std::thread::sleep(wait.min(Duration::from_millis(50)));
     }
-    close_out(options, world, &clock, &progress, (first_step, last, started))?;
+    close_out(options, world, &mut clock, &progress, (first_step, last, started))?;
     let timing = lp.timing(speed, s.hold());
     let outages = lp.ledger.outages();
     let report = RunReport {
