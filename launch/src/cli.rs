@@ -56,6 +56,12 @@ pub struct Args {
     /// into timing/*.hlog of the run directory; enclose-monitor --latency DIR merges them).
     #[arg(long)]
     pub no_timing: bool,
+    /// After the run, write run.mcap into the run directory: MCAP with the official
+    /// Foxglove schemas (the scene, every robot's signals at record.bin's rate, the run's
+    /// events; scenario and summary as metadata). `enclose-monitor --export-mcap DIR`
+    /// writes it for a run already recorded.
+    #[arg(long)]
+    pub mcap: bool,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,

@@ -173,7 +173,24 @@ pub fn launch(args: Args) -> i32 {
     };
     let status = if setup.args.in_process { in_process(&setup) } else { distributed(&setup) };
     enclose_bus::remove_leftovers(&setup.run);
+    let status = if setup.args.mcap { export_mcap(&setup, status) } else { status };
     finish(&setup, status)
+}
+
+/// `--mcap`: writes run.mcap from what the monitor recorded (also after a failed or
+/// interrupted run: what was recorded is worth a look). A failed export fails the launch.
+fn export_mcap(setup: &Setup, status: i32) -> i32 {
+    match enclose_monitor::mcap_export::export(&setup.out) {
+        Ok(e) => {
+            let total: u64 = e.messages.values().sum();
+            eprintln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);
+            status
+        }
+        Err(e) => {
+            eprintln!("enclose-launch: --mcap: {e}");
+            if status == 0 { 1 } else { status }
+        }
+    }
 }
 
 fn in_process(setup: &Setup) -> i32 {

@@ -9,6 +9,7 @@ pub mod faults;
 pub mod hops;
 pub mod latency;
 pub mod margins_csv;
+pub mod mcap_export;
 pub mod plots;
 pub mod record;
 pub mod show;

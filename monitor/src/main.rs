@@ -15,10 +15,10 @@ use std::time::Duration;
 #[command(name = "enclose-monitor", version)]
 struct Args {
     /// Name of the run to monitor (the world's --run).
-    #[arg(long, required_unless_present_any = ["show", "latency"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap"])]
     run: Option<String>,
     /// Run directory to write into.
-    #[arg(long, required_unless_present_any = ["show", "latency"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap"])]
     run_dir: Option<PathBuf>,
     /// Print the one-screen summary of an existing run directory and exit
     /// (status 0 when its verdict is pass, 1 otherwise).
@@ -29,6 +29,11 @@ struct Args {
     /// agent -> command -> world) from its tracing logs.
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show"])]
     latency: Option<PathBuf>,
+    /// Write `run.mcap` into an existing run directory from its record.bin and summary
+    /// (MCAP with Foxglove schemas: the scene, every robot's signals, the run's events) and
+    /// exit.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency"])]
+    export_mcap: Option<PathBuf>,
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
@@ -59,6 +64,12 @@ fn main() -> ExitCode {
 fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(dir) = &args.latency {
         print!("{}", enclose_monitor::latency::report(dir)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(dir) = &args.export_mcap {
+        let e = enclose_monitor::mcap_export::export(dir)?;
+        let total: u64 = e.messages.values().sum();
+        println!("{}: {total} messages on {} channels, {} bytes", e.path.display(), e.messages.len(), e.bytes);
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.show {

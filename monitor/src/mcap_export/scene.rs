@@ -1,0 +1,172 @@
+//! `/scene`: one `foxglove.SceneUpdate` a recorded step, on the world's axes (frame
+//! `world`, metres, z up): each robot as a disc with its heading and sensor point, its
+//! sensing and proximity ranges and the link to the neighbour it senses (i -> i+); the
+//! target, the desired circle around it, and the obstacles. A robot violating any
+//! constraint at the step is drawn red.
+
+use crate::checks::RobotMargins;
+use enclose_common::math::geometry::sensor_point;
+use enclose_common::Vec2;
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::Frame;
+use foxglove::messages::{
+    line_primitive, ArrowPrimitive, Color, CylinderPrimitive, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
+    TextPrimitive, Timestamp, Vector3,
+};
+
+/// The coordinate frame every entity is drawn in.
+pub const FRAME_ID: &str = "world";
+
+/// What of the scenario the scene draws, resolved once.
+pub struct SceneGeometry {
+    offset: f64,
+    radii: Vec<f64>,
+    sensing: Vec<f64>,
+    desired: f64,
+    proximity: f64,
+    target_radius: f64,
+    /// `next[i]`: the robot (0-based) that robot i senses.
+    next: Vec<usize>,
+}
+
+impl SceneGeometry {
+    pub fn new(s: &Scenario) -> Self {
+        let n = s.robot_count();
+        let params: Vec<_> = (1..=n).map(|id| s.robot_params(id)).collect();
+        Self {
+            offset: s.sensor_offset,
+            radii: params.iter().map(|p| p.radius).collect(),
+            sensing: params.iter().map(|p| p.rho_max).collect(),
+            desired: params.first().map_or(0.0, |p| p.desired_radius),
+            proximity: s.safety.proximity_range,
+            target_radius: s.target.radius,
+            next: (0..n).map(|i| (i + 1) % n).collect(),
+        }
+    }
+
+    /// The scene of `frame` (its margins in `margins`, robot order).
+    pub fn update(&self, frame: &Frame, margins: &[RobotMargins]) -> SceneUpdate {
+        let stamp = timestamp(frame.header.time);
+        let target = Vec2::new(frame.header.target[0], frame.header.target[1]);
+        let points: Vec<Vec2> = frame.robots.iter().map(|r| sensor_point(&Vec2::new(r.pose[0], r.pose[1]), r.pose[2], self.offset)).collect();
+        let mut entities = Vec::with_capacity(frame.robots.len() + 3);
+        for (i, r) in frame.robots.iter().enumerate() {
+            let violated = margins.get(i).is_some_and(violates);
+            let colour = if violated { RED } else { BLUE };
+            let centre = Vec2::new(r.pose[0], r.pose[1]);
+            let link = points[self.next[i]];
+            entities.push(SceneEntity {
+                timestamp: Some(stamp),
+                frame_id: FRAME_ID.into(),
+                id: format!("robot/{}", i + 1),
+                cylinders: vec![disc(centre, self.radii[i], colour)],
+                arrows: vec![ArrowPrimitive {
+                    pose: Some(pose(centre, r.pose[2])),
+                    shaft_length: self.radii[i],
+                    shaft_diameter: 0.05 * self.radii[i],
+                    head_length: 0.4 * self.radii[i],
+                    head_diameter: 0.2 * self.radii[i],
+                    color: Some(colour),
+                }],
+                spheres: vec![ball(points[i], 0.05, BLACK)],
+                lines: vec![
+                    circle(points[i], self.sensing[i], FAINT),
+                    circle(centre, self.radii[i] + self.proximity, FAINT_ORANGE),
+                    segment(points[i], link, if violated { RED } else { GREY }),
+                ],
+                texts: vec![label(centre, self.radii[i], i + 1)],
+                ..Default::default()
+            });
+        }
+        entities.push(SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: FRAME_ID.into(),
+            id: "target".into(),
+            cylinders: vec![disc(target, self.target_radius, GREEN)],
+            lines: vec![circle(target, self.desired, GREEN)],
+            ..Default::default()
+        });
+        entities.push(SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: FRAME_ID.into(),
+            id: "obstacles".into(),
+            cylinders: frame.obstacles().iter().map(|o| disc(Vec2::new(o.position[0], o.position[1]), o.radius, BROWN)).collect(),
+            ..Default::default()
+        });
+        SceneUpdate { deletions: Vec::new(), entities }
+    }
+}
+
+/// Whether any margin of the robot is negative.
+fn violates(m: &RobotMargins) -> bool {
+    [m.distance_margin, m.angle_margin, m.funnel_margin, m.obstacle_margin, m.clearance_robots, m.clearance_obstacles].iter().any(|&x| x < 0.0)
+}
+
+/// Simulated time (s) as a timestamp since the epoch.
+pub fn timestamp(t: f64) -> Timestamp {
+    let ns = (t.max(0.0) * 1e9).round() as u64;
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+const fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
+    Color { r, g, b, a }
+}
+const RED: Color = rgba(0.85, 0.1, 0.1, 1.0);
+const BLUE: Color = rgba(0.2, 0.4, 0.85, 0.9);
+const GREEN: Color = rgba(0.1, 0.6, 0.2, 0.8);
+const BROWN: Color = rgba(0.45, 0.3, 0.15, 0.9);
+const BLACK: Color = rgba(0.0, 0.0, 0.0, 1.0);
+const GREY: Color = rgba(0.4, 0.4, 0.4, 0.8);
+const FAINT: Color = rgba(0.2, 0.4, 0.85, 0.25);
+const FAINT_ORANGE: Color = rgba(0.95, 0.55, 0.1, 0.35);
+
+fn pose(p: Vec2, heading: f64) -> Pose {
+    let half = 0.5 * heading;
+    Pose { position: Some(Vector3 { x: p.x, y: p.y, z: 0.0 }), orientation: Some(Quaternion { x: 0.0, y: 0.0, z: half.sin(), w: half.cos() }) }
+}
+
+fn disc(centre: Vec2, radius: f64, color: Color) -> CylinderPrimitive {
+    CylinderPrimitive {
+        pose: Some(pose(centre, 0.0)),
+        size: Some(Vector3 { x: 2.0 * radius, y: 2.0 * radius, z: 0.02 }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color: Some(color),
+    }
+}
+
+fn ball(centre: Vec2, radius: f64, color: Color) -> SpherePrimitive {
+    SpherePrimitive { pose: Some(pose(centre, 0.0)), size: Some(Vector3 { x: 2.0 * radius, y: 2.0 * radius, z: 2.0 * radius }), color: Some(color) }
+}
+
+/// Sides of the polygon a circle is drawn as.
+const CIRCLE_SIDES: usize = 24;
+
+fn circle(centre: Vec2, radius: f64, color: Color) -> LinePrimitive {
+    let points = (0..CIRCLE_SIDES)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / CIRCLE_SIDES as f64;
+            Point3 { x: centre.x + radius * a.cos(), y: centre.y + radius * a.sin(), z: 0.0 }
+        })
+        .collect();
+    line(line_primitive::Type::LineLoop, points, color)
+}
+
+fn segment(a: Vec2, b: Vec2, color: Color) -> LinePrimitive {
+    line(line_primitive::Type::LineStrip, vec![Point3 { x: a.x, y: a.y, z: 0.0 }, Point3 { x: b.x, y: b.y, z: 0.0 }], color)
+}
+
+fn line(kind: line_primitive::Type, points: Vec<Point3>, color: Color) -> LinePrimitive {
+    LinePrimitive { r#type: kind as i32, pose: Some(pose(Vec2::zeros(), 0.0)), thickness: 0.03, points, color: Some(color), ..Default::default() }
+}
+
+fn label(centre: Vec2, radius: f64, robot: usize) -> TextPrimitive {
+    TextPrimitive {
+        pose: Some(pose(centre + Vec2::new(0.0, 1.5 * radius), 0.0)),
+        billboard: true,
+        font_size: 14.0,
+        scale_invariant: true,
+        color: Some(BLACK),
+        text: robot.to_string(),
+    }
+}
