@@ -4,7 +4,7 @@
 # (or everything in one process with --in-process) and prints the run's summary.
 #
 #   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
-#                           [--in-process] [--run NAME] [--cpus LIST|all] [--mcap]
+#                           [--in-process] [--run NAME] [--cpus LIST|all] [--mcap] [--live[=PORT]]
 #                           [--chaos SPEC] [--restart POLICY] [--fallback stop|hold]
 #
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.

@@ -62,6 +62,12 @@ pub struct Args {
     /// writes it for a run already recorded.
     #[arg(long)]
     pub mcap: bool,
+    /// Serve the run live to Foxglove while it goes: a WebSocket server on
+    /// 127.0.0.1:PORT (default 8765, Foxglove's; 0: a free port), the address in the run
+    /// directory's live.addr. The same channels as --mcap, at record.bin's rate; a slow or
+    /// absent viewer never slows the run.
+    #[arg(long, value_name = "PORT", num_args = 0..=1, require_equals = true, default_missing_value = "8765")]
+    pub live: Option<u16>,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,

@@ -133,7 +133,8 @@ fn pin(cpus: &CpuChoice) -> anyhow::Result<()> {
 fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
     enclose_bus::install_signal_handling();
     let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-    let monitor = Monitor::create(&s.out, &s.scenario, OutputRates::default(), &format!("{}#{epoch}", s.run))?;
+    let rates = OutputRates { live: s.args.live, ..OutputRates::default() };
+    let monitor = Monitor::create(&s.out, &s.scenario, rates, &format!("{}#{epoch}", s.run))?;
     let mut link = inprocess::InProcessLink::new(&s.scenario, monitor)?;
     let options = RunOptions {
         mode: "in-process".into(),
@@ -180,7 +181,7 @@ pub fn launch(args: Args) -> i32 {
 /// `--mcap`: writes run.mcap from what the monitor recorded (also after a failed or
 /// interrupted run: what was recorded is worth a look). A failed export fails the launch.
 fn export_mcap(setup: &Setup, status: i32) -> i32 {
-    match enclose_monitor::mcap_export::export(&setup.out) {
+    match enclose_monitor::view::export::export(&setup.out) {
         Ok(e) => {
             let total: u64 = e.messages.values().sum();
             eprintln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);

@@ -132,6 +132,9 @@ impl<'a> Supervisor<'a> {
             Proc::Monitor => {
                 let mut cmd = Command::new(bin("enclose-monitor"));
                 cmd.args(["--run", &s.run, "--run-dir"]).arg(&s.out).env(TRUTH_KEY_VAR, s.key.expose());
+                if let Some(port) = s.args.live {
+                    cmd.args(["--live", &port.to_string()]);
+                }
                 cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file("monitor"));
                 self.monitor = Child::spawn(&mut cmd)?;
             }

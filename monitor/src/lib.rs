@@ -9,7 +9,7 @@ pub mod faults;
 pub mod hops;
 pub mod latency;
 pub mod margins_csv;
-pub mod mcap_export;
+pub mod view;
 pub mod plots;
 pub mod record;
 pub mod show;
@@ -26,20 +26,23 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use summary::{Summary, SummaryBuilder, WorldRestart};
 
-/// Sampling intervals of the outputs, in simulated seconds.
+/// Sampling intervals of the outputs, in simulated seconds, and the live view.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OutputRates {
     /// `margins.csv` row interval (0.1 s by default).
     pub csv: f64,
-    /// `record.bin` frame interval.
+    /// `record.bin` frame interval (also the live view's).
     pub record: f64,
     /// Plot sample interval.
     pub plot: f64,
+    /// Serve the run live to Foxglove on 127.0.0.1:PORT (0: a free port, written to
+    /// `live.addr`); `None`: no live view.
+    pub live: Option<u16>,
 }
 
 impl Default for OutputRates {
     fn default() -> Self {
-        Self { csv: 0.1, record: 0.05, plot: 0.05 }
+        Self { csv: 0.1, record: 0.05, plot: 0.05, live: None }
     }
 }
 
@@ -50,6 +53,8 @@ pub enum MonitorError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("plots: {0}")]
     Plot(String),
+    #[error(transparent)]
+    Live(#[from] view::live::LiveError),
 }
 
 /// Every step is checked; outputs are written at the [`OutputRates`].
@@ -69,6 +74,7 @@ pub struct Monitor {
     /// Steps between the world's snapshots (0: none), at which restore points are kept.
     restore_every: u64,
     restore_points: VecDeque<RestorePoint>,
+    live: Option<view::live::LiveView>,
 }
 
 /// The monitor as it was before the frame of a step at which the world wrote a
@@ -163,6 +169,7 @@ impl Monitor {
         };
         let mut checker = Checker::new(scenario);
         let plot = if resumed.is_some() { replot(&record_path, &mut checker, plot, every.2) } else { plot };
+        let live = rates.live.map(|port| view::live::LiveView::start(scenario, port, dir)).transpose()?;
         Ok(Self {
             dir: dir.to_path_buf(),
             checker,
@@ -178,6 +185,7 @@ impl Monitor {
             every,
             restore_every: 0,
             restore_points: VecDeque::new(),
+            live,
         })
     }
 
@@ -197,6 +205,9 @@ impl Monitor {
     /// snapshot, which may be at a step already seen (`last`), or right after it.
     fn world_restarted(&mut self, frame: &Frame, last: u64) -> Result<(), MonitorError> {
         let step = frame.header.step;
+        if let Some(live) = &self.live {
+            live.event(frame.header.time, foxglove::messages::log::Level::Warning, format!("the world resumed the run from its snapshot at step {step}"));
+        }
         if step > last {
             let restart = WorldRestart { resumed_from_step: step, resumed_from_time: frame.header.time, discarded_steps: 0, exact: true };
             tracing::warn!(step, "the world was restarted and resumed after the last step seen");
@@ -275,6 +286,9 @@ impl Monitor {
         if k.is_multiple_of(self.every.1) {
             let path = self.dir.join("record.bin");
             self.record.append(&Entry::Frame(Box::new(frame.clone()))).map_err(|source| MonitorError::Io { path, source })?;
+            if let Some(live) = self.live.as_mut() {
+                live.serve(frame, &self.margins);
+            }
         }
         if k.is_multiple_of(self.every.2) {
             self.plot.push(frame, &self.margins);

@@ -47,6 +47,10 @@ struct Args {
     /// Simulated seconds between frames kept in record.bin.
     #[arg(long, default_value_t = 0.05, value_parser = enclose_common::cli::seconds)]
     record_interval: f64,
+    /// Serve the run live to Foxglove (WebSocket) on 127.0.0.1:PORT, at the record
+    /// interval (0: a free port); the address goes into RUN_DIR/live.addr.
+    #[arg(long, value_name = "PORT")]
+    live: Option<u16>,
 }
 
 fn main() -> ExitCode {
@@ -67,7 +71,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.export_mcap {
-        let e = enclose_monitor::mcap_export::export(dir)?;
+        let e = enclose_monitor::view::export::export(dir)?;
         let total: u64 = e.messages.values().sum();
         println!("{}: {total} messages on {} channels, {} bytes", e.path.display(), e.messages.len(), e.bytes);
         return Ok(ExitCode::SUCCESS);
@@ -85,7 +89,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     ipc::install_signal_handling();
     let key = ipc::TruthKey::from_env()?;
     let node = ipc::node(run, "monitor").context("creating the iceoryx2 node")?;
-    let rates = OutputRates { csv: args.csv_interval, record: args.record_interval, plot: OutputRates::default().plot };
+    let rates = OutputRates { csv: args.csv_interval, record: args.record_interval, plot: OutputRates::default().plot, live: args.live };
     let timeouts = MonitorTimeouts {
         connect: Duration::from_secs_f64(args.connect_timeout),
         world_silence: Duration::from_secs_f64(args.world_timeout),

@@ -1,28 +1,16 @@
-//! `run.mcap`: a recorded run in the format robotics tools read (MCAP, with the official
-//! Foxglove schemas), from the run directory's `record.bin` and `summary.json`.
-//!
-//! Channels, each message stamped with its simulated time:
-//! - `/scene` (`foxglove.SceneUpdate`, protobuf): robots, target, obstacles, ranges, links;
-//! - `/robot/<I>/state` (`enclose.RobotState`, JSON with a JSON schema): every signal of
-//!   robot I (errors, funnel bounds, margins of (6), (11), (14), (18), inputs, status);
-//! - `/events` (`foxglove.Log`): world restarts, outages, faults of the chaos schedule,
-//!   dropped messages;
-//!
-//! and metadata records `scenario` (the TOML) and `summary` (each field of
-//! `summary.json`). The rate is `record.bin`'s (every 0.05 s simulated by default):
+//! `run.mcap`: a recorded run as an MCAP file with the official Foxglove schemas (the
+//! channels of [`super::channels`]), from the run directory's `record.bin` and
+//! `summary.json`, plus metadata records `scenario` (the TOML) and `summary` (each field
+//! of `summary.json`). The rate is `record.bin`'s (every 0.05 s simulated by default):
 //! fine enough to scrub and plot, 500 times less than the steps the monitor checks (the
 //! summary keeps the counts of every step).
 
-pub mod scene;
-pub mod signals;
-
+use super::channels::{robot_topic, RunChannels};
 use crate::checks::{Checker, RobotMargins};
 use crate::record::{read_record, Entry, RecordError};
 use enclose_truth::scenario::Scenario;
-use foxglove::messages::{log, Log, SceneUpdate};
+use foxglove::messages::log;
 use foxglove::{Context, FoxgloveError};
-use scene::{timestamp, SceneGeometry};
-use signals::RobotState;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -68,37 +56,23 @@ pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
 
     let ctx = Context::new();
     let writer = ctx.mcap_writer().create(std::io::BufWriter::new(file)).map_err(write_err)?;
-    let scene_channel = ctx.channel_builder("/scene").build::<SceneUpdate>();
+    let channels = RunChannels::new(&ctx, &scenario);
     let n = scenario.robot_count();
-    let robot_topics: Vec<String> = (1..=n).map(|i| format!("/robot/{i}/state")).collect();
-    let robot_channels: Vec<_> = robot_topics.iter().map(|t| ctx.channel_builder(t.as_str()).build::<RobotState>()).collect();
-    let events = ctx.channel_builder("/events").build::<Log>();
     let mut messages = BTreeMap::new();
-    let mut count = |topic: &str| *messages.entry(topic.to_string()).or_insert(0u64) += 1;
-
-    let geometry = SceneGeometry::new(&scenario);
     let mut checker = Checker::new(&scenario);
-    let bounds: Vec<(f64, f64)> = (1..=n)
-        .map(|id| {
-            let p = scenario.robot_params(id);
-            (p.rho_min - p.desired_radius, p.rho_max - p.desired_radius)
-        })
-        .collect();
     let mut margins: Vec<RobotMargins> = Vec::with_capacity(n);
-    for frame in record.effective_frames() {
-        let (t, stamp) = (frame.header.time, ns(frame.header.time));
+    let frames = record.effective_frames();
+    for frame in &frames {
         checker.check(frame, &mut margins);
-        scene_channel.log_with_time(&geometry.update(frame, &margins), stamp);
-        count("/scene");
-        for ((m, truth), i) in margins.iter().zip(&frame.robots).zip(0..) {
-            robot_channels[i].log_with_time(&RobotState::new(t, frame.header.step, m, truth, bounds[i]), stamp);
-            count(&robot_topics[i]);
-        }
+        channels.log_frame(frame, &margins);
     }
-    for (t, level, message) in run_events(&record.entries, *dt, summary.as_ref()) {
-        let entry = Log { timestamp: Some(timestamp(t)), level: level as i32, message, name: "enclose".into(), ..Default::default() };
-        events.log_with_time(&entry, ns(t));
-        count("/events");
+    let count = frames.len() as u64;
+    messages.insert("/scene".to_string(), count);
+    messages.extend((1..=n).map(|i| (robot_topic(i), count)));
+    let events = run_events(&record.entries, *dt, summary.as_ref());
+    messages.insert("/events".to_string(), events.len() as u64);
+    for (t, level, message) in events {
+        channels.log_event(t, level, message);
     }
     writer.write_metadata("scenario", BTreeMap::from([("toml".to_string(), scenario_toml.clone())])).map_err(write_err)?;
     if let Some(serde_json::Value::Object(fields)) = &summary {
@@ -110,11 +84,6 @@ pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
     std::fs::rename(&partial, &path).map_err(|e| McapError::Write { path: path.clone(), source: FoxgloveError::IoError(e) })?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     Ok(Exported { path, bytes, messages })
-}
-
-/// Simulated seconds as nanoseconds since the epoch.
-fn ns(t: f64) -> u64 {
-    (t.max(0.0) * 1e9).round() as u64
 }
 
 /// `summary.json`, when the run has one (a run cut short may not).

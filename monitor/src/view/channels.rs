@@ -1,0 +1,66 @@
+//! The run's Foxglove channels on one [`Context`], whatever sink (MCAP file, WebSocket
+//! server) the context feeds.
+
+use super::scene::{timestamp, SceneGeometry};
+use super::signals::RobotState;
+use crate::checks::RobotMargins;
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::Frame;
+use foxglove::messages::{log, Log, SceneUpdate};
+use foxglove::{Channel, Context};
+use std::sync::Arc;
+
+/// The scene, every robot's state and the events, with what drawing them needs.
+pub struct RunChannels {
+    scene: Channel<SceneUpdate>,
+    robots: Vec<Channel<RobotState>>,
+    events: Channel<Log>,
+    geometry: SceneGeometry,
+    /// Per robot, the bounds of `e_rho` that (6) allows: `(rho_lo - r_des, rho_hi - r_des)`.
+    bounds: Vec<(f64, f64)>,
+}
+
+/// Topic of robot `i`'s state (1-based).
+pub fn robot_topic(i: usize) -> String {
+    format!("/robot/{i}/state")
+}
+
+impl RunChannels {
+    /// The channels of a run of `scenario` on `ctx`.
+    pub fn new(ctx: &Arc<Context>, scenario: &Scenario) -> Self {
+        let n = scenario.robot_count();
+        let bounds = (1..=n)
+            .map(|id| {
+                let p = scenario.robot_params(id);
+                (p.rho_min - p.desired_radius, p.rho_max - p.desired_radius)
+            })
+            .collect();
+        Self {
+            scene: ctx.channel_builder("/scene").build(),
+            robots: (1..=n).map(|i| ctx.channel_builder(robot_topic(i)).build()).collect(),
+            events: ctx.channel_builder("/events").build(),
+            geometry: SceneGeometry::new(scenario),
+            bounds,
+        }
+    }
+
+    /// Logs `frame` (with its margins, robot order): the scene and every robot's state.
+    pub fn log_frame(&self, frame: &Frame, margins: &[RobotMargins]) {
+        let (t, stamp) = (frame.header.time, ns(frame.header.time));
+        self.scene.log_with_time(&self.geometry.update(frame, margins), stamp);
+        for (((m, truth), channel), bounds) in margins.iter().zip(&frame.robots).zip(&self.robots).zip(&self.bounds) {
+            channel.log_with_time(&RobotState::new(t, frame.header.step, m, truth, *bounds), stamp);
+        }
+    }
+
+    /// Logs an event at simulated time `t`.
+    pub fn log_event(&self, t: f64, level: log::Level, message: String) {
+        let entry = Log { timestamp: Some(timestamp(t)), level: level as i32, message, name: "enclose".into(), ..Default::default() };
+        self.events.log_with_time(&entry, ns(t));
+    }
+}
+
+/// Simulated seconds as nanoseconds since the epoch.
+pub fn ns(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}

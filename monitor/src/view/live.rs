@@ -1,0 +1,96 @@
+//! `--live[=PORT]`: the run's channels served while it goes, on a Foxglove WebSocket server
+//! bound to 127.0.0.1 (Foxglove: "Open connection", `ws://127.0.0.1:PORT`). Frames go out
+//! at `record.bin`'s rate. A viewer never slows the run: each client has a bounded queue
+//! in the server (oldest messages dropped when it fills) and logging to no client costs
+//! next to nothing.
+
+use super::channels::RunChannels;
+use crate::checks::RobotMargins;
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::Frame;
+use foxglove::messages::log;
+use foxglove::{Context, WebSocketServerHandle};
+use std::path::Path;
+
+/// The address file a live run writes into its run directory: `ws://127.0.0.1:PORT`.
+pub const ADDRESS_FILE: &str = "live.addr";
+
+/// The host the server binds to.
+const HOST: &str = "127.0.0.1";
+
+/// Messages a client's queue holds before the oldest are dropped: 170 frames of a
+/// 5-robot run (six messages a frame), 8.5 s of a real-time run at the record rate.
+const BACKLOG: usize = 1024;
+
+/// A running live view.
+pub struct LiveView {
+    /// The channels' context: they live as long as it does.
+    _ctx: std::sync::Arc<Context>,
+    server: Option<WebSocketServerHandle>,
+    channels: RunChannels,
+    port: u16,
+    /// Whether each robot was on the world's fallback in the last frame served.
+    fallback: Vec<bool>,
+}
+
+/// The live server could not start.
+#[derive(Debug, thiserror::Error)]
+#[error("--live: serving on {HOST}:{port}: {detail}")]
+pub struct LiveError {
+    pub port: u16,
+    pub detail: String,
+}
+
+impl LiveView {
+    /// Serves the channels of a run of `scenario` on 127.0.0.1:`port` (0: a free port) and
+    /// writes the address into `run_dir`'s [`ADDRESS_FILE`].
+    pub fn start(scenario: &Scenario, port: u16, run_dir: &Path) -> Result<Self, LiveError> {
+        let err = |detail: String| LiveError { port, detail };
+        let ctx = Context::new();
+        let channels = RunChannels::new(&ctx, scenario);
+        let server = foxglove::WebSocketServer::new()
+            .name(format!("enclose {}", scenario.name))
+            .bind(HOST, port)
+            .message_backlog_size(BACKLOG)
+            .context(&ctx)
+            .start_blocking()
+            .map_err(|e| err(e.to_string()))?;
+        let port = server.port();
+        let address = format!("ws://{HOST}:{port}");
+        std::fs::write(run_dir.join(ADDRESS_FILE), format!("{address}\n")).map_err(|e| err(format!("{}: {e}", run_dir.join(ADDRESS_FILE).display())))?;
+        tracing::info!(%address, "live view: open this connection in Foxglove");
+        Ok(Self { _ctx: ctx, server: Some(server), channels, port, fallback: vec![false; scenario.robot_count()] })
+    }
+
+    /// The port the server listens on.
+    pub fn port(&self) -> u16 {
+        self.port
+    }
+
+    /// Serves `frame` with its margins, and as events the robots that went on or came off
+    /// the world's fallback since the last frame served.
+    pub fn serve(&mut self, frame: &Frame, margins: &[RobotMargins]) {
+        self.channels.log_frame(frame, margins);
+        for (i, r) in frame.robots.iter().enumerate() {
+            let now = r.fallback != 0;
+            if self.fallback.get(i).is_some_and(|&was| was != now) {
+                let (level, what) = if now { (log::Level::Warning, "on the world's fallback") } else { (log::Level::Info, "commanded by its agent again") };
+                self.channels.log_event(frame.header.time, level, format!("robot {}: {what} (step {})", i + 1, frame.header.step));
+                self.fallback[i] = now;
+            }
+        }
+    }
+
+    /// Serves an event at simulated time `t`.
+    pub fn event(&self, t: f64, level: log::Level, message: String) {
+        self.channels.log_event(t, level, message);
+    }
+}
+
+impl Drop for LiveView {
+    fn drop(&mut self) {
+        if let Some(server) = self.server.take() {
+            server.stop().detach_all();
+        }
+    }
+}
