@@ -1,6 +1,7 @@
 //! `/scene`: one `foxglove.SceneUpdate` a recorded step, on the world's axes (frame
 //! `world`, metres, z up): each robot as a disc with its heading and sensor point, its
-//! sensing and proximity ranges and the link to the neighbour it senses (i -> i+); the
+//! sensing and proximity ranges and, while in range, the link to the neighbour it senses
+//! (i -> i+); the
 //! target, the desired circle around it, and the obstacles. A robot violating any
 //! constraint at the step is drawn red.
 
@@ -40,7 +41,7 @@ impl SceneGeometry {
             desired: params.first().map_or(0.0, |p| p.desired_radius),
             proximity: s.safety.proximity_range,
             target_radius: s.target.radius,
-            next: (0..n).map(|i| (i + 1) % n).collect(),
+            next: (1..=n).map(|id| s.next_neighbour(id) - 1).collect(),
         }
     }
 
@@ -55,6 +56,8 @@ impl SceneGeometry {
             let colour = if violated { RED } else { BLUE };
             let centre = Vec2::new(r.pose[0], r.pose[1]);
             let link = points[self.next[i]];
+            // The link only while the robot senses its neighbour (within its range).
+            let sensed = (link - points[i]).norm() <= self.sensing[i];
             entities.push(SceneEntity {
                 timestamp: Some(stamp),
                 frame_id: FRAME_ID.into(),
@@ -69,11 +72,14 @@ impl SceneGeometry {
                     color: Some(colour),
                 }],
                 spheres: vec![ball(points[i], 0.05, BLACK)],
-                lines: vec![
-                    circle(points[i], self.sensing[i], FAINT),
-                    circle(centre, self.radii[i] + self.proximity, FAINT_ORANGE),
-                    segment(points[i], link, if violated { RED } else { GREY }),
-                ],
+                lines: [
+                    Some(circle(points[i], self.sensing[i], FAINT)),
+                    Some(circle(centre, self.radii[i] + self.proximity, FAINT_ORANGE)),
+                    sensed.then(|| segment(points[i], link, if violated { RED } else { GREY })),
+                ]
+                .into_iter()
+                .flatten()
+                .collect(),
                 texts: vec![label(centre, self.radii[i], i + 1)],
                 ..Default::default()
             });
@@ -168,5 +174,50 @@ fn label(centre: Vec2, radius: f64, robot: usize) -> TextPrimitive {
         scale_invariant: true,
         color: Some(BLACK),
         text: robot.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
+
+    fn margins(robot: usize, clearance: f64) -> RobotMargins {
+        RobotMargins {
+            robot,
+            rho: 2.0,
+            e_rho: 0.0,
+            distance_margin: 0.5,
+            alpha: 1.0,
+            e_alpha: 0.0,
+            angle_margin: 0.1,
+            funnel_lo: -0.1,
+            funnel_hi: 0.1,
+            funnel_margin: 0.1,
+            obstacle_margin: f64::INFINITY,
+            clearance_robots: clearance,
+            clearance_obstacles: f64::INFINITY,
+        }
+    }
+
+    #[test]
+    fn a_violating_robot_is_red_and_a_link_is_drawn_only_within_sensing_range() {
+        let s = enclose_truth::scenario::paper_section4();
+        let g = SceneGeometry::new(&s);
+        let range = s.robot_params(1).rho_max;
+        // Robots 1..5 on a line: 1 and 2 close, 2 -> 3 beyond robot 2's range.
+        let xs = [0.0, 1.0, 1.0 + 1.5 * range, 2.0 + 1.5 * range, 3.0 + 1.5 * range];
+        let robots = xs.iter().map(|&x| RobotTruth { pose: [x, 0.0, 0.0], ..RobotTruth::default() }).collect();
+        let frame = Frame { header: FrameHeader { robot_count: 5, time: 1.5, ..FrameHeader::default() }, robots };
+        let m: Vec<RobotMargins> = (1..=5).map(|i| margins(i, if i == 1 { -0.01 } else { 0.3 })).collect();
+        let u = g.update(&frame, &m);
+        assert_eq!(u.entities.len(), 5 + 2, "five robots, the target, the obstacles");
+        let robot = |i: usize| &u.entities[i - 1];
+        assert_eq!(robot(1).cylinders[0].color, Some(RED));
+        assert_eq!(robot(2).cylinders[0].color, Some(BLUE));
+        assert_eq!(robot(1).lines.len(), 3, "ranges and the link to robot 2");
+        assert_eq!(robot(2).lines.len(), 2, "robot 3 is out of robot 2's range: no link");
+        assert_eq!(robot(1).timestamp, Some(Timestamp::new(1, 500_000_000)));
+        assert_eq!(u.entities[5].id, "target");
     }
 }
