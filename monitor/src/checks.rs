@@ -36,6 +36,15 @@ pub struct RobotMargins {
     pub clearance_obstacles: f64,
 }
 
+impl RobotMargins {
+    /// Whether any margin is negative: a constraint violated, or a disc touched.
+    pub fn violated(&self) -> bool {
+        [self.distance_margin, self.angle_margin, self.funnel_margin, self.obstacle_margin, self.clearance_robots, self.clearance_obstacles]
+            .iter()
+            .any(|&x| x < 0.0)
+    }
+}
+
 /// Precomputed per-robot parameters for checking frames.
 #[derive(Debug, Clone)]
 pub struct Checker {

@@ -52,7 +52,7 @@ impl SceneGeometry {
         let points: Vec<Vec2> = frame.robots.iter().map(|r| sensor_point(&Vec2::new(r.pose[0], r.pose[1]), r.pose[2], self.offset)).collect();
         let mut entities = Vec::with_capacity(frame.robots.len() + 3);
         for (i, r) in frame.robots.iter().enumerate() {
-            let violated = margins.get(i).is_some_and(violates);
+            let violated = margins.get(i).is_some_and(RobotMargins::violated);
             let colour = if violated { RED } else { BLUE };
             let centre = Vec2::new(r.pose[0], r.pose[1]);
             let link = points[self.next[i]];
@@ -101,11 +101,6 @@ impl SceneGeometry {
         });
         SceneUpdate { deletions: Vec::new(), entities }
     }
-}
-
-/// Whether any margin of the robot is negative.
-fn violates(m: &RobotMargins) -> bool {
-    [m.distance_margin, m.angle_margin, m.funnel_margin, m.obstacle_margin, m.clearance_robots, m.clearance_obstacles].iter().any(|&x| x < 0.0)
 }
 
 /// Simulated time (s) as a timestamp since the epoch.

@@ -51,9 +51,6 @@ impl RobotState {
     /// The state of a robot from its margins and its ground truth; `e_rho_bounds` are
     /// `(rho_lo - r_des, rho_hi - r_des)`.
     pub fn new(t: f64, step: u64, m: &RobotMargins, truth: &RobotTruth, e_rho_bounds: (f64, f64)) -> Self {
-        let violated = [m.distance_margin, m.angle_margin, m.funnel_margin, m.obstacle_margin, m.clearance_robots, m.clearance_obstacles]
-            .iter()
-            .any(|&x| x < 0.0);
         Self {
             t,
             step,
@@ -70,7 +67,7 @@ impl RobotState {
             margin_18: finite(m.obstacle_margin),
             clearance_robots: m.clearance_robots,
             clearance_obstacles: finite(m.clearance_obstacles),
-            violated,
+            violated: m.violated(),
             v: truth.v,
             omega: truth.omega,
             status: truth.diagnostics.status,
