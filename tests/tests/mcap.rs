@@ -100,3 +100,22 @@ fn an_export_again_replaces_the_file_and_a_directory_without_a_record_is_refused
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(stderr.contains("record.bin"), "{stderr}");
 }
+
+#[test]
+fn the_paper_run_with_mcap_holds_every_recorded_frame_on_each_channel() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = Command::new(bin("enclose-launch")).args(["--in-process", "--mcap", "--run", &unique_run("mcap-paper"), "--out"]).arg(d).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let bytes = std::fs::read(d.join("run.mcap")).unwrap();
+    let (by_stats, by_reading) = counts(&bytes);
+    assert_eq!(by_stats, by_reading);
+    // 200 s at 0.05 s: 4 001 frames, each on the scene and on every robot's state; a clean
+    // run has no events (and a channel without messages is not written).
+    let frames = read_record(&d.join("record.bin")).unwrap().effective_frames().len() as u64;
+    assert_eq!(frames, 4_001);
+    let mut want: BTreeMap<String, u64> = (1..=5).map(|i| (format!("/robot/{i}/state"), frames)).collect();
+    want.insert("/scene".into(), frames);
+    assert_eq!(by_stats, want);
+    assert_eq!(summary(d)["frames_seen"], 2_000_001);
+}
