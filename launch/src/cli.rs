@@ -74,7 +74,7 @@ pub struct Args {
     /// CPUs the processes share: a list such as 0 or 0,1 or 0-1, or "all" (no pinning).
     /// In lockstep world and agents poll shared memory for a bounded 100 us before they
     /// block, so on several cores they hand a step on without wake-ups: on this 2-core VM
-    /// the paper run takes 38 s on both cores and about 62 s on one (scripts/bench.sh).
+    /// the paper run takes about 36 s on both cores and 60 s on one (scripts/bench.sh).
     /// A process that had to block costs a cross-core wake-up (about 40 us here).
     #[arg(long, value_name = "LIST|all", default_value = "all", value_parser = cpu_list)]
     pub cpus: CpuChoice,
