@@ -102,7 +102,10 @@ pub fn timed_wait(
     let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
     match ppoll(&mut fds, Some(nix::sys::time::TimeSpec::from_duration(timeout)), None) {
         Ok(_) | Err(nix::errno::Errno::EINTR) => {}
-        Err(_) => return Err(ListenerWaitError::InternalFailure),
+        Err(errno) => {
+            tracing::error!(%errno, "ppoll on an iceoryx2 listener's socket failed");
+            return Err(ListenerWaitError::InternalFailure);
+        }
     }
     match listener.try_wait(on_event) {
         Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),

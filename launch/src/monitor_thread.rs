@@ -113,6 +113,27 @@ impl MonitorThread {
     }
 }
 
+impl Drop for MonitorThread {
+    /// A run that ended on an error never calls [`MonitorThread::finish`]: the monitor still
+    /// gets the frames so far (its record then holds every frame up to the error, as when
+    /// it was called directly) and the thread is joined, so it is not left writing while
+    /// the launcher goes on.
+    fn drop(&mut self) {
+        if self.handle.is_none() {
+            return;
+        }
+        if self.batch.filled > 0 {
+            let last = std::mem::replace(&mut self.batch, Batch::new());
+            if let Some(tx) = &self.to_monitor {
+                let _ = tx.send(last);
+            }
+        }
+        if let Err(e) = self.join() {
+            tracing::warn!("the in-process monitor stopped on: {e:#}");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +175,27 @@ mod tests {
         assert_eq!(serde_json::to_value(&threaded).unwrap(), serde_json::to_value(&direct).unwrap());
         let record = |d: &tempfile::TempDir| std::fs::read(d.path().join("record.bin")).unwrap();
         assert_eq!(record(&a), record(&b), "the same record, frame for frame");
+    }
+
+    #[test]
+    fn a_run_that_ends_on_an_error_still_records_every_frame_so_far() {
+        // Dropped without finish (the world loop returned an error): the frames of the
+        // part-filled batch are recorded and the thread is joined before drop returns.
+        let (scenario, frames) = frames(4_600);
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let mut direct = Monitor::create(a.path(), &scenario, OutputRates::default(), "t").unwrap();
+        for f in &frames {
+            direct.observe(f).unwrap();
+        }
+        drop(direct);
+        let mut threaded = MonitorThread::start(Monitor::create(b.path(), &scenario, OutputRates::default(), "t").unwrap()).unwrap();
+        for f in &frames {
+            threaded.observe(f).unwrap();
+        }
+        drop(threaded);
+        let record = |d: &tempfile::TempDir| enclose_monitor::record::read_record(&d.path().join("record.bin")).unwrap();
+        let (direct, threaded) = (record(&a), record(&b));
+        assert_eq!(threaded.effective_frames().len(), 10, "steps 0, 500, ..., 4 500");
+        assert_eq!(threaded.entries, direct.entries);
     }
 }

@@ -37,11 +37,11 @@ pub struct RobotMargins {
 }
 
 impl RobotMargins {
-    /// Whether any margin is negative: a constraint violated, or a disc touched.
+    /// Whether a constraint is violated as the summary counts it: a margin of (6), (10) or
+    /// (11), (14), (18) at or below zero, or a clearance below zero (discs touching).
     pub fn violated(&self) -> bool {
-        [self.distance_margin, self.angle_margin, self.funnel_margin, self.obstacle_margin, self.clearance_robots, self.clearance_obstacles]
-            .iter()
-            .any(|&x| x < 0.0)
+        let paper = [self.distance_margin, self.angle_margin, self.funnel_margin, self.obstacle_margin].iter().any(|&x| x <= 0.0);
+        paper || self.clearance_robots < 0.0 || self.clearance_obstacles < 0.0
     }
 }
 

@@ -279,6 +279,9 @@ impl Monitor {
         }
         self.checker.check(frame, &mut self.margins);
         self.summary.add(frame, &self.margins, self.leader);
+        if let Some(live) = self.live.as_mut() {
+            live.watch_fallbacks(frame);
+        }
         if k.is_multiple_of(self.every.0) {
             let path = self.dir.join("margins.csv");
             self.csv.write(frame, &self.margins, self.leader).map_err(|source| MonitorError::Io { path, source })?;
@@ -286,7 +289,7 @@ impl Monitor {
         if k.is_multiple_of(self.every.1) {
             let path = self.dir.join("record.bin");
             self.record.append(&Entry::Frame(Box::new(frame.clone()))).map_err(|source| MonitorError::Io { path, source })?;
-            if let Some(live) = self.live.as_mut() {
+            if let Some(live) = &self.live {
                 live.serve(frame, &self.margins);
             }
         }

@@ -82,7 +82,7 @@ fn a_client_of_the_live_view_receives_a_robots_state_and_a_client_that_never_rea
     }
     drop(ws);
     let status = run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes with a silent client connected");
-    assert!(status.code().is_some(), "{status:?}");
+    assert!(status.success(), "the 40 s paper run passes: {status:?}");
     let v = summary(d);
     assert_eq!(v["frames_seen"], 400_001, "every step checked: {v:#}");
     drop(silent);

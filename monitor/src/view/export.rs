@@ -39,7 +39,18 @@ pub struct Exported {
 }
 
 /// Writes `<run_dir>/run.mcap` from the run's record (and its summary, when there is one).
+/// It is written aside and renamed over an earlier export, so a reader never sees half a
+/// file; a failed export leaves nothing behind.
 pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
+    let partial = run_dir.join(".run.mcap.partial");
+    let written = write(run_dir, &partial);
+    if written.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    written
+}
+
+fn write(run_dir: &Path, partial: &Path) -> Result<Exported, McapError> {
     let record_path = run_dir.join("record.bin");
     let record = read_record(&record_path)?;
     let Some(Entry::Start { scenario_toml, step: dt, .. }) = record.entries.iter().find(|e| matches!(e, Entry::Start { .. })) else {
@@ -49,10 +60,8 @@ pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
         .map_err(|e| McapError::Scenario { path: record_path.clone(), detail: e.to_string() })?;
     let summary = read_summary(run_dir)?;
     let path = run_dir.join("run.mcap");
-    // Written aside and renamed over an earlier export: a reader never sees half a file.
-    let partial = run_dir.join(".run.mcap.partial");
-    let write_err = |source| McapError::Write { path: partial.clone(), source };
-    let file = std::fs::File::create(&partial).map_err(|e| write_err(FoxgloveError::IoError(e)))?;
+    let write_err = |source| McapError::Write { path: partial.to_path_buf(), source };
+    let file = std::fs::File::create(partial).map_err(|e| write_err(FoxgloveError::IoError(e)))?;
 
     let ctx = Context::new();
     let writer = ctx.mcap_writer().create(std::io::BufWriter::new(file)).map_err(write_err)?;
@@ -70,7 +79,9 @@ pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
     messages.insert("/scene".to_string(), count);
     messages.extend((1..=n).map(|i| (robot_topic(i), count)));
     let events = run_events(&record.entries, *dt, summary.as_ref());
-    messages.insert("/events".to_string(), events.len() as u64);
+    if !events.is_empty() {
+        messages.insert("/events".to_string(), events.len() as u64);
+    }
     for (t, level, message) in events {
         channels.log_event(t, level, message);
     }
@@ -81,7 +92,7 @@ pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
     }
     let file = writer.close().map_err(write_err)?;
     file.into_inner().map_err(|e| write_err(FoxgloveError::IoError(e.into_error())))?;
-    std::fs::rename(&partial, &path).map_err(|e| McapError::Write { path: path.clone(), source: FoxgloveError::IoError(e) })?;
+    std::fs::rename(partial, &path).map_err(|e| McapError::Write { path: path.clone(), source: FoxgloveError::IoError(e) })?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     Ok(Exported { path, bytes, messages })
 }

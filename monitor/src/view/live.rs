@@ -67,10 +67,14 @@ impl LiveView {
         self.port
     }
 
-    /// Serves `frame` with its margins, and as events the robots that went on or came off
-    /// the world's fallback since the last frame served.
-    pub fn serve(&mut self, frame: &Frame, margins: &[RobotMargins]) {
+    /// Serves `frame` (a frame at the record rate) with its margins.
+    pub fn serve(&self, frame: &Frame, margins: &[RobotMargins]) {
         self.channels.log_frame(frame, margins);
+    }
+
+    /// Serves as events, at the step they happen, the robots that went on or came off
+    /// the world's fallback since the last frame (call it with every frame).
+    pub fn watch_fallbacks(&mut self, frame: &Frame) {
         for (i, r) in frame.robots.iter().enumerate() {
             let now = r.fallback != 0;
             if self.fallback.get(i).is_some_and(|&was| was != now) {
