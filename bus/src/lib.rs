@@ -8,6 +8,7 @@
 
 pub mod announce;
 pub mod names;
+pub mod services;
 pub mod watch;
 
 pub use announce::{receive_announcement, retry, Announced, JoinError, Joined, ROBOT_BRIEF};
@@ -92,25 +93,44 @@ pub fn node_wait(node: &Node<ipc::Service>, d: std::time::Duration) -> bool {
 pub fn timed_wait(
     listener: &iceoryx2::port::listener::Listener<ipc::Service>,
     timeout: std::time::Duration,
-    on_event: impl FnMut(iceoryx2::port::EventActivation),
+    mut on_event: impl FnMut(iceoryx2::port::EventActivation),
+) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
+    wait_any(&[listener], timeout, |_, e| on_event(e))
+}
+
+/// [`timed_wait`] on several listeners at once: one `ppoll(2)` on all their sockets, then
+/// each listener drained without blocking; `on_event` gets the listener's index.
+pub fn wait_any(
+    listeners: &[&iceoryx2::port::listener::Listener<ipc::Service>],
+    timeout: std::time::Duration,
+    mut on_event: impl FnMut(usize, iceoryx2::port::EventActivation),
 ) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
     use iceoryx2::port::listener::ListenerWaitError;
     use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
     use nix::poll::{ppoll, PollFd, PollFlags};
-    // SAFETY: the descriptor belongs to `listener`, which outlives this borrow.
-    let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
-    let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+    let mut fds: Vec<PollFd<'_>> = listeners
+        .iter()
+        .map(|l| {
+            // SAFETY: the descriptor belongs to the listener, which outlives this borrow.
+            let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) };
+            PollFd::new(fd, PollFlags::POLLIN)
+        })
+        .collect();
     match ppoll(&mut fds, Some(nix::sys::time::TimeSpec::from_duration(timeout)), None) {
         Ok(_) | Err(nix::errno::Errno::EINTR) => {}
         Err(errno) => {
-            tracing::error!(%errno, "ppoll on an iceoryx2 listener's socket failed");
+            tracing::error!(%errno, "ppoll on iceoryx2 listeners' sockets failed");
             return Err(ListenerWaitError::InternalFailure);
         }
     }
-    match listener.try_wait(on_event) {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(e),
+    let readable: Vec<bool> = fds.iter().map(|f| f.revents().is_some_and(|r| !r.is_empty())).collect();
+    for (i, l) in listeners.iter().enumerate().filter(|(i, _)| readable[*i] || listeners.len() == 1) {
+        match l.try_wait(|e| on_event(i, e)) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(e),
+        }
     }
+    Ok(())
 }
 
 /// How long a lockstep process yields the core, polling for its next message in shared
@@ -210,35 +230,74 @@ pub fn check_run_name(run: &str) -> Result<(), BadRunName> {
     }
 }
 
-/// File prefix of every iceoryx2 file of run `run` (its [`run_config`]).
-fn file_prefix(run: &str) -> String {
-    format!("iox2_enclose_{run}_")
+/// The environment variable naming this process's IPC domain: processes of one run on
+/// one machine that stand for different hosts (robots' computers simulated in network
+/// namespaces) set different domains, and then share no iceoryx2 file or memory; only
+/// `enclose-bridge` joins them, over Zenoh. Unset on a machine of its own.
+pub const IPC_DOMAIN_VAR: &str = "ENCLOSE_IPC_DOMAIN";
+
+/// Why an IPC domain is refused.
+#[derive(Debug, thiserror::Error)]
+#[error("{IPC_DOMAIN_VAR}={0:?} is not usable: use 1-32 characters of [A-Za-z0-9_-]")]
+pub struct BadDomain(pub String);
+
+/// Checks an IPC domain name (it becomes part of file names).
+pub fn check_domain(domain: &str) -> Result<(), BadDomain> {
+    let ok = !domain.is_empty() && domain.len() <= 32 && domain.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadDomain(domain.to_string()))
+    }
+}
+
+/// This process's IPC domain ([`IPC_DOMAIN_VAR`]); `Ok(None)` when unset.
+pub fn ipc_domain() -> Result<Option<String>, BadDomain> {
+    match std::env::var(IPC_DOMAIN_VAR) {
+        Ok(d) => check_domain(&d).map(|()| Some(d)),
+        Err(_) => Ok(None),
+    }
+}
+
+/// File prefix of every iceoryx2 file of run `run` in IPC domain `domain` (its
+/// [`run_config`]). The domain follows a '.', which no run name has: run `a`'s files are
+/// never mistaken for those of run `a_b` or of another domain.
+fn file_prefix(run: &str, domain: Option<&str>) -> String {
+    match domain {
+        Some(d) => format!("iox2_enclose_{run}.{d}_"),
+        None => format!("iox2_enclose_{run}_"),
+    }
 }
 
 /// Removes what iceoryx2 leaves in `/dev/shm` and `/tmp/iceoryx2` for run `run` once all
 /// its processes are gone (a small management segment even after a clean exit), so that
-/// nothing is ever left to clean up by hand.
+/// nothing is ever left to clean up by hand: the files of every IPC domain of the run on
+/// this machine.
 pub fn remove_leftovers(run: &str) {
-    fn walk(dir: &std::path::Path, prefix: &str) {
+    fn walk(dir: &std::path::Path, prefixes: &[String]) {
         let Ok(entries) = std::fs::read_dir(dir) else { return };
         for e in entries.flatten() {
             let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
             if p.is_dir() {
-                walk(&p, prefix);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                walk(&p, prefixes);
+            } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) {
                 let _ = std::fs::remove_file(p);
             }
         }
     }
+    let prefixes = [file_prefix(run, None), format!("iox2_enclose_{run}.")];
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(std::path::Path::new(dir), &file_prefix(run));
+        walk(std::path::Path::new(dir), &prefixes);
     }
 }
 
-/// The iceoryx2 configuration of run `run` (a checked run name).
+/// The iceoryx2 configuration of run `run` (a checked run name) in this process's IPC
+/// domain (a checked one: see [`ipc_domain`]; an unusable one is ignored here).
 pub fn run_config(run: &str) -> Config {
+    let domain = ipc_domain().ok().flatten();
     let mut c = Config::default();
-    c.global.prefix = FileName::new(file_prefix(run).as_bytes()).expect("checked run name");
+    c.global.prefix = FileName::new(file_prefix(run, domain.as_deref()).as_bytes()).expect("checked run name and domain");
     let slots = MAX_IPC_ROBOTS + 8;
     let ps = &mut c.defaults.publish_subscribe;
     ps.max_subscribers = 8;
@@ -282,5 +341,18 @@ mod tests {
         assert!(check_run_name(&"x".repeat(65)).is_err());
         let n = Names::new(&"x".repeat(64));
         let _ = (n.sensor(64), n.commands(64), n.commands_ready(), n.brief(64));
+    }
+
+    #[test]
+    fn domains_part_the_files_of_one_run_and_never_match_another_run() {
+        assert!(check_domain("host-b_2").is_ok());
+        assert!(check_domain("").is_err() && check_domain("a.b").is_err() && check_domain(&"d".repeat(33)).is_err());
+        let (plain, b) = (file_prefix("a", None), file_prefix("a", Some("b")));
+        assert_ne!(plain, b);
+        assert!(!b.starts_with(&plain), "domain b of run a is not run a's own files");
+        assert!(!file_prefix("a_b", None).starts_with(&b) && !b.starts_with(&file_prefix("a_b", None)));
+        for p in [&plain, &b] {
+            FileName::new(p.as_bytes()).expect("a valid iceoryx2 prefix");
+        }
     }
 }

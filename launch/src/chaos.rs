@@ -117,6 +117,9 @@ pub enum Proc {
     World,
     Monitor,
     Agent(usize),
+    /// A bridge to agents on other hosts (`--hosts`): 0 on the world's host, k on the
+    /// k-th host of the file.
+    Bridge(usize),
 }
 
 impl std::fmt::Display for Proc {
@@ -125,6 +128,8 @@ impl std::fmt::Display for Proc {
             Proc::World => f.write_str("world"),
             Proc::Monitor => f.write_str("monitor"),
             Proc::Agent(i) => write!(f, "agent-{i}"),
+            Proc::Bridge(0) => f.write_str("bridge-world"),
+            Proc::Bridge(k) => write!(f, "bridge-host-{k}"),
         }
     }
 }
@@ -188,6 +193,8 @@ pub fn gates(kills: &[Kill]) -> Vec<Gate> {
             Proc::World => (GateAction::WorldDown, None),
             Proc::Monitor => (GateAction::MonitorDown, Some(GateAction::MonitorUp)),
             Proc::Agent(robot) => (GateAction::AgentDown { robot }, Some(GateAction::AgentUp { robot })),
+            // The schedule never kills a bridge (its faults are the user's: kill -9, a cut link).
+            Proc::Bridge(_) => continue,
         };
         out.push(Gate { step: k.step, action: down });
         if let (Some(back), Some(up)) = (k.back, up) {

@@ -68,6 +68,13 @@ pub struct Args {
     /// absent viewer never slows the run.
     #[arg(long, value_name = "PORT", num_args = 0..=1, require_equals = true, default_missing_value = "8765")]
     pub live: Option<u16>,
+    /// Agents on other computers: a TOML file naming, for each other host, its robots,
+    /// the command prefix that starts a program there (ssh HOST, ip netns exec NS) and
+    /// its Zenoh configuration. The launcher starts an enclose-bridge on each host and
+    /// one here, and those agents through the prefix (distributed only; see the
+    /// README's "Agents on other computers").
+    #[arg(long, value_name = "FILE", value_parser = existing_file)]
+    pub hosts: Option<PathBuf>,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,
@@ -109,7 +116,7 @@ fn existing_file(s: &str) -> Result<PathBuf, String> {
     if p.is_file() {
         Ok(p)
     } else {
-        Err(format!("scenario file '{s}' does not exist"))
+        Err(format!("file '{s}' does not exist"))
     }
 }
 

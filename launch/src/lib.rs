@@ -8,6 +8,7 @@ pub mod chaos;
 pub mod children;
 pub mod cli;
 pub mod events;
+pub mod hosts;
 pub mod inprocess;
 pub mod monitor_thread;
 pub mod supervise;
@@ -45,6 +46,8 @@ pub struct Setup {
     pub bins: PathBuf,
     /// The secret naming the run's ground-truth topics (world and monitor only).
     pub key: TruthKey,
+    /// Which agents run on other hosts (`--hosts`).
+    pub hosts: Option<hosts::Hosts>,
 }
 
 /// Bad input: a message for stderr, exit status 2, nothing started.
@@ -91,6 +94,11 @@ impl Setup {
                 return Err(bad(format!("--chaos target=agent-{i}: the scenario has {n} robots (agent-1 to agent-{n})")));
             }
         }
+        let hosts = match &args.hosts {
+            Some(_) if args.in_process => return Err(bad("--hosts needs the distributed mode (not --in-process)".into())),
+            Some(path) => Some(hosts::Hosts::load(path, n).map_err(bad)?),
+            None => None,
+        };
         let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S").to_string();
         let run = args.run.clone().unwrap_or_else(|| format!("enclose-{stamp}-{}", std::process::id()));
         enclose_bus::check_run_name(&run).map_err(|e| bad(e.to_string()))?;
@@ -105,7 +113,7 @@ impl Setup {
         let _ = std::fs::remove_dir_all(out.join("timing"));
         std::fs::write(out.join("scenario.toml"), scenario.to_toml()).with_context(|| format!("writing {}/scenario.toml", out.display()))?;
         let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
-        Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random() })
+        Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random(), hosts })
     }
 
     fn fallback(&self) -> Fallback {

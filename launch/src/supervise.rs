@@ -8,6 +8,7 @@ use crate::children::Child;
 use crate::events::{wall_now, Event, EventLog};
 use crate::Setup;
 use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_bus::IPC_DOMAIN_VAR;
 use enclose_common::clock::Clock;
 use enclose_world::gate::{line_channel, Gate, ToLauncher, ToWorld};
 use std::collections::{BTreeMap, BTreeSet};
@@ -48,6 +49,8 @@ pub struct Supervisor<'a> {
     world: WorldProc,
     monitor: Child,
     agents: Vec<Child>,
+    /// With `--hosts`: the bridge here (0), then one on each host of agents.
+    bridges: Vec<Child>,
     /// Gates not yet passed, by step.
     pending: BTreeMap<u64, Vec<Gate>>,
     /// Processes the schedule has killed and will start again at their gate.
@@ -85,6 +88,7 @@ impl<'a> Supervisor<'a> {
             world: WorldProc { child: Child::none(), to_world: None, from_world: None },
             monitor: Child::none(),
             agents: (0..n).map(|_| Child::none()).collect(),
+            bridges: (0..setup.hosts.as_ref().map_or(0, |h| h.hosts.len() + 1)).map(|_| Child::none()).collect(),
             pending,
             down: BTreeSet::new(),
             world_back: None,
@@ -113,7 +117,53 @@ impl<'a> Supervisor<'a> {
             Proc::World => &mut self.world.child,
             Proc::Monitor => &mut self.monitor,
             Proc::Agent(i) => &mut self.agents[i - 1],
+            Proc::Bridge(k) => &mut self.bridges[k],
         }
+    }
+
+    /// A command that runs binary `program` with `args` on host `host` of `--hosts`
+    /// (through its exec prefix, in its IPC domain), or here; never with the truth key.
+    fn command_on(&self, host: Option<usize>, program: &str) -> Command {
+        let s = self.setup;
+        let Some(h) = host.and_then(|k| s.hosts.as_ref().map(|hs| &hs.hosts[k])) else {
+            let mut cmd = Command::new(s.bins.join(program));
+            cmd.env_remove(TRUTH_KEY_VAR);
+            return cmd;
+        };
+        let path = h.bins.as_deref().unwrap_or(&s.bins).join(program);
+        let mut cmd = match h.exec.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest);
+                // Through env, so that the domain also crosses a prefix that does not
+                // pass the environment on (ssh).
+                if let Some(d) = &h.ipc_domain {
+                    c.arg("env").arg(format!("{IPC_DOMAIN_VAR}={d}"));
+                }
+                c.arg(path);
+                c
+            }
+            None => {
+                let mut c = Command::new(path);
+                if let Some(d) = &h.ipc_domain {
+                    c.env(IPC_DOMAIN_VAR, d);
+                }
+                c
+            }
+        };
+        cmd.env_remove(TRUTH_KEY_VAR);
+        cmd
+    }
+
+    /// The run directory of host `host` (its logs), or this run's.
+    fn run_dir_on(&self, host: Option<usize>) -> std::path::PathBuf {
+        let s = self.setup;
+        host.and_then(|k| s.hosts.as_ref().and_then(|hs| hs.hosts[k].run_dir.clone())).unwrap_or_else(|| s.out.clone())
+    }
+
+    /// The host (of `--hosts`) robot `robot`'s agent runs on; None: here.
+    fn host_of(&self, robot: usize) -> Option<usize> {
+        self.setup.hosts.as_ref().and_then(|h| h.of_robot(robot))
     }
 
     fn stderr_file(&self, name: &str) -> Stdio {
@@ -139,13 +189,33 @@ impl<'a> Supervisor<'a> {
                 self.monitor = Child::spawn(&mut cmd)?;
             }
             Proc::Agent(i) => {
-                let mut cmd = Command::new(bin("enclose-agent"));
-                cmd.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(&s.out).env_remove(TRUTH_KEY_VAR);
+                let host = self.host_of(i);
+                let mut cmd = self.command_on(host, "enclose-agent");
+                cmd.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(self.run_dir_on(host));
                 if s.args.no_timing {
                     cmd.arg("--no-timing");
                 }
                 cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&format!("agent-{i}")));
                 self.agents[i - 1] = Child::spawn(&mut cmd)?;
+            }
+            Proc::Bridge(k) => {
+                let Some(hosts) = s.hosts.as_ref() else { return Ok(()) };
+                let host = k.checked_sub(1);
+                let mut cmd = self.command_on(host, "enclose-bridge");
+                cmd.args(["--run", &s.run]);
+                match host.map(|h| &hosts.hosts[h]) {
+                    None => {
+                        cmd.args(["--side", "world", "--robots", &crate::hosts::robot_list(&hosts.remote_robots())]);
+                        cmd.arg("--zenoh-config").arg(&hosts.world_zenoh);
+                    }
+                    Some(h) => {
+                        cmd.args(["--side", "agents", "--host", &h.name, "--robots", &crate::hosts::robot_list(&h.robots)]);
+                        cmd.arg("--zenoh-config").arg(&h.zenoh);
+                    }
+                }
+                cmd.arg("--run-dir").arg(self.run_dir_on(host));
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&p.to_string()));
+                self.bridges[k] = Child::spawn(&mut cmd)?;
             }
             Proc::World => {
                 let resume = s.out.join("world-snapshot.bin").exists() && self.world.child.status().is_some();
@@ -263,6 +333,9 @@ impl<'a> Supervisor<'a> {
     pub fn run(&mut self) -> std::io::Result<Ended> {
         let n = self.agents.len();
         self.start(Proc::Monitor)?;
+        for k in 0..self.bridges.len() {
+            self.start(Proc::Bridge(k))?;
+        }
         for i in 1..=n {
             self.start(Proc::Agent(i))?;
         }
@@ -304,7 +377,8 @@ impl<'a> Supervisor<'a> {
                 let count = self.restarts.get(&p).copied().unwrap_or(0);
                 self.event("restart", p, None, format!("after an unexpected exit (restart {count} of {})", self.setup.args.restart.max));
             }
-            let procs: Vec<Proc> = [Proc::World, Proc::Monitor].into_iter().chain((1..=n).map(Proc::Agent)).collect();
+            let procs: Vec<Proc> =
+                [Proc::World, Proc::Monitor].into_iter().chain((1..=n).map(Proc::Agent)).chain((0..self.bridges.len()).map(Proc::Bridge)).collect();
             for p in procs {
                 if let Some(status) = self.child(p).try_reap() {
                     if let Some(end) = self.exited(p, status) {
@@ -371,6 +445,6 @@ impl<'a> Supervisor<'a> {
     }
 
     fn everyone(&mut self) -> impl Iterator<Item = &mut Child> {
-        std::iter::once(&mut self.world.child).chain(std::iter::once(&mut self.monitor)).chain(self.agents.iter_mut())
+        std::iter::once(&mut self.world.child).chain(std::iter::once(&mut self.monitor)).chain(self.agents.iter_mut()).chain(self.bridges.iter_mut())
     }
 }

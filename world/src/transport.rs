@@ -6,7 +6,7 @@
 use crate::gate::GateAction;
 use crate::lockstep::{Flow, Link};
 use anyhow::{bail, Context};
-use enclose_bus::{self as bus, event, Names, Reach, TruthKey, TruthNames, FRAME_BUFFER};
+use enclose_bus::{self as bus, event, services, Names, Reach, TruthKey, TruthNames, FRAME_BUFFER};
 use enclose_common::brief::RobotBrief;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec;
@@ -47,12 +47,6 @@ struct RobotPorts {
     commands: iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
 }
 
-/// Commands a robot's command topic holds for the world: its agent's one a step, and
-/// room for what a broken or foreign peer adds (the bad-input tests send five a reading,
-/// and may answer two readings before the world looks). Beyond it the oldest are lost
-/// uncounted: iceoryx2 overwrites them.
-const COMMAND_BUFFER: usize = 16;
-
 /// The world's iceoryx2 ports.
 pub struct IpcLink {
     node: Node<ipc::Service>,
@@ -78,26 +72,12 @@ pub struct IpcLink {
 }
 
 fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
-    let sample = p.loan_slice_uninit(bytes.len())?;
-    sample.write_from_slice(bytes).send()?;
-    Ok(())
+    Ok(services::publish_bytes(p, bytes)?)
 }
 
 /// A bincode topic with history 1, readable by every agent and the monitor.
 fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) -> anyhow::Result<Pub<[u8]>> {
-    let service = node
-        .service_builder(name)
-        .publish_subscribe::<[u8]>()
-        .max_subscribers(enclose_bus::MAX_IPC_ROBOTS + 8)
-        .history_size(1)
-        .subscriber_max_buffer_size(1)
-        .open_or_create()
-        .with_context(|| format!("creating service {name}"))?;
-    Ok(service
-        .publisher_builder()
-        .initial_max_slice_len(max_len)
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .create()?)
+    Ok(services::bytes_publisher(node, name, max_len)?)
 }
 
 impl IpcLink {
@@ -119,25 +99,10 @@ impl IpcLink {
         let mut robots = Vec::with_capacity(n);
         for id in 1..=n {
             let brief = bytes_service(&node, &names.brief(id), 4096)?;
-            let sensor_service = node
-                .service_builder(&names.sensor(id))
-                .publish_subscribe::<SensorReading>()
-                .subscriber_max_buffer_size(2)
-                .history_size(0)
-                .open_or_create()
-                .with_context(|| format!("creating service {}", names.sensor(id)))?;
+            let sensor_service = services::sensor(&node, &names.sensor(id))?;
             let sensor = sensor_service.publisher_builder().create()?;
             let wake = bus::event_notifier(&node, &names.robot_wake(id), Reach::OpenOrCreate)?;
-            let commands = node
-                .service_builder(&names.commands(id))
-                .publish_subscribe::<Command>()
-                .subscriber_max_buffer_size(COMMAND_BUFFER)
-                .history_size(0)
-                .open_or_create()
-                .with_context(|| format!("creating service {}", names.commands(id)))?
-                .subscriber_builder()
-                .buffer_size(COMMAND_BUFFER)
-                .create()?;
+            let commands = services::command_subscriber(&node, &names.commands(id))?;
             robots.push(RobotPorts { brief, sensor, wake, sensor_service, commands });
         }
         let commands_ready = bus::event_listener(&node, &names.commands_ready(), Reach::OpenOrCreate)?;

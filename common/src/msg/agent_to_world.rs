@@ -2,6 +2,9 @@
 //! diagnostics (forwarded to the monitor by the world).
 
 use iceoryx2::prelude::ZeroCopySend;
+// Pod: plain bytes with no padding (checked when compiled), so that a bridge to another
+// host can carry the very bytes iceoryx2 does.
+use bytemuck::{Pod, Zeroable};
 
 /// Status bits of [`Diagnostics::status`].
 pub mod status {
@@ -38,7 +41,7 @@ pub mod status {
 
 /// The agent's view of its own constraints at one step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct Diagnostics {
     /// `e_rho` (7) from the sensed distance (m).
     pub e_rho: f64,
@@ -64,7 +67,7 @@ pub struct Diagnostics {
 
 /// The command `u_i = [v_i, omega_i]` for step `step`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct Command {
     pub version: u32,
     /// Robot number, 1-based.

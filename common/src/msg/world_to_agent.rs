@@ -3,11 +3,14 @@
 use super::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use crate::Vec2;
 use iceoryx2::prelude::ZeroCopySend;
+// Pod: plain bytes with no padding (checked when compiled), so that a bridge to another
+// host can carry the very bytes iceoryx2 does.
+use bytemuck::{Pod, Zeroable};
 
 /// A disc as a robot's sensors see it: an obstacle (range sensor) or any robot or
 /// obstacle disc (proximity sensor).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct SensedDisc {
     /// Vector from the robot's sensor point to the disc's centre, world axes (m).
     pub offset: [f64; 2],
@@ -18,7 +21,7 @@ pub struct SensedDisc {
 /// What robot `robot`'s onboard sensors give at step `step`, and nothing else: no
 /// absolute positions, no velocities, no identities of the discs around it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct SensorReading {
     pub version: u32,
     /// Robot number, 1-based.

@@ -1,0 +1,98 @@
+//! `enclose-bridge`: carries a run's agent-facing services between this host's iceoryx2
+//! bus and Zenoh (one bridge per host).
+
+use anyhow::Context;
+use clap::Parser;
+use enclose_bridge::{Options, Side};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Joins this host's part of a run to the other hosts over Zenoh: on the world's host
+/// (--side world) it stands in for the agents that run elsewhere; on a host of agents
+/// (--side agents --host NAME) it stands in for the world. Only briefs, readings, the
+/// run's end, commands and which agents are alive cross; never ground truth.
+#[derive(Debug, Parser)]
+#[command(name = "enclose-bridge", version)]
+struct Args {
+    /// Name of the run (the world's --run).
+    #[arg(long)]
+    run: String,
+    /// Which host this is: world (the world's host) or agents (a host of agents).
+    #[arg(long, value_parser = ["world", "agents"])]
+    side: String,
+    /// On a host of agents: its name (what the world's host logs it as).
+    #[arg(long)]
+    host: Option<String>,
+    /// The robots whose agents run on a host of agents (on the world's host: those of
+    /// every other host), as 1,2,5 or 3-5.
+    #[arg(long, value_name = "LIST")]
+    robots: String,
+    /// Zenoh's configuration (JSON5): mode, listen and connect endpoints, scouting.
+    /// config/zenoh/ has one for each side.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: PathBuf,
+    /// Run directory, for the log file logs/bridge-<host>.jsonl.
+    #[arg(long, default_value = ".")]
+    run_dir: PathBuf,
+}
+
+fn robot_list(s: &str) -> Result<Vec<usize>, String> {
+    let bad = || format!("--robots must list robot numbers from 1, such as 4,5 or 3-5; got '{s}'");
+    let mut out = Vec::new();
+    for part in s.split(',') {
+        let (a, b) = part.split_once('-').unwrap_or((part, part));
+        let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+        if a == 0 || a > b {
+            return Err(bad());
+        }
+        out.extend(a..=b);
+    }
+    Ok(out)
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("enclose-bridge: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    enclose_bus::check_run_name(&args.run)?;
+    enclose_bus::ipc_domain()?;
+    let robots = {
+        let mut r = robot_list(&args.robots).map_err(anyhow::Error::msg)?;
+        r.sort_unstable();
+        r.dedup();
+        r
+    };
+    if let Some(&r) = robots.iter().find(|&&r| r > enclose_bus::MAX_IPC_ROBOTS) {
+        anyhow::bail!("--robots: robot {r} is beyond the {} robots a run supports", enclose_bus::MAX_IPC_ROBOTS);
+    }
+    let side = match (args.side.as_str(), &args.host) {
+        ("world", None) => Side::World,
+        ("world", Some(_)) => anyhow::bail!("--host names a host of agents: drop it with --side world"),
+        ("agents", Some(h)) => {
+            enclose_bus::check_domain(h).map_err(|_| anyhow::anyhow!("--host {h:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
+            Side::Agents { host: h.clone() }
+        }
+        _ => anyhow::bail!("--side agents needs --host NAME"),
+    };
+    let log_name = match &side {
+        Side::World => "bridge-world".to_string(),
+        Side::Agents { host } => format!("bridge-{host}"),
+    };
+    let _guard = enclose_common::logging::init(&args.run_dir, &log_name).with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
+    enclose_bus::quiet_iceoryx_logs();
+    enclose_bus::install_signal_handling();
+    let session = enclose_bridge::open_session(&args.zenoh_config)?;
+    let options = Options { run: args.run.clone(), side, robots };
+    let result = enclose_bridge::run(&options, &session);
+    tracing::info!("bridge stopped");
+    result
+}

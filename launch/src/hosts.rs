@@ -1,0 +1,187 @@
+//! `--hosts FILE`: which robots' agents run on which other computer, and how to start a
+//! program there. The world, the monitor and every robot not listed run here; each host
+//! gets an `enclose-bridge --side agents`, and this host one `--side world` bridge for
+//! all of them (Zenoh between them; see the README's "Agents on other computers").
+//!
+//! ```toml
+//! [world]
+//! zenoh = "zenoh-world.json5"          # this host's bridge (paths: from this file's folder)
+//!
+//! [[host]]
+//! name = "b"
+//! robots = [4, 5]
+//! exec = ["ssh", "robot-b"]            # the command prefix that runs a program there
+//! zenoh = "zenoh-agents.json5"
+//! # bins = "/opt/enclose/bin"          # where the binaries are there (default: as here)
+//! # run_dir = "/var/log/enclose"       # its logs there (default: this run's directory)
+//! # ipc_domain = "b"                   # a host simulated on this machine: its own iceoryx2 files
+//! ```
+
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    world: WorldHostFile,
+    #[serde(rename = "host", default)]
+    hosts: Vec<HostFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorldHostFile {
+    zenoh: PathBuf,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HostFile {
+    name: String,
+    robots: Vec<usize>,
+    #[serde(default)]
+    exec: Vec<String>,
+    zenoh: PathBuf,
+    bins: Option<PathBuf>,
+    run_dir: Option<PathBuf>,
+    ipc_domain: Option<String>,
+}
+
+/// A host of agents.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Host {
+    pub name: String,
+    pub robots: Vec<usize>,
+    /// Command prefix that runs a program there (empty: on this machine).
+    pub exec: Vec<String>,
+    pub zenoh: PathBuf,
+    pub bins: Option<PathBuf>,
+    pub run_dir: Option<PathBuf>,
+    pub ipc_domain: Option<String>,
+}
+
+/// Where a run's processes go.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hosts {
+    /// The Zenoh configuration of this host's bridge.
+    pub world_zenoh: PathBuf,
+    pub hosts: Vec<Host>,
+}
+
+impl Hosts {
+    /// Reads and checks `path` for a scenario of `robots` robots; the error names the file,
+    /// the field and what is wrong.
+    pub fn load(path: &Path, robots: usize) -> Result<Hosts, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+        let file: File = toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let here = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
+        let bad = |m: String| format!("--hosts {}: {m}", path.display());
+        let existing = |field: &str, p: PathBuf| {
+            if p.is_file() {
+                Ok(p)
+            } else {
+                Err(bad(format!("{field} = {:?}: no such file", p.display())))
+            }
+        };
+        if file.hosts.is_empty() {
+            return Err(bad("no [[host]]: name at least one host of agents (without --hosts every agent runs here)".into()));
+        }
+        let world_zenoh = existing("world.zenoh", here(&file.world.zenoh))?;
+        let mut taken: Vec<Option<String>> = vec![None; robots + 1];
+        let mut hosts = Vec::new();
+        for h in file.hosts {
+            let at = format!("host {:?}", h.name);
+            enclose_bus::check_domain(&h.name).map_err(|_| bad(format!("host name {:?}: use 1-32 characters of [A-Za-z0-9_-]", h.name)))?;
+            if hosts.iter().any(|o: &Host| o.name == h.name) {
+                return Err(bad(format!("{at} is named twice")));
+            }
+            if h.robots.is_empty() {
+                return Err(bad(format!("{at}: robots = []: list the robots whose agents run there")));
+            }
+            for &r in &h.robots {
+                if r == 0 || r > robots {
+                    return Err(bad(format!("{at}: robot {r} is not in the scenario (robots 1 to {robots})")));
+                }
+                if let Some(other) = taken[r].replace(h.name.clone()) {
+                    return Err(bad(format!("{at}: robot {r} is on host {other:?} too: one agent a robot")));
+                }
+            }
+            if let Some(d) = &h.ipc_domain {
+                enclose_bus::check_domain(d).map_err(|e| bad(format!("{at}: ipc_domain: {e}")))?;
+            }
+            if h.exec.is_empty() && h.ipc_domain.is_none() {
+                return Err(bad(format!(
+                    "{at}: without exec its programs run on this machine, where they would share the world's iceoryx2 services: give it an exec prefix (ssh, ip netns exec) or an ipc_domain"
+                )));
+            }
+            if h.exec.first().is_some_and(|p| p.is_empty()) {
+                return Err(bad(format!("{at}: exec starts with an empty program")));
+            }
+            let zenoh = existing(&format!("{at}: zenoh"), here(&h.zenoh))?;
+            let mut robots = h.robots;
+            robots.sort_unstable();
+            hosts.push(Host { name: h.name, robots, exec: h.exec, zenoh, bins: h.bins, run_dir: h.run_dir, ipc_domain: h.ipc_domain });
+        }
+        Ok(Hosts { world_zenoh, hosts })
+    }
+
+    /// The host robot `robot`'s agent runs on (None: here).
+    pub fn of_robot(&self, robot: usize) -> Option<usize> {
+        self.hosts.iter().position(|h| h.robots.contains(&robot))
+    }
+
+    /// Every robot whose agent runs elsewhere.
+    pub fn remote_robots(&self) -> Vec<usize> {
+        let mut r: Vec<usize> = self.hosts.iter().flat_map(|h| h.robots.iter().copied()).collect();
+        r.sort_unstable();
+        r
+    }
+}
+
+/// A robot list as `enclose-bridge --robots` takes it.
+pub fn robot_list(robots: &[usize]) -> String {
+    robots.iter().map(usize::to_string).collect::<Vec<_>>().join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str, robots: usize) -> Result<Hosts, String> {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("z.json5"), "{}").unwrap();
+        let p = dir.path().join("hosts.toml");
+        std::fs::write(&p, text).unwrap();
+        Hosts::load(&p, robots)
+    }
+
+    const GOOD: &str = "[world]\nzenoh = \"z.json5\"\n[[host]]\nname = \"b\"\nrobots = [5, 4]\nexec = [\"ip\", \"netns\", \"exec\", \"b\"]\nzenoh = \"z.json5\"\n";
+
+    #[test]
+    fn a_good_file_places_robots() {
+        let h = load(GOOD, 5).unwrap();
+        assert_eq!(h.hosts[0].robots, vec![4, 5]);
+        assert_eq!((h.of_robot(4), h.of_robot(1)), (Some(0), None));
+        assert_eq!(h.remote_robots(), vec![4, 5]);
+        assert!(h.world_zenoh.is_absolute() || h.world_zenoh.exists());
+    }
+
+    #[test]
+    fn bad_files_are_refused_naming_what_is_wrong() {
+        let cases = [
+            (GOOD.replace("[5, 4]", "[6]"), "robot 6 is not in the scenario (robots 1 to 5)"),
+            (GOOD.replace("[5, 4]", "[]"), "robots = []"),
+            (format!("{GOOD}[[host]]\nname = \"c\"\nrobots = [4]\nexec = [\"x\"]\nzenoh = \"z.json5\"\n"), "robot 4 is on host \"b\" too"),
+            (GOOD.replace("name = \"b\"", "name = \"b/c\""), "host name \"b/c\""),
+            (GOOD.replace("exec = [\"ip\", \"netns\", \"exec\", \"b\"]\n", ""), "give it an exec prefix"),
+            (GOOD.replacen("zenoh = \"z.json5\"", "zenoh = \"missing.json5\"", 1), "world.zenoh = "),
+            (GOOD.replace("robots =", "robot ="), "unknown field `robot`"),
+            ("[world]\nzenoh = \"z.json5\"\n".to_string(), "no [[host]]"),
+        ];
+        for (text, want) in cases {
+            let e = load(&text, 5).unwrap_err();
+            assert!(e.contains(want) && e.contains("hosts.toml"), "{want:?} not in {e:?}");
+        }
+    }
+}
