@@ -4,5 +4,10 @@
 # (the 200 s paper run against the reference takes about 5 s there).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The tests of agents on other hosts make network namespaces with iproute2's ip.
+if ! command -v ip > /dev/null && command -v apt-get > /dev/null; then
+  apt-get install -y -q iproute2 > /dev/null 2>&1 || { apt-get update -q > /dev/null && apt-get install -y -q iproute2 > /dev/null; } ||
+    echo "test.sh: could not install iproute2; the tests in tests/tests/hosts.rs will fail" >&2
+fi
 cargo build --release --workspace --bins
 cargo test --release --workspace "$@"

@@ -5,7 +5,7 @@
 
 use crate::presence::HEARTBEAT;
 use crate::wire::{self, HostAlive, Keys, ToAgent, ToWorld};
-use crate::{put, Dropped, Inbox, Options};
+use crate::{Congestion, Dropped, Inbox, Options, Outbox};
 use anyhow::Context;
 use enclose_bus::{self as bus, event, services, Names, Reach};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -51,8 +51,11 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
         let (options, stop, host) = (options.clone(), stop.clone(), host.to_string());
         std::thread::Builder::new().name("zenoh-to-iceoryx2".into()).spawn(move || readings_in(&options, &host, &inbox, &stop))?
     };
-    let outs: Vec<_> = options.robots.iter().map(|&r| crate::publisher(session, keys.to_world(r))).collect::<anyhow::Result<_>>()?;
-    let beat = crate::publisher(session, keys.host(host))?;
+    // Publisher i of the outbox is robot i's; the heartbeat is last.
+    let mut publishers: Vec<_> = options.robots.iter().map(|&r| crate::publisher(session, keys.to_world(r), Congestion::Block)).collect::<anyhow::Result<_>>()?;
+    publishers.push(crate::publisher(session, keys.host(host), Congestion::Drop)?);
+    let beat = options.robots.len();
+    let outbox = Outbox::new(publishers)?;
     tracing::info!(host, robots = ?options.robots, "bridge on a host of agents: standing in for the world");
     let mut alive = HostAlive { host: host.to_string(), serves: options.robots.iter().map(|&r| r as u32).collect(), live: Vec::new(), seq: 0 };
     let mut next_beat = Instant::now();
@@ -67,7 +70,7 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
                 tracing::info!(?live, "agents subscribed here");
             }
             alive.live = live;
-            put(&beat, wire::encode("host liveness", &ToWorld::Alive(alive.clone()))?);
+            outbox.send(beat, wire::encode("host liveness", &ToWorld::Alive(alive.clone()))?);
             alive.seq += 1;
             next_beat = now + HEARTBEAT;
         }
@@ -75,9 +78,9 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
             result = Err(anyhow::anyhow!("waiting on {}: {e:?}", names.commands_ready()));
             break;
         }
-        for (sub, out) in commands.iter().zip(&outs) {
+        for (i, sub) in commands.iter().enumerate() {
             while let Some(s) = sub.receive().context("receiving a command")? {
-                put(out, wire::encode("to world", &ToWorld::Command(wire::bytes_of(s.payload())))?);
+                outbox.send(i, wire::encode("to world", &ToWorld::Command(wire::bytes_of(s.payload())))?);
             }
         }
     }

@@ -104,14 +104,26 @@ impl Dropped {
     }
 }
 
-/// A Zenoh publisher of the bridge: no batching (a lockstep step waits on every message),
-/// dropped rather than blocked when the link is congested or cut (a stale reading or
-/// command is worth nothing).
-pub(crate) fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+/// How a publisher of the bridge meets a full queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Congestion {
+    /// Wait for room (Zenoh closes the session after 5 s of it, its default): readings,
+    /// briefs, the run's end and commands, through an [`Outbox`]. A lockstep step waits on
+    /// every one of them, and Zenoh's default, dropping after 1 ms without room in its two
+    /// batches, lost one reading in a few thousand on this 2-core machine under load.
+    Block,
+    /// Drop the message: heartbeats (the next comes 50 ms later).
+    Drop,
+}
+
+/// A Zenoh publisher of the bridge, without batching (a lockstep step waits on every
+/// message).
+pub(crate) fn publisher(session: &zenoh::Session, key: String, congestion: Congestion) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    use zenoh::qos::CongestionControl;
     use zenoh::Wait;
     session
         .declare_publisher(key.clone())
-        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .congestion_control(if congestion == Congestion::Block { CongestionControl::Block } else { CongestionControl::Drop })
         .express(true)
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))
@@ -119,9 +131,36 @@ pub(crate) fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result
 }
 
 /// Puts `bytes` on `p`; a failure is logged, not fatal (the link may be down).
-pub(crate) fn put(p: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>) {
+fn put(p: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>) {
     use zenoh::Wait;
     if let Err(e) = p.put(bytes).wait() {
         tracing::warn!(key = %p.key_expr(), "Zenoh put failed: {e}");
+    }
+}
+
+/// Zenoh publishers written from a thread of their own, so that a put waiting for room
+/// (a cut link fills the socket's buffer in milliseconds, and Zenoh then waits up to 5 s
+/// before it closes the session) never holds up the iceoryx2 side: its taps, its
+/// liveness, its other robots.
+pub(crate) struct Outbox {
+    tx: mpsc::Sender<(usize, Vec<u8>)>,
+}
+
+impl Outbox {
+    /// Starts the thread that owns `publishers`; [`Outbox::send`] names one by its index.
+    pub(crate) fn new(publishers: Vec<zenoh::pubsub::Publisher<'static>>) -> anyhow::Result<Self> {
+        let (tx, rx) = mpsc::channel::<(usize, Vec<u8>)>();
+        std::thread::Builder::new().name("zenoh-out".into()).spawn(move || {
+            // Ends when the Outbox is dropped (the channel closes).
+            for (i, bytes) in rx {
+                put(&publishers[i], bytes);
+            }
+        })?;
+        Ok(Self { tx })
+    }
+
+    /// Queues `bytes` for publisher `index`.
+    pub(crate) fn send(&self, index: usize, bytes: Vec<u8>) {
+        let _ = self.tx.send((index, bytes));
     }
 }

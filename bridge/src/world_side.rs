@@ -6,7 +6,7 @@
 
 use crate::presence::{Change, Presence};
 use crate::wire::{self, HostAlive, Keys, ToAgent, ToWorld};
-use crate::{put, Dropped, Inbox, Options};
+use crate::{Congestion, Dropped, Inbox, Options, Outbox};
 use anyhow::Context;
 use enclose_bus::{self as bus, event, Names, Reach};
 use enclose_common::msg::agent_to_world::Command;
@@ -37,10 +37,11 @@ struct Tap {
 /// A carried robot on this side.
 struct Carried {
     robot: usize,
-    out: zenoh::pubsub::Publisher<'static>,
     tap: Option<Tap>,
     brief: Option<iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>>,
     latest_brief: Option<Vec<u8>>,
+    /// Why the last attempt to stand in for the agent failed (logged when it changes).
+    tap_error: Option<String>,
 }
 
 pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
@@ -85,10 +86,9 @@ pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
 fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presence: &Mutex<Presence>) -> anyhow::Result<()> {
     let node = bus::node(&options.run, "bridge-world-out").context("creating the iceoryx2 node")?;
     let names = Names::new(&options.run);
-    let mut carried = Vec::new();
-    for &robot in &options.robots {
-        carried.push(Carried { robot, out: crate::publisher(session, keys.to_agent(robot))?, tap: None, brief: None, latest_brief: None });
-    }
+    // Publisher i of the outbox is carried robot i's.
+    let outbox = Outbox::new(options.robots.iter().map(|&r| crate::publisher(session, keys.to_agent(r), Congestion::Block)).collect::<anyhow::Result<_>>()?)?;
+    let mut carried: Vec<Carried> = options.robots.iter().map(|&robot| Carried { robot, tap: None, brief: None, latest_brief: None, tap_error: None }).collect();
     tracing::info!(robots = ?options.robots, "bridge on the world's host: carrying these robots' agents");
     let mut next_reconcile = Instant::now();
     let mut next_brief = Instant::now();
@@ -96,22 +96,22 @@ fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presen
     while !bus::termination_requested() {
         let now = Instant::now();
         if now >= next_reconcile {
-            reconcile(&node, &names, presence, &mut carried, now);
+            reconcile(&node, &names, presence, &mut carried);
             next_reconcile = now + RECONCILE;
             let again = now >= next_brief;
             if again {
                 next_brief = now + BRIEF_AGAIN;
             }
-            send_briefs(&mut carried, presence, again)?;
+            send_briefs(&mut carried, presence, again, &outbox)?;
         }
-        for c in &carried {
+        for (i, c) in carried.iter().enumerate() {
             let Some(tap) = &c.tap else { continue };
             while let Some(s) = tap.sensor.receive().with_context(|| format!("receiving robot {}'s readings", c.robot))? {
-                put(&c.out, wire::encode("to agent", &ToAgent::Reading(wire::bytes_of(s.payload())))?);
+                outbox.send(i, wire::encode("to agent", &ToAgent::Reading(wire::bytes_of(s.payload())))?);
             }
         }
         for i in ended.drain(..) {
-            put(&carried[i].out, wire::encode("to agent", &ToAgent::End)?);
+            outbox.send(i, wire::encode("to agent", &ToAgent::End)?);
             tracing::info!(robot = carried[i].robot, "the run ended: told the robot's agent");
         }
         let taps: Vec<(usize, &iceoryx2::port::listener::Listener<ipc::Service>)> =
@@ -135,10 +135,9 @@ fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presen
 
 /// Matches the taps to the hosts' heartbeats: a tap for each live remote agent, none
 /// for the others; subscribes to the briefs of the robots a live host runs.
-fn reconcile(node: &Node<ipc::Service>, names: &Names, presence: &Mutex<Presence>, carried: &mut [Carried], now: Instant) {
+fn reconcile(node: &Node<ipc::Service>, names: &Names, presence: &Mutex<Presence>, carried: &mut [Carried]) {
     let (live, hosted) = {
-        let mut p = presence.lock().expect("presence lock");
-        log_changes(&p.expire(now));
+        let p = presence.lock().expect("presence lock");
         (p.live(), p.hosted())
     };
     for c in carried.iter_mut() {
@@ -147,9 +146,16 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, presence: &Mutex<Presence
             match open_tap(node, names, c.robot) {
                 Ok(tap) => {
                     c.tap = Some(tap);
+                    c.tap_error = None;
                     tracing::info!(robot = c.robot, "remote agent alive: standing in for it");
                 }
-                Err(e) => tracing::debug!(robot = c.robot, "cannot subscribe yet (is the world up?): {e:#}"),
+                Err(e) => {
+                    let e = format!("{e:#}");
+                    if c.tap_error.as_ref() != Some(&e) {
+                        tracing::warn!(robot = c.robot, "remote agent alive, but its readings cannot be subscribed to (yet: is the world up?): {e}");
+                    }
+                    c.tap_error = Some(e);
+                }
             }
         } else if !want && c.tap.take().is_some() {
             tracing::warn!(robot = c.robot, "remote agent gone (or its host lost): its subscription is dropped");
@@ -173,9 +179,9 @@ fn open_tap(node: &Node<ipc::Service>, names: &Names, robot: usize) -> anyhow::R
 }
 
 /// Sends each hosted robot's brief when it is new, and every one again when `again`.
-fn send_briefs(carried: &mut [Carried], presence: &Mutex<Presence>, again: bool) -> anyhow::Result<()> {
+fn send_briefs(carried: &mut [Carried], presence: &Mutex<Presence>, again: bool, outbox: &Outbox) -> anyhow::Result<()> {
     let hosted = presence.lock().expect("presence lock").hosted();
-    for c in carried.iter_mut() {
+    for (i, c) in carried.iter_mut().enumerate() {
         let mut new = false;
         if let Some(sub) = &c.brief {
             while let Some(s) = sub.receive().with_context(|| format!("receiving robot {}'s brief", c.robot))? {
@@ -185,7 +191,7 @@ fn send_briefs(carried: &mut [Carried], presence: &Mutex<Presence>, again: bool)
         }
         if let Some(b) = &c.latest_brief {
             if hosted.contains(&c.robot) && (new || again) {
-                put(&c.out, wire::encode("to agent", &ToAgent::Brief(b.clone()))?);
+                outbox.send(i, wire::encode("to agent", &ToAgent::Brief(b.clone()))?);
             }
         }
     }
@@ -211,7 +217,9 @@ fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Pres
     let mut dropped = Dropped::default();
     let mut batch = Vec::new();
     while !stop.load(Ordering::Relaxed) && !bus::termination_requested() {
-        inbox.take(Duration::from_millis(20), &mut batch);
+        inbox.take(RECONCILE, &mut batch);
+        // Here, not on the readings' thread: a host goes silent exactly when the link does.
+        log_changes(&presence.lock().expect("presence lock").expire(Instant::now()));
         let mut published = false;
         for m in batch.drain(..) {
             match m {

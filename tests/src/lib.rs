@@ -1,6 +1,7 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: locating the built binaries,
 //! running processes with bounded waits, reading run directories.
 
+pub mod netns;
 pub mod swarm;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Benchmark (issue 12): the cost of a lockstep step with agents on another host. Makes
+# two network namespaces joined by a veth pair (hosts A and B, 10.231.0.1 and .2; needs
+# root and iproute2), runs the paper scenario with every agent on A, then with the
+# agents of --remote on B behind enclose-bridge (Zenoh over TCP on the veth), each at
+# two durations so that start-up cancels, and prints steps/s and the wall time a step.
+# The namespaces are deleted on any exit.
+#
+#   scripts/bench_hosts.sh [--out DIR] [--remote LIST]   (LIST as 3-5, the default, or 5)
+#
+# About a minute on 2 cores.
+set -uo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+out="" remote="3-5"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    --remote) remote="${2:?--remote needs a robot list}"; shift 2 ;;
+    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "bench_hosts.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+[ "$(id -u)" = 0 ] || { echo "bench_hosts.sh: needs root (it makes network namespaces)" >&2; exit 2; }
+command -v ip > /dev/null || { echo "bench_hosts.sh: needs iproute2's ip" >&2; exit 2; }
+. "$repo/scripts/lib/prelude.sh" bench-hosts
+a="enc-bench-$$-a" b="enc-bench-$$-b"
+trap 'ip netns del "$a" 2> /dev/null; ip netns del "$b" 2> /dev/null' EXIT
+trap 'exit 130' INT TERM
+ip netns add "$a" && ip netns add "$b" &&
+  ip link add "eb$$a" netns "$a" type veth peer name "eb$$b" netns "$b" &&
+  ip -n "$a" addr add 10.231.0.1/30 dev "eb$$a" && ip -n "$b" addr add 10.231.0.2/30 dev "eb$$b" &&
+  ip -n "$a" link set "eb$$a" up && ip -n "$b" link set "eb$$b" up &&
+  ip -n "$a" link set lo up && ip -n "$b" link set lo up || { echo "bench_hosts.sh: making the namespaces failed" >&2; exit 1; }
+sed 's#0\.0\.0\.0#10.231.0.1#' "$repo/config/zenoh/world-host.json5" > "$out/zenoh-a.json5"
+sed 's#WORLD-HOST#10.231.0.1#' "$repo/config/zenoh/agent-host.json5" > "$out/zenoh-b.json5"
+robots=$(python3 -c "import sys; a, _, b = sys.argv[1].partition('-'); print(list(range(int(a), int(b or a) + 1)))" "$remote")
+cat > "$out/hosts.toml" <<TOML
+[world]
+zenoh = "zenoh-a.json5"
+
+[[host]]
+name = "b"
+robots = $robots
+exec = ["ip", "netns", "exec", "$b"]
+ipc_domain = "b"
+zenoh = "zenoh-b.json5"
+TOML
+
+run() { # NAME ARGS...
+  local name=$1; shift
+  ip netns exec "$a" "$bin/enclose-launch" "$@" --out "$out/$name" --run "bench-hosts-$name-$$" > "$out/$name.log" 2>&1
+  echo $? > "$out/$name.status"
+}
+echo "== lockstep, paper scenario, robots $robots on host B"
+for d in 1 2; do
+  run "one-host-$d" --duration $d
+  run "split-$d" --duration $d --hosts "$out/hosts.toml"
+done
+python3 - "$out" "$robots" <<'PY'
+import json, sys
+out, robots = sys.argv[1], sys.argv[2]
+def s(name):
+    try:
+        return json.load(open(f"{out}/{name}/summary.json"))
+    except Exception:
+        sys.exit(f"bench_hosts.sh: {name} wrote no summary (see {out}/{name}.log)")
+rows = {}
+for kind in ("one-host", "split"):
+    a, b = s(f"{kind}-1"), s(f"{kind}-2")
+    steps, wall = b["steps"] - a["steps"], b["wall_seconds"] - a["wall_seconds"]
+    rows[kind] = {"steps_per_s": steps / wall, "us_per_step": wall / steps * 1e6, "fingerprints": [a["fingerprint"], b["fingerprint"]], "verdicts": [a["verdict"], b["verdict"]]}
+same = rows["one-host"]["fingerprints"] == rows["split"]["fingerprints"]
+result = {"remote_robots": json.loads(robots), "rows": rows, "bridge_us_per_step": rows["split"]["us_per_step"] - rows["one-host"]["us_per_step"], "same_fingerprints": same}
+json.dump(result, open(f"{out}/bench-hosts.json", "w"), indent=1)
+print(f"{'':<10} {'steps/s':>9} {'us/step':>9}  verdicts")
+for k, r in rows.items():
+    print(f"{k:<10} {r['steps_per_s']:>9.0f} {r['us_per_step']:>9.1f}  {' '.join(r['verdicts'])}")
+print(f"the bridge adds {result['bridge_us_per_step']:.0f} us a step ({len(result['remote_robots'])} agents across); same fingerprints: {same}")
+print(f"written: {out}/bench-hosts.json")
+PY

@@ -1,0 +1,223 @@
+//! End-to-end: agents on another host. Two network namespaces joined by a veth pair
+//! stand for two computers ([`TwoHosts`]); the launcher runs in the first with the world
+//! and the monitor, robots 3 to 5's agents and their bridge run in the second (iceoryx2
+//! domain "b": no file or memory shared with the world's), and Zenoh carries what
+//! crosses, over the link's addresses only. The namespaces go when a test ends, however.
+
+use enclose_tests::netns::{TwoHosts, ADDRESS_A};
+use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+const REMOTE: [usize; 3] = [3, 4, 5];
+
+/// One test at a time: each runs a whole swarm on two hosts, and real time shares two
+/// cores badly with a second swarm.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn two_hosts() -> TwoHosts {
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    assert!(nix_is_root(), "these tests make network namespaces: run them as root (CI does)");
+    TwoHosts::create(NEXT.fetch_add(1, Ordering::Relaxed)).unwrap_or_else(|e| panic!("creating two hosts: {e}"))
+}
+
+fn nix_is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")))
+}
+
+/// The repository's Zenoh configurations with the link's address in them, and a hosts
+/// file putting robots 3 to 5 on host `b`.
+fn hosts_file(dir: &Path, hosts: &TwoHosts) -> PathBuf {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let world = std::fs::read_to_string(repo.join("config/zenoh/world-host.json5")).unwrap();
+    let agents = std::fs::read_to_string(repo.join("config/zenoh/agent-host.json5")).unwrap();
+    assert!(world.contains("tcp/0.0.0.0:7447") && agents.contains("tcp/WORLD-HOST:7447"), "the templates' endpoints");
+    std::fs::write(dir.join("zenoh-a.json5"), world.replace("0.0.0.0", ADDRESS_A)).unwrap();
+    std::fs::write(dir.join("zenoh-b.json5"), agents.replace("WORLD-HOST", ADDRESS_A)).unwrap();
+    let exec: Vec<String> = TwoHosts::exec(&hosts.b).iter().map(|a| format!("{a:?}")).collect();
+    let text = format!(
+        "[world]\nzenoh = \"zenoh-a.json5\"\n\n[[host]]\nname = \"b\"\nrobots = {REMOTE:?}\nexec = [{}]\nipc_domain = \"b\"\nzenoh = \"zenoh-b.json5\"\n",
+        exec.join(", ")
+    );
+    let path = dir.join("hosts.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The launcher, started on host `a`.
+fn launcher_on(hosts: &TwoHosts, out: &Path, run: &str, args: &[&str]) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", &hosts.a]).arg(bin("enclose-launch")).args(args).args(["--run", run, "--out"]).arg(out);
+    c
+}
+
+fn count(path: &Path, needle: &str) -> usize {
+    std::fs::read_to_string(path).map(|t| t.matches(needle).count()).unwrap_or(0)
+}
+
+/// Waits (bounded) until `done` holds.
+fn wait_for(what: &str, limit: Duration, done: impl Fn() -> bool) {
+    let deadline = Instant::now() + limit;
+    while !done() {
+        assert!(Instant::now() < deadline, "{what}: not within {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The bridges' and the world's warnings and joins, for a failed assertion's message.
+fn story(dir: &Path) -> String {
+    let mut lines = Vec::new();
+    for name in ["bridge-world", "bridge-b", "world"] {
+        for l in std::fs::read_to_string(dir.join(format!("logs/{name}.jsonl"))).unwrap_or_default().lines() {
+            if l.contains("WARN") || l.contains("alive") || l.contains("heard") || l.contains("rejoined") {
+                lines.push(format!("{name}: {}", l.chars().take(220).collect::<String>()));
+            }
+        }
+    }
+    lines.sort_by(|a, b| a.split("timestamp").nth(1).cmp(&b.split("timestamp").nth(1)));
+    lines.join("\n")
+}
+
+fn no_files_left(run: &str) {
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let left: Vec<String> = walk(Path::new(dir)).into_iter().filter(|n| n.contains(&format!("enclose_{run}"))).collect();
+        assert!(left.is_empty(), "iceoryx2 files of run {run} left in {dir}: {left:?}");
+    }
+}
+
+fn walk(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        if e.path().is_dir() {
+            out.extend(walk(&e.path()));
+        } else {
+            out.push(e.file_name().to_string_lossy().into_owned());
+        }
+    }
+    out
+}
+
+#[test]
+fn agents_on_another_host_give_the_one_host_fingerprint() {
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    let args = ["--duration", "1"];
+    let (one, split) = (dir.path().join("one-host"), dir.path().join("split"));
+    let (run_one, run_split) = (unique_run("one-host"), unique_run("split"));
+    let out = run_bounded(&mut launcher_on(&hosts, &one, &run_one, &args), Duration::from_secs(120));
+    assert_eq!(out.status.code(), Some(0), "one host: {}", String::from_utf8_lossy(&out.stderr));
+    let sent_before = hosts.packets_sent_a();
+    let mut cmd = launcher_on(&hosts, &split, &run_split, &args);
+    cmd.arg("--hosts").arg(&file);
+    let out = run_bounded(&mut cmd, Duration::from_secs(300));
+    assert_eq!(out.status.code(), Some(0), "split: {}", String::from_utf8_lossy(&out.stderr));
+    let (a, b) = (summary(&one), summary(&split));
+    assert_eq!(b["steps"], 10_000);
+    assert_eq!(a["fingerprint"], b["fingerprint"], "the same run, bit for bit, with robots {REMOTE:?} on the other host");
+    assert_eq!(b["fallbacks"]["world_stop_steps"], 0, "no remote robot ever waited out");
+    let bridge = split.join("logs/bridge-world.jsonl");
+    assert_eq!(count(&bridge, "remote agent alive: standing in for it"), REMOTE.len(), "each remote agent joined once");
+    for r in REMOTE {
+        let log = std::fs::read_to_string(split.join(format!("logs/agent-{r}.jsonl"))).unwrap();
+        assert!(log.contains("agent joined the run") && log.contains("run ended"), "robot {r}'s agent joined and heard the end");
+    }
+    assert!(std::fs::read_to_string(split.join("logs/bridge-b.jsonl")).unwrap().contains("standing in for the world"));
+    // A reading a remote robot a control step crossed the link (and more besides).
+    let sent = hosts.packets_sent_a() - sent_before;
+    assert!(sent >= 3 * 10_000, "{sent} packets on the link for 30 000 readings");
+    no_files_left(&run_split);
+}
+
+#[test]
+fn real_time_runs_across_hosts() {
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    let out_dir = dir.path().join("rt");
+    let mut cmd = launcher_on(&hosts, &out_dir, &unique_run("rt-split"), &["--clock", "realtime,speed=2", "--law", "sampled", "--control-period", "0.01", "--duration", "8"]);
+    cmd.arg("--hosts").arg(&file);
+    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(&out_dir);
+    assert_eq!(s["frames_seen"], 80_001, "every step integrated and checked");
+    assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)));
+    for r in s["timing"]["robots"].as_array().expect("timing.robots") {
+        let (robot, applied) = (r["robot"].as_u64().unwrap(), r["commands_applied"].as_u64().unwrap());
+        // Measured here: 780-799 at speed 2 (1.5% deadline misses); on one host 794-799.
+        assert!(applied >= 720, "robot {robot}: {applied} commands applied of 800 periods");
+        assert!(r["first_command_s"].as_f64().unwrap() < 1.0, "robot {robot} answered in its first simulated second");
+    }
+}
+
+/// Process ids of the processes whose command line matches `pattern` (pgrep -f).
+fn pids(pattern: &str) -> Vec<String> {
+    let out = Command::new("pgrep").args(["-f", pattern]).stdout(Stdio::piped()).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).split_whitespace().map(String::from).collect()
+}
+
+fn kill(pids: &[String]) {
+    assert!(!pids.is_empty(), "nothing to kill");
+    assert!(Command::new("kill").arg("-KILL").args(pids).status().unwrap().success());
+}
+
+#[test]
+fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    let out_dir = dir.path().join("faults");
+    let run = unique_run("hosts-faults");
+    // Real time: an outage lasts as long in the run as on the wall clock (in lockstep the
+    // world runs on without the absent robots, as fast as it can).
+    let args = ["--clock", "realtime", "--law", "sampled", "--control-period", "0.01", "--duration", "40", "--restart", "on-failure,backoff=0.5"];
+    let mut cmd = launcher_on(&hosts, &out_dir, &run, &args);
+    cmd.arg("--hosts").arg(&file).stdout(Stdio::null()).stderr(Stdio::null());
+    let mut launcher = Guarded::spawn(&mut cmd);
+    let (bridge_log, chaos) = (out_dir.join("logs/bridge-world.jsonl"), out_dir.join("chaos.jsonl"));
+    let joined = |k: usize| {
+        let log = bridge_log.clone();
+        move || count(&log, "remote agent alive: standing in for it") >= k * REMOTE.len()
+    };
+    wait_for("the remote agents joined", Duration::from_secs(30), joined(1));
+
+    // 1. The bridge on the agents' host is killed; the launcher starts it again.
+    kill(&pids(&format!("enclose-bridge --run {run} --side agents")));
+    wait_for("the bridge's restart", Duration::from_secs(20), || count(&chaos, "\"restart\",\"process\":\"bridge-host-1\"") >= 1);
+    wait_for("the remote agents back after the bridge's restart", Duration::from_secs(20), joined(2));
+
+    // 2. The link is cut for 2 s (a pulled cable, on the world's side).
+    hosts.set_link(false).unwrap();
+    wait_for("the host lost behind the cut link", Duration::from_secs(10), || count(&bridge_log, "host of agents lost") >= 2);
+    std::thread::sleep(Duration::from_secs(2)); // the length of the cut, not a synchronisation
+    hosts.set_link(true).unwrap();
+    wait_for("the remote agents back after the cut", Duration::from_secs(30), joined(3));
+
+    // 3. Every agent of the host is lost at once; the launcher starts them again.
+    kill(&pids(&format!("enclose-agent --robot [345] --run {run} ")));
+    wait_for("the agents' restarts", Duration::from_secs(20), || count(&chaos, "\"event\":\"restart\",\"process\":\"agent-") >= REMOTE.len());
+    wait_for("the remote agents back after the host's loss", Duration::from_secs(30), joined(4));
+
+    let status = launcher.wait_for(Duration::from_secs(90)).expect("the run ends on its own");
+    assert!(matches!(status.code(), Some(0 | 1)), "the run ended with a verdict, not a failure: {status:?}");
+    let s = summary(&out_dir);
+    assert_eq!(s["frames_seen"], 400_001, "every step integrated and checked: no hang");
+    assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)), "no true collision");
+    let faults = s["faults"].as_array().expect("faults");
+    for r in REMOTE {
+        let outages: Vec<&serde_json::Value> = faults.iter().filter(|f| f["robot"] == r).collect();
+        assert!(outages.len() >= 3, "robot {r}: an outage for each of the three faults, got {outages:?}\n{}", story(&out_dir));
+        assert!(outages.iter().all(|o| o["resumed_t"].is_number()), "robot {r} resumed after each: {outages:?}");
+    }
+    assert!(faults.iter().all(|f| REMOTE.contains(&(f["robot"].as_u64().unwrap() as usize))), "the local robots were never out: {faults:?}");
+    no_files_left(&run);
+}
