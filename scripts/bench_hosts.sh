@@ -3,8 +3,9 @@
 # two network namespaces joined by a veth pair (hosts A and B, 10.231.0.1 and .2; needs
 # root and iproute2), runs the paper scenario with every agent on A, then with the
 # agents of --remote on B behind enclose-bridge (Zenoh over TCP on the veth), each at
-# two durations so that start-up cancels, and prints steps/s and the wall time a step.
-# The namespaces are deleted on any exit.
+# two durations so that start-up cancels, and prints steps/s and the wall time a step;
+# then a real-time run of each (speed 2, sampled law, 0.01 s period, 8 s) and its
+# deadline misses. The namespaces are deleted on any exit.
 #
 #   scripts/bench_hosts.sh [--out DIR] [--remote LIST]   (LIST as 3-5, the default, or 5)
 #
@@ -56,6 +57,10 @@ for d in 1 2; do
   run "one-host-$d" --duration $d
   run "split-$d" --duration $d --hosts "$out/hosts.toml"
 done
+echo "== real time, speed 2, sampled law, control period 0.01 s, 8 s"
+rt=(--clock realtime,speed=2 --law sampled --control-period 0.01 --duration 8)
+run one-host-rt "${rt[@]}"
+run split-rt "${rt[@]}" --hosts "$out/hosts.toml"
 python3 - "$out" "$robots" <<'PY'
 import json, sys
 out, robots = sys.argv[1], sys.argv[2]
@@ -76,5 +81,14 @@ print(f"{'':<10} {'steps/s':>9} {'us/step':>9}  verdicts")
 for k, r in rows.items():
     print(f"{k:<10} {r['steps_per_s']:>9.0f} {r['us_per_step']:>9.1f}  {' '.join(r['verdicts'])}")
 print(f"the bridge adds {result['bridge_us_per_step']:.0f} us a step ({len(result['remote_robots'])} agents across); same fingerprints: {same}")
+for kind in ("one-host", "split"):
+    t = s(f"{kind}-rt")
+    robots_t = t["timing"]["robots"]
+    misses = {r["robot"]: r["deadline_misses"] for r in robots_t}
+    periods = sum(r["periods"] for r in robots_t)
+    wall = {r["robot"]: r["latency_wall_ms"]["p50"] for r in robots_t}
+    result[f"{kind}_realtime"] = {"deadline_misses": misses, "periods": periods, "verdict": t["verdict"], "latency_wall_ms_p50": wall}
+    print(f"real time {kind:<8}: deadline misses {sum(misses.values())} of {periods} robot-periods ({100 * sum(misses.values()) / max(periods, 1):.1f}%), by robot {misses}; wall latency p50 by robot (ms) {({k: round(v, 2) for k, v in wall.items()})}; verdict {t['verdict']}")
+json.dump(result, open(f"{out}/bench-hosts.json", "w"), indent=1)
 print(f"written: {out}/bench-hosts.json")
 PY

@@ -87,6 +87,11 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
     stop.store(true, Ordering::Relaxed);
     let joined = down.join().map_err(|_| anyhow::anyhow!("the readings thread panicked"))?;
     drop(subscribers);
+    drop((sensors, commands, ready, node));
+    // No launcher cleans up on a host of agents: the last process of the run here does.
+    if bus::remove_leftovers_if_last(&options.run) {
+        tracing::info!("no process of the run left on this host: its iceoryx2 files removed");
+    }
     result.and(joined)
 }
 

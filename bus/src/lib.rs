@@ -274,22 +274,50 @@ fn file_prefix(run: &str, domain: Option<&str>) -> String {
 /// nothing is ever left to clean up by hand: the files of every IPC domain of the run on
 /// this machine.
 pub fn remove_leftovers(run: &str) {
-    fn walk(dir: &std::path::Path, prefixes: &[String]) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for e in entries.flatten() {
-            let p = e.path();
-            let name = e.file_name().to_string_lossy().into_owned();
-            if p.is_dir() {
-                walk(&p, prefixes);
-            } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) {
-                let _ = std::fs::remove_file(p);
-            }
-        }
-    }
     let prefixes = [file_prefix(run, None), format!("iox2_enclose_{run}.")];
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(std::path::Path::new(dir), &prefixes);
+        remove_matching(std::path::Path::new(dir), &prefixes);
     }
+}
+
+/// Removes the files under `dir` whose names start with one of `prefixes`.
+fn remove_matching(dir: &std::path::Path, prefixes: &[String]) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p.is_dir() {
+            remove_matching(&p, prefixes);
+        } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// On a host with no launcher (a host of agents): once no live process of run `run` is
+/// left in this IPC domain (this one's nodes dropped already), removes the domain's
+/// iceoryx2 files as [`remove_leftovers`] does. True when it did.
+pub fn remove_leftovers_if_last(run: &str) -> bool {
+    let config = run_config(run);
+    let mut alive = 0usize;
+    let listed = Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Dead(dead) => {
+                let _ = dead.try_remove_stale_resources();
+            }
+            NodeState::Alive(_) | NodeState::Inaccessible(_) | NodeState::Undefined(_) => alive += 1,
+        }
+        CallbackProgression::Continue
+    });
+    if listed.is_err() || alive > 0 {
+        return false;
+    }
+    let domain = ipc_domain().ok().flatten();
+    let prefix = file_prefix(run, domain.as_deref());
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        remove_matching(std::path::Path::new(dir), &[prefix.clone()]);
+    }
+    true
 }
 
 /// The iceoryx2 configuration of run `run` (a checked run name) in this process's IPC

@@ -221,3 +221,31 @@ fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
     assert!(faults.iter().all(|f| REMOTE.contains(&(f["robot"].as_u64().unwrap() as usize))), "the local robots were never out: {faults:?}");
     no_files_left(&run);
 }
+
+#[test]
+fn bad_hosts_input_is_refused_naming_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("z.json5"), "{ mode: \"peer\" }").unwrap();
+    let hosts = dir.path().join("hosts.toml");
+    std::fs::write(&hosts, "[world]\nzenoh = \"z.json5\"\n[[host]]\nname = \"b\"\nrobots = [4, 9]\nexec = [\"ssh\", \"b\"]\nzenoh = \"z.json5\"\n").unwrap();
+    let launch = |extra: &[&str]| {
+        let mut c = Command::new(bin("enclose-launch"));
+        c.arg("--hosts").arg(&hosts).args(["--duration", "0.01", "--run", &unique_run("bad-hosts"), "--out"]).arg(dir.path().join("run")).args(extra);
+        run_bounded(&mut c, Duration::from_secs(30))
+    };
+    let out = launch(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("hosts.toml") && err.contains("robot 9 is not in the scenario (robots 1 to 5)"), "{err}");
+    let out = launch(&["--in-process"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--hosts needs the distributed mode"));
+    // The bridge itself: a missing Zenoh file and a bad robot list are named.
+    let bridge = |args: &[&str]| run_bounded(Command::new(bin("enclose-bridge")).args(["--run", &unique_run("bad-bridge"), "--run-dir"]).arg(dir.path()).args(args), Duration::from_secs(30));
+    let out = bridge(&["--side", "world", "--robots", "3-5", "--zenoh-config", "/nonexistent/zenoh.json5"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/nonexistent/zenoh.json5"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bridge(&["--side", "agents", "--host", "b", "--robots", "0", "--zenoh-config", "/nonexistent/zenoh.json5"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--robots must list robot numbers from 1"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bridge(&["--side", "agents", "--robots", "4", "--zenoh-config", "/nonexistent/zenoh.json5"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--side agents needs --host NAME"));
+}
