@@ -5,7 +5,7 @@
 #
 #   scripts/launch_swarm.sh [-n N] [--scenario FILE] [--duration SECONDS] [--out DIR]
 #                           [--in-process] [--run NAME] [--cpus LIST|all] [--mcap] [--live[=PORT]]
-#                           [--chaos SPEC] [--restart POLICY] [--fallback stop|hold]
+#                           [--chaos SPEC] [--restart POLICY] [--fallback stop|hold] [--hosts FILE]
 #
 # Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 # Run directories go under runs/ of the repository unless --out says otherwise.
