@@ -147,7 +147,48 @@ pub fn hold_inputs(heading: f64, d: f64, target: Vec2, hold: f64) -> (f64, f64) 
         let next = phi - h(phi) / if slope.abs() > 1e-9 { slope } else { -1.0 };
         phi = next.clamp(phi - 0.5, phi + 0.5).clamp(-3.0, 3.0);
     }
+    if best.1 > 1e-12 * (1.0 + target.norm()) {
+        // Newton lost its way (a turn near the clamp, found by the property test below):
+        // the gentlest turn that bisection finds in [-3, 3] rad, when it misses less.
+        if let Some(phi) = gentlest_root(h, 3.0) {
+            let inputs = inverse_input_map(heading, d, &velocity_for(phi));
+            let miss = (sensor_point_change(heading, inputs.0, inputs.1, hold, d) - target).norm();
+            if miss < best.1 {
+                best = (inputs, miss);
+            }
+        }
+    }
     best.0
+}
+
+/// The root of `h` in `[-limit, limit]` nearest 0, by bisection of the first sign change
+/// of a scan outward from 0 (None without one).
+fn gentlest_root(h: impl Fn(f64) -> f64, limit: f64) -> Option<f64> {
+    const CELLS: usize = 64;
+    let width = limit / CELLS as f64;
+    for k in 0..CELLS {
+        for side in [1.0, -1.0] {
+            let (mut a, mut b) = (side * width * k as f64, side * width * (k + 1) as f64);
+            let (mut ha, hb) = (h(a), h(b));
+            if ha == 0.0 {
+                return Some(a);
+            }
+            if !(ha.is_finite() && hb.is_finite()) || (ha > 0.0) == (hb > 0.0) {
+                continue;
+            }
+            for _ in 0..100 {
+                let m = 0.5 * (a + b);
+                let hm = h(m);
+                if (hm > 0.0) == (ha > 0.0) {
+                    (a, ha) = (m, hm);
+                } else {
+                    b = m;
+                }
+            }
+            return Some(0.5 * (a + b));
+        }
+    }
+    None
 }
 
 #[cfg(test)]
