@@ -73,7 +73,7 @@ pub struct Args {
     /// its Zenoh configuration. The launcher starts an enclose-bridge on each host and
     /// one here, and those agents through the prefix (distributed only; see the
     /// README's "Agents on other computers").
-    #[arg(long, value_name = "FILE", value_parser = existing_file)]
+    #[arg(long, value_name = "FILE", value_parser = existing_hosts_file)]
     pub hosts: Option<PathBuf>,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
@@ -111,13 +111,21 @@ fn whole_number(s: &str) -> Result<usize, String> {
     s.parse().map_err(|_| format!("-n must be a whole number, got '{s}'"))
 }
 
-fn existing_file(s: &str) -> Result<PathBuf, String> {
+fn existing(kind: &str, s: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(s);
     if p.is_file() {
         Ok(p)
     } else {
-        Err(format!("file '{s}' does not exist"))
+        Err(format!("{kind} file '{s}' does not exist"))
     }
+}
+
+fn existing_file(s: &str) -> Result<PathBuf, String> {
+    existing("scenario", s)
+}
+
+fn existing_hosts_file(s: &str) -> Result<PathBuf, String> {
+    existing("hosts", s)
 }
 
 fn cpu_list(s: &str) -> Result<CpuChoice, String> {
