@@ -51,6 +51,7 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> anyhow::Result<()> {
     ipc::check_run_name(&args.run)?;
+    ipc::ipc_domain()?;
     if args.robot == 0 {
         anyhow::bail!("--robot 0 is out of range: robots are numbered from 1");
     }
@@ -65,7 +66,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
         world_silence: Duration::from_secs_f64(args.world_timeout),
     };
     let options = AgentOptions { timeouts, trace_every: args.trace_every, timing: (!args.no_timing).then(|| args.run_dir.clone()) };
-    match transport::run(&node, &args.run, args.robot, &options)? {
+    let ending = transport::run(&node, &args.run, args.robot, &options);
+    drop(node);
+    // On a host of agents no launcher cleans up: the run's last process there does (on
+    // the world's host the world outlives its agents, and this does nothing).
+    if ipc::remove_leftovers_if_last(&args.run) {
+        tracing::info!("no process of the run left here: its iceoryx2 files removed");
+    }
+    match ending? {
         Ending::RunEnded => tracing::info!("run ended"),
         Ending::Terminated => tracing::info!("terminated by signal"),
     }

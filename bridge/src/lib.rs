@@ -27,7 +27,7 @@ use std::time::Duration;
 /// Which host this bridge runs on.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Side {
-    /// The world's host: `robots` are those whose agents run elsewhere.
+    /// The world's host ([`Options::robots`]: those whose agents run elsewhere).
     World,
     /// A host of agents named `host`, running the agents of `robots`.
     Agents { host: String },
@@ -41,18 +41,23 @@ pub struct Options {
     /// The robots whose agents run on a host of agents (on the world's host: all those
     /// of every other host).
     pub robots: Vec<usize>,
+    /// On a host of agents: how long to go on without a word from the world's host
+    /// before giving up (exit non-zero).
+    pub world_silence: Duration,
 }
 
 /// Opens a Zenoh session from the configuration file `path` (JSON5, Zenoh's own format:
 /// mode, listen and connect endpoints, scouting).
 pub fn open_session(path: &Path) -> anyhow::Result<zenoh::Session> {
     use zenoh::Wait;
-    let config = zenoh::Config::from_file(path).map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("Zenoh configuration {}", path.display()))?;
-    zenoh::open(config).wait().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("opening a Zenoh session with {}", path.display()))
+    let config = zenoh::Config::from_file(path).map_err(zenoh_error).with_context(|| format!("Zenoh configuration {}", path.display()))?;
+    zenoh::open(config).wait().map_err(zenoh_error).with_context(|| format!("opening a Zenoh session with {}", path.display()))
 }
 
-/// Runs the bridge until a termination signal (or, on a host of agents, until the run
-/// has ended for every robot it carries and their agents are gone).
+/// Runs the bridge until a termination signal, or a failure of one of its threads (an
+/// error: the launcher restarts it under `--restart on-failure`). On a host of agents
+/// also until the run has ended for every robot it carries and their agents are gone,
+/// or the world's host is silent for [`Options::world_silence`].
 pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
     match &options.side {
         Side::World => world_side::run(options, session),
@@ -116,9 +121,79 @@ pub(crate) enum Congestion {
     Drop,
 }
 
+/// Messages an [`Outbox`] holds for a stuck link before it drops new ones (about 4 s of
+/// readings for 3 robots at 10 ms, a lockstep step's worth for 4 096 robots).
+const OUTBOX_BOUND: usize = 4096;
+
+/// The Zenoh side of one link (to one host): its publishers, written from a thread of
+/// their own, so that a put waiting for room (a cut link fills the socket's buffer in
+/// milliseconds, and Zenoh then waits up to 5 s before it closes the session) never holds
+/// up the iceoryx2 side (its taps, its liveness) nor another host's link. Bounded: while
+/// the link is stuck, what does not fit is dropped, counted and logged once.
+pub(crate) struct Outbox {
+    to: String,
+    tx: mpsc::SyncSender<(String, Congestion, Vec<u8>)>,
+    thread: std::thread::JoinHandle<()>,
+    dropped: u64,
+}
+
+impl Outbox {
+    /// The outbox of the link to `to` (a host's name, for the log).
+    pub(crate) fn new(session: &zenoh::Session, to: &str) -> anyhow::Result<Self> {
+        let (tx, rx) = mpsc::sync_channel::<(String, Congestion, Vec<u8>)>(OUTBOX_BOUND);
+        let session = session.clone();
+        let thread = std::thread::Builder::new().name(format!("zenoh-out-{to}")).spawn(move || {
+            let mut publishers = std::collections::HashMap::new();
+            // Ends when the Outbox is dropped (the channel closes).
+            for (key, congestion, bytes) in rx {
+                if !publishers.contains_key(&key) {
+                    match publisher(&session, key.clone(), congestion) {
+                        Ok(p) => {
+                            publishers.insert(key.clone(), p);
+                        }
+                        Err(e) => {
+                            tracing::warn!("{e:#}");
+                            continue;
+                        }
+                    }
+                }
+                put(&publishers[&key], bytes);
+            }
+        })?;
+        Ok(Self { to: to.to_string(), tx, thread, dropped: 0 })
+    }
+
+    /// Queues `bytes` for Zenoh key `key`; false when the link's queue is full (dropped).
+    pub(crate) fn send(&mut self, key: &str, congestion: Congestion, bytes: Vec<u8>) -> bool {
+        match self.tx.try_send((key.to_string(), congestion, bytes)) {
+            Ok(()) => true,
+            Err(_) => {
+                if self.dropped == 0 {
+                    tracing::warn!(to = %self.to, bound = OUTBOX_BOUND, "the link is stuck: dropping what does not fit its queue (logged once)");
+                }
+                self.dropped += 1;
+                false
+            }
+        }
+    }
+
+    /// Whether its thread is gone (it ends only with the Outbox, or by a panic).
+    pub(crate) fn failed(&self) -> bool {
+        self.thread.is_finished()
+    }
+}
+
+impl Drop for Outbox {
+    fn drop(&mut self) {
+        if self.dropped > 0 {
+            tracing::warn!(to = %self.to, dropped = self.dropped, "messages dropped while the link was stuck");
+        }
+    }
+}
+
 /// A Zenoh publisher of the bridge, without batching (a lockstep step waits on every
 /// message).
-pub(crate) fn publisher(session: &zenoh::Session, key: String, congestion: Congestion) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+fn publisher(session: &zenoh::Session, key: String, congestion: Congestion) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
     use zenoh::qos::CongestionControl;
     use zenoh::Wait;
     session
@@ -126,7 +201,7 @@ pub(crate) fn publisher(session: &zenoh::Session, key: String, congestion: Conge
         .congestion_control(if congestion == Congestion::Block { CongestionControl::Block } else { CongestionControl::Drop })
         .express(true)
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(zenoh_error)
         .with_context(|| format!("declaring the Zenoh publisher {key}"))
 }
 
@@ -138,29 +213,35 @@ fn put(p: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>) {
     }
 }
 
-/// Zenoh publishers written from a thread of their own, so that a put waiting for room
-/// (a cut link fills the socket's buffer in milliseconds, and Zenoh then waits up to 5 s
-/// before it closes the session) never holds up the iceoryx2 side: its taps, its
-/// liveness, its other robots.
-pub(crate) struct Outbox {
-    tx: mpsc::Sender<(usize, Vec<u8>)>,
+/// Zenoh's boxed error as an anyhow error.
+pub(crate) fn zenoh_error(e: zenoh::Error) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
 }
 
-impl Outbox {
-    /// Starts the thread that owns `publishers`; [`Outbox::send`] names one by its index.
-    pub(crate) fn new(publishers: Vec<zenoh::pubsub::Publisher<'static>>) -> anyhow::Result<Self> {
-        let (tx, rx) = mpsc::channel::<(usize, Vec<u8>)>();
-        std::thread::Builder::new().name("zenoh-out".into()).spawn(move || {
-            // Ends when the Outbox is dropped (the channel closes).
-            for (i, bytes) in rx {
-                put(&publishers[i], bytes);
-            }
-        })?;
-        Ok(Self { tx })
-    }
+/// An iceoryx2 error (their Display is terse) as an anyhow error.
+pub(crate) fn ipc_error(e: impl std::fmt::Debug) -> anyhow::Error {
+    anyhow::anyhow!("{e:?}")
+}
 
-    /// Queues `bytes` for publisher `index`.
-    pub(crate) fn send(&self, index: usize, bytes: Vec<u8>) {
-        let _ = self.tx.send((index, bytes));
-    }
+/// A Zenoh subscriber on `key` that hands every sample's key and payload to `to`.
+pub(crate) fn subscribe<T: Send + 'static>(
+    session: &zenoh::Session,
+    key: String,
+    to: mpsc::Sender<T>,
+    wrap: impl Fn(&str, Vec<u8>) -> T + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    use zenoh::Wait;
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |s| {
+            let _ = to.send(wrap(s.key_expr().as_str(), s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zenoh_error)
+        .with_context(|| format!("subscribing to the Zenoh key {key}"))
+}
+
+/// The last segment of a Zenoh key (`enclose/<run>/a2w/4` -> `4`).
+pub(crate) fn last_segment(key: &str) -> &str {
+    key.rsplit('/').next().unwrap_or("")
 }

@@ -31,6 +31,10 @@ struct Args {
     /// config/zenoh/ has one for each side.
     #[arg(long, value_name = "FILE")]
     zenoh_config: PathBuf,
+    /// On a host of agents: seconds without a word from the world's host (its bridge
+    /// sends each robot's brief every 0.5 s) before giving up.
+    #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
+    world_timeout: f64,
     /// Run directory, for the log file logs/bridge-<host>.jsonl.
     #[arg(long, default_value = ".")]
     run_dir: PathBuf,
@@ -44,6 +48,9 @@ fn robot_list(s: &str) -> Result<Vec<usize>, String> {
         let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
         if a == 0 || a > b {
             return Err(bad());
+        }
+        if b > enclose_bus::MAX_IPC_ROBOTS {
+            return Err(format!("--robots: robot {b} is beyond the {} robots a run supports", enclose_bus::MAX_IPC_ROBOTS));
         }
         out.extend(a..=b);
     }
@@ -71,9 +78,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         r.dedup();
         r
     };
-    if let Some(&r) = robots.iter().find(|&&r| r > enclose_bus::MAX_IPC_ROBOTS) {
-        anyhow::bail!("--robots: robot {r} is beyond the {} robots a run supports", enclose_bus::MAX_IPC_ROBOTS);
-    }
     let side = match (args.side.as_str(), &args.host) {
         ("world", None) => Side::World,
         ("world", Some(_)) => anyhow::bail!("--host names a host of agents: drop it with --side world"),
@@ -91,7 +95,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     enclose_bus::quiet_iceoryx_logs();
     enclose_bus::install_signal_handling();
     let session = enclose_bridge::open_session(&args.zenoh_config)?;
-    let options = Options { run: args.run.clone(), side, robots };
+    let options = Options { run: args.run.clone(), side, robots, world_silence: std::time::Duration::from_secs_f64(args.world_timeout) };
     let result = enclose_bridge::run(&options, &session);
     tracing::info!("bridge stopped");
     result

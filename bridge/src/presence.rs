@@ -33,6 +33,15 @@ pub enum Change {
     Foreign { host: String, robots: Vec<usize> },
 }
 
+/// What the readings' side of the bridge needs, copied out under the lock.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Snapshot {
+    /// [`Presence::live`].
+    pub live: BTreeSet<usize>,
+    /// The host of each robot of [`Presence::hosted`].
+    pub host_of: BTreeMap<usize, String>,
+}
+
 /// The world-side bridge's view of the hosts of agents.
 pub struct Presence {
     /// The robots this bridge carries (whose agents run elsewhere).
@@ -88,6 +97,17 @@ impl Presence {
         self.hosts.values().filter(|h| !h.lost).flat_map(|h| h.live.iter().copied()).collect()
     }
 
+    /// [`Snapshot`] of now.
+    pub fn snapshot(&self) -> Snapshot {
+        let host_of = self.hosted().into_iter().filter_map(|r| self.host_of(r).map(|h| (r, h.to_string()))).collect();
+        Snapshot { live: self.live(), host_of }
+    }
+
+    /// The host heard from that runs carried robot `robot`.
+    pub fn host_of(&self, robot: usize) -> Option<&str> {
+        self.hosts.iter().find(|(_, h)| !h.lost && h.serves.contains(&robot)).map(|(name, _)| name.as_str())
+    }
+
     /// The carried robots some host heard from runs, alive or not (an agent subscribes
     /// to its readings only once it has its brief): their briefs go there.
     pub fn hosted(&self) -> BTreeSet<usize> {
@@ -99,8 +119,8 @@ impl Presence {
 mod tests {
     use super::*;
 
-    fn alive(host: &str, live: &[u32], seq: u64) -> HostAlive {
-        HostAlive { host: host.into(), serves: vec![3, 4, 5], live: live.to_vec(), seq }
+    fn alive(host: &str, live: &[u32], _beat: u64) -> HostAlive {
+        HostAlive { host: host.into(), serves: vec![3, 4, 5], live: live.to_vec() }
     }
 
     #[test]
@@ -110,11 +130,13 @@ mod tests {
         assert_eq!(p.heard(&alive("b", &[3, 5], 0), t0), vec![Change::HostUp { host: "b".into() }]);
         assert_eq!(p.live(), BTreeSet::from([3, 5]));
         assert_eq!(p.hosted(), BTreeSet::from([3, 4, 5]), "robot 4 is not alive but gets its brief");
+        assert_eq!((p.host_of(4), p.host_of(1)), (Some("b"), None));
+        assert_eq!(p.snapshot().host_of.keys().copied().collect::<Vec<_>>(), vec![3, 4, 5]);
         assert!(p.heard(&alive("b", &[3, 4, 5], 1), t0 + HEARTBEAT).is_empty());
         assert!(p.expire(t0 + HEARTBEAT + LOST_AFTER / 2).is_empty(), "not yet");
         let lost = p.expire(t0 + HEARTBEAT + LOST_AFTER);
         assert_eq!(lost, vec![Change::HostLost { host: "b".into(), robots: vec![3, 4, 5] }]);
-        assert!(p.live().is_empty() && p.hosted().is_empty());
+        assert!(p.live().is_empty() && p.hosted().is_empty() && p.host_of(4).is_none());
         assert!(p.expire(t0 + 10 * LOST_AFTER).is_empty(), "lost once");
         assert_eq!(p.heard(&alive("b", &[4], 0), t0 + 10 * LOST_AFTER), vec![Change::HostUp { host: "b".into() }]);
         assert_eq!(p.live(), BTreeSet::from([4]));

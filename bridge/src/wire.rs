@@ -67,8 +67,6 @@ pub struct HostAlive {
     pub serves: Vec<u32>,
     /// Of those, the robots whose agent is subscribed to its readings now.
     pub live: Vec<u32>,
-    /// Counts up by one a message from one bridge process.
-    pub seq: u64,
 }
 
 /// One robot's agent (or its host) to the world.
@@ -154,7 +152,7 @@ mod tests {
 
     #[test]
     fn other_versions_and_trailing_bytes_are_refused() {
-        let alive = ToWorld::Alive(HostAlive { host: "b".into(), serves: vec![4, 5], live: vec![5], seq: 9 });
+        let alive = ToWorld::Alive(HostAlive { host: "b".into(), serves: vec![4, 5], live: vec![5] });
         let mut m = encode("to world", &alive).unwrap();
         assert_eq!(decode::<ToWorld>("to world", &m).unwrap(), alive);
         m.push(0);

@@ -1,31 +1,33 @@
 //! The bridge on the world's host. For each carried robot (its agent runs elsewhere) it
 //! holds a subscriber to the robot's readings exactly while the robot's host says the
 //! agent is subscribed there: the world sees the agent come, go and rejoin as it sees a
-//! local one. Readings, briefs and the run's end go out on Zenoh; commands come back and
-//! are published on the robot's command topic, with the world's "commands ready" event.
+//! local one. Readings, briefs and the run's end go out on Zenoh (one [`Outbox`] a host);
+//! commands come back and are published on the robot's command topic, with the world's
+//! "commands ready" event.
 
-use crate::presence::{Change, Presence};
+use crate::presence::{Change, Presence, Snapshot};
 use crate::wire::{self, HostAlive, Keys, ToAgent, ToWorld};
-use crate::{Congestion, Dropped, Inbox, Options, Outbox};
+use crate::{ipc_error, last_segment, subscribe, Congestion, Dropped, Inbox, Options, Outbox};
 use anyhow::Context;
 use enclose_bus::{self as bus, event, Names, Reach};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use iceoryx2::prelude::*;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// How often the taps are matched to the hosts' heartbeats.
 const RECONCILE: Duration = Duration::from_millis(20);
-/// How often every hosted robot's brief is sent again (to a restarted bridge over there).
+/// How often every hosted robot's brief is sent again (to a restarted bridge over there;
+/// it also tells that bridge the world's host is there).
 const BRIEF_AGAIN: Duration = Duration::from_millis(500);
 
-/// What comes from the hosts of agents.
+/// What comes from the hosts of agents: a message and the last segment of its key.
 enum Incoming {
-    Command(usize, Vec<u8>),
-    Alive(HostAlive),
+    Command(String, Vec<u8>),
+    Alive(String, Vec<u8>),
 }
 
 /// Standing in for one remote agent: its subscription to the robot's readings.
@@ -37,111 +39,119 @@ struct Tap {
 /// A carried robot on this side.
 struct Carried {
     robot: usize,
+    key: String,
     tap: Option<Tap>,
     brief: Option<iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>>,
     latest_brief: Option<Vec<u8>>,
     /// Why the last attempt to stand in for the agent failed (logged when it changes).
     tap_error: Option<String>,
+    /// Whether its agent was told the run has ended.
+    told_end: bool,
 }
 
 pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
-    use zenoh::Wait;
     let keys = Keys::new(&options.run);
     let presence = Arc::new(Mutex::new(Presence::new(options.robots.iter().copied())));
     let (tx, inbox) = Inbox::new();
-    let commands_tx = tx.clone();
-    let _commands = session
-        .declare_subscriber(keys.to_world_all())
-        .callback(move |s| {
-            let robot = s.key_expr().as_str().rsplit('/').next().and_then(|r| r.parse().ok()).unwrap_or(0);
-            let _ = commands_tx.send(Incoming::Command(robot, s.payload().to_bytes().into_owned()));
-        })
-        .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let alive_tx = tx;
-    let _hosts = session
-        .declare_subscriber(keys.hosts_all())
-        .callback(move |s| {
-            match wire::decode::<ToWorld>("host liveness", &s.payload().to_bytes()) {
-                Ok(ToWorld::Alive(a)) => {
-                    let _ = alive_tx.send(Incoming::Alive(a));
-                }
-                Ok(_) | Err(_) => tracing::debug!(key = %s.key_expr(), "not a liveness message"),
-            }
-        })
-        .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _commands = subscribe(session, keys.to_world_all(), tx.clone(), |k, b| Incoming::Command(last_segment(k).to_string(), b))?;
+    let _hosts = subscribe(session, keys.hosts_all(), tx, |k, b| Incoming::Alive(last_segment(k).to_string(), b))?;
     let stop = Arc::new(AtomicBool::new(false));
     let down = {
         let (options, presence, stop) = (options.clone(), presence.clone(), stop.clone());
         std::thread::Builder::new().name("zenoh-to-iceoryx2".into()).spawn(move || commands_in(&options, &inbox, &presence, &stop))?
     };
-    let result = readings_out(options, session, &keys, &presence);
+    let result = readings_out(options, session, &keys, &presence, &down);
     stop.store(true, Ordering::Relaxed);
     let joined = down.join().map_err(|_| anyhow::anyhow!("the command thread panicked"))?;
-    result.and(joined)
+    // The command thread's own error, if it is why this ended.
+    joined.and(result)
 }
 
-/// Readings, briefs and the run's end, iceoryx2 to Zenoh (this thread), and the taps.
-fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presence: &Mutex<Presence>) -> anyhow::Result<()> {
-    let node = bus::node(&options.run, "bridge-world-out").context("creating the iceoryx2 node")?;
+/// Readings, briefs and the run's end, iceoryx2 to Zenoh (this thread), and the taps;
+/// ends with an error when the command thread ended (its error is the one reported).
+fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presence: &Mutex<Presence>, down: &std::thread::JoinHandle<anyhow::Result<()>>) -> anyhow::Result<()> {
+    let node = bus::node(&options.run, "bridge-world-out").with_context(|| format!("creating the iceoryx2 node bridge-world-out of run {}", options.run))?;
     let names = Names::new(&options.run);
-    // Publisher i of the outbox is carried robot i's.
-    let outbox = Outbox::new(options.robots.iter().map(|&r| crate::publisher(session, keys.to_agent(r), Congestion::Block)).collect::<anyhow::Result<_>>()?)?;
-    let mut carried: Vec<Carried> = options.robots.iter().map(|&robot| Carried { robot, tap: None, brief: None, latest_brief: None, tap_error: None }).collect();
+    let mut links = Links { session, outboxes: HashMap::new() };
+    let mut carried: Vec<Carried> = options
+        .robots
+        .iter()
+        .map(|&robot| Carried { robot, key: keys.to_agent(robot), tap: None, brief: None, latest_brief: None, tap_error: None, told_end: false })
+        .collect();
     tracing::info!(robots = ?options.robots, "bridge on the world's host: carrying these robots' agents");
-    let mut next_reconcile = Instant::now();
-    let mut next_brief = Instant::now();
-    let mut ended: Vec<usize> = Vec::new();
+    let (mut next_reconcile, mut next_brief) = (Instant::now(), Instant::now());
+    let mut run_ended = false;
+    let mut p = presence.lock().expect("presence lock").snapshot();
     while !bus::termination_requested() {
+        if down.is_finished() {
+            anyhow::bail!("the command thread ended");
+        }
         let now = Instant::now();
         if now >= next_reconcile {
-            reconcile(&node, &names, presence, &mut carried);
+            p = presence.lock().expect("presence lock").snapshot();
+            reconcile(&node, &names, &p, &mut carried);
             next_reconcile = now + RECONCILE;
             let again = now >= next_brief;
             if again {
                 next_brief = now + BRIEF_AGAIN;
             }
-            send_briefs(&mut carried, presence, again, &outbox)?;
-        }
-        for (i, c) in carried.iter().enumerate() {
-            let Some(tap) = &c.tap else { continue };
-            while let Some(s) = tap.sensor.receive().with_context(|| format!("receiving robot {}'s readings", c.robot))? {
-                outbox.send(i, wire::encode("to agent", &ToAgent::Reading(wire::bytes_of(s.payload())))?);
+            send_briefs(&mut carried, &p, again, &mut links)?;
+            if run_ended {
+                tell_end(&mut carried, &p, &mut links)?;
             }
         }
-        for i in ended.drain(..) {
-            outbox.send(i, wire::encode("to agent", &ToAgent::End)?);
-            tracing::info!(robot = carried[i].robot, "the run ended: told the robot's agent");
+        for c in &carried {
+            let Some(tap) = &c.tap else { continue };
+            while let Some(s) = tap.sensor.receive().with_context(|| format!("receiving on {}", names.sensor(c.robot)))? {
+                links.send(&p, c, Congestion::Block, wire::encode("to agent", &ToAgent::Reading(wire::bytes_of(s.payload())))?)?;
+            }
         }
-        let taps: Vec<(usize, &iceoryx2::port::listener::Listener<ipc::Service>)> =
-            carried.iter().enumerate().filter_map(|(i, c)| c.tap.as_ref().map(|t| (i, &t.wake))).collect();
         let wait = next_reconcile.saturating_duration_since(Instant::now());
-        if taps.is_empty() {
+        let listeners: Vec<&iceoryx2::port::listener::Listener<ipc::Service>> = carried.iter().filter_map(|c| c.tap.as_ref().map(|t| &t.wake)).collect();
+        if listeners.is_empty() {
             bus::node_wait(&node, wait);
             continue;
         }
-        let listeners: Vec<_> = taps.iter().map(|(_, l)| *l).collect();
-        let mut end_of = Vec::new();
-        bus::wait_any(&listeners, wait, |k, e| {
-            if e.id.as_value() == event::END {
-                end_of.push(taps[k].0);
-            }
-        })?;
-        ended.extend(end_of);
+        let mut end = false;
+        bus::wait_any(&listeners, wait, |_, e| end |= e.id.as_value() == event::END)?;
+        if end && !run_ended {
+            // The run is over for every robot: each remote agent is told, those whose host
+            // is away now too, when it is back.
+            run_ended = true;
+            next_reconcile = Instant::now();
+        }
     }
     Ok(())
 }
 
+/// The outboxes, one a host of agents, made when first needed.
+struct Links<'a> {
+    session: &'a zenoh::Session,
+    outboxes: HashMap<String, Outbox>,
+}
+
+impl Links<'_> {
+    /// Sends `bytes` to `c`'s agent, through its host's outbox (nothing when no host heard
+    /// from runs it).
+    fn send(&mut self, p: &Snapshot, c: &Carried, congestion: Congestion, bytes: Vec<u8>) -> anyhow::Result<()> {
+        let Some(host) = p.host_of.get(&c.robot) else { return Ok(()) };
+        if !self.outboxes.contains_key(host) {
+            self.outboxes.insert(host.clone(), Outbox::new(self.session, host)?);
+        }
+        let outbox = self.outboxes.get_mut(host).expect("just made");
+        if outbox.failed() {
+            anyhow::bail!("the Zenoh thread of the link to host {host} ended");
+        }
+        outbox.send(&c.key, congestion, bytes);
+        Ok(())
+    }
+}
+
 /// Matches the taps to the hosts' heartbeats: a tap for each live remote agent, none
 /// for the others; subscribes to the briefs of the robots a live host runs.
-fn reconcile(node: &Node<ipc::Service>, names: &Names, presence: &Mutex<Presence>, carried: &mut [Carried]) {
-    let (live, hosted) = {
-        let p = presence.lock().expect("presence lock");
-        (p.live(), p.hosted())
-    };
+fn reconcile(node: &Node<ipc::Service>, names: &Names, p: &Snapshot, carried: &mut [Carried]) {
     for c in carried.iter_mut() {
-        let want = live.contains(&c.robot);
+        let want = p.live.contains(&c.robot);
         if want && c.tap.is_none() {
             match open_tap(node, names, c.robot) {
                 Ok(tap) => {
@@ -160,28 +170,22 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, presence: &Mutex<Presence
         } else if !want && c.tap.take().is_some() {
             tracing::warn!(robot = c.robot, "remote agent gone (or its host lost): its subscription is dropped");
         }
-        if hosted.contains(&c.robot) && c.brief.is_none() {
-            c.brief = node
-                .service_builder(&names.brief(c.robot))
-                .publish_subscribe::<[u8]>()
-                .open()
-                .ok()
-                .and_then(|s| s.subscriber_builder().create().ok());
+        if p.host_of.contains_key(&c.robot) && c.brief.is_none() {
+            // Until the world is up there is no brief to subscribe to: tried again later.
+            c.brief = bus::services::bytes_subscriber(node, &names.brief(c.robot)).ok();
         }
     }
 }
 
 fn open_tap(node: &Node<ipc::Service>, names: &Names, robot: usize) -> anyhow::Result<Tap> {
-    let service = node.service_builder(&names.sensor(robot)).publish_subscribe::<SensorReading>().open().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let sensor = service.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let sensor = bus::services::reading_subscriber(node, &names.sensor(robot))?;
     let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
     Ok(Tap { sensor, wake })
 }
 
 /// Sends each hosted robot's brief when it is new, and every one again when `again`.
-fn send_briefs(carried: &mut [Carried], presence: &Mutex<Presence>, again: bool, outbox: &Outbox) -> anyhow::Result<()> {
-    let hosted = presence.lock().expect("presence lock").hosted();
-    for (i, c) in carried.iter_mut().enumerate() {
+fn send_briefs(carried: &mut [Carried], p: &Snapshot, again: bool, links: &mut Links<'_>) -> anyhow::Result<()> {
+    for c in carried.iter_mut() {
         let mut new = false;
         if let Some(sub) = &c.brief {
             while let Some(s) = sub.receive().with_context(|| format!("receiving robot {}'s brief", c.robot))? {
@@ -189,11 +193,19 @@ fn send_briefs(carried: &mut [Carried], presence: &Mutex<Presence>, again: bool,
                 c.latest_brief = Some(s.payload().to_vec());
             }
         }
-        if let Some(b) = &c.latest_brief {
-            if hosted.contains(&c.robot) && (new || again) {
-                outbox.send(i, wire::encode("to agent", &ToAgent::Brief(b.clone()))?);
-            }
+        if let Some(b) = c.latest_brief.clone().filter(|_| new || again) {
+            links.send(p, c, Congestion::Block, wire::encode("to agent", &ToAgent::Brief(b))?)?;
         }
+    }
+    Ok(())
+}
+
+/// Tells every hosted robot's agent not told yet that the run has ended.
+fn tell_end(carried: &mut [Carried], p: &Snapshot, links: &mut Links<'_>) -> anyhow::Result<()> {
+    for c in carried.iter_mut().filter(|c| !c.told_end && p.host_of.contains_key(&c.robot)) {
+        links.send(p, c, Congestion::Block, wire::encode("to agent", &ToAgent::End)?)?;
+        c.told_end = true;
+        tracing::info!(robot = c.robot, "the run ended: told the robot's agent");
     }
     Ok(())
 }
@@ -208,79 +220,108 @@ fn log_changes(changes: &[Change]) {
     }
 }
 
+/// The commands' side: its node, the command publishers (opened when first needed) and
+/// what it dropped.
+struct CommandsIn {
+    node: Node<ipc::Service>,
+    names: Names,
+    carried: Vec<usize>,
+    publishers: BTreeMap<usize, iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>>,
+    ready: Option<iceoryx2::port::notifier::Notifier<ipc::Service>>,
+    dropped: Dropped,
+}
+
 /// Commands and heartbeats, Zenoh to iceoryx2 (its own thread and node).
 fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Presence>, stop: &AtomicBool) -> anyhow::Result<()> {
-    let node = bus::node(&options.run, "bridge-world-in").context("creating the iceoryx2 node")?;
-    let names = Names::new(&options.run);
-    let mut publishers: BTreeMap<usize, iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>> = BTreeMap::new();
-    let mut ready: Option<iceoryx2::port::notifier::Notifier<ipc::Service>> = None;
-    let mut dropped = Dropped::default();
+    let node = bus::node(&options.run, "bridge-world-in").with_context(|| format!("creating the iceoryx2 node bridge-world-in of run {}", options.run))?;
+    let mut me = CommandsIn { node, names: Names::new(&options.run), carried: options.robots.clone(), publishers: BTreeMap::new(), ready: None, dropped: Dropped::default() };
     let mut batch = Vec::new();
     while !stop.load(Ordering::Relaxed) && !bus::termination_requested() {
         inbox.take(RECONCILE, &mut batch);
-        // Here, not on the readings' thread: a host goes silent exactly when the link does.
-        log_changes(&presence.lock().expect("presence lock").expire(Instant::now()));
         let mut published = false;
+        let mut heard = Vec::new();
         for m in batch.drain(..) {
             match m {
-                Incoming::Alive(a) => {
-                    let changes = presence.lock().expect("presence lock").heard(&a, Instant::now());
-                    log_changes(&changes);
-                }
-                Incoming::Command(robot, bytes) => {
-                    if !options.robots.contains(&robot) {
-                        dropped.add("command_of_robot_not_carried", format!("robot {robot}"));
-                        continue;
-                    }
-                    let command = match wire::decode::<ToWorld>("to world", &bytes) {
-                        Ok(ToWorld::Command(b)) => wire::command(&b),
-                        Ok(ToWorld::Alive(_)) => {
-                            dropped.add("liveness_on_a_command_key", format!("robot {robot}"));
-                            continue;
-                        }
-                        Err(e) => Err(e),
-                    };
-                    let c = match command {
-                        Ok(c) if c.robot as usize == robot => c,
-                        Ok(c) => {
-                            dropped.add("command_naming_another_robot", format!("on robot {robot}'s key, naming robot {}", c.robot));
-                            continue;
-                        }
-                        Err(e) => {
-                            dropped.add("undecodable_command", e);
-                            continue;
-                        }
-                    };
-                    if !publishers.contains_key(&robot) {
-                        match open_commands(&node, &names, robot) {
-                            Ok(p) => {
-                                publishers.insert(robot, p);
-                            }
-                            Err(e) => {
-                                dropped.add("command_before_the_world", format!("robot {robot}: {e:#}"));
-                                continue;
-                            }
-                        }
-                    }
-                    publishers[&robot].send_copy(c).with_context(|| format!("publishing robot {robot}'s command"))?;
-                    published = true;
-                }
+                Incoming::Alive(key_host, bytes) => match wire::decode::<ToWorld>("host liveness", &bytes) {
+                    Ok(ToWorld::Alive(a)) if a.host == key_host => heard.push(a),
+                    Ok(ToWorld::Alive(a)) => me.dropped.add("liveness_under_another_host", format!("host {:?} on the key of host {key_host:?}", a.host)),
+                    Ok(_) => me.dropped.add("not_liveness_on_a_host_key", format!("host {key_host:?}")),
+                    Err(e) => me.dropped.add("undecodable_liveness", format!("host {key_host:?}: {e}")),
+                },
+                Incoming::Command(robot, bytes) => published |= me.forward(&robot, &bytes)?,
             }
         }
+        // The batch's heartbeats first, then the silences: a host heard in this batch is
+        // not lost meanwhile. Here, not on the readings' thread: a host goes silent exactly
+        // when its link does.
+        let changes = {
+            let mut p = presence.lock().expect("presence lock");
+            let now = Instant::now();
+            let mut c: Vec<Change> = heard.iter().flat_map(|a: &HostAlive| p.heard(a, now)).collect();
+            c.extend(p.expire(now));
+            c
+        };
+        log_changes(&changes);
         if published {
-            if ready.is_none() {
-                ready = bus::event_notifier(&node, &names.commands_ready(), Reach::Open).ok();
-            }
-            if let Some(r) = &ready {
-                r.notify_with_custom_event_id(EventId::new(event::DATA)).context("notifying the world")?;
-            }
+            me.notify()?;
         }
     }
-    dropped.log();
+    me.dropped.log();
     Ok(())
 }
 
-fn open_commands(node: &Node<ipc::Service>, names: &Names, robot: usize) -> anyhow::Result<iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>> {
-    let service = node.service_builder(&names.commands(robot)).publish_subscribe::<Command>().open().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    service.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))
+impl CommandsIn {
+    /// Publishes a command from the key of robot `robot`; whether it did.
+    fn forward(&mut self, robot: &str, bytes: &[u8]) -> anyhow::Result<bool> {
+        let Some(robot) = robot.parse::<usize>().ok().filter(|r| self.carried.contains(r)) else {
+            self.dropped.add("command_of_robot_not_carried", format!("key segment {robot:?}"));
+            return Ok(false);
+        };
+        let command = match wire::decode::<ToWorld>("to world", bytes) {
+            Ok(ToWorld::Command(b)) => wire::command(&b),
+            Ok(ToWorld::Alive(_)) => {
+                self.dropped.add("liveness_on_a_command_key", format!("robot {robot}"));
+                return Ok(false);
+            }
+            Err(e) => Err(e),
+        };
+        let c = match command {
+            Ok(c) if c.robot as usize == robot => c,
+            Ok(c) => {
+                self.dropped.add("command_naming_another_robot", format!("on robot {robot}'s key, naming robot {}", c.robot));
+                return Ok(false);
+            }
+            Err(e) => {
+                self.dropped.add("undecodable_command", format!("robot {robot}: {e}"));
+                return Ok(false);
+            }
+        };
+        if !self.publishers.contains_key(&robot) {
+            match bus::services::command_publisher(&self.node, &self.names.commands(robot)) {
+                Ok(p) => {
+                    self.publishers.insert(robot, p);
+                }
+                Err(e) => {
+                    self.dropped.add("command_before_the_world", format!("robot {robot}: {e}"));
+                    return Ok(false);
+                }
+            }
+        }
+        self.publishers[&robot].send_copy(c).map_err(ipc_error).with_context(|| format!("publishing on {}", self.names.commands(robot)))?;
+        Ok(true)
+    }
+
+    /// Wakes the world: commands are out.
+    fn notify(&mut self) -> anyhow::Result<()> {
+        if self.ready.is_none() {
+            match bus::event_notifier(&self.node, &self.names.commands_ready(), Reach::Open) {
+                Ok(n) => self.ready = Some(n),
+                Err(e) => self.dropped.add("notification_before_the_world", e),
+            }
+        }
+        if let Some(r) = &self.ready {
+            r.notify_with_custom_event_id(EventId::new(event::DATA)).map_err(ipc_error).with_context(|| format!("notifying {}", self.names.commands_ready()))?;
+        }
+        Ok(())
+    }
 }

@@ -260,13 +260,16 @@ pub fn ipc_domain() -> Result<Option<String>, BadDomain> {
 }
 
 /// File prefix of every iceoryx2 file of run `run` in IPC domain `domain` (its
-/// [`run_config`]). The domain follows a '.', which no run name has: run `a`'s files are
-/// never mistaken for those of run `a_b` or of another domain.
+/// [`run_config`]). Run name and domain each end with a '.', which neither has, so the
+/// files of run `a` (of any domain) never start like those of run `a_b`, nor those of
+/// domain `b` like those of domain `b_c`.
 fn file_prefix(run: &str, domain: Option<&str>) -> String {
-    match domain {
-        Some(d) => format!("iox2_enclose_{run}.{d}_"),
-        None => format!("iox2_enclose_{run}_"),
-    }
+    format!("{}{}.", run_files(run), domain.unwrap_or(""))
+}
+
+/// What the names of every iceoryx2 file of run `run`, of every domain, start with.
+fn run_files(run: &str) -> String {
+    format!("iox2_enclose_{run}.")
 }
 
 /// Removes what iceoryx2 leaves in `/dev/shm` and `/tmp/iceoryx2` for run `run` once all
@@ -274,9 +277,8 @@ fn file_prefix(run: &str, domain: Option<&str>) -> String {
 /// nothing is ever left to clean up by hand: the files of every IPC domain of the run on
 /// this machine.
 pub fn remove_leftovers(run: &str) {
-    let prefixes = [file_prefix(run, None), format!("iox2_enclose_{run}.")];
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        remove_matching(std::path::Path::new(dir), &prefixes);
+        remove_matching(std::path::Path::new(dir), &[run_files(run)]);
     }
 }
 
@@ -315,7 +317,7 @@ pub fn remove_leftovers_if_last(run: &str) -> bool {
     let domain = ipc_domain().ok().flatten();
     let prefix = file_prefix(run, domain.as_deref());
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        remove_matching(std::path::Path::new(dir), &[prefix.clone()]);
+        remove_matching(std::path::Path::new(dir), std::slice::from_ref(&prefix));
     }
     true
 }
@@ -377,8 +379,12 @@ mod tests {
         assert!(check_domain("").is_err() && check_domain("a.b").is_err() && check_domain(&"d".repeat(33)).is_err());
         let (plain, b) = (file_prefix("a", None), file_prefix("a", Some("b")));
         assert_ne!(plain, b);
-        assert!(!b.starts_with(&plain), "domain b of run a is not run a's own files");
-        assert!(!file_prefix("a_b", None).starts_with(&b) && !b.starts_with(&file_prefix("a_b", None)));
+        assert!(!b.starts_with(&plain) && !plain.starts_with(&b), "domain b of run a is apart from run a's own files");
+        assert!(plain.starts_with(&run_files("a")) && b.starts_with(&run_files("a")), "the run's clean-up takes both");
+        for other in [file_prefix("a_b", None), file_prefix("a_b", Some("b")), file_prefix("ab", None)] {
+            assert!(!other.starts_with(&run_files("a")), "run a's clean-up leaves {other} alone");
+        }
+        assert!(!file_prefix("a", Some("b_c")).starts_with(&b), "domain b's clean-up leaves domain b_c alone");
         for p in [&plain, &b] {
             FileName::new(p.as_bytes()).expect("a valid iceoryx2 prefix");
         }

@@ -73,9 +73,42 @@ pub fn bytes_publisher(node: &Node<ipc::Service>, name: &ServiceName, max_len: u
         .map_err(|e| failed(name, "creating a publisher", e))
 }
 
-/// Publishes `bytes` on a [`bytes_publisher`].
-pub fn publish_bytes(p: &BytesPublisher, bytes: &[u8]) -> Result<(), Error> {
-    let sample = p.loan_slice_uninit(bytes.len()).map_err(|e| Error { service: "a bincode topic".into(), detail: format!("loaning {} bytes: {e:?}", bytes.len()) })?;
-    sample.write_from_slice(bytes).send().map_err(|e| Error { service: "a bincode topic".into(), detail: format!("sending: {e:?}") })?;
+/// Publishes `bytes` on a [`bytes_publisher`] of service `name`.
+pub fn publish_bytes(p: &BytesPublisher, name: &ServiceName, bytes: &[u8]) -> Result<(), Error> {
+    let sample = p.loan_slice_uninit(bytes.len()).map_err(|e| failed(name, &format!("loaning {} bytes", bytes.len()), e))?;
+    sample.write_from_slice(bytes).send().map_err(|e| failed(name, "sending", e))?;
     Ok(())
+}
+
+/// A subscriber to an existing bincode topic (a robot's brief, as a peer of the world).
+pub fn bytes_subscriber(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>, Error> {
+    node.service_builder(name)
+        .publish_subscribe::<[u8]>()
+        .open()
+        .map_err(|e| failed(name, "opening it", e))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| failed(name, "creating a subscriber", e))
+}
+
+/// A subscriber to robot `id`'s existing sensor service, as its agent has.
+pub fn reading_subscriber(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, SensorReading, ()>, Error> {
+    node.service_builder(name)
+        .publish_subscribe::<SensorReading>()
+        .open()
+        .map_err(|e| failed(name, "opening it", e))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| failed(name, "creating a subscriber", e))
+}
+
+/// A publisher on robot `id`'s existing command service, as its agent has.
+pub fn command_publisher(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>, Error> {
+    node.service_builder(name)
+        .publish_subscribe::<Command>()
+        .open()
+        .map_err(|e| failed(name, "opening it", e))?
+        .publisher_builder()
+        .create()
+        .map_err(|e| failed(name, "creating a publisher", e))
 }

@@ -10,12 +10,17 @@
 //! [[host]]
 //! name = "b"
 //! robots = [4, 5]
-//! exec = ["ssh", "robot-b"]            # the command prefix that runs a program there
-//! zenoh = "zenoh-agents.json5"
-//! # bins = "/opt/enclose/bin"          # where the binaries are there (default: as here)
-//! # run_dir = "/var/log/enclose"       # its logs there (default: this run's directory)
+//! exec = ["ssh", "-tt", "robot-b"]     # the command prefix that runs a program there
+//! zenoh = "zenoh-agents.json5"         # checked here, read there at the same path
+//! # bins = "/opt/enclose/bin"          # where the binaries are there, as given (default: as here)
+//! # run_dir = "/var/log/enclose"       # its logs there, as given (default: this run's directory)
 //! # ipc_domain = "b"                   # a host simulated on this machine: its own iceoryx2 files
 //! ```
+//!
+//! With ssh, `-tt` gives the remote program a terminal, so that when the launcher kills
+//! the local ssh (a kill of the chaos schedule, the end of the run) the remote program
+//! gets SIGHUP and ends too; the arguments after an ssh prefix are shell-quoted, as the
+//! remote shell reads them.
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -74,7 +79,8 @@ impl Hosts {
     pub fn load(path: &Path, robots: usize) -> Result<Hosts, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
         let file: File = toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
-        let base = path.parent().unwrap_or(Path::new("."));
+        let base = path.canonicalize().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."));
+        let base = base.as_path();
         let here = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
         let bad = |m: String| format!("--hosts {}: {m}", path.display());
         let existing = |field: &str, p: PathBuf| {
@@ -99,7 +105,10 @@ impl Hosts {
             if h.robots.is_empty() {
                 return Err(bad(format!("{at}: robots = []: list the robots whose agents run there")));
             }
-            for &r in &h.robots {
+            for (k, &r) in h.robots.iter().enumerate() {
+                if h.robots[..k].contains(&r) {
+                    return Err(bad(format!("{at}: robot {r} is listed twice")));
+                }
                 if r == 0 || r > robots {
                     return Err(bad(format!("{at}: robot {r} is not in the scenario (robots 1 to {robots})")));
                 }
@@ -139,6 +148,21 @@ impl Hosts {
     }
 }
 
+/// Whether a command prefix goes through a remote shell (ssh), which joins the
+/// arguments into one line: they are then quoted.
+pub fn through_a_shell(exec: &[String]) -> bool {
+    exec.first().and_then(|p| Path::new(p).file_name()).is_some_and(|n| n == "ssh")
+}
+
+/// `arg` quoted for a POSIX shell.
+pub fn shell_quote(arg: &str) -> String {
+    if !arg.is_empty() && arg.chars().all(|c| c.is_ascii_alphanumeric() || "/._-=,:@".contains(c)) {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', "'\\''"))
+    }
+}
+
 /// A robot list as `enclose-bridge --robots` takes it.
 pub fn robot_list(robots: &[usize]) -> String {
     robots.iter().map(usize::to_string).collect::<Vec<_>>().join(",")
@@ -164,7 +188,17 @@ mod tests {
         assert_eq!(h.hosts[0].robots, vec![4, 5]);
         assert_eq!((h.of_robot(4), h.of_robot(1)), (Some(0), None));
         assert_eq!(h.remote_robots(), vec![4, 5]);
-        assert!(h.world_zenoh.is_absolute() || h.world_zenoh.exists());
+        assert!(h.world_zenoh.is_absolute(), "resolved from the file's folder");
+    }
+
+    #[test]
+    fn arguments_through_ssh_are_quoted_for_its_shell() {
+        let ssh = |p: &str| through_a_shell(&[p.to_string(), "host".into()]);
+        assert!(ssh("ssh") && ssh("/usr/bin/ssh") && !ssh("ip") && !through_a_shell(&[]));
+        assert_eq!(shell_quote("/opt/enclose/bin/enclose-agent"), "/opt/enclose/bin/enclose-agent");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
+        assert_eq!(shell_quote(""), "''");
     }
 
     #[test]
@@ -172,6 +206,7 @@ mod tests {
         let cases = [
             (GOOD.replace("[5, 4]", "[6]"), "robot 6 is not in the scenario (robots 1 to 5)"),
             (GOOD.replace("[5, 4]", "[]"), "robots = []"),
+            (GOOD.replace("[5, 4]", "[4, 4]"), "robot 4 is listed twice"),
             (format!("{GOOD}[[host]]\nname = \"c\"\nrobots = [4]\nexec = [\"x\"]\nzenoh = \"z.json5\"\n"), "robot 4 is on host \"b\" too"),
             (GOOD.replace("name = \"b\"", "name = \"b/c\""), "host name \"b/c\""),
             (GOOD.replace("exec = [\"ip\", \"netns\", \"exec\", \"b\"]\n", ""), "give it an exec prefix"),

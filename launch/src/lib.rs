@@ -102,6 +102,7 @@ impl Setup {
         let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S").to_string();
         let run = args.run.clone().unwrap_or_else(|| format!("enclose-{stamp}-{}", std::process::id()));
         enclose_bus::check_run_name(&run).map_err(|e| bad(e.to_string()))?;
+        enclose_bus::ipc_domain().map_err(|e| bad(e.to_string()))?;
         let out = args.out.clone().unwrap_or_else(|| args.runs.join(format!("{stamp}-{run}")));
         std::fs::create_dir_all(out.join("logs")).with_context(|| format!("creating {}", out.display()))?;
         let out = out.canonicalize().with_context(|| format!("resolving {}", out.display()))?;

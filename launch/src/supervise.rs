@@ -42,6 +42,31 @@ struct WorldProc {
     from_world: Option<Receiver<String>>,
 }
 
+/// A command being put together: after an ssh prefix its arguments are shell-quoted.
+struct Launch {
+    cmd: Command,
+    quote: bool,
+}
+
+impl Launch {
+    fn arg(&mut self, a: impl AsRef<std::ffi::OsStr>) -> &mut Self {
+        let a = a.as_ref();
+        if self.quote {
+            self.cmd.arg(crate::hosts::shell_quote(&a.to_string_lossy()));
+        } else {
+            self.cmd.arg(a);
+        }
+        self
+    }
+
+    fn args<I: IntoIterator<Item = S>, S: AsRef<std::ffi::OsStr>>(&mut self, args: I) -> &mut Self {
+        for a in args {
+            self.arg(a);
+        }
+        self
+    }
+}
+
 /// The run in progress.
 pub struct Supervisor<'a> {
     setup: &'a Setup,
@@ -121,38 +146,38 @@ impl<'a> Supervisor<'a> {
         }
     }
 
-    /// A command that runs binary `program` with `args` on host `host` of `--hosts`
-    /// (through its exec prefix, in its IPC domain), or here; never with the truth key.
-    fn command_on(&self, host: Option<usize>, program: &str) -> Command {
+    /// A command that runs binary `program` on host `host` of `--hosts` (through its
+    /// exec prefix, in its IPC domain), or here; never with the truth key. The caller adds
+    /// the program's arguments with [`Launch::arg`].
+    fn command_on(&self, host: Option<usize>, program: &str) -> Launch {
         let s = self.setup;
         let Some(h) = host.and_then(|k| s.hosts.as_ref().map(|hs| &hs.hosts[k])) else {
             let mut cmd = Command::new(s.bins.join(program));
             cmd.env_remove(TRUTH_KEY_VAR);
-            return cmd;
+            return Launch { cmd, quote: false };
         };
         let path = h.bins.as_deref().unwrap_or(&s.bins).join(program);
-        let mut cmd = match h.exec.split_first() {
+        let (mut cmd, quote) = match h.exec.split_first() {
             Some((first, rest)) => {
                 let mut c = Command::new(first);
                 c.args(rest);
-                // Through env, so that the domain also crosses a prefix that does not
-                // pass the environment on (ssh).
-                if let Some(d) = &h.ipc_domain {
-                    c.arg("env").arg(format!("{IPC_DOMAIN_VAR}={d}"));
-                }
-                c.arg(path);
-                c
+                (c, crate::hosts::through_a_shell(&h.exec))
             }
-            None => {
-                let mut c = Command::new(path);
-                if let Some(d) = &h.ipc_domain {
-                    c.env(IPC_DOMAIN_VAR, d);
-                }
-                c
-            }
+            None => (Command::new(&path), false),
         };
         cmd.env_remove(TRUTH_KEY_VAR);
-        cmd
+        let mut launch = Launch { cmd, quote };
+        if !h.exec.is_empty() {
+            // Through env, so that the domain also crosses a prefix that does not pass the
+            // environment on (ssh).
+            if let Some(d) = &h.ipc_domain {
+                launch.arg("env").arg(format!("{IPC_DOMAIN_VAR}={d}"));
+            }
+            launch.arg(path);
+        } else if let Some(d) = &h.ipc_domain {
+            launch.cmd.env(IPC_DOMAIN_VAR, d);
+        }
+        launch
     }
 
     /// The run directory of host `host` (its logs), or this run's.
@@ -190,32 +215,36 @@ impl<'a> Supervisor<'a> {
             }
             Proc::Agent(i) => {
                 let host = self.host_of(i);
-                let mut cmd = self.command_on(host, "enclose-agent");
-                cmd.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(self.run_dir_on(host));
+                let mut launch = self.command_on(host, "enclose-agent");
+                launch.args(["--robot", &i.to_string(), "--run", &s.run, "--run-dir"]).arg(self.run_dir_on(host));
                 if s.args.no_timing {
-                    cmd.arg("--no-timing");
+                    launch.arg("--no-timing");
                 }
+                let cmd = &mut launch.cmd;
                 cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&format!("agent-{i}")));
-                self.agents[i - 1] = Child::spawn(&mut cmd)?;
+                self.agents[i - 1] = Child::spawn(cmd)?;
             }
             Proc::Bridge(k) => {
                 let Some(hosts) = s.hosts.as_ref() else { return Ok(()) };
                 let host = k.checked_sub(1);
-                let mut cmd = self.command_on(host, "enclose-bridge");
-                cmd.args(["--run", &s.run]);
-                match host.map(|h| &hosts.hosts[h]) {
+                let mut launch = self.command_on(host, "enclose-bridge");
+                launch.args(["--run", &s.run]);
+                let log = match host.map(|h| &hosts.hosts[h]) {
                     None => {
-                        cmd.args(["--side", "world", "--robots", &crate::hosts::robot_list(&hosts.remote_robots())]);
-                        cmd.arg("--zenoh-config").arg(&hosts.world_zenoh);
+                        launch.args(["--side", "world", "--robots", &crate::hosts::robot_list(&hosts.remote_robots())]);
+                        launch.arg("--zenoh-config").arg(&hosts.world_zenoh);
+                        "bridge-world".to_string()
                     }
                     Some(h) => {
-                        cmd.args(["--side", "agents", "--host", &h.name, "--robots", &crate::hosts::robot_list(&h.robots)]);
-                        cmd.arg("--zenoh-config").arg(&h.zenoh);
+                        launch.args(["--side", "agents", "--host", &h.name, "--robots", &crate::hosts::robot_list(&h.robots)]);
+                        launch.arg("--zenoh-config").arg(&h.zenoh);
+                        format!("bridge-{}", h.name)
                     }
-                }
-                cmd.arg("--run-dir").arg(self.run_dir_on(host));
-                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&p.to_string()));
-                self.bridges[k] = Child::spawn(&mut cmd)?;
+                };
+                launch.arg("--run-dir").arg(self.run_dir_on(host));
+                let cmd = &mut launch.cmd;
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&log));
+                self.bridges[k] = Child::spawn(cmd)?;
             }
             Proc::World => {
                 let resume = s.out.join("world-snapshot.bin").exists() && self.world.child.status().is_some();

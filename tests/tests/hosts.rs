@@ -169,17 +169,32 @@ fn kill(pids: &[String]) {
     assert!(Command::new("kill").arg("-KILL").args(pids).status().unwrap().success());
 }
 
-#[test]
-fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
+/// How a fault run ends.
+enum End {
+    /// At its end, having checked this many frames.
+    OnItsOwn { frames: u64 },
+    /// By SIGTERM to the launcher, once the world has stepped this many steps more after
+    /// the last rejoin (the remote robots back in the lockstep).
+    Interrupted { steps_after: u64 },
+}
+
+/// The world's steps so far, from its status file.
+fn status_step(dir: &Path) -> u64 {
+    std::fs::read_to_string(dir.join("status")).ok().and_then(|t| t.split_whitespace().next().and_then(|s| s.parse().ok())).unwrap_or(0)
+}
+
+/// A killed bridge (restarted by the launcher), the link down for 2 s and every agent of
+/// the host killed at once, one after the other in a run of `clock`; each survived and
+/// reported. Returns the run's summary.
+fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
     let _one = one_at_a_time();
     let hosts = two_hosts();
     let dir = tempfile::tempdir().unwrap();
     let file = hosts_file(dir.path(), &hosts);
     let out_dir = dir.path().join("faults");
     let run = unique_run("hosts-faults");
-    // Real time: an outage lasts as long in the run as on the wall clock (in lockstep the
-    // world runs on without the absent robots, as fast as it can).
-    let args = ["--clock", "realtime", "--law", "sampled", "--control-period", "0.01", "--duration", "40", "--restart", "on-failure,backoff=0.5"];
+    let mut args = clock.to_vec();
+    args.extend(["--duration", duration, "--restart", "on-failure,backoff=0.5"]);
     let mut cmd = launcher_on(&hosts, &out_dir, &run, &args);
     cmd.arg("--hosts").arg(&file).stdout(Stdio::null()).stderr(Stdio::null());
     let mut launcher = Guarded::spawn(&mut cmd);
@@ -188,12 +203,20 @@ fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
         let log = bridge_log.clone();
         move || count(&log, "remote agent alive: standing in for it") >= k * REMOTE.len()
     };
+    // After each (re)join, 5 000 steps before the next fault, so that the agents answer
+    // again in between and each fault is an outage of its own.
+    let answering = || {
+        let from = status_step(&out_dir);
+        wait_for("the run going on", Duration::from_secs(30), || status_step(&out_dir) >= from + 5_000);
+    };
     wait_for("the remote agents joined", Duration::from_secs(30), joined(1));
+    answering();
 
     // 1. The bridge on the agents' host is killed; the launcher starts it again.
     kill(&pids(&format!("enclose-bridge --run {run} --side agents")));
     wait_for("the bridge's restart", Duration::from_secs(20), || count(&chaos, "\"restart\",\"process\":\"bridge-host-1\"") >= 1);
     wait_for("the remote agents back after the bridge's restart", Duration::from_secs(20), joined(2));
+    answering();
 
     // 2. The link is cut for 2 s (a pulled cable, on the world's side).
     hosts.set_link(false).unwrap();
@@ -201,16 +224,34 @@ fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
     std::thread::sleep(Duration::from_secs(2)); // the length of the cut, not a synchronisation
     hosts.set_link(true).unwrap();
     wait_for("the remote agents back after the cut", Duration::from_secs(30), joined(3));
+    answering();
 
     // 3. Every agent of the host is lost at once; the launcher starts them again.
     kill(&pids(&format!("enclose-agent --robot [345] --run {run} ")));
     wait_for("the agents' restarts", Duration::from_secs(20), || count(&chaos, "\"event\":\"restart\",\"process\":\"agent-") >= REMOTE.len());
     wait_for("the remote agents back after the host's loss", Duration::from_secs(30), joined(4));
 
-    let status = launcher.wait_for(Duration::from_secs(90)).expect("the run ends on its own");
-    assert!(matches!(status.code(), Some(0 | 1)), "the run ended with a verdict, not a failure: {status:?}");
-    let s = summary(&out_dir);
-    assert_eq!(s["frames_seen"], 400_001, "every step integrated and checked: no hang");
+    let s = match end {
+        End::OnItsOwn { frames } => {
+            let status = launcher.wait_for(Duration::from_secs(120)).expect("the run ends on its own");
+            assert!(matches!(status.code(), Some(0 | 1)), "the run ended with a verdict, not a failure: {status:?}");
+            let s = summary(&out_dir);
+            assert_eq!(s["frames_seen"], frames, "every step integrated and checked: no hang");
+            s
+        }
+        End::Interrupted { steps_after } => {
+            let from = status_step(&out_dir);
+            wait_for("the lockstep going on with the remote robots back", Duration::from_secs(60), || status_step(&out_dir) >= from + steps_after);
+            assert!(Command::new("kill").args(["-TERM", &launcher.pid().to_string()]).status().unwrap().success());
+            let status = launcher.wait_for(Duration::from_secs(30)).expect("the launcher stops on SIGTERM");
+            assert_eq!(status.code(), Some(130), "interrupted");
+            let s = summary(&out_dir);
+            // Frames 0 to steps - 1 at least (the interrupted world may not send its last).
+            let (seen, steps) = (s["frames_seen"].as_u64().unwrap(), s["steps"].as_u64().unwrap());
+            assert!(seen >= steps && s["unchecked_gaps"].as_array().is_some_and(|g| g.is_empty()), "every step done was checked: {seen} frames, {steps} steps");
+            s
+        }
+    };
     assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)), "no true collision");
     let faults = s["faults"].as_array().expect("faults");
     for r in REMOTE {
@@ -220,6 +261,22 @@ fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
     }
     assert!(faults.iter().all(|f| REMOTE.contains(&(f["robot"].as_u64().unwrap() as usize))), "the local robots were never out: {faults:?}");
     no_files_left(&run);
+    s
+}
+
+#[test]
+fn a_killed_bridge_a_cut_link_and_a_lost_host_are_survived_and_reported() {
+    // Real time: an outage lasts as long in the run as on the wall clock.
+    three_faults(&["--clock", "realtime", "--law", "sampled", "--control-period", "0.01"], "40", End::OnItsOwn { frames: 400_001 });
+}
+
+#[test]
+fn lockstep_across_hosts_survives_the_same_faults_without_a_hang() {
+    // Lockstep: the world runs on without the absent robots as fast as it can, so an
+    // outage is long in simulated time and the run's end is a SIGTERM once the lockstep
+    // has gone on with the remote robots back (10 000 steps, about 1 s across).
+    let s = three_faults(&["--control-period", "0.001"], "2000", End::Interrupted { steps_after: 10_000 });
+    assert!(s["steps"].as_u64().unwrap() > 10_000);
 }
 
 #[test]
@@ -248,4 +305,28 @@ fn bad_hosts_input_is_refused_naming_what_is_wrong() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--robots must list robot numbers from 1"), "{}", String::from_utf8_lossy(&out.stderr));
     let out = bridge(&["--side", "agents", "--robots", "4", "--zenoh-config", "/nonexistent/zenoh.json5"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--side agents needs --host NAME"));
+}
+
+#[test]
+fn a_second_bridge_for_a_host_or_one_beside_the_world_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let zenoh = dir.path().join("alone.json5");
+    // No endpoints, no scouting: a session that talks to no one.
+    std::fs::write(&zenoh, "{ mode: \"peer\", listen: { endpoints: [] }, scouting: { multicast: { enabled: false } } }").unwrap();
+    let run = unique_run("two-bridges");
+    let bridge = || {
+        let mut c = Command::new(bin("enclose-bridge"));
+        c.args(["--run", &run, "--side", "agents", "--host", "b", "--robots", "4,5", "--zenoh-config"]).arg(&zenoh).arg("--run-dir").arg(dir.path());
+        c.stdout(Stdio::null()).stderr(Stdio::piped());
+        c
+    };
+    let mut first = Guarded::spawn(&mut bridge());
+    let log = dir.path().join("logs/bridge-b.jsonl");
+    wait_for("the first bridge up", Duration::from_secs(20), || count(&log, "standing in for the world") >= 1);
+    let out = run_bounded(&mut bridge(), Duration::from_secs(30));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a second bridge for the host is refused");
+    assert!(err.contains("already have a publisher in this IPC domain") && err.contains("ENCLOSE_IPC_DOMAIN"), "{err}");
+    let _ = first.wait_for(Duration::ZERO);
+    enclose_tests::remove_run_leftovers(&run);
 }

@@ -181,6 +181,7 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
         anyhow::bail!("--snapshot-every must be a finite number of simulated seconds >= 0 (0: none), got {}", c.snapshot_every);
     }
     ipc::check_run_name(&c.run)?;
+    ipc::ipc_domain()?;
     if c.clock != Clock::Lockstep && (c.resume || c.gated) {
         anyhow::bail!("--clock {} cannot be combined with {}: a real-time world is never held or rewound", c.clock, if c.resume { "--resume" } else { "--gated" });
     }

@@ -59,6 +59,7 @@ pub struct IpcLink {
     /// The monitor's last checked step (history 1), for [`IpcLink::drain_monitor`].
     checked: iceoryx2::port::subscriber::Subscriber<ipc::Service, u64, ()>,
     report: Pub<[u8]>,
+    report_name: ServiceName,
     announcement: Pub<[u8]>,
     timeouts: Timeouts,
     frames_sent: u64,
@@ -71,8 +72,8 @@ pub struct IpcLink {
     polls: u64,
 }
 
-fn publish_bytes(p: &Pub<[u8]>, bytes: &[u8]) -> anyhow::Result<()> {
-    Ok(services::publish_bytes(p, bytes)?)
+fn publish_bytes(p: &Pub<[u8]>, name: &ServiceName, bytes: &[u8]) -> anyhow::Result<()> {
+    Ok(services::publish_bytes(p, name, bytes)?)
 }
 
 /// A bincode topic with history 1, readable by every agent and the monitor.
@@ -134,12 +135,12 @@ impl IpcLink {
         // Only now the briefs: an agent that has its brief opens its sensor, wake, commands
         // and commands-ready services at once, so every one of them must exist (robot 21
         // of 64 once found no commands service and gave up).
-        for (ports, b) in robots.iter().zip(briefs) {
-            publish_bytes(&ports.brief, &codec::encode("robot brief", b)?)?;
+        for (i, (ports, b)) in robots.iter().zip(briefs).enumerate() {
+            publish_bytes(&ports.brief, &names.brief(i + 1), &codec::encode("robot brief", b)?)?;
         }
         let report = bytes_service(&node, &truth.report(), 4096)?;
         let announce = bytes_service(&node, &truth.announcement(), 16 * 1024)?;
-        publish_bytes(&announce, &codec::encode("run announcement", announcement)?)?;
+        publish_bytes(&announce, &truth.announcement(), &codec::encode("run announcement", announcement)?)?;
         Ok(Self {
             node,
             robots,
@@ -150,6 +151,7 @@ impl IpcLink {
             monitor_progress,
             checked,
             report,
+            report_name: truth.report(),
             announcement: announce,
             timeouts,
             frames_sent: 0,
@@ -514,7 +516,7 @@ impl Link for IpcLink {
     }
 
     fn finish(&mut self, report: &RunReport) -> anyhow::Result<()> {
-        publish_bytes(&self.report, &codec::encode("run report", report)?)?;
+        publish_bytes(&self.report, &self.report_name, &codec::encode("run report", report)?)?;
         self.frames_ready.notify_with_custom_event_id(EventId::new(event::END))?;
         for r in &self.robots {
             r.wake.notify_with_custom_event_id(EventId::new(event::END))?;
