@@ -21,6 +21,7 @@ while [ $# -gt 0 ]; do
     *) echo "bench_hosts.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
+[[ "$remote" =~ ^[1-5](-[1-5])?$ ]] || { echo "bench_hosts.sh: --remote takes a robot of 1-5 or a range such as 3-5, got '$remote'" >&2; exit 2; }
 [ "$(id -u)" = 0 ] || { echo "bench_hosts.sh: needs root (it makes network namespaces)" >&2; exit 2; }
 command -v ip > /dev/null || { echo "bench_hosts.sh: needs iproute2's ip" >&2; exit 2; }
 . "$repo/scripts/lib/prelude.sh" bench-hosts
