@@ -35,6 +35,10 @@ const TICK: Duration = Duration::from_millis(10);
 /// plots have a 60 s limit of their own).
 const MONITOR_FINISH: Duration = Duration::from_secs(90);
 
+/// How long a host of agents' bridge may take to end on its own after the run (it waits
+/// 2 s for its agents to be gone).
+const HOST_BRIDGE_FINISH: Duration = Duration::from_secs(5);
+
 /// The world process with its gate pipe.
 struct WorldProc {
     child: Child,
@@ -446,6 +450,11 @@ impl<'a> Supervisor<'a> {
         };
         for a in &mut self.agents {
             a.wait_for(Duration::from_secs(5));
+        }
+        // A host of agents' bridge ends on its own 2 s after its agents (and removes its
+        // domain's iceoryx2 files there, as no launcher does): let it.
+        for b in self.bridges.iter_mut().skip(1) {
+            b.wait_for(HOST_BRIDGE_FINISH);
         }
         self.stop_all(Duration::from_secs(2));
         monitor

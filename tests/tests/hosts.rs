@@ -129,7 +129,10 @@ fn agents_on_another_host_give_the_one_host_fingerprint() {
         let log = std::fs::read_to_string(split.join(format!("logs/agent-{r}.jsonl"))).unwrap();
         assert!(log.contains("agent joined the run") && log.contains("run ended"), "robot {r}'s agent joined and heard the end");
     }
-    assert!(std::fs::read_to_string(split.join("logs/bridge-b.jsonl")).unwrap().contains("standing in for the world"));
+    let host_bridge = std::fs::read_to_string(split.join("logs/bridge-b.jsonl")).unwrap();
+    assert!(host_bridge.contains("standing in for the world"));
+    assert!(host_bridge.contains("the run has ended and its agents here are gone"), "the host's bridge ended on its own");
+    assert!(host_bridge.contains("its iceoryx2 files removed"), "and, the last of the run there, removed its domain's files");
     // A reading a remote robot a control step crossed the link (and more besides).
     let sent = hosts.packets_sent_a() - sent_before;
     assert!(sent >= 3 * 10_000, "{sent} packets on the link for 30 000 readings");
