@@ -33,7 +33,6 @@ enum Incoming {
 /// Standing in for one remote agent: its subscription to the robot's readings.
 struct Tap {
     sensor: iceoryx2::port::subscriber::Subscriber<ipc::Service, SensorReading, ()>,
-    wake: iceoryx2::port::listener::Listener<ipc::Service>,
 }
 
 /// A carried robot on this side.
@@ -41,6 +40,9 @@ struct Carried {
     robot: usize,
     key: String,
     tap: Option<Tap>,
+    /// The robot's wake-ups, held whether or not its agent is there (a listener does not
+    /// count as an agent): the run's end is heard even with every remote agent away.
+    wake: Option<iceoryx2::port::listener::Listener<ipc::Service>>,
     brief: Option<iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>>,
     latest_brief: Option<Vec<u8>>,
     /// Why the last attempt to stand in for the agent failed (logged when it changes).
@@ -76,7 +78,7 @@ fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presen
     let mut carried: Vec<Carried> = options
         .robots
         .iter()
-        .map(|&robot| Carried { robot, key: keys.to_agent(robot), tap: None, brief: None, latest_brief: None, tap_error: None, told_end: false })
+        .map(|&robot| Carried { robot, key: keys.to_agent(robot), tap: None, wake: None, brief: None, latest_brief: None, tap_error: None, told_end: false })
         .collect();
     tracing::info!(robots = ?options.robots, "bridge on the world's host: carrying these robots' agents");
     let (mut next_reconcile, mut next_brief) = (Instant::now(), Instant::now());
@@ -107,7 +109,7 @@ fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presen
             }
         }
         let wait = next_reconcile.saturating_duration_since(Instant::now());
-        let listeners: Vec<&iceoryx2::port::listener::Listener<ipc::Service>> = carried.iter().filter_map(|c| c.tap.as_ref().map(|t| &t.wake)).collect();
+        let listeners: Vec<&iceoryx2::port::listener::Listener<ipc::Service>> = carried.iter().filter_map(|c| c.wake.as_ref()).collect();
         if listeners.is_empty() {
             bus::node_wait(&node, wait);
             continue;
@@ -170,6 +172,10 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, p: &Snapshot, carried: &m
         } else if !want && c.tap.take().is_some() {
             tracing::warn!(robot = c.robot, "remote agent gone (or its host lost): its subscription is dropped");
         }
+        if c.wake.is_none() {
+            // Until the world is up there is no wake-up service: tried again later.
+            c.wake = bus::event_listener(node, &names.robot_wake(c.robot), Reach::Open).ok();
+        }
         if p.host_of.contains_key(&c.robot) && c.brief.is_none() {
             // Until the world is up there is no brief to subscribe to: tried again later.
             c.brief = bus::services::bytes_subscriber(node, &names.brief(c.robot)).ok();
@@ -178,9 +184,7 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, p: &Snapshot, carried: &m
 }
 
 fn open_tap(node: &Node<ipc::Service>, names: &Names, robot: usize) -> anyhow::Result<Tap> {
-    let sensor = bus::services::reading_subscriber(node, &names.sensor(robot))?;
-    let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
-    Ok(Tap { sensor, wake })
+    Ok(Tap { sensor: bus::services::reading_subscriber(node, &names.sensor(robot))? })
 }
 
 /// Sends each hosted robot's brief when it is new, and every one again when `again`.

@@ -333,3 +333,30 @@ fn a_second_bridge_for_a_host_or_one_beside_the_world_is_refused() {
     let _ = first.wait_for(Duration::ZERO);
     enclose_tests::remove_run_leftovers(&run);
 }
+
+#[test]
+fn the_run_s_end_reaches_a_host_whose_agents_are_all_gone() {
+    // The world-side bridge hears the world's end on every carried robot's wake-ups, not
+    // only those of robots whose agents are there: a host that lost them all is told too,
+    // and its bridge ends on its own.
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    let out_dir = dir.path().join("gone");
+    let run = unique_run("hosts-gone");
+    let mut cmd = launcher_on(&hosts, &out_dir, &run, &["--duration", "2"]);
+    cmd.arg("--hosts").arg(&file).stdout(Stdio::null()).stderr(Stdio::null());
+    let mut launcher = Guarded::spawn(&mut cmd);
+    let bridge_log = out_dir.join("logs/bridge-world.jsonl");
+    wait_for("the remote agents joined", Duration::from_secs(30), || count(&bridge_log, "remote agent alive: standing in for it") >= REMOTE.len());
+    kill(&pids(&format!("enclose-agent --robot [345] --run {run} ")));
+    let status = launcher.wait_for(Duration::from_secs(120)).expect("the run ends on its own");
+    assert!(matches!(status.code(), Some(0 | 1)), "{status:?}");
+    let s = summary(&out_dir);
+    assert_eq!(s["frames_seen"], 20_001, "every step checked");
+    let host_bridge = std::fs::read_to_string(out_dir.join("logs/bridge-b.jsonl")).unwrap();
+    assert_eq!(host_bridge.matches("the run ended: told the agent").count(), REMOTE.len(), "each robot's end reached the host");
+    assert!(host_bridge.contains("the run has ended and its agents here are gone"), "the host's bridge ended on its own");
+    no_files_left(&run);
+}
