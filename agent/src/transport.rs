@@ -303,6 +303,8 @@ fn answer(controller: &mut Controller, reading: &SensorReading, now: f64, ports:
         sent_ns: enclose_common::logging::wall_ns(),
         v: out.v,
         omega: out.omega,
+        start_by: out.certificate.start_by,
+        valid_until: out.certificate.valid_until,
         diagnostics,
     })?;
     ports.ready.notify_with_custom_event_id(EventId::new(event::DATA))?;

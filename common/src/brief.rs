@@ -40,8 +40,9 @@ pub struct Gains {
 }
 
 /// The safety layer (`[safety]`): a proximity sensor on every robot and a filter that
-/// changes the law's command as little as possible so that no two discs touch over the
-/// hold (`../shared/SAFETY-NOTES.md`; [`crate::safety`]).
+/// changes the law's command as little as possible so that no two discs touch while the
+/// command may be in force, wherever the other discs may have gone meanwhile
+/// ([`crate::safety`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetySpec {
@@ -52,15 +53,22 @@ pub struct SafetySpec {
     pub proximity_range: f64,
     /// Safety distance (m) the filter keeps between two discs beyond contact.
     pub distance: f64,
-    /// Rate `gamma` in (0, 1] of the discrete-time barrier: over one hold a pair of discs
-    /// may close at most `gamma` of the gap left beyond the safety distance, each robot
-    /// taking half of it.
+    /// Rate `gamma` in (0, 1]: the share of the gap beyond the safety distance a robot
+    /// may close over one command's window against the worst the other disc may do.
     pub rate: f64,
+    /// `V` (m/s): the fastest any disc moves (robots' sensor points, obstacles, the
+    /// target). The filter plans against discs that may have moved this fast since they
+    /// were sensed; the world holds every robot's sensor point to it (a motor limit) and
+    /// validation refuses a target or obstacle faster than it.
+    pub speed_bound: f64,
+    /// The largest age (s) of a reading at the moment its command starts that the filter
+    /// is built for: an agent whose reading would be older brakes and says so.
+    pub max_age: f64,
 }
 
 impl Default for SafetySpec {
     fn default() -> Self {
-        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0 }
+        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0, speed_bound: 20.0, max_age: 0.015 }
     }
 }
 
@@ -173,6 +181,7 @@ impl RobotBrief {
             ("funnel.upper.limit", self.funnel.upper.limit),
             ("safety.proximity_range", self.safety.proximity_range),
             ("safety.rate", self.safety.rate),
+            ("safety.speed_bound", self.safety.speed_bound),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -186,6 +195,7 @@ impl RobotBrief {
             ("funnel.lower.rate", self.funnel.lower.rate),
             ("funnel.upper.rate", self.funnel.upper.rate),
             ("safety.distance", self.safety.distance),
+            ("safety.max_age", self.safety.max_age),
         ];
         for (name, v) in finite {
             if !v.is_finite() {
@@ -200,6 +210,9 @@ impl RobotBrief {
         }
         if !p.leader && !(p.angle_min < p.desired_angle && p.desired_angle < p.angle_max) {
             out.push(format!("alpha_lo {} < alpha_des {} < alpha_hi {} does not hold (13)", p.angle_min, p.desired_angle, p.angle_max));
+        }
+        if self.safety.max_age < 0.0 {
+            out.push(format!("safety.max_age {} must be >= 0", self.safety.max_age));
         }
         if self.safety.rate > 1.0 || self.safety.distance < 0.0 {
             out.push(format!("safety.rate {} must be in (0, 1] and safety.distance {} >= 0", self.safety.rate, self.safety.distance));

@@ -50,6 +50,8 @@ impl Link for InProcessLink {
                 sent_ns: 0,
                 v: o.v,
                 omega: o.omega,
+                start_by: o.certificate.start_by,
+                valid_until: o.certificate.valid_until,
                 diagnostics: o.diagnostics,
             });
         }

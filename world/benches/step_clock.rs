@@ -18,6 +18,8 @@ fn stamped_commands() -> Vec<Option<Command>> {
                 sent_ns: enclose_common::logging::wall_ns(),
                 v: 0.0,
                 omega: 0.0,
+                start_by: u64::MAX - 1,
+                valid_until: u64::MAX,
                 diagnostics: Default::default(),
             })
         })

@@ -2,9 +2,10 @@
 //! a control instant go onto the reading path; those that reach their agents at this
 //! step are delivered and answered at once (lockstep); each answer goes onto the command
 //! path; each robot takes the newest command that reached it and holds it (zero-order
-//! hold). A robot whose commands stop reaching it gets the world's fallback after
-//! [`WATCHDOG_PERIODS`] control periods (reason "deadline"); a robot whose agent did not
-//! answer gets it at once, as without faults.
+//! hold) until it expires (reason "expired"), refusing one that arrives later than it was
+//! certified to start ("late_command"); the watchdog of [`WATCHDOG_PERIODS`] control
+//! periods (reason "deadline") bounds a command whatever it states. A robot whose agent
+//! did not answer gets the fallback at once, as without faults.
 
 use crate::bookkeeping::Ledger;
 use crate::hops::Hop;
@@ -62,7 +63,14 @@ pub(crate) fn step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_
         if let Some(reason) = f.missing[i] {
             act.ledger.stop(robot, step, reason);
             act.applied[i] = (act.fallback)(act.last_valid[i], step);
-        } else if let Some(c) = arrived {
+        } else if let Some(c) = arrived.filter(|c| {
+            // Later than certified: refused, the robot keeps what it has until that expires.
+            let late = c.late_at(step);
+            if late {
+                act.ledger.drop_message("late_command");
+            }
+            !late
+        }) {
             act.ledger.resume(robot, step);
             let c = world.saturate(i + 1, c);
             act.last_valid[i] = Some((c.v, c.omega, step));
@@ -78,6 +86,10 @@ pub(crate) fn step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_
                     act.applied[i] = (act.fallback)(act.last_valid[i], step);
                 }
                 Applied::Awaiting => {}
+                Applied::Command(c) if c.expired_at(step) => {
+                    act.ledger.stop(robot, step, "expired");
+                    act.applied[i] = (act.fallback)(act.last_valid[i], step);
+                }
                 Applied::Command(_) if f.last_fresh[i].is_some_and(|s| step - s > watchdog) => {
                     act.ledger.stop(robot, step, "deadline");
                     act.applied[i] = (act.fallback)(act.last_valid[i], step);

@@ -219,6 +219,8 @@ mod tests {
             sent_ns: 0,
             v,
             omega: 0.0,
+            start_by: u64::MAX - 1,
+            valid_until: u64::MAX,
             diagnostics: Default::default(),
         };
         assert_eq!(lines.send_command(command(0, 1.0), 0), Some(10));

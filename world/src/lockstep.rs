@@ -329,11 +329,18 @@ fn run_loop(
             }
         } else if !(world.scenario().is_control_step(step) || step == first_step) {
             // Between control instants every robot keeps what it was given: its command,
-            // held, or its fallback (a hold that runs out turns into a stop).
+            // held until it expires, or its fallback (a hold that runs out turns into a stop).
             for (i, a) in applied.iter_mut().enumerate() {
-                if !matches!(a, Applied::Command(_)) {
-                    ledger.extend((i + 1) as u32, step);
-                    *a = fallback(last_valid[i], step);
+                match a {
+                    Applied::Command(c) if c.expired_at(step) => {
+                        ledger.stop((i + 1) as u32, step, "expired");
+                        *a = fallback(last_valid[i], step);
+                    }
+                    Applied::Command(_) => {}
+                    _ => {
+                        ledger.extend((i + 1) as u32, step);
+                        *a = fallback(last_valid[i], step);
+                    }
                 }
             }
         } else if control_step(world, link, &mut ControlIo { readings: &mut readings, expect: &mut expect, commands: &mut commands, extra: &mut extra, clock: &mut clock }, &mut ledger, step, trace_every)?
@@ -423,7 +430,7 @@ fn run_loop(
 mod tests {
     use super::*;
     use enclose_common::msg::PROTOCOL_VERSION;
-    use enclose_truth::scenario::paper_section4;
+    use enclose_truth::scenario::{paper_section4, Scenario};
     use crate::realtime::WATCHDOG_PERIODS;
     use std::collections::BTreeMap;
 
@@ -442,7 +449,7 @@ mod tests {
             for (i, slot) in out.iter_mut().enumerate() {
                 let (robot, k) = (i as u32 + 1, step as f64);
                 let v = 0.5 + 0.01 * k + 0.1 * robot as f64;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.2 - 0.01 * k, diagnostics: Default::default() });
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.2 - 0.01 * k, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
             }
             if let Some(c) = out[1].as_mut() {
                 (self.twist)(step, c);
@@ -466,7 +473,10 @@ mod tests {
     }
 
     fn run_with_fallback(twist: fn(u64, &mut Command), fallback: Fallback) -> (RunReport, Vec<Frame>) {
-        let mut s = paper_section4();
+        run_on(paper_section4(), twist, fallback)
+    }
+
+    fn run_on(mut s: Scenario, twist: fn(u64, &mut Command), fallback: Fallback) -> (RunReport, Vec<Frame>) {
         s.duration = 10.0 * s.step;
         let mut link = Scripted { twist, frames: vec![] };
         let mut world = World::new(s);
@@ -501,7 +511,7 @@ mod tests {
         fn collect_commands(&mut self, step: u64, _: &[Option<u64>], out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let robot = i as u32 + 1;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, diagnostics: Default::default() });
+                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
             }
             Ok(Flow::Continue)
         }
@@ -553,7 +563,7 @@ mod tests {
                 assert_eq!(r.sent_time, step as f64 * 1e-4, "stamped with the time it was handed over");
                 self.deliveries.push((r.robot, r.step, step));
                 let v = 0.01 * r.step as f64;
-                out[r.robot as usize - 1] = Some(Command { version: PROTOCOL_VERSION, robot: r.robot, step: r.step, sent_ns: 0, v, omega: 0.0, diagnostics: Default::default() });
+                out[r.robot as usize - 1] = Some(Command { version: PROTOCOL_VERSION, robot: r.robot, step: r.step, sent_ns: 0, v, omega: 0.0, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
             }
             Ok(Flow::Continue)
         }
@@ -632,12 +642,21 @@ mod tests {
 
     #[test]
     fn a_run_gone_wild_is_stopped_with_the_robot_step_and_quantity() {
+        // With the safety layer on, the world holds every sensor point to the speed bound.
         let (report, frames) = run_with(|step, c| if step == 5 { c.v = 3e12 });
+        assert!(report.aborted.is_none(), "{:?}", report.aborted);
+        let r = frames[5].robots[1];
+        let bound = paper_section4().safety.speed_bound;
+        assert!((r.v.hypot(paper_section4().sensor_offset * r.omega) - bound).abs() < 1e-9 * bound, "{r:?}");
+        // Without it, a wild command is stopped before it is integrated.
+        let mut unsafe_run = paper_section4();
+        unsafe_run.safety.enabled = false;
+        let (report, frames) = run_on(unsafe_run.clone(), |step, c| if step == 5 { c.v = 3e12 }, Fallback::Stop);
         let why = report.aborted.expect("aborted");
         assert!(why.contains("robot 2 at step 5") && why.contains("speed 3e12 m/s"), "{why}");
         assert_eq!(frames.len(), 6, "steps 0-5 recorded, nothing integrated after");
         assert_eq!(report.steps, 5);
-        let (report, _) = run_with(|_, c| c.v = 1e8);
+        let (report, _) = run_on(unsafe_run, |_, c| c.v = 1e8, Fallback::Stop);
         assert!(report.aborted.is_none(), "fast but not wild");
     }
 
@@ -686,7 +705,7 @@ mod tests {
                 let robot = i as u32 + 1;
                 let bad = robot == 2 && (7..=9).contains(&step);
                 let v = if bad { f64::NAN } else { 1.0 };
-                let c = Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.1 * robot as f64, diagnostics: Default::default() };
+                let c = Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.1 * robot as f64, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() };
                 *slot = Some(c);
                 if robot == 2 && step == 5 {
                     extra.push(Command { step: 4, ..c });

@@ -208,6 +208,11 @@ impl Loop<'_> {
             while self.robots[i].pending.front().is_some_and(|p| p.effective <= step) {
                 newest = self.robots[i].pending.pop_front();
             }
+            // Later than certified: refused, the robot keeps what it has until that expires.
+            if newest.is_some_and(|p| p.command.late_at(step)) {
+                self.ledger.drop_message("late_command");
+                newest = None;
+            }
             if let Some(p) = newest {
                 let sampled = self.published_at(p.command.step);
                 let a = &mut self.robots[i];
@@ -223,6 +228,9 @@ impl Loop<'_> {
                 let c = world.saturate(i + 1, p.command);
                 self.last_valid[i] = Some((c.v, c.omega, step));
                 self.applied[i] = Applied::Command(c);
+            } else if matches!(self.applied[i], Applied::Command(c) if c.expired_at(step)) {
+                self.ledger.stop(robot, step, "expired");
+                self.applied[i] = fallback(self.options.fallback, self.last_valid[i], step, self.dt);
             } else if self.robots[i].last_fresh.map_or(step > watchdog, |f| step - f > watchdog) {
                 // Past the watchdog since its last command, or since the start without any:
                 // a robot whose agent never answers is a missed deadline, not one at rest.

@@ -275,7 +275,10 @@ impl World {
     }
 
     /// Robot `id`'s command within its input limits (`max_speed`, `max_turn_rate`):
-    /// each input clamped, as the motor drivers do; unchanged, bit for bit, within them.
+    /// each input clamped, as the motor drivers do; and, with the safety layer on, its
+    /// sensor point's speed `sqrt(v^2 + d^2 omega^2)` within `[safety] speed_bound`
+    /// (both inputs scaled), which every other robot's filter relies on. Unchanged, bit
+    /// for bit, within them.
     pub fn saturate(&self, id: usize, mut c: Command) -> Command {
         let r = &self.scenario.robots[id - 1];
         if let Some(m) = r.max_speed {
@@ -283,6 +286,13 @@ impl World {
         }
         if let Some(m) = r.max_turn_rate {
             c.omega = c.omega.clamp(-m, m);
+        }
+        let safety = &self.scenario.safety;
+        let speed = (c.v * c.v + (self.scenario.sensor_offset * c.omega).powi(2)).sqrt();
+        if safety.enabled && speed > safety.speed_bound {
+            let scale = safety.speed_bound / speed;
+            c.v *= scale;
+            c.omega *= scale;
         }
         c
     }

@@ -10,14 +10,17 @@ use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
 use enclose_common::msg::agent_to_world::{status, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
+mod certify;
 mod odometry;
 mod predict;
 mod sampled;
 
+use certify::{AgePlanner, Plan};
+
 use odometry::Odometry;
 
 use enclose_common::brief::{Gains, Law, RobotBrief, RobotParams};
-use enclose_common::safety::{Action, FilterParams, SafetyLayer};
+use enclose_common::safety::{Action, Certificate, FilterParams, SafetyLayer};
 use enclose_common::Vec2;
 
 /// Largest magnitude of the saturated error used by the bounded fallback laws, in units
@@ -44,6 +47,8 @@ fn guard(u: f64, room_up: f64, room_down: f64, dt: f64) -> f64 {
 pub struct Output {
     pub v: f64,
     pub omega: f64,
+    /// The steps the command may start by and expires at.
+    pub certificate: Certificate,
     pub diagnostics: Diagnostics,
 }
 
@@ -61,6 +66,8 @@ pub struct Controller {
     funnel_reseeds: u64,
     /// The safety filter after the law (None: `[safety] enabled = false`).
     safety: Option<SafetyLayer>,
+    /// How old each reading will be when its command starts.
+    ages: AgePlanner,
     /// What the sampled-data law remembers from the last reading.
     memory: sampled::Memory,
 }
@@ -70,6 +77,9 @@ impl Controller {
     /// [`RobotBrief::problems`]).
     pub fn new(brief: &RobotBrief) -> Self {
         let g = brief.gains.clone();
+        let dt = brief.step / brief.period_steps.max(1) as f64;
+        let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock);
+        let target_radius = brief.params.rho_min - brief.params.radius;
         Self {
             params: brief.params,
             direction: brief.direction,
@@ -80,7 +90,8 @@ impl Controller {
             gains: g,
             odometry: Odometry::default(),
             funnel_reseeds: 0,
-            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief))),
+            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), target_radius, ages.longest())),
+            ages,
             memory: sampled::Memory::default(),
         }
     }
@@ -111,23 +122,19 @@ impl Controller {
     pub fn step_at(&mut self, reading: &SensorReading, now: f64) -> Output {
         let position = self.odometry.position_at(reading.time, self.offset);
         let effect = (now + (reading.sent_time - reading.time)).max(reading.time);
-        let (nominal, mut d, ahead) = match self.gains.law {
-            Law::Paper => {
-                let (nominal, d) = self.law(reading, position);
-                (nominal, d, None)
-            }
+        let (nominal, mut d) = match self.gains.law {
+            Law::Paper => self.law(reading, position),
             Law::Sampled => {
                 let est = self.estimate(reading, position, effect > reading.time);
                 let ahead = (effect > reading.time).then(|| self.ahead(reading, position, effect, est.as_ref()));
                 let sensed = ahead.as_ref().map_or(reading, |(r, _)| r);
-                let (nominal, d) = self.sampled(sensed, est.as_ref());
-                (nominal, d, ahead)
+                self.sampled(sensed, est.as_ref())
             }
         };
-        let (sensed, at) = ahead.as_ref().map_or((reading, position), |(r, p)| (r, *p));
-        let (v, omega) = self.protect(sensed, at, nominal, &mut d);
+        let plan = self.ages.plan(reading, now);
+        let (v, omega) = self.protect(reading, &plan, nominal, &mut d);
         self.odometry.record(position, reading.heading, reading.time, effect, v, omega);
-        Output { v, omega, diagnostics: d }
+        Output { v, omega, certificate: plan.certificate, diagnostics: d }
     }
 
     /// `reading` (the sensor point dead-reckoned at `position`) carried forward to `to`.
@@ -143,20 +150,31 @@ impl Controller {
         (predict::reading_ahead(reading, &lead), position + moved)
     }
 
-    /// The safety filter's verdict on the law's command, recorded in the diagnostics.
-    fn protect(&mut self, reading: &SensorReading, position: Vec2, nominal: (f64, f64), d: &mut Diagnostics) -> (f64, f64) {
+    /// The safety filter's verdict on the law's command for the reading as sensed (the
+    /// filter accounts for its age itself), recorded in the diagnostics; the command is
+    /// remembered as in force until it expires.
+    fn protect(&mut self, reading: &SensorReading, plan: &Plan, nominal: (f64, f64), d: &mut Diagnostics) -> (f64, f64) {
         let Some(layer) = self.safety.as_mut() else { return nominal };
-        let f = layer.apply(reading, position, nominal);
+        let f = if plan.stale {
+            let change = enclose_common::math::geometry::input_map(reading.heading, self.offset, nominal.0, nominal.1).norm();
+            enclose_common::safety::Filtered { v: 0.0, omega: 0.0, action: Action::Braked, change }
+        } else {
+            layer.apply(reading, plan.age, nominal)
+        };
         d.status |= match f.action {
             Action::Kept => 0,
             Action::Limited => status::SAFETY_LIMITED,
             Action::Avoided => status::SAFETY_AVOIDED,
             Action::Braked => status::SAFETY_BRAKED,
         };
+        if plan.stale {
+            d.status |= status::SAFETY_STALE;
+        }
         if reading.proximity_overflow != 0 {
             d.status |= status::PROXIMITY_OVERFLOW;
         }
         d.safety_change = f.change;
+        layer.sent(reading.step, plan.certificate, f.v, f.omega);
         (f.v, f.omega)
     }
 
@@ -402,7 +420,10 @@ mod tests {
 
     #[test]
     fn violated_distance_uses_bounded_fallback_never_the_barrier() {
-        let s = paper(1);
+        let mut s = paper(1);
+        // The law alone: the safety layer brakes a robot already inside the target's disc
+        // (no command is certified there).
+        s.safety.enabled = false;
         let mut c = Controller::new(&s);
         let out = c.step(&reading(1, 1.2, 0.2, 1.4)); // rho below rho_lo = 1.5
         assert_ne!(out.diagnostics.status & status::DISTANCE_OUTSIDE, 0);
@@ -492,19 +513,26 @@ mod tests {
     fn the_safety_filter_acts_on_a_disc_in_the_way_and_only_when_enabled() {
         let mut s = paper(5);
         s.step = 0.01;
+        // Other discs move at most 3 m/s: 0.03 m in a step; the leader's own 2.5 m/s is
+        // within that bound.
+        s.safety.speed_bound = 3.0;
         let r = reading(5, 5.0, 0.0, 1.0);
         let free = Controller::new(&s).step(&r);
         assert_eq!(free.diagnostics.status & status::SAFETY_CHANGED, 0);
         // A robot's disc just ahead of the leader's sensor point, in its direction of motion.
         let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, free.v, free.omega);
-        let ahead = pdot / pdot.norm() * 1.06;
+        let gap = 0.04;
+        let ahead = pdot / pdot.norm() * (1.0 + s.safety.distance + gap);
         let mut blocked = r;
         blocked.proximity[0] = SensedDisc { offset: ahead.into(), radius: 0.5 };
         blocked.proximity_count = 1;
         let out = Controller::new(&s).step(&blocked);
         assert_ne!(out.diagnostics.status & status::SAFETY_AVOIDED, 0, "{out:?}");
         let moved = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
-        assert!(moved.dot(&(ahead / 1.06)) * s.step <= 0.5 * 0.01 + 1e-12, "at most half the 0.01 m gap: {moved:?}");
+        let reach = s.safety.speed_bound * s.step;
+        let advance = moved.dot(&(ahead / ahead.norm())) * s.step;
+        assert!(advance <= gap - reach + 1e-12, "at most the gap less the disc's reach: {moved:?}");
+        assert!(advance > 0.0, "still moving on: {moved:?}");
         assert!(out.diagnostics.safety_change > 0.0);
         s.safety.enabled = false;
         let unfiltered = Controller::new(&s).step(&blocked);

@@ -35,8 +35,11 @@ pub mod status {
     /// The proximity reading held more discs than it can carry (see
     /// `SensorReading::proximity_overflow`).
     pub const PROXIMITY_OVERFLOW: u32 = 1 << 11;
+    /// The reading would be older than the filter is built for (`[safety] max_age`) when
+    /// its command starts: the agent braked.
+    pub const SAFETY_STALE: u32 = 1 << 12;
     /// Any bit by which the safety filter changed the command.
-    pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED;
+    pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED | SAFETY_STALE;
 }
 
 /// The agent's view of its own constraints at one step.
@@ -81,6 +84,12 @@ pub struct Command {
     pub v: f64,
     /// Angular velocity `omega_i` (rad/s).
     pub omega: f64,
+    /// The latest world step at which the command may take effect: the agent certified it
+    /// for a start no later (the world refuses it after, as late).
+    pub start_by: u64,
+    /// The world step at which the command expires: without a newer one by then, the
+    /// world brakes the robot (a motor driver's command timeout).
+    pub valid_until: u64,
     pub diagnostics: Diagnostics,
 }
 
@@ -88,6 +97,18 @@ impl Command {
     /// Whether both inputs are finite numbers (a NaN command never reaches the integrator).
     pub fn is_finite(&self) -> bool {
         self.v.is_finite() && self.omega.is_finite()
+    }
+
+    /// Whether the command, in force, has expired by world step `step`: the world then
+    /// brakes the robot (or applies the fallback the user asked for).
+    pub fn expired_at(&self, step: u64) -> bool {
+        step >= self.valid_until
+    }
+
+    /// Whether the command reaches its robot at world step `step` later than it was
+    /// certified to start: the world refuses it.
+    pub fn late_at(&self, step: u64) -> bool {
+        step > self.start_by
     }
 
     /// Why the world must refuse this command as robot `robot`'s answer to step `step`
@@ -101,6 +122,8 @@ impl Command {
             Some("non_finite_command")
         } else if self.step != step {
             Some("stale_step")
+        } else if !(self.step <= self.start_by && self.start_by < self.valid_until) {
+            Some("bad_certificate")
         } else {
             None
         }

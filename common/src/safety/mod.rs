@@ -1,19 +1,19 @@
 //! The safety layer every agent runs after the paper's law: from its proximity sensor
-//! only, the smallest change of the command that keeps its disc clear of every other disc
-//! over the hold ([`filter`]), with the motion of each disc estimated from successive
-//! readings ([`tracker`]). `../shared/SAFETY-NOTES.md` has the background.
+//! and its target sensor only, the smallest change of the command that keeps its disc
+//! clear of every other disc wherever that disc may have gone since it was sensed, over
+//! the whole time the command may be in force ([`filter`]). Each command states that
+//! time ([`Certificate`]): the world refuses it later than its latest start and brakes
+//! the robot when it expires.
 
 pub mod filter;
 pub mod qp;
-pub mod tracker;
 
-pub use filter::{Action, FilterParams, Filtered, Neighbour};
+pub use filter::{Action, FilterParams, Filtered, Neighbour, Sight, Window};
 
 use crate::brief::RobotBrief;
 use crate::msg::world_to_agent::SensorReading;
 use crate::Vec2;
 use qp::HalfPlane;
-use tracker::DiscTracker;
 
 impl FilterParams {
     /// The filter of the robot `brief` describes.
@@ -28,42 +28,107 @@ impl FilterParams {
             offset: brief.sensor_offset,
             max_speed: p.max_speed,
             max_turn_rate: p.max_turn_rate,
+            speed_bound: s.speed_bound,
         }
     }
 }
 
-/// One robot's safety layer: its filter, the discs it tracks and its scratch space.
+/// The world steps over which a command answering a reading of step `k` may act: it
+/// must start by `start_by` and expires at `valid_until` (the world brakes the robot
+/// then, unless a newer command came).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Certificate {
+    pub start_by: u64,
+    pub valid_until: u64,
+}
+
+/// A command sent and the step it expires at: what may still be in force.
+#[derive(Debug, Clone, Copy)]
+struct Sent {
+    until: u64,
+    speed: f64,
+    turn: f64,
+}
+
+/// Commands remembered as possibly in force (the newest; older ones have expired long
+/// before under any age the filter accepts).
+const SENT_KEPT: usize = 64;
+
+/// One robot's safety layer: its filter, the commands it sent that may still be in
+/// force, and its scratch space.
 #[derive(Debug, Clone)]
 pub struct SafetyLayer {
     params: FilterParams,
-    tracker: DiscTracker,
+    /// Radius of the target's disc `r_0 = rho_lo - r_i` (m).
+    target_radius: f64,
+    sent: std::collections::VecDeque<Sent>,
+    /// The longest a command may be in force, in world steps (the largest age accepted
+    /// plus the hold).
+    longest: u64,
+    /// From which reading step on every command that may be in force is one of `sent`:
+    /// after a start a robot may still run on a predecessor's command (a restarted agent)
+    /// until that expires. None before the first command.
+    known_from: Option<u64>,
     neighbours: Vec<Neighbour>,
     planes: Vec<HalfPlane>,
 }
 
 impl SafetyLayer {
-    pub fn new(params: FilterParams) -> Self {
-        Self { params, tracker: DiscTracker::default(), neighbours: Vec::new(), planes: Vec::new() }
+    /// The layer of a robot whose commands stay in force at most `longest` world steps.
+    pub fn new(params: FilterParams, target_radius: f64, longest: u64) -> Self {
+        Self { params, target_radius, sent: Default::default(), longest, known_from: None, neighbours: Vec::new(), planes: Vec::new() }
     }
 
-    /// Forgets the tracked discs (a fresh start).
-    pub fn reset(&mut self) {
-        self.tracker.reset();
+    pub fn params(&self) -> &FilterParams {
+        &self.params
     }
 
-    /// Filters the law's command `nominal = (v, omega)` for `reading`, with the robot's
-    /// dead-reckoned sensor point at `own` (odometry frame, m).
-    pub fn apply(&mut self, reading: &SensorReading, own: Vec2, nominal: (f64, f64)) -> Filtered {
-        let discs = reading.proximity_discs();
-        self.tracker.update(reading.time, own, discs, self.params.hold, &mut self.neighbours);
+    /// What may be in force between the reading of step `step` and the latest start
+    /// `age` (s) later: the commands sent that have not expired by then, or, before the
+    /// layer knows its own commands, anything within the speed bound.
+    fn window(&self, step: u64, age: f64) -> Window {
+        if age <= 0.0 {
+            return Window::NOW;
+        }
+        if self.known_from.is_none_or(|k| step < k) {
+            return Window { age, inflight_speed: self.params.speed_bound, inflight_turn: 2.0 };
+        }
+        let live = self.sent.iter().filter(|s| s.until > step);
+        let (speed, turn) = live.fold((0.0, 0.0), |(s, t): (f64, f64), c| (s.max(c.speed), t.max(c.turn)));
+        Window { age, inflight_speed: speed, inflight_turn: (turn * age).min(2.0) }
+    }
+
+    /// Filters the law's command `nominal = (v, omega)` for `reading`, for a command that
+    /// may start up to `age` s after the reading was sampled.
+    pub fn apply(&mut self, reading: &SensorReading, age: f64, nominal: (f64, f64)) -> Filtered {
+        self.neighbours.clear();
+        self.neighbours.extend(reading.proximity_discs().iter().map(|d| Neighbour { offset: Vec2::from(d.offset), radius: d.radius }));
+        if let Some(to_target) = reading.target_vector() {
+            let clearance = to_target.norm() - self.params.radius - self.target_radius;
+            if clearance <= self.params.range {
+                self.neighbours.push(Neighbour { offset: to_target, radius: self.target_radius });
+            }
+        }
         // With more discs in range than the reading holds, the nearest are given: nothing
         // unseen lies nearer than the farthest of them.
         let horizon = if reading.proximity_overflow != 0 {
-            let gap = |n: &Neighbour| n.offset.norm() - self.params.radius - n.radius;
-            self.neighbours.iter().map(gap).fold(0.0, f64::max)
+            let gap = |d: &crate::msg::world_to_agent::SensedDisc| Vec2::from(d.offset).norm() - self.params.radius - d.radius;
+            reading.proximity_discs().iter().map(gap).fold(0.0, f64::max)
         } else {
             self.params.range
         };
-        filter::filter(&self.params, reading.heading, nominal, &self.neighbours, horizon, &mut self.planes)
+        let sight = Sight { heading: reading.heading, discs: &self.neighbours, horizon, window: self.window(reading.step, age) };
+        filter::filter(&self.params, &sight, nominal, &mut self.planes)
+    }
+
+    /// Records the command `(v, omega)` answering the reading of step `step`, sent under
+    /// `certificate`: in force at most until it expires.
+    pub fn sent(&mut self, step: u64, certificate: Certificate, v: f64, omega: f64) {
+        self.known_from.get_or_insert(step + self.longest);
+        if self.sent.len() == SENT_KEPT {
+            self.sent.pop_front();
+        }
+        let speed = (v * v + (self.params.offset * omega).powi(2)).sqrt();
+        self.sent.push_back(Sent { until: certificate.valid_until, speed, turn: omega.abs() });
     }
 }

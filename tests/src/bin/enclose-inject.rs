@@ -161,6 +161,8 @@ fn main() -> anyhow::Result<()> {
                 sent_ns: 0,
                 v: 0.1,
                 omega: 0.0,
+                start_by: r.step,
+                valid_until: r.step + 1,
                 diagnostics: Diagnostics::default(),
             };
             for bad in [
