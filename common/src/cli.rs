@@ -14,6 +14,14 @@ pub fn seconds(s: &str) -> Result<f64, String> {
     }
 }
 
+/// A clap value parser for a speed (m/s): a finite number > 0.
+pub fn speed(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("'{s}' is not a speed: a finite number of m/s > 0")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

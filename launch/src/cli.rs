@@ -29,6 +29,14 @@ pub struct Args {
     /// Override the scenario's control law: paper ((26)/(27) as printed) or sampled.
     #[arg(long, value_name = "LAW", value_parser = enclose_world::app::parse_law)]
     pub law: Option<enclose_common::brief::Law>,
+    /// Override `[safety] speed_bound`: the fastest any disc moves (m/s), which the safety
+    /// filter plans against and the world holds every robot's sensor point to.
+    #[arg(long, value_name = "M/S", value_parser = enclose_common::cli::speed)]
+    pub speed_bound: Option<f64>,
+    /// Override `[safety] max_age`: the oldest a reading may be when its command starts
+    /// (seconds) that the safety filter is built for; an older one makes the agent brake.
+    #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
+    pub max_age: Option<f64>,
     /// The run directory (default: runs/<time>-<run> under --runs).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,

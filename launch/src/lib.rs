@@ -68,6 +68,8 @@ impl Setup {
             duration: args.duration,
             control_period: args.control_period,
             law: args.law,
+            speed_bound: args.speed_bound,
+            max_age: args.max_age,
         };
         let scenario = load_scenario(&choice).map_err(|e| bad(e.to_string()))?;
         if !args.in_process {

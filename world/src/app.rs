@@ -30,6 +30,9 @@ pub struct ScenarioChoice {
     pub control_period: Option<f64>,
     /// Overrides the scenario's control law (`[gains] law`).
     pub law: Option<Law>,
+    /// Overrides `[safety] speed_bound` (m/s) and `[safety] max_age` (s).
+    pub speed_bound: Option<f64>,
+    pub max_age: Option<f64>,
 }
 
 /// The law a command line names: "paper" or "sampled".
@@ -44,7 +47,13 @@ pub fn parse_law(s: &str) -> Result<Law, String> {
 impl ScenarioChoice {
     /// Whether anything was chosen (otherwise a resume takes the snapshot's scenario).
     pub fn given(&self) -> bool {
-        self.file.is_some() || self.robots.is_some() || self.duration.is_some() || self.control_period.is_some() || self.law.is_some()
+        self.file.is_some()
+            || self.robots.is_some()
+            || self.duration.is_some()
+            || self.control_period.is_some()
+            || self.law.is_some()
+            || self.speed_bound.is_some()
+            || self.max_age.is_some()
     }
 }
 
@@ -64,6 +73,12 @@ pub fn load_scenario(choice: &ScenarioChoice) -> Result<Scenario, ScenarioError>
     }
     if let Some(law) = choice.law {
         s.gains.law = law;
+    }
+    if let Some(v) = choice.speed_bound {
+        s.safety.speed_bound = v;
+    }
+    if let Some(a) = choice.max_age {
+        s.safety.max_age = a;
     }
     s.validate().map_err(|violations| ScenarioError::Invalid { path: origin, violations })?;
     Ok(s)

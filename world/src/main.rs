@@ -105,6 +105,7 @@ impl Args {
                 duration: self.duration,
                 control_period: self.control_period,
                 law: self.law,
+                ..ScenarioChoice::default()
             },
             timeouts: Timeouts {
                 connect: Duration::from_secs_f64(self.connect_timeout),

@@ -76,11 +76,14 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     assert!(names(&v, "safety.proximity_range", "more than the 64"), "{v:?}");
     let v = broken(|s| s.robots[0].max_speed = Some(0.0));
     assert!(names(&v, "robots[0].max_speed", "> 0"), "{v:?}");
-    // An obstacle the proximity sensor cannot see coming within one hold.
+    // A disc at the speed bound the proximity sensor cannot see coming within one hold.
     let v = broken(|s| {
         s.step = 0.5;
     });
-    assert!(v.iter().any(|x| x.field == "obstacles[0].motion" && x.rule.contains("proximity_range / 8")), "{v:?}");
+    assert!(names(&v, "safety.speed_bound", "could not see it coming"), "{v:?}");
+    // A body faster than the bound the filter plans against.
+    let v = broken(|s| s.safety.speed_bound = 0.01);
+    assert!(names(&v, "target.motion", "faster than safety.speed_bound = 0.01"), "{v:?}");
 }
 
 #[test]

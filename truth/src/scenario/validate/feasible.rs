@@ -36,7 +36,7 @@ pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
     // (The proximity range and the safety distance are within their limits, limits.rs.)
     let k = &s.safety;
     if c.finite("safety.rate", k.rate) && !(k.rate > 0.0 && k.rate <= 1.0) {
-        c.fail("safety.rate", k.rate, "must lie in (0, 1]: the share of the gap a pair of discs may close in one hold (discrete-time barrier)");
+        c.fail("safety.rate", k.rate, "must lie in (0, 1]: the share of the gap a robot may close over one command's window (discrete-time barrier)");
     }
     if !c.out.is_empty() {
         return;
@@ -55,21 +55,41 @@ pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
     if !k.enabled {
         return;
     }
-    // An obstacle outside the sensor's range must not reach a robot within one hold, and
-    // one just seen must not close the gap before its speed is known (enclose_common::safety).
-    let reach = k.proximity_range / 8.0;
-    for (j, o) in s.obstacles.iter().enumerate() {
-        let per_hold = o.motion.top_speed() * s.hold();
-        if per_hold > reach {
+    check_reach(c, s);
+}
+
+/// The filter plans against every disc moving at most `speed_bound` and against what
+/// lies beyond the proximity range coming at that speed over a whole window (the largest
+/// age planned for plus the hold): the target and the obstacles must keep to the bound,
+/// and the range must see a disc coming before it can arrive (`enclose_common::safety`).
+fn check_reach(c: &mut Checker, s: &Scenario) {
+    let k = &s.safety;
+    let bound = k.speed_bound;
+    let bodies = std::iter::once(("target.motion".to_string(), &s.target.motion))
+        .chain(s.obstacles.iter().enumerate().map(|(j, o)| (format!("obstacles[{j}].motion"), &o.motion)));
+    for (field, motion) in bodies {
+        let top = motion.top_speed();
+        if top > bound {
             c.fail(
-                format!("obstacles[{j}].motion"),
-                format!("top speed {:.4} m/s", o.motion.top_speed()),
-                format!(
-                    "moves {per_hold:.4} m in one hold of {} s, more than proximity_range / 8 = {reach:.4} m: the safety filter could not see it coming (lengthen safety.proximity_range or shorten the step)",
-                    s.hold()
-                ),
+                field,
+                format!("top speed {top:.4} m/s"),
+                format!("is faster than safety.speed_bound = {bound} m/s: the safety filter plans against discs no faster than that and could not keep clear of this one (raise speed_bound, which also caps every robot, or slow the motion)"),
             );
         }
+    }
+    let window = k.max_age + s.hold();
+    let reach = bound * window;
+    let room = k.rate * (k.proximity_range - k.distance);
+    if !(reach < room) {
+        c.fail(
+            "safety.speed_bound",
+            bound,
+            format!(
+                "a disc at this speed covers {reach:.4} m over a command's longest window (max_age {} s + hold {} s), not less than rate * (proximity_range - distance) = {room:.4} m: the proximity sensor could not see it coming (lengthen safety.proximity_range, shorten the hold or max_age, or lower the bound)",
+                k.max_age,
+                s.hold()
+            ),
+        );
     }
 }
 

@@ -51,8 +51,11 @@ pub const MAX_TURN_RATE: Limit = Limit { lo: 1e-6, hi: 1e4, unit: "rad/s" };
 /// The proximity range and the safety distance (m).
 pub const PROXIMITY_RANGE: Limit = Limit { lo: 1e-3, hi: 100.0, unit: "m" };
 pub const SAFETY_DISTANCE: Limit = Limit { lo: 0.0, hi: 10.0, unit: "m" };
-/// The safety filter's barrier rate (a share of the gap per hold).
+/// The safety filter's barrier rate (a share of the gap per window).
 pub const SAFETY_RATE: Limit = Limit { lo: 1e-6, hi: 1.0, unit: "" };
+/// The speed bound of every disc (m/s) and the largest reading age planned for (s).
+pub const SPEED_BOUND: Limit = Limit { lo: 1e-6, hi: 1e3, unit: "m/s" };
+pub const MAX_AGE: Limit = Limit { lo: 0.0, hi: 10.0, unit: "s" };
 /// The largest sensor-point speed the law may ask for at t = 0 (m/s): a gain times a
 /// barrier term beyond it is an overflow waiting to happen, not a swarm.
 pub const FIRST_COMMAND: f64 = 1e9;
@@ -122,6 +125,8 @@ pub(super) fn check_limits(c: &mut Checker, s: &Scenario) {
     c.within("safety.proximity_range", s.safety.proximity_range, PROXIMITY_RANGE, "the proximity range");
     c.within("safety.distance", s.safety.distance, SAFETY_DISTANCE, "the safety distance");
     c.within("safety.rate", s.safety.rate, SAFETY_RATE, "the barrier rate gamma");
+    c.within("safety.speed_bound", s.safety.speed_bound, SPEED_BOUND, "the speed bound of every disc");
+    c.within("safety.max_age", s.safety.max_age, MAX_AGE, "the largest reading age planned for");
     for (i, r) in s.robots.iter().enumerate() {
         c.within(&format!("robots[{i}].pose[0]"), r.pose[0], POSITION, "a position");
         c.within(&format!("robots[{i}].pose[1]"), r.pose[1], POSITION, "a position");
