@@ -34,12 +34,61 @@ pub enum GateAction {
     WorldDown,
 }
 
+/// A process the world waits for at a gate: an agent or the monitor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(tag = "peer", rename_all = "snake_case")]
+pub enum Peer {
+    Agent { robot: usize },
+    Monitor,
+}
+
 impl GateAction {
     /// Whether the monitor must have checked every earlier frame first (it is about to
     /// lose what it has not checked, or the world is).
     pub fn needs_drained_monitor(&self) -> bool {
         matches!(self, GateAction::MonitorDown | GateAction::WorldDown)
     }
+
+    /// The process the action kills or starts again (None: the world).
+    pub fn peer(&self) -> Option<Peer> {
+        match *self {
+            GateAction::AgentDown { robot } | GateAction::AgentUp { robot } => Some(Peer::Agent { robot }),
+            GateAction::MonitorDown | GateAction::MonitorUp => Some(Peer::Monitor),
+            GateAction::WorldDown => None,
+        }
+    }
+
+    /// Whether the action starts a process again (the world then waits for it).
+    pub fn is_return(&self) -> bool {
+        matches!(self, GateAction::AgentUp { .. } | GateAction::MonitorUp)
+    }
+}
+
+/// What the actions of one gate come to, in their order. A return followed at the same
+/// gate by a kill of the same process is dropped, the kill kept: the process would be
+/// started only to be killed before it answers a single step, and the world would wait
+/// for an answer that cannot come (a schedule whose `kill-every` equals `down` gives
+/// this whenever the same victim is drawn twice in a row). A repeated kill or return of
+/// a process, with nothing between, is dropped too. A kill then a return is kept: the
+/// process is killed and answers this step as a new one.
+pub fn settle(actions: &[GateAction]) -> Vec<GateAction> {
+    let mut out: Vec<GateAction> = Vec::with_capacity(actions.len());
+    for &a in actions {
+        let Some(peer) = a.peer() else {
+            if !out.contains(&a) {
+                out.push(a);
+            }
+            continue;
+        };
+        let last = |out: &[GateAction]| out.iter().rposition(|b| b.peer() == Some(peer));
+        if let Some(i) = last(&out).filter(|&i| out[i].is_return() && !a.is_return()) {
+            out.remove(i);
+        }
+        if last(&out).is_none_or(|i| out[i].is_return() != a.is_return()) {
+            out.push(a);
+        }
+    }
+    out
 }
 
 /// One gate: `action` at the start of step `step`.
@@ -59,6 +108,12 @@ pub enum ToWorld {
     /// Done what the gates of `step` say, or the part of it in `done` (a kill is skipped
     /// when its victim is not running, and then so is its restart): go on.
     Release { step: u64, done: Vec<GateAction> },
+    /// `peer` exited on its own (the launcher did not kill it), at any time: a world
+    /// waiting at a gate for it to come back stops waiting (it cannot answer).
+    Gone {
+        #[serde(flatten)]
+        peer: Peer,
+    },
 }
 
 /// World to launcher, one JSON object per line on the world's stdout.
@@ -86,6 +141,11 @@ pub enum GateError {
 pub struct Gatekeeper {
     pending: BTreeMap<u64, Vec<GateAction>>,
     lines: Receiver<String>,
+    /// Peers the launcher said exited since the last release (earlier exits are of the
+    /// processes before those the last gate started).
+    gone: Vec<Peer>,
+    /// A message [`Gatekeeper::gone`] read while looking for exit notices.
+    early: Option<ToWorld>,
     out: Box<dyn Write + Send>,
     patience: Duration,
 }
@@ -114,7 +174,7 @@ pub fn line_channel(input: impl BufRead + Send + 'static) -> Receiver<String> {
 impl Gatekeeper {
     /// Reads the plan from `lines` (waiting at most `patience`) and answers on `out`.
     pub fn start(lines: Receiver<String>, out: Box<dyn Write + Send>, patience: Duration) -> Result<Self, GateError> {
-        let mut g = Gatekeeper { pending: BTreeMap::new(), lines, out, patience };
+        let mut g = Gatekeeper { pending: BTreeMap::new(), lines, gone: Vec::new(), early: None, out, patience };
         match g.next("send its plan")? {
             ToWorld::Plan { gates } => {
                 for gate in gates {
@@ -132,11 +192,39 @@ impl Gatekeeper {
     }
 
     fn next(&mut self, what: &str) -> Result<ToWorld, GateError> {
-        match self.lines.recv_timeout(self.patience) {
-            Ok(line) => serde_json::from_str(&line).map_err(|e| GateError::Garbled { line, message: e.to_string() }),
-            Err(RecvTimeoutError::Timeout) => Err(GateError::Timeout { what: what.to_string(), waited: self.patience }),
-            Err(RecvTimeoutError::Disconnected) => Err(GateError::LauncherGone),
+        self.receive(self.patience)?.ok_or_else(|| GateError::Timeout { what: what.to_string(), waited: self.patience })
+    }
+
+    /// The next message from the launcher other than [`ToWorld::Gone`] (those are
+    /// recorded), waiting at most `wait` (zero: none); None when none came in time.
+    fn receive(&mut self, wait: Duration) -> Result<Option<ToWorld>, GateError> {
+        if let Some(m) = self.early.take() {
+            return Ok(Some(m));
         }
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            let line = match self.lines.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())) {
+                Ok(line) => line,
+                Err(RecvTimeoutError::Timeout) => return Ok(None),
+                Err(RecvTimeoutError::Disconnected) => return Err(GateError::LauncherGone),
+            };
+            match serde_json::from_str(&line) {
+                Ok(ToWorld::Gone { peer }) => self.gone.push(peer),
+                Ok(m) => return Ok(Some(m)),
+                Err(e) => return Err(GateError::Garbled { line, message: e.to_string() }),
+            }
+        }
+    }
+
+    /// Whether the launcher said `peer` exited since the last release: a return the
+    /// world waits for at that gate will not come. Does not wait. Reads no further than
+    /// the next other message, which it keeps for [`Gatekeeper::hold`]: exit notices
+    /// after it belong to the gate it releases.
+    pub fn gone(&mut self, peer: Peer) -> Result<bool, GateError> {
+        if self.early.is_none() {
+            self.early = self.receive(Duration::ZERO)?;
+        }
+        Ok(self.gone.contains(&peer))
     }
 
     /// The actions gated at `step`, taken out of the plan (None: no gate there).
@@ -156,19 +244,17 @@ impl Gatekeeper {
                 return Ok(None);
             }
             let slice = deadline.saturating_duration_since(std::time::Instant::now()).min(Duration::from_millis(50));
-            match self.lines.recv_timeout(slice) {
-                Ok(line) => {
-                    return match serde_json::from_str::<ToWorld>(&line) {
-                        Ok(ToWorld::Release { step: s, done }) if s == step => Ok(Some(done)),
-                        Ok(other) => Err(GateError::Garbled { line: format!("{other:?}"), message: format!("expected the release of step {step}") }),
-                        Err(e) => Err(GateError::Garbled { line, message: e.to_string() }),
-                    }
+            match self.receive(slice)? {
+                Some(ToWorld::Release { step: s, done }) if s == step => {
+                    // Exits told before the release are of processes this gate replaced.
+                    self.gone.clear();
+                    return Ok(Some(done));
                 }
-                Err(RecvTimeoutError::Timeout) if std::time::Instant::now() < deadline => {}
-                Err(RecvTimeoutError::Timeout) => {
-                    return Err(GateError::Timeout { what: format!("release step {step}"), waited: self.patience })
+                Some(other) => {
+                    return Err(GateError::Garbled { line: format!("{other:?}"), message: format!("expected the release of step {step}") })
                 }
-                Err(RecvTimeoutError::Disconnected) => return Err(GateError::LauncherGone),
+                None if std::time::Instant::now() < deadline => {}
+                None => return Err(GateError::Timeout { what: format!("release step {step}"), waited: self.patience }),
             }
         }
     }
@@ -219,6 +305,55 @@ mod tests {
         assert_eq!(g.hold(30, || true).unwrap(), None, "a termination signal ends the hold");
         drop(tx);
         assert!(matches!(g.hold(30, || false), Err(GateError::LauncherGone)));
+    }
+
+    #[test]
+    fn a_gate_settles_to_what_can_be_waited_for_in_every_order() {
+        use GateAction::*;
+        let (up, down) = (AgentUp { robot: 2 }, AgentDown { robot: 2 });
+        // The same robot back and killed again at one gate: it stays down, never waited for.
+        assert_eq!(settle(&[up, down]), vec![down]);
+        assert_eq!(settle(&[MonitorUp, MonitorDown]), vec![MonitorDown]);
+        // One robot back, another killed: both, in order.
+        let other = AgentDown { robot: 5 };
+        assert_eq!(settle(&[up, other]), vec![up, other]);
+        assert_eq!(settle(&[other, up]), vec![other, up]);
+        // Killed, then started again: it answers this step as a new agent.
+        assert_eq!(settle(&[down, up]), vec![down, up]);
+        assert_eq!(settle(&[down, up, down]), vec![down]);
+        assert_eq!(settle(&[up, up, down, down]), vec![down]);
+        // An agent back where the world or the monitor is killed: nothing is dropped.
+        assert_eq!(settle(&[up, WorldDown]), vec![up, WorldDown]);
+        assert_eq!(settle(&[up, MonitorDown]), vec![up, MonitorDown]);
+        assert_eq!(settle(&[MonitorUp, down]), vec![MonitorUp, down]);
+        assert_eq!(settle(&[]), vec![]);
+    }
+
+    #[test]
+    fn an_exit_told_after_a_release_is_heard_and_one_before_it_forgotten() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let send = |m: &ToWorld| tx.send(serde_json::to_string(m).unwrap()).unwrap();
+        let up = GateAction::AgentUp { robot: 4 };
+        send(&ToWorld::Plan { gates: vec![Gate { step: 5, action: up }, Gate { step: 9, action: GateAction::MonitorUp }] });
+        let mut g = Gatekeeper::start(rx, Box::new(Shared::default()), Duration::from_secs(5)).unwrap();
+        let agent = Peer::Agent { robot: 4 };
+        // Robot 4's old agent exited before the gate that starts a new one.
+        send(&ToWorld::Gone { peer: agent });
+        send(&ToWorld::Release { step: 5, done: vec![up] });
+        assert_eq!(g.hold(5, || false).unwrap(), Some(vec![up]), "an exit notice is no release");
+        assert!(!g.gone(agent).unwrap(), "the exit of the agent before the one this gate started");
+        // The agent started at the gate dies before it answers.
+        send(&ToWorld::Gone { peer: agent });
+        assert!(g.gone(agent).unwrap() && !g.gone(Peer::Monitor).unwrap());
+        let line = serde_json::to_string(&ToWorld::Gone { peer: agent }).unwrap();
+        assert_eq!(line, r#"{"kind":"gone","peer":"agent","robot":4}"#);
+        // A message past the exit notices is kept for the next hold, and notices after it
+        // are not read before that release.
+        send(&ToWorld::Release { step: 9, done: vec![] });
+        send(&ToWorld::Gone { peer: Peer::Monitor });
+        assert!(!g.gone(Peer::Monitor).unwrap());
+        assert_eq!(g.hold(9, || false).unwrap(), Some(vec![]));
+        assert!(g.gone(Peer::Monitor).unwrap() && !g.gone(agent).unwrap(), "step 5's notices were cleared at step 9's release");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The lockstep loop, the same for every transport: sense, collect commands (bounded),
 //! publish the frame, integrate.
 
-use crate::gate::{GateAction, Gatekeeper};
+use crate::gate::{settle, GateAction, Gatekeeper};
 use crate::hops::{Detail, Hop, StepClock};
 use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
 use crate::sim::{Applied, World};
@@ -63,9 +63,10 @@ pub trait Link {
         anyhow::bail!("this link carries no real-time run (--clock realtime needs the distributed mode)")
     }
     /// Takes into account, from `step` on, what the launcher did at a gate: an agent or
-    /// the monitor killed (absent at once) or started again (waited for, bounded). A link
-    /// that knows no processes has nothing to do.
-    fn apply_gate(&mut self, _action: GateAction, _step: u64) -> anyhow::Result<Flow> {
+    /// the monitor killed (absent at once) or started again (waited for, bounded, and no
+    /// longer once `gone()` says the process exited). A link that knows no processes has
+    /// nothing to do.
+    fn apply_gate(&mut self, _action: GateAction, _step: u64, _gone: &mut dyn FnMut() -> anyhow::Result<bool>) -> anyhow::Result<Flow> {
         Ok(Flow::Continue)
     }
 }
@@ -240,8 +241,15 @@ fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[
     }
     tracing::info!(step, ?actions, "held at a gate");
     let Some(done) = gates.hold(step, enclose_bus::termination_requested)? else { return Ok(Flow::Stop) };
-    for a in done.iter().filter(|a| actions.contains(a)) {
-        if link.apply_gate(*a, step)? == Flow::Stop {
+    // Settled again here, so that no launcher can make the world wait for a return it
+    // also killed.
+    for a in settle(&done).iter().filter(|a| actions.contains(a)) {
+        let peer = a.peer();
+        let mut gone = || Ok(match peer {
+            Some(p) => gates.gone(p)?,
+            None => false,
+        });
+        if link.apply_gate(*a, step, &mut gone)? == Flow::Stop {
             return Ok(Flow::Stop);
         }
     }
@@ -485,6 +493,83 @@ mod tests {
             assert_eq!((r(k).v, r(k).omega), (r(4).v, r(4).omega), "step {k} holds step 4's inputs");
         }
         assert_eq!((r(8).v, r(8).omega), (0.0, 0.0), "after the hold limit the robot stops");
+    }
+
+    /// Notes every gate action applied; a return is waited for until `gone()` says its
+    /// process exited (at most 200 polls, as a bounded wait would give up).
+    #[derive(Default)]
+    struct GateLog {
+        applied: Vec<(u64, GateAction, bool)>,
+    }
+
+    impl Link for GateLog {
+        fn send_readings(&mut self, _: &[SensorReading]) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn collect_commands(&mut self, _: u64, _: &[Option<u64>], _: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn send_frame(&mut self, _: &Frame) -> anyhow::Result<Flow> {
+            Ok(Flow::Continue)
+        }
+        fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn apply_gate(&mut self, action: GateAction, step: u64, gone: &mut dyn FnMut() -> anyhow::Result<bool>) -> anyhow::Result<Flow> {
+            let mut heard_gone = false;
+            if action.is_return() {
+                for _ in 0..200 {
+                    if gone()? {
+                        heard_gone = true;
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+            }
+            self.applied.push((step, action, heard_gone));
+            Ok(Flow::Continue)
+        }
+    }
+
+    #[test]
+    fn no_order_of_events_at_a_gate_leaves_the_world_waiting_for_a_killed_agent() {
+        use crate::gate::{Gate, Peer, ToWorld};
+        use GateAction::*;
+        let mut s = paper_section4();
+        s.duration = 10.0 * s.step;
+        let gates = vec![
+            // Robot 2 back and killed again at one gate (kill-every = down, the same victim).
+            Gate { step: 3, action: AgentUp { robot: 2 } },
+            Gate { step: 3, action: AgentDown { robot: 2 } },
+            // Robot 2 back, robot 4 killed.
+            Gate { step: 5, action: AgentUp { robot: 2 } },
+            Gate { step: 5, action: AgentDown { robot: 4 } },
+            // Robot 4 back, but its new agent dies before it answers.
+            Gate { step: 7, action: AgentUp { robot: 4 } },
+        ];
+        let (tx, rx) = std::sync::mpsc::channel();
+        let send = |m: &ToWorld| tx.send(serde_json::to_string(m).unwrap()).unwrap();
+        send(&ToWorld::Plan { gates });
+        // A launcher that reports both halves of step 3 (as one that does not settle would).
+        send(&ToWorld::Release { step: 3, done: vec![AgentUp { robot: 2 }, AgentDown { robot: 2 }] });
+        send(&ToWorld::Release { step: 5, done: vec![AgentUp { robot: 2 }, AgentDown { robot: 4 }] });
+        send(&ToWorld::Gone { peer: Peer::Agent { robot: 4 } });
+        send(&ToWorld::Release { step: 7, done: vec![AgentUp { robot: 4 }] });
+        send(&ToWorld::Gone { peer: Peer::Agent { robot: 4 } });
+        let mut keeper = Gatekeeper::start(rx, Box::new(std::io::sink()), std::time::Duration::from_secs(5)).unwrap();
+        let mut link = GateLog::default();
+        let report = run_gated(&mut World::new(s), &mut link, &RunOptions::default(), LoopState::default(), &mut keeper).unwrap();
+        assert_eq!(report.steps, 10, "every step run");
+        assert_eq!(
+            link.applied,
+            vec![
+                (3, AgentDown { robot: 2 }, false),
+                (5, AgentUp { robot: 2 }, false),
+                (5, AgentDown { robot: 4 }, false),
+                (7, AgentUp { robot: 4 }, true),
+            ],
+            "never a return killed at its own gate; the exit of robot 4's old agent (before step 7's release) is not its new one's"
+        );
     }
 
     /// Counts control instants; every robot answers (1, 0.1 i) + 0.01 step.

@@ -258,23 +258,37 @@ impl IpcLink {
 /// How long a gate waits for a killed process's ports to be cleaned up.
 const CLEANUP_PATIENCE: Duration = Duration::from_secs(2);
 
+/// How a wait at a gate ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Awaited {
+    Done,
+    TimedOut,
+    /// The launcher said the process waited for exited: it will not come.
+    Gone,
+    /// A termination signal.
+    Stopped,
+}
+
 impl IpcLink {
     /// Waits (bounded by `patience`, in 20 ms slices on the node) until `done` holds,
-    /// handing the briefs and announcement to new subscribers meanwhile. False when it
-    /// did not come to hold in time; `Stop` on a termination signal.
-    fn await_condition(&self, patience: Duration, done: impl Fn(&Self) -> bool) -> anyhow::Result<Option<bool>> {
+    /// handing the briefs and announcement to new subscribers meanwhile, and no longer
+    /// once `gone()` says the process it is about exited.
+    fn await_condition(&self, patience: Duration, done: impl Fn(&Self) -> bool, gone: &mut dyn FnMut() -> anyhow::Result<bool>) -> anyhow::Result<Awaited> {
         let deadline = Instant::now() + patience;
         loop {
             let _ = self.node.try_cleanup_dead_nodes();
             self.hand_over_history()?;
             if done(self) {
-                return Ok(Some(true));
+                return Ok(Awaited::Done);
+            }
+            if gone()? {
+                return Ok(Awaited::Gone);
             }
             if Instant::now() >= deadline {
-                return Ok(Some(false));
+                return Ok(Awaited::TimedOut);
             }
             if !bus::node_wait(&self.node, Duration::from_millis(20)) {
-                return Ok(None);
+                return Ok(Awaited::Stopped);
             }
         }
     }
@@ -431,39 +445,48 @@ impl Link for IpcLink {
         }
     }
 
-    fn apply_gate(&mut self, action: GateAction, step: u64) -> anyhow::Result<Flow> {
+    fn apply_gate(&mut self, action: GateAction, step: u64, gone: &mut dyn FnMut() -> anyhow::Result<bool>) -> anyhow::Result<Flow> {
+        // A killed process is dead already: its clean-up is waited for, not its exit notice.
+        let mut dead = || Ok(false);
         let outcome = match action {
             GateAction::AgentDown { robot } if (1..=self.robots.len()).contains(&robot) => {
                 self.absent[robot - 1] = true;
                 tracing::warn!(robot, step, "agent killed by the fault schedule: the robot is absent");
-                self.await_condition(CLEANUP_PATIENCE, |l| l.subscribers_of_robot(robot) == 0)?
+                self.await_condition(CLEANUP_PATIENCE, |l| l.subscribers_of_robot(robot) == 0, &mut dead)?
             }
             GateAction::AgentUp { robot } if (1..=self.robots.len()).contains(&robot) => {
-                let back = self.await_condition(self.timeouts.connect, |l| l.subscribers_of_robot(robot) > 0)?;
-                if back == Some(true) {
-                    self.absent[robot - 1] = false;
-                    tracing::info!(robot, step, "agent rejoined at its gate");
-                } else if back == Some(false) {
-                    tracing::warn!(robot, step, "the restarted agent did not subscribe in time: the robot stays absent");
+                let back = self.await_condition(self.timeouts.connect, |l| l.subscribers_of_robot(robot) > 0, gone)?;
+                match back {
+                    Awaited::Done => {
+                        self.absent[robot - 1] = false;
+                        tracing::info!(robot, step, "agent rejoined at its gate");
+                    }
+                    Awaited::TimedOut => tracing::warn!(robot, step, "the restarted agent did not subscribe in time: the robot stays absent"),
+                    Awaited::Gone => tracing::warn!(robot, step, "the restarted agent exited before it subscribed: the robot stays absent"),
+                    Awaited::Stopped => {}
                 }
                 back
             }
             GateAction::MonitorDown => {
                 self.monitor_absent = true;
                 tracing::warn!(step, "monitor killed by the fault schedule: frames go unrecorded until it is back");
-                self.await_condition(CLEANUP_PATIENCE, |l| l.monitor_subscribers() == 0)?
+                self.await_condition(CLEANUP_PATIENCE, |l| l.monitor_subscribers() == 0, &mut dead)?
             }
             GateAction::MonitorUp => {
-                let back = self.await_condition(self.timeouts.connect, |l| l.monitor_subscribers() > 0)?;
-                if back == Some(true) {
-                    self.monitor_absent = false;
-                    tracing::info!(step, "monitor rejoined at its gate");
+                let back = self.await_condition(self.timeouts.connect, |l| l.monitor_subscribers() > 0, gone)?;
+                match back {
+                    Awaited::Done => {
+                        self.monitor_absent = false;
+                        tracing::info!(step, "monitor rejoined at its gate");
+                    }
+                    Awaited::Gone => tracing::warn!(step, "the restarted monitor exited before it subscribed: frames go unrecorded"),
+                    Awaited::TimedOut | Awaited::Stopped => {}
                 }
                 back
             }
-            GateAction::WorldDown | GateAction::AgentDown { .. } | GateAction::AgentUp { .. } => Some(true),
+            GateAction::WorldDown | GateAction::AgentDown { .. } | GateAction::AgentUp { .. } => Awaited::Done,
         };
-        Ok(if outcome.is_none() { Flow::Stop } else { Flow::Continue })
+        Ok(if outcome == Awaited::Stopped { Flow::Stop } else { Flow::Continue })
     }
 
     fn missing_reason(&self, robot: usize) -> &'static str {
