@@ -152,12 +152,12 @@ pub struct Kill {
 pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64, per_control: u64) -> Vec<Kill> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let last = (duration - spec.down).min(spec.until.unwrap_or(f64::INFINITY));
-    let k = per_control.max(1);
-    let at = |t: f64| (t / (step * k as f64)).round() as u64 * k;
+    let period = per_control.max(1);
+    let at = |t: f64| (t / (step * period as f64)).round() as u64 * period;
     let mut kills = Vec::new();
     let mut free_from = 0u64;
-    for k in 1.. {
-        let t = k as f64 * spec.every;
+    for n in 1.. {
+        let t = n as f64 * spec.every;
         if t >= last {
             break;
         }
@@ -176,10 +176,13 @@ pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64, per_contr
         if kill_step as f64 * step >= last {
             break;
         }
-        let back = (victim != Proc::World).then(|| kill_step + at(spec.down).max(k));
+        // Down for one control period at least, so that a return never shares its kill's gate.
+        let back = (victim != Proc::World).then(|| kill_step + at(spec.down).max(period));
         // The next victim falls no earlier than this one's return (for the world: the
-        // next control instant, since simulated time stands still while it is down).
-        free_from = back.unwrap_or(kill_step + k);
+        // next control instant, since simulated time stands still while it is down). So a
+        // return and the next kill share a gate whenever `down` >= `kill-every`: the gate
+        // settles that (`enclose_world::gate::settle`).
+        free_from = back.unwrap_or(kill_step + period);
         kills.push(Kill { step: kill_step, victim, back });
     }
     kills
@@ -260,5 +263,44 @@ mod tests {
         let c = plan(&ChaosSpec::parse("kill-every=1s,down=0.25s").unwrap(), 5, 4.0, 1e-4, 30);
         assert!(c.iter().all(|k| k.step % 30 == 0 && k.back.is_some_and(|b| b % 30 == 0)), "{c:?}");
         assert_eq!(c[0].step, 9_990, "1 s is the control instant nearest to step 10 000");
+        // A down time shorter than a control period still lasts one, on control instants.
+        let z = plan(&ChaosSpec::parse("kill-every=1s,down=0,target=agent-1").unwrap(), 5, 4.0, 1e-4, 30);
+        assert!(z.iter().all(|k| k.back == Some(k.step + 30)), "{z:?}");
+        let w = plan(&ChaosSpec::parse("kill-every=0.001s,down=0,target=world").unwrap(), 5, 0.02, 1e-4, 30);
+        assert!(w.windows(2).all(|p| p[1].step - p[0].step == 30), "the world's next kill one control period on: {w:?}");
+    }
+
+    #[test]
+    fn with_kill_every_equal_to_down_returns_and_kills_share_gates_and_settle() {
+        use enclose_world::gate::{settle, GateAction};
+        // 50 robots, 40 s: kills at 2, 4, ... 36 s, each return on the next kill's step.
+        let spec = ChaosSpec::parse("kill-every=2s,down=2s,seed=7").unwrap();
+        let kills = plan(&spec, 50, 40.0, 1e-4, 1);
+        assert_eq!(kills.len(), 18);
+        for w in kills.windows(2) {
+            assert_eq!(w[0].back, Some(w[1].step), "{w:?}");
+        }
+        let mut by_step: std::collections::BTreeMap<u64, Vec<GateAction>> = Default::default();
+        for g in gates(&kills) {
+            by_step.entry(g.step).or_default().push(g.action);
+        }
+        for (step, actions) in &by_step {
+            let settled = settle(actions);
+            // Never a return followed by a kill of the same agent: the world would wait
+            // for an agent killed before it could answer.
+            for (i, a) in settled.iter().enumerate() {
+                let killed_later = settled[i + 1..].iter().any(|b| b.peer() == a.peer() && !b.is_return());
+                assert!(!(a.is_return() && killed_later), "step {step}: {settled:?}");
+            }
+        }
+        // A schedule that draws the same victim twice in a row (agent-3, always): each
+        // inner gate is only the kill, the agent stays down from the first kill to the last return.
+        let same = plan(&ChaosSpec::parse("kill-every=2s,down=2s,target=agent-3").unwrap(), 5, 10.0, 1e-4, 1);
+        let g = gates(&same);
+        let at = |s: u64| settle(&g.iter().filter(|g| g.step == s).map(|g| g.action).collect::<Vec<_>>());
+        assert_eq!(same.iter().map(|k| k.step).collect::<Vec<_>>(), vec![20_000, 40_000, 60_000]);
+        assert_eq!(at(40_000), vec![GateAction::AgentDown { robot: 3 }]);
+        assert_eq!(at(60_000), vec![GateAction::AgentDown { robot: 3 }]);
+        assert_eq!(at(80_000), vec![GateAction::AgentUp { robot: 3 }]);
     }
 }

@@ -10,7 +10,7 @@ use crate::Setup;
 use enclose_bus::names::TRUTH_KEY_VAR;
 use enclose_bus::IPC_DOMAIN_VAR;
 use enclose_common::clock::Clock;
-use enclose_world::gate::{line_channel, Gate, ToLauncher, ToWorld};
+use enclose_world::gate::{line_channel, settle, Gate, GateAction, Peer, ToLauncher, ToWorld};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::process::{Command, ExitStatus, Stdio};
@@ -18,6 +18,53 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// What the launcher does about one (settled) action of a gate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Decision {
+    Kill,
+    Start,
+    /// A kill that is not carried out, and why (the world is told nothing of it).
+    Skip(&'static str),
+    /// A return of a process that is not down by the schedule (its kill was skipped).
+    Nothing,
+}
+
+/// What to do about `action`, given the processes the schedule has down and whether its
+/// process runs.
+fn decide(action: GateAction, down: &BTreeSet<Proc>, running: bool) -> Decision {
+    let p = proc_of(action);
+    if action.is_return() {
+        return if down.contains(&p) { Decision::Start } else { Decision::Nothing };
+    }
+    if down.contains(&p) {
+        // Its return fell on this step too and was settled away: it is not started only
+        // to be killed before it answers, and stays down until its next return.
+        Decision::Skip("still down: back and killed again at this step, so not started")
+    } else if !running {
+        Decision::Skip("not running (exited, or restarting); no kill")
+    } else {
+        Decision::Kill
+    }
+}
+
+/// The process a gate action is about.
+fn proc_of(action: GateAction) -> Proc {
+    match action.peer() {
+        Some(Peer::Agent { robot }) => Proc::Agent(robot),
+        Some(Peer::Monitor) => Proc::Monitor,
+        None => Proc::World,
+    }
+}
+
+/// The world's name for `p`, if the world waits for it at gates.
+fn peer_of(p: Proc) -> Option<Peer> {
+    match p {
+        Proc::Agent(robot) => Some(Peer::Agent { robot }),
+        Proc::Monitor => Some(Peer::Monitor),
+        Proc::World | Proc::Bridge(_) => None,
+    }
+}
 
 /// How the run ended, for the exit status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -294,43 +341,51 @@ impl<'a> Supervisor<'a> {
     /// Carries out the gates of `step`, where the world holds, and releases it (unless
     /// the world itself is killed there).
     fn pass_gate(&mut self, step: u64) -> std::io::Result<()> {
-        let gates = self.pending.remove(&step).unwrap_or_default();
+        let actions: Vec<GateAction> = self.pending.remove(&step).unwrap_or_default().iter().map(|g| g.action).collect();
         let mut release = true;
         let mut done = Vec::new();
-        for g in gates {
-            use enclose_world::gate::GateAction::*;
-            let (p, down) = match g.action {
-                AgentDown { robot } => (Proc::Agent(robot), true),
-                AgentUp { robot } => (Proc::Agent(robot), false),
-                MonitorDown => (Proc::Monitor, true),
-                MonitorUp => (Proc::Monitor, false),
-                WorldDown => (Proc::World, true),
-            };
-            if down {
-                if !self.child(p).running() {
-                    self.event("skip", p, Some(step), "not running (exited, or restarting); no kill".into());
-                    continue;
+        for action in settle(&actions) {
+            let p = proc_of(action);
+            let running = self.child(p).running();
+            match decide(action, &self.down, running) {
+                Decision::Skip(why) => self.event("skip", p, Some(step), why.into()),
+                Decision::Kill => {
+                    self.child(p).kill_and_reap();
+                    self.event("kill", p, Some(step), "SIGKILL by the chaos schedule".into());
+                    done.push(action);
+                    if p == Proc::World {
+                        release = false;
+                        let down = self.setup.args.chaos.map_or(0.0, |c| c.down);
+                        self.world_back = Some(Instant::now() + Duration::from_secs_f64(down));
+                    } else {
+                        self.down.insert(p);
+                    }
                 }
-                self.child(p).kill_and_reap();
-                self.event("kill", p, Some(step), "SIGKILL by the chaos schedule".into());
-                done.push(g.action);
-                if p == Proc::World {
-                    release = false;
-                    let down = self.setup.args.chaos.map_or(0.0, |c| c.down);
-                    self.world_back = Some(Instant::now() + Duration::from_secs_f64(down));
-                } else {
-                    self.down.insert(p);
+                Decision::Start => {
+                    self.down.remove(&p);
+                    self.start(p)?;
+                    self.event("restart", p, Some(step), "chaos schedule".into());
+                    done.push(action);
                 }
-            } else if self.down.remove(&p) {
-                self.start(p)?;
-                self.event("restart", p, Some(step), "chaos schedule".into());
-                done.push(g.action);
+                Decision::Nothing => {}
             }
         }
         if release {
             self.tell_world(&ToWorld::Release { step, done });
         }
         Ok(())
+    }
+
+    /// Tells the world that `p` exited on its own, so that a world waiting at a gate for
+    /// it to come back stops waiting. Best effort: a world that is gone needs no telling.
+    fn tell_world_gone(&mut self, p: Proc) {
+        let Some(peer) = peer_of(p) else { return };
+        let line = serde_json::to_string(&ToWorld::Gone { peer }).expect("serializes");
+        if let Some(w) = self.world.to_world.as_mut() {
+            if writeln!(w, "{line}").and_then(|_| w.flush()).is_err() {
+                tracing::debug!("{p} exited while the world's gate pipe is closed");
+            }
+        }
     }
 
     /// What to do about `p`, which exited with `status` on its own.
@@ -414,6 +469,7 @@ impl<'a> Supervisor<'a> {
                 [Proc::World, Proc::Monitor].into_iter().chain((1..=n).map(Proc::Agent)).chain((0..self.bridges.len()).map(Proc::Bridge)).collect();
             for p in procs {
                 if let Some(status) = self.child(p).try_reap() {
+                    self.tell_world_gone(p);
                     if let Some(end) = self.exited(p, status) {
                         return Ok(end);
                     }
@@ -484,5 +540,63 @@ impl<'a> Supervisor<'a> {
 
     fn everyone(&mut self) -> impl Iterator<Item = &mut Child> {
         std::iter::once(&mut self.world.child).chain(std::iter::once(&mut self.monitor)).chain(self.agents.iter_mut()).chain(self.bridges.iter_mut())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use GateAction::*;
+
+    /// What the launcher does at one gate, by [`settle`] and [`decide`], the schedule's
+    /// down set and the running processes updated as it goes.
+    fn at_gate(actions: &[GateAction], down: &mut BTreeSet<Proc>, running: &mut BTreeSet<Proc>) -> Vec<(Proc, Decision)> {
+        settle(actions)
+            .into_iter()
+            .map(|a| {
+                let p = proc_of(a);
+                let d = decide(a, down, running.contains(&p));
+                match d {
+                    Decision::Kill => {
+                        running.remove(&p);
+                        // A killed world comes back on a timer, not at a gate.
+                        if p != Proc::World {
+                            down.insert(p);
+                        }
+                    }
+                    Decision::Start => {
+                        down.remove(&p);
+                        running.insert(p);
+                    }
+                    Decision::Skip(_) | Decision::Nothing => {}
+                }
+                (p, d)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_order_of_events_at_a_gate_kills_and_starts_what_it_should() {
+        let everyone = || [Proc::World, Proc::Monitor, Proc::Agent(1), Proc::Agent(2)].into_iter().collect::<BTreeSet<_>>();
+        let (mut down, mut running) = (BTreeSet::new(), everyone());
+        assert_eq!(at_gate(&[AgentDown { robot: 1 }], &mut down, &mut running), vec![(Proc::Agent(1), Decision::Kill)]);
+        // Agent 1 back and killed again at once: not started, not killed, still down.
+        let same = at_gate(&[AgentUp { robot: 1 }, AgentDown { robot: 1 }], &mut down, &mut running);
+        assert!(matches!(same[..], [(Proc::Agent(1), Decision::Skip(_))]), "{same:?}");
+        assert!(down.contains(&Proc::Agent(1)) && !running.contains(&Proc::Agent(1)));
+        // Agent 1 back, agent 2 killed.
+        let other = at_gate(&[AgentUp { robot: 1 }, AgentDown { robot: 2 }], &mut down, &mut running);
+        assert_eq!(other, vec![(Proc::Agent(1), Decision::Start), (Proc::Agent(2), Decision::Kill)]);
+        // Agent 2 back where the monitor is killed, then the monitor back where the world is.
+        let m = at_gate(&[AgentUp { robot: 2 }, MonitorDown], &mut down, &mut running);
+        assert_eq!(m, vec![(Proc::Agent(2), Decision::Start), (Proc::Monitor, Decision::Kill)]);
+        let w = at_gate(&[MonitorUp, WorldDown], &mut down, &mut running);
+        assert_eq!(w, vec![(Proc::Monitor, Decision::Start), (Proc::World, Decision::Kill)]);
+        // A victim that died on its own (restart pending): no kill, and so no return.
+        running.remove(&Proc::Agent(2));
+        assert!(matches!(at_gate(&[AgentDown { robot: 2 }], &mut down, &mut running)[..], [(_, Decision::Skip(_))]));
+        assert_eq!(at_gate(&[AgentUp { robot: 2 }], &mut down, &mut running), vec![(Proc::Agent(2), Decision::Nothing)]);
+        assert!(down.is_empty(), "{down:?}");
+        assert_eq!((peer_of(Proc::Agent(3)), peer_of(Proc::World), proc_of(MonitorUp)), (Some(Peer::Agent { robot: 3 }), None, Proc::Monitor));
     }
 }
