@@ -151,3 +151,42 @@ fn a_scheduled_kill_of_a_process_that_already_exited_signals_nothing() {
     assert_eq!(events[1], ("skip".to_string(), "agent-2".to_string(), Some(30_000)), "{events:?}");
     assert!(!events.iter().any(|e| e.0 == "kill"), "{events:?}");
 }
+
+/// Runs the launcher on `chaos` for `duration` simulated seconds (the paper's 5 robots)
+/// and returns its exit code and summary, with no process left behind.
+fn chaos_run(tag: &str, duration: &str, chaos: &str) -> (Option<i32>, serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run(tag);
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", duration, "--chaos", chaos, "--out"]).arg(dir.path()));
+    // A stalled gate costs 30 s (the world's wait for a restarted agent) and then the run.
+    let status = l.wait_for(Duration::from_secs(120)).expect("launcher finishes");
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    (status.code(), summary(dir.path()))
+}
+
+#[test]
+fn a_return_and_the_next_kill_at_one_step_do_not_stall_the_run() {
+    // kill-every = down and always agent 2: it is back at 2 s and 3 s just as it is
+    // killed again, so it stays down from 1 s to its last return at 4 s.
+    let (code, v) = chaos_run("samegate", "5", "kill-every=1s,down=1s,target=agent-2");
+    assert!(matches!(code, Some(0 | 1)), "the verdict's exit code, not a failed run: {code:?} {:#}", v["chaos_events"]);
+    assert_eq!(v["frames_seen"], 50_001, "every step checked: {:#}", v["chaos_events"]);
+    assert_eq!(v["steps"], 50_000);
+    assert_ne!(v["verdict"], "incomplete");
+    // The stall showed as agent 2 restarted at 2 s and 3 s and waited for: the schedule
+    // must skip those returns instead.
+    let events = exact_events(&v);
+    let agent2: Vec<(&str, Option<u64>)> = events.iter().filter(|e| e.1 == "agent-2").map(|e| (e.0.as_str(), e.2)).collect();
+    assert_eq!(
+        agent2,
+        vec![("kill", Some(10_000)), ("skip", Some(20_000)), ("skip", Some(30_000)), ("restart", Some(40_000))],
+        "{events:?}"
+    );
+    let outages: Vec<(u64, u64, u64)> = v["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(outages, vec![(2, 10_000, 39_999)], "one outage, exactly from the first kill to the last return");
+}
