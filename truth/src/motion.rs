@@ -103,6 +103,29 @@ impl Motion {
         }
     }
 
+    /// An upper bound for `|velocity(t)|` over `t0 <= t <= t1` (s): at most
+    /// [`Motion::top_speed`], and tighter over a short interval for a sinusoidal
+    /// velocity, whose phase moves by only `|angular_frequency| (t1 - t0)` there.
+    ///
+    /// For each axis `|m + a sin(theta)| <= |m + a sin(theta_c)| + |a| |w| (t1 - t0) / 2`,
+    /// with `theta_c` the phase at the interval's middle (sin is 1-Lipschitz), where `m`,
+    /// `a` are the axis's mean velocity and amplitude (m/s) and `w` the angular frequency
+    /// (rad/s).
+    pub fn speed_bound(&self, t0: f64, t1: f64) -> f64 {
+        match *self {
+            Motion::SinusoidalVelocity { mean_velocity, amplitude, angular_frequency, phase, .. } => {
+                let centre = angular_frequency * 0.5 * (t0 + t1) + phase;
+                let swing = (angular_frequency * (t1 - t0)).abs() * 0.5;
+                let axis = |k: usize| {
+                    let near = (mean_velocity[k] + amplitude[k] * centre.sin()).abs() + amplitude[k].abs() * swing;
+                    near.min(mean_velocity[k].abs() + amplitude[k].abs())
+                };
+                Vec2::new(axis(0), axis(1)).norm()
+            }
+            _ => self.top_speed(),
+        }
+    }
+
     /// The same motion with its geometry stretched by `factor` about `origin` and its
     /// speeds kept: positions `origin + factor (p - origin)`, a circle's radius times
     /// `factor` and its angular velocity over `factor`. (Sinusoidal velocities are kept
@@ -164,6 +187,32 @@ mod tests {
             let want = 7.0 * SQRT_2 * PI / 100.0 * Vec2::new(a.cos(), -a.sin());
             assert!((m.velocity(t) - want).norm() < 1e-12);
         }
+    }
+
+    #[test]
+    fn speed_bound_holds_over_every_interval_against_dense_sampling() {
+        let motions = [
+            Motion::Static { position: [1.0, 2.0] },
+            Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [0.3, -0.6] },
+            Motion::SinusoidalVelocity { position: [5.0, 5.0], mean_velocity: [0.2, 0.0], amplitude: [0.0, 0.2], angular_frequency: 0.05, phase: 0.0 },
+            Motion::SinusoidalVelocity { position: [0.0, 0.0], mean_velocity: [-0.4, 0.1], amplitude: [1.5, -0.7], angular_frequency: 40.0, phase: 1.1 },
+            Motion::Circular { center: [30.0, -49.5], radius: 49.5, angular_velocity: -0.00628, phase: 2.35 },
+        ];
+        for m in motions {
+            for (t0, len) in [(0.0, 1e-4), (3.7, 0.01), (10.0, 0.3), (125.0, 5.0), (-2.0, 40.0)] {
+                let bound = m.speed_bound(t0, t0 + len);
+                assert!(bound <= m.top_speed() + 1e-15, "{m:?}: never looser than the top speed");
+                let mut sampled: f64 = 0.0;
+                for k in 0..=2000 {
+                    let t = t0 + len * k as f64 / 2000.0;
+                    sampled = sampled.max(m.velocity(t).norm());
+                }
+                assert!(sampled <= bound + 1e-12, "{m:?} over [{t0}, {}]: {sampled} > {bound}", t0 + len);
+            }
+        }
+        // Over a short interval the sinusoid's bound is near its speed there, not its top.
+        let m = motions[3];
+        assert!(m.speed_bound(0.0, 1e-4) < 0.9 * m.top_speed());
     }
 
     #[test]
