@@ -3,6 +3,7 @@
 use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orbit_obstacle_distance, sensor_point};
 use enclose_truth::world_to_monitor::Frame;
 use enclose_truth::scenario::{RobotParams, Scenario};
+use serde::{Deserialize, Serialize};
 use enclose_common::math::PrecisionFunnel;
 use enclose_common::spatial::SweepIndex;
 use enclose_common::Vec2;
@@ -34,6 +35,8 @@ pub struct RobotMargins {
     pub clearance_robots: f64,
     /// Smallest `|p_si - p_ob| - r_i - r_ob` over the obstacles (m); +inf without obstacles.
     pub clearance_obstacles: f64,
+    /// `|p_si - p_0| - r_i - r_0` to the target's disc (m).
+    pub clearance_target: f64,
 }
 
 impl RobotMargins {
@@ -41,7 +44,12 @@ impl RobotMargins {
     /// (11), (14), (18) at or below zero, or a clearance below zero (discs touching).
     pub fn violated(&self) -> bool {
         let paper = [self.distance_margin, self.angle_margin, self.funnel_margin, self.obstacle_margin].iter().any(|&x| x <= 0.0);
-        paper || self.clearance_robots < 0.0 || self.clearance_obstacles < 0.0
+        paper || self.clearance() < 0.0
+    }
+
+    /// The robot's clearance to anything: robots, obstacles and the target (m).
+    pub fn clearance(&self) -> f64 {
+        self.clearance_robots.min(self.clearance_obstacles).min(self.clearance_target)
     }
 }
 
@@ -55,6 +63,8 @@ pub struct Checker {
     closing_desired: f64,
     radii: Vec<f64>,
     r_max: f64,
+    /// `r_0` (m).
+    target_radius: f64,
     scratch_points: Vec<Vec2>,
     scratch_bearings: Vec<f64>,
     scratch_angles: Vec<f64>,
@@ -72,6 +82,7 @@ impl Checker {
             funnels: (1..=n).map(|id| s.funnel(id)).collect(),
             r_max: radii.iter().cloned().fold(0.0, f64::max),
             radii,
+            target_radius: s.target.radius,
             index: SweepIndex::default(),
             params,
             offset: s.sensor_offset,
@@ -143,7 +154,53 @@ impl Checker {
                 obstacle_margin,
                 clearance_robots,
                 clearance_obstacles,
+                clearance_target: rho - p.radius - self.target_radius,
             });
+        }
+    }
+}
+
+/// What a robot's disc touched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Other {
+    /// Robot number, 1-based.
+    Robot(usize),
+    /// Obstacle number, 1-based, in the scenario's order.
+    Obstacle(usize),
+    Target,
+}
+
+impl std::fmt::Display for Other {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Other::Robot(j) => write!(f, "robot {j}"),
+            Other::Obstacle(k) => write!(f, "obstacle {k}"),
+            Other::Target => write!(f, "target"),
+        }
+    }
+}
+
+impl Checker {
+    /// Calls `found(other, clearance)` for every disc robot `i` (0-based) overlaps in the
+    /// frame last passed to [`Checker::check`]: a plain scan, for the rare frame with a
+    /// collision, to say what was hit.
+    pub fn contacts_of(&self, frame: &Frame, i: usize, mut found: impl FnMut(Other, f64)) {
+        let (me, ri) = (self.scratch_points[i], self.radii[i]);
+        for (j, (p, rj)) in self.scratch_points.iter().zip(&self.radii).enumerate() {
+            let c = (p - me).norm() - ri - rj;
+            if j != i && c < 0.0 {
+                found(Other::Robot(j + 1), c);
+            }
+        }
+        for (k, o) in frame.obstacles().iter().enumerate() {
+            let c = (Vec2::from(o.position) - me).norm() - ri - o.radius;
+            if c < 0.0 {
+                found(Other::Obstacle(k + 1), c);
+            }
+        }
+        let c = (Vec2::from(frame.header.target) - me).norm() - ri - self.target_radius;
+        if c < 0.0 {
+            found(Other::Target, c);
         }
     }
 }

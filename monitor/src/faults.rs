@@ -48,7 +48,7 @@ impl FaultTracker {
         }
         let step = frame.header.step;
         let t = frame.header.time;
-        let colliding = margins.iter().filter(|m| m.clearance_robots < 0.0 || m.clearance_obstacles < 0.0).count() as u64;
+        let colliding = margins.iter().filter(|m| m.clearance() < 0.0).count() as u64;
         for (i, (m, r)) in margins.iter().zip(&frame.robots).enumerate() {
             let stopped = r.fallback != 0;
             match (self.open[i], stopped) {
@@ -118,6 +118,7 @@ mod tests {
             obstacle_margin: 1.0,
             clearance_robots: 1.0,
             clearance_obstacles: 1.0,
+            clearance_target: 1.0,
         }
     }
 

@@ -192,6 +192,7 @@ mod tests {
             obstacle_margin: f64::INFINITY,
             clearance_robots: clearance,
             clearance_obstacles: f64::INFINITY,
+            clearance_target: 1.0,
         }
     }
 

@@ -144,6 +144,7 @@ mod tests {
             obstacle_margin: f64::INFINITY,
             clearance_robots: -0.01,
             clearance_obstacles: f64::INFINITY,
+            clearance_target: 1.0,
         };
         let s = RobotState::new(1.0, 10, &m, &RobotTruth::default(), (-0.5, 0.5));
         assert!(s.violated, "a negative clearance is a violation");
