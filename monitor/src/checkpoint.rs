@@ -47,3 +47,31 @@ pub fn load(dir: &Path, run: &str, scenario_toml: &str, n: usize) -> Option<Summ
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::between_steps::{Contact, IntervalReport};
+    use crate::checks::Other;
+    use enclose_truth::scenario::paper_section4;
+    use enclose_truth::world_to_monitor::RunReport;
+
+    #[test]
+    fn the_contacts_and_the_between_step_figures_survive_a_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut b = SummaryBuilder::default();
+        b.step_contact(0.5, 2, Other::Target, -0.1);
+        let mut r = IntervalReport { checked: true, bisected: 1, evaluations: 9, robots_in_contact: 1, ..IntervalReport::default() };
+        r.contacts.push(Contact { t: 0.55, robot: 3, other: Other::Obstacle(1), clearance: -0.2, unresolved: false });
+        r.lowest = crate::summary::Extreme { value: -0.25, t: 0.55, robot: 3 };
+        b.add_between(&r);
+        save(dir.path(), "r", "toml", &b).unwrap();
+        let loaded = load(dir.path(), "r", "toml", 5).expect("the checkpoint loads");
+        let (s, report) = (paper_section4(), RunReport::default());
+        let (want, got) = (b.build(&s, &report), loaded.build(&s, &report));
+        assert_eq!(got.contacts.len(), 2);
+        assert_eq!((got.violations.collision_between_steps, got.between_steps.evaluations), (1, 9));
+        // NaN times keep the summaries from comparing equal: compare their JSON.
+        assert_eq!(serde_json::to_string(&got).unwrap(), serde_json::to_string(&want).unwrap());
+    }
+}

@@ -3,6 +3,8 @@
 //! `summary.json` and `plots/`. [`Monitor`] is free of IPC; [`transport`] feeds it frames
 //! over iceoryx2, and the world's in-process mode calls it directly.
 
+pub mod between;
+pub mod between_steps;
 pub mod checkpoint;
 pub mod checks;
 pub mod faults;
@@ -16,6 +18,7 @@ pub mod show;
 pub mod summary;
 pub mod transport;
 
+use between_steps::{BetweenSteps, IntervalReport};
 use checks::{Checker, RobotMargins};
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_truth::scenario::Scenario;
@@ -64,6 +67,9 @@ pub struct Monitor {
     leader: usize,
     checker: Checker,
     margins: Vec<RobotMargins>,
+    /// The clearances between two frames, and what the last interval's check found.
+    between: BetweenSteps,
+    interval: IntervalReport,
     summary: SummaryBuilder,
     csv: MarginsCsv,
     record: RecordWriter,
@@ -173,6 +179,8 @@ impl Monitor {
         Ok(Self {
             dir: dir.to_path_buf(),
             checker,
+            between: BetweenSteps::new(scenario),
+            interval: IntervalReport::default(),
             scenario: scenario.clone(),
             leader,
             margins: Vec::new(),
@@ -205,6 +213,8 @@ impl Monitor {
     /// snapshot, which may be at a step already seen (`last`), or right after it.
     fn world_restarted(&mut self, frame: &Frame, last: u64) -> Result<(), MonitorError> {
         let step = frame.header.step;
+        // No interval spans two worlds: the lost one's last frame is not this one's past.
+        self.between.forget();
         if let Some(live) = &self.live {
             live.event(frame.header.time, foxglove::messages::log::Level::Warning, format!("the world resumed the run from its snapshot at step {step}"));
         }
@@ -279,6 +289,9 @@ impl Monitor {
         }
         self.checker.check(frame, &mut self.margins);
         self.summary.add(frame, &self.margins, self.leader);
+        self.between.check(frame, &self.margins, &mut self.interval);
+        self.summary.add_between(&self.interval);
+        self.keep_step_contacts(frame);
         if let Some(live) = self.live.as_mut() {
             live.watch_fallbacks(frame);
         }
@@ -301,6 +314,18 @@ impl Monitor {
                 .map_err(|source| MonitorError::Io { path: self.dir.join(checkpoint::FILE), source })?;
         }
         Ok(None)
+    }
+
+    /// Says what each robot touched at this step, while the summary keeps contacts.
+    fn keep_step_contacts(&mut self, frame: &Frame) {
+        if !self.summary.wants_contacts() {
+            return;
+        }
+        let t = frame.header.time;
+        for (i, m) in self.margins.iter().enumerate().filter(|(_, m)| m.clearance() < 0.0) {
+            let summary = &mut self.summary;
+            self.checker.contacts_of(frame, i, |other, clearance| summary.step_contact(t, m.robot, other, clearance));
+        }
     }
 
     /// Number of frames observed so far.

@@ -1,6 +1,7 @@
 //! Accumulates every step's margins into the run summary (`summary.json`).
 
-use crate::checks::RobotMargins;
+use crate::between_steps::IntervalReport;
+use crate::checks::{Other, RobotMargins};
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
 use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport};
@@ -17,7 +18,8 @@ pub struct Extreme {
 }
 
 impl Extreme {
-    fn none(sign: f64) -> Self {
+    /// No value yet: +inf for a minimum (`sign` 1), -inf for a maximum (`sign` -1).
+    pub fn none(sign: f64) -> Self {
         Extreme { value: sign * f64::INFINITY, t: f64::NAN, robot: 0 }
     }
 }
@@ -39,6 +41,14 @@ pub struct Violations {
     pub collision_robots: u64,
     /// True collisions: a robot's disc overlapping an obstacle.
     pub collision_obstacles: u64,
+    /// True collisions: a robot's disc overlapping the target's (`|p_si - p_0| < r_i + r_0`).
+    #[serde(default)]
+    pub collision_target: u64,
+    /// Robot-intervals with a contact of any kind found strictly between two steps
+    /// (both step instants clear), or left unresolved by the bisection (counted as one).
+    /// A robot-robot contact counts for both robots, as at the steps.
+    #[serde(default)]
+    pub collision_between_steps: u64,
 }
 
 impl Violations {
@@ -47,9 +57,10 @@ impl Violations {
         self.distance_6 == 0 && self.angle_11 == 0 && self.closing_angle_10 == 0 && self.funnel_14 == 0 && self.obstacle_18 == 0
     }
 
-    /// Robot-steps with a true collision (robot-robot or robot-obstacle discs overlapping).
+    /// True collisions: robot-steps with a robot's disc overlapping another robot's, an
+    /// obstacle's or the target's, plus robot-intervals with a contact between steps.
     pub fn collisions(&self) -> u64 {
-        self.collision_robots + self.collision_obstacles
+        self.collision_robots + self.collision_obstacles + self.collision_target + self.collision_between_steps
     }
 }
 
@@ -65,6 +76,12 @@ pub struct Extremes {
     pub min_obstacle_margin_18: Extreme,
     pub min_clearance_robots: Extreme,
     pub min_clearance_obstacles: Extreme,
+    /// Smallest `|p_si - p_0| - r_i - r_0` at the steps (m).
+    pub min_clearance_target: Extreme,
+    /// Smallest clearance to anything over the intervals between steps (m), certified:
+    /// no clearance over a checked interval is below it (a Lipschitz bound, or a
+    /// bisection's); negative when a contact was found there.
+    pub min_clearance_between_steps: Extreme,
     /// Largest `|e_alpha|` of a follower after t = 10 s (rad).
     pub max_abs_e_alpha_after_10s: Extreme,
 }
@@ -158,6 +175,10 @@ pub struct Summary {
     pub final_errors: FinalErrors,
     pub fallbacks: Fallbacks,
     pub safety: Safety,
+    /// The first [`CONTACTS_KEPT`] contacts, at steps and between them, in the order found.
+    pub contacts: Vec<ContactRecord>,
+    /// What the between-step check did.
+    pub between_steps: BetweenStats,
     /// Every outage seen from ground truth, with its recovery time.
     pub faults: Vec<FaultRecord>,
     /// Kills and restarts by the launcher (`chaos.jsonl` of the run directory).
@@ -177,7 +198,8 @@ pub struct Summary {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<enclose_truth::link::LinkReport>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
-    /// paper was violated, no two discs touched and no fallback was used; "incomplete" when it stopped early
+    /// paper was violated, no two discs touched (robots, obstacles, the target; at a step or
+    /// between two) and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
     pub verdict: String,
 }
@@ -205,6 +227,40 @@ pub struct Gap {
     pub last_step: u64,
 }
 
+/// One contact of a robot's disc with another body, at a step or between two.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ContactRecord {
+    /// When (s).
+    pub t: f64,
+    /// Robot number, 1-based.
+    pub robot: usize,
+    /// "robot J", "obstacle K" (1-based, in the scenario's order) or "target".
+    pub other: String,
+    /// The clearance there (m, negative); for an interval the bisection left
+    /// unresolved, its lower bound.
+    pub clearance: f64,
+    /// Found strictly between two steps, not at one.
+    pub between_steps: bool,
+}
+
+/// Contacts kept in the summary: the first ones say where and when; the counts say how many.
+pub const CONTACTS_KEPT: usize = 100;
+
+/// What the between-step check did.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct BetweenStats {
+    /// Intervals between two consecutive frames of one world that were checked.
+    pub intervals: u64,
+    /// Frames after the first whose interval was not checked: the previous frame was not
+    /// the previous step of the same world (a gap, a restart, a refused frame).
+    pub intervals_skipped: u64,
+    /// Robot-intervals the Lipschitz bound alone did not prove clear, whose pairs were
+    /// bisected.
+    pub robot_intervals_bisected: u64,
+    /// Clearances the bisections evaluated.
+    pub evaluations: u64,
+}
+
 /// Everything folded in so far; also the monitor's checkpoint (`monitor-state.bin`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SummaryBuilder {
@@ -221,6 +277,8 @@ pub struct SummaryBuilder {
     world_restarts: Vec<WorldRestart>,
     /// Incarnation of the world whose frames are being folded in.
     incarnation: u32,
+    contacts: Vec<ContactRecord>,
+    between: BetweenStats,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -250,6 +308,8 @@ impl Default for SummaryBuilder {
                 min_obstacle_margin_18: lo,
                 min_clearance_robots: lo,
                 min_clearance_obstacles: lo,
+                min_clearance_target: lo,
+                min_clearance_between_steps: lo,
                 max_abs_e_alpha_after_10s: Extreme::none(-1.0),
             },
             fallbacks: Fallbacks::default(),
@@ -262,6 +322,8 @@ impl Default for SummaryBuilder {
             faults: FaultTracker::default(),
             world_restarts: Vec::new(),
             incarnation: 0,
+            contacts: Vec::new(),
+            between: BetweenStats::default(),
         }
     }
 }
@@ -303,12 +365,14 @@ impl SummaryBuilder {
             v.obstacle_18 += (m.obstacle_margin <= 0.0) as u64;
             v.collision_robots += (m.clearance_robots < 0.0) as u64;
             v.collision_obstacles += (m.clearance_obstacles < 0.0) as u64;
+            v.collision_target += (m.clearance_target < 0.0) as u64;
             lower(&mut x.min_rho, m.rho, t, i);
             raise(&mut x.max_rho, m.rho, t, i);
             lower(&mut x.min_distance_margin_6, m.distance_margin, t, i);
             lower(&mut x.min_obstacle_margin_18, m.obstacle_margin, t, i);
             lower(&mut x.min_clearance_robots, m.clearance_robots, t, i);
             lower(&mut x.min_clearance_obstacles, m.clearance_obstacles, t, i);
+            lower(&mut x.min_clearance_target, m.clearance_target, t, i);
             if i == leader {
                 v.closing_angle_10 += (m.angle_margin <= 0.0) as u64;
                 lower(&mut x.min_closing_angle_margin_10, m.angle_margin, t, i);
@@ -333,6 +397,39 @@ impl SummaryBuilder {
         f.e_rho = margins.iter().map(|m| m.e_rho).collect();
         f.e_alpha = margins.iter().map(|m| m.e_alpha).collect();
         f.poses = frame.robots.iter().map(|r| r.pose).collect();
+    }
+
+    /// Whether contacts are still wanted: the summary keeps the first [`CONTACTS_KEPT`].
+    pub fn wants_contacts(&self) -> bool {
+        self.contacts.len() < CONTACTS_KEPT
+    }
+
+    /// Keeps a contact found at step time `t` (s), robot `robot` (1-based), with `other`.
+    pub fn step_contact(&mut self, t: f64, robot: usize, other: Other, clearance: f64) {
+        if self.wants_contacts() {
+            self.contacts.push(ContactRecord { t, robot, other: other.to_string(), clearance, between_steps: false });
+        }
+    }
+
+    /// Folds in the between-step check of the interval the last frame closed (call after
+    /// [`SummaryBuilder::add`] of that frame).
+    pub fn add_between(&mut self, r: &IntervalReport) {
+        if !r.checked {
+            self.between.intervals_skipped += (self.frames > 1) as u64;
+            return;
+        }
+        self.between.intervals += 1;
+        self.between.robot_intervals_bisected += r.bisected;
+        self.between.evaluations += r.evaluations;
+        self.violations.collision_between_steps += r.robots_in_contact;
+        let e = r.lowest;
+        lower(&mut self.extremes.min_clearance_between_steps, e.value, e.t, e.robot);
+        for c in &r.contacts {
+            if !self.wants_contacts() {
+                break;
+            }
+            self.contacts.push(ContactRecord { t: c.t, robot: c.robot, other: c.other.to_string(), clearance: c.clearance, between_steps: true });
+        }
     }
 
     /// Rolls back to `earlier` (this builder as it was before the step a restarted world
@@ -405,6 +502,8 @@ impl SummaryBuilder {
             final_errors: self.final_errors,
             fallbacks,
             safety: self.safety,
+            contacts: self.contacts,
+            between_steps: self.between,
             faults: self.faults.records().to_vec(),
             chaos_events: Vec::new(),
             dropped_messages: report.dropped.iter().cloned().collect(),
