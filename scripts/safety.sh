@@ -65,8 +65,8 @@ for p in glob.glob(sys.argv[1] + "/*/summary.json"):
     if p.endswith("paper-off/summary.json"):
         continue
     v = json.load(open(p))["violations"]
-    n += v["collision_robots"] + v["collision_obstacles"]
+    n += v["collision_robots"] + v["collision_obstacles"] + v.get("collision_target", 0) + v.get("collision_between_steps", 0)
 print(n)
 EOF
 )
-[ "$collided" = 0 ] || { echo "safety.sh: $collided robot-steps of true collisions" >&2; exit 1; }
+[ "$collided" = 0 ] || { echo "safety.sh: $collided robot-steps (and robot-intervals between steps) of true collisions" >&2; exit 1; }

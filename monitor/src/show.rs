@@ -78,6 +78,28 @@ fn link_lines(s: &mut String, l: &Value) {
     }
 }
 
+/// Contacts listed at most, from the summary's `contacts`.
+const CONTACTS_SHOWN: usize = 12;
+
+/// Where and when the first contacts happened.
+fn contact_lines(s: &mut String, v: &Value) {
+    let contacts = v["contacts"].as_array().map_or(&[][..], Vec::as_slice);
+    for c in contacts.iter().take(CONTACTS_SHOWN) {
+        let when = if c["between_steps"].as_bool() == Some(true) { "between steps" } else { "at a step" };
+        let _ = writeln!(
+            s,
+            "  t = {:.4} s: robot {} touched {} ({when}), clearance {:.4} m",
+            c["t"].as_f64().unwrap_or(f64::NAN),
+            c["robot"],
+            c["other"].as_str().unwrap_or("?"),
+            c["clearance"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    if contacts.len() > CONTACTS_SHOWN {
+        let _ = writeln!(s, "  ... {} more in summary.json (the first 100 are kept)", contacts.len() - CONTACTS_SHOWN);
+    }
+}
+
 /// Renders `summary.json` of `dir` as text; returns it with whether the verdict is "pass".
 pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let path = dir.join("summary.json");
@@ -100,17 +122,20 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         let _ = writeln!(s, "ABORTED: the world stopped the run: {why}");
     }
     let _ = writeln!(s, "fingerprint {}", v["fingerprint"].as_str().unwrap_or(""));
-    let collisions = count("collision_robots") + count("collision_obstacles");
+    let collisions = ["collision_robots", "collision_obstacles", "collision_target", "collision_between_steps"].map(count).iter().sum::<u64>();
     let collision_line = format!(
-        "true collisions: robot-robot {}, robot-obstacle {} robot-steps   min clearance {} / {}",
+        "true collisions: robot-robot {}, robot-obstacle {}, robot-target {} robot-steps, between steps {} robot-intervals   min clearance {} / {}",
         count("collision_robots"),
         count("collision_obstacles"),
+        count("collision_target"),
+        count("collision_between_steps"),
         extreme(&v, "min_clearance_robots", "m"),
         extreme(&v, "min_clearance_obstacles", "m")
     );
     if collisions > 0 {
-        // The one thing a reader must not miss comes first.
+        // The one thing a reader must not miss comes first, with where and when.
         let _ = writeln!(s, "COLLISIONS: {collision_line}");
+        contact_lines(&mut s, &v);
     }
     let _ = writeln!(s, "violations (robot-steps; every step checked from ground truth):");
     for (label, key, min_key, unit) in [
@@ -125,6 +150,12 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     if collisions == 0 {
         let _ = writeln!(s, "  {collision_line}");
     }
+    let _ = writeln!(
+        s,
+        "min clearance to the target {}; between steps (certified) {}",
+        extreme(&v, "min_clearance_target", "m"),
+        extreme(&v, "min_clearance_between_steps", "m")
+    );
     let _ = writeln!(s, "min rho {}", extreme(&v, "min_rho", "m"));
     let _ = writeln!(s, "max |e_alpha| after 10 s {}", extreme(&v, "max_abs_e_alpha_after_10s", "rad"));
     let fe = &v["final_errors"];
@@ -197,6 +228,7 @@ mod tests {
         let v = serde_json::json!({
             "scenario": "s", "mode": "in-process", "n": 5, "steps": 10, "verdict": if collision_robots > 0 { "fail" } else { "pass" },
             "violations": { "collision_robots": collision_robots, "collision_obstacles": 0 },
+            "contacts": [{ "t": 1.5, "robot": 2, "other": "obstacle 1", "clearance": -0.2, "between_steps": true }],
             "extremes": { "min_clearance_robots": { "value": -0.2, "t": 1.5, "robot": 2 } },
             "safety": { "filter_steps": 7, "brake_steps": 1, "limit_steps": 0, "guard_steps": 0, "proximity_overflow_steps": 0,
                         "max_change": { "value": 0.5, "t": 1.0, "robot": 3 } },
@@ -211,6 +243,7 @@ mod tests {
         let first = text.lines().position(|l| l.starts_with("COLLISIONS")).expect(&text);
         let violations = text.lines().position(|l| l.starts_with("violations")).unwrap();
         assert!(first < violations && text.contains("robot-robot 12"), "{text}");
+        assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
         assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
