@@ -173,6 +173,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         fb["agent_fallback_steps"],
         v["dropped_messages"]
     );
+    if let Some(n) = fb["uncertified_hold_steps"].as_u64().filter(|&n| n > 0) {
+        let _ = writeln!(s, "UNCERTIFIED: {n} robot-steps moved on held inputs (--fallback hold) that no safety certificate covered");
+    }
     let sf = &v["safety"];
     let steps = |k: &str| sf[k].as_u64().unwrap_or(0);
     let change = &sf["max_change"];

@@ -4,7 +4,7 @@ use crate::between_steps::IntervalReport;
 use crate::checks::{Other, RobotMargins};
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
-use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport};
+use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport, FALLBACK_HOLD};
 use enclose_truth::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -102,6 +102,10 @@ pub struct Fallbacks {
     /// Robot-steps in which the world applied its fallback (`--fallback`: stop, or hold
     /// then stop) to a robot with a missing or invalid command. The name predates `hold`.
     pub world_stop_steps: u64,
+    /// Of those, robot-steps in which the robot moved on held inputs (`--fallback hold`)
+    /// that no certificate covered: the safety layer vouched for nothing there.
+    #[serde(default)]
+    pub uncertified_hold_steps: u64,
     /// Robot-steps in which an agent reported a fallback law (sensed constraint violation).
     pub agent_fallback_steps: u64,
     /// Robot-steps in which an agent reported its sensed angle outside the funnel.
@@ -386,6 +390,7 @@ impl SummaryBuilder {
                 }
             }
             self.fallbacks.world_stop_steps += (r.fallback != 0) as u64;
+            self.fallbacks.uncertified_hold_steps += (r.fallback == FALLBACK_HOLD && (r.v != 0.0 || r.omega != 0.0)) as u64;
             let s = r.diagnostics.status;
             self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
             self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;

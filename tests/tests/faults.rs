@@ -217,6 +217,9 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
         assert!(f["outage_steps"].as_u64().unwrap() >= 10_000, "down for at least 1 simulated second: {f}");
     }
     assert_eq!(v["frames_seen"], 220_001);
+    // A held robot moves on inputs no certificate covers: reported as such.
+    let held = v["fallbacks"]["uncertified_hold_steps"].as_u64().unwrap();
+    assert!(held > 0 && held <= v["fallbacks"]["world_stop_steps"].as_u64().unwrap(), "{:#}", v["fallbacks"]);
     assert_recovered_without_collision(&v);
 }
 

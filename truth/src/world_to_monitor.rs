@@ -23,6 +23,12 @@ pub struct RunAnnouncement {
     pub scenario_toml: String,
 }
 
+/// [`RobotTruth::fallback`]: the robot was stopped for want of a valid command.
+pub const FALLBACK_STOP: u32 = 1;
+/// [`RobotTruth::fallback`]: the robot kept its last inputs (`--fallback hold`) past the
+/// certificate of the command that gave them: nothing vouches for its safety then.
+pub const FALLBACK_HOLD: u32 = 2;
+
 /// Ground truth of one obstacle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
@@ -61,8 +67,9 @@ pub struct RobotTruth {
     /// Applied `v` (m/s) and `omega` (rad/s).
     pub v: f64,
     pub omega: f64,
-    /// 1 if the world applied its fallback (`--fallback`: stop, or hold then stop)
-    /// because no valid command came.
+    /// Non-zero if the world applied its fallback because no valid command was in force:
+    /// [`FALLBACK_STOP`], or [`FALLBACK_HOLD`] (`--fallback hold`: the last inputs kept,
+    /// uncertified).
     pub fallback: u32,
     pub reserved: u32,
     /// What the agent reported with its command (zeroed under fallback).

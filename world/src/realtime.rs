@@ -466,7 +466,7 @@ mod tests {
         }
         fn send_frame(&mut self, f: &Frame) -> anyhow::Result<Flow> {
             self.frames += 1;
-            self.fallbacks_at_end = f.robots.iter().map(|r| r.fallback).sum();
+            self.fallbacks_at_end = f.robots.iter().map(|r| (r.fallback != 0) as u32).sum();
             Ok(Flow::Continue)
         }
         fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {

@@ -16,6 +16,12 @@ use enclose_common::Vec2;
 /// numerically wild: far beyond any robot, short of an overflow.
 pub const WILD_SPEED: f64 = 1e9;
 
+/// [`RobotTruth::fallback`] of a robot the world stopped for want of a valid command.
+pub const FALLBACK_STOP: u32 = enclose_truth::world_to_monitor::FALLBACK_STOP;
+/// ... and of one it kept on its last inputs (`--fallback hold`): moving on a command no
+/// certificate covers any more.
+pub const FALLBACK_HOLD: u32 = enclose_truth::world_to_monitor::FALLBACK_HOLD;
+
 /// Farthest a robot may be from the origin (m) before the run counts as gone wild
 /// (validation keeps every start within 1e6 m).
 pub const WILD_POSITION: f64 = 1e9;
@@ -328,7 +334,8 @@ impl World {
             let (fallback, diagnostics) = match a {
                 Applied::Command(c) => (0, c.diagnostics),
                 Applied::Awaiting => (0, Diagnostics::default()),
-                Applied::Stop | Applied::Hold { .. } => (1, Diagnostics::default()),
+                Applied::Stop => (FALLBACK_STOP, Diagnostics::default()),
+                Applied::Hold { .. } => (FALLBACK_HOLD, Diagnostics::default()),
             };
             RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
         }));
