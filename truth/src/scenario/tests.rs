@@ -84,6 +84,9 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     // A body faster than the bound the filter plans against.
     let v = broken(|s| s.safety.speed_bound = 0.01);
     assert!(names(&v, "target.motion", "faster than safety.speed_bound = 0.01"), "{v:?}");
+    // A robot slower than the target, which would carry it along.
+    let v = broken(|s| s.robots[3].max_speed = Some(0.1));
+    assert!(names(&v, "robots[3].max_speed", "below the top speed 0.2828 m/s of target"), "{v:?}");
 }
 
 #[test]

@@ -69,6 +69,15 @@ fn check_reach(c: &mut Checker, s: &Scenario) {
         .chain(s.obstacles.iter().enumerate().map(|(j, o)| (format!("obstacles[{j}].motion"), &o.motion)));
     for (field, motion) in bodies {
         let top = motion.top_speed();
+        // A robot slower than a body coming at it cannot get away: no filter keeps it clear.
+        let slower = s.robots.iter().enumerate().find(|(_, r)| r.max_speed.is_some_and(|m| m < top));
+        if let Some((i, r)) = slower {
+            c.fail(
+                format!("robots[{i}].max_speed"),
+                r.max_speed.unwrap_or_default(),
+                format!("is below the top speed {top:.4} m/s of {}: a robot slower than a disc heading at it cannot keep clear of it, which the safety filter cannot change (raise the robot's max_speed or slow the motion)", field.trim_end_matches(".motion")),
+            );
+        }
         if top > bound {
             c.fail(
                 field,
