@@ -499,7 +499,7 @@ mod tests {
         let r = |k: usize| frames[k].robots[1];
         assert_eq!(r(4).fallback, 0);
         for k in 5..=7 {
-            assert_eq!(r(k).fallback, 1);
+            assert_eq!(r(k).fallback, crate::sim::FALLBACK_HOLD);
             assert_eq!((r(k).v, r(k).omega), (r(4).v, r(4).omega), "step {k} holds step 4's inputs");
         }
         assert_eq!((r(8).v, r(8).omega), (0.0, 0.0), "after the hold limit the robot stops");
