@@ -1,0 +1,120 @@
+//! Whole runs of the safety layer on stale readings, in-process: rings under link delay,
+//! jitter and loss, small, fast and aliased obstacles, and what validation must refuse.
+//! No contact of any kind (at a step, between two, with the target) in any of them; the
+//! full-length versions are rows of `scripts/safety.sh`.
+
+use enclose_common::brief::Law;
+use enclose_launch::inprocess::InProcessLink;
+use enclose_monitor::summary::Summary;
+use enclose_monitor::{Monitor, OutputRates};
+use enclose_truth::link::LinkSpec;
+use enclose_truth::motion::Motion;
+use enclose_truth::scenario::{paper_section4, ring_scenario, Obstacle, Scenario};
+use enclose_world::lockstep::{self, RunOptions};
+use enclose_world::World;
+
+/// Runs `s` in-process, under `link` if given, and returns the summary.
+fn run(s: &Scenario, link: Option<LinkSpec>) -> Summary {
+    s.validate().expect("a setting validation accepts");
+    let dir = tempfile::tempdir().unwrap();
+    let monitor = Monitor::create(dir.path(), s, OutputRates::default(), "stale").unwrap();
+    let mut l = InProcessLink::new(s, monitor).unwrap();
+    let options = RunOptions { mode: "in-process".into(), link, ..RunOptions::default() };
+    lockstep::run(&mut World::new(s.clone()), &mut l, &options).unwrap();
+    l.summary().expect("summary").clone()
+}
+
+/// The sampled-data law at control period `cp` (s), other discs bounded by `bound` (m/s)
+/// and readings up to `max_age` (s) old planned for.
+fn sampled(mut s: Scenario, cp: f64, bound: f64, max_age: f64) -> Scenario {
+    s.control_period = Some(cp);
+    s.gains.law = Law::Sampled;
+    s.safety.speed_bound = bound;
+    s.safety.max_age = max_age;
+    s
+}
+
+fn assert_no_contact(v: &Summary, what: &str) {
+    assert_eq!(v.violations.collisions(), 0, "{what}: {:?} {:?}", v.violations, v.contacts);
+    assert_eq!(v.violations.collision_between_steps, 0, "{what}");
+    assert!(v.between_steps.intervals > 0, "{what}: the monitor checked between the steps");
+}
+
+fn link(spec: &str) -> LinkSpec {
+    LinkSpec::parse(spec).unwrap()
+}
+
+#[test]
+fn a_ring_on_a_delayed_jittered_and_lossy_link_keeps_every_disc_apart() {
+    for (spec, bound, max_age) in [("delay=10,jitter=3", 5.0, 0.06), ("loss=0.2", 5.0, 0.06), ("delay=50,jitter=30", 4.0, 0.17)] {
+        let mut s = sampled(ring_scenario(20), 0.05, bound, max_age);
+        s.duration = 6.0;
+        let v = run(&s, Some(link(spec)));
+        assert_no_contact(&v, spec);
+        assert_eq!(v.steps, 60_000, "{spec}: the whole run");
+    }
+}
+
+#[test]
+fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() {
+    let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
+    s.duration = 4.0;
+    let v = run(&s, Some(link("loss=0.2")));
+    let expired = v.fallbacks.outages.iter().filter(|o| o.reason == "expired").count();
+    assert!(expired > 0, "a lost command leaves the robot on its last one only until it expires: {:?}", v.fallbacks.outages.first());
+    assert_no_contact(&v, "loss=0.2");
+}
+
+/// Section IV with one more obstacle.
+fn with_obstacle(radius: f64, motion: Motion) -> Scenario {
+    let mut s = sampled(paper_section4(), 0.1, 5.0, 0.015);
+    s.obstacles.push(Obstacle { radius, motion });
+    s.duration = 16.0;
+    s
+}
+
+#[test]
+fn a_small_fast_obstacle_across_the_ring_is_avoided() {
+    // 0.1 m at 1.2 m/s down through the circle, 4 m right of the target, keeping pace.
+    let s = with_obstacle(0.1, Motion::ConstantVelocity { position: [9.0, 20.0], velocity: [0.2, -1.2] });
+    let v = run(&s, None);
+    assert_no_contact(&v, "small fast obstacle");
+    assert!(v.extremes.min_clearance_obstacles.value < s.safety.proximity_range, "it came within the filter's sight: {:?}", v.extremes.min_clearance_obstacles);
+}
+
+#[test]
+fn an_obstacle_that_looks_still_at_every_reading_is_avoided_or_refused() {
+    // A velocity that swings once per 0.1 s hold: sampled at the control period the disc
+    // seems to drift at 1 m/s; it moves at up to 3.4 m/s, within the bound of 5 m/s.
+    let swinging = |amplitude| Motion::SinusoidalVelocity {
+        position: [8.0, 19.0],
+        mean_velocity: [0.2, -1.0],
+        amplitude: [amplitude, 0.0],
+        angular_frequency: std::f64::consts::TAU / 0.1,
+        phase: 0.0,
+    };
+    let s = with_obstacle(0.3, swinging(3.0));
+    let v = run(&s, None);
+    assert_no_contact(&v, "aliased obstacle");
+    assert!(v.extremes.min_clearance_obstacles.value < s.safety.proximity_range, "it came within the filter's sight: {:?}", v.extremes.min_clearance_obstacles);
+    // At up to 18.3 m/s it is beyond the bound the filter plans against.
+    let fast = with_obstacle(0.3, swinging(18.0)).validate().unwrap_err();
+    assert!(fast.iter().any(|x| x.field == "obstacles[2].motion" && x.rule.contains("faster than safety.speed_bound")), "{fast:?}");
+}
+
+#[test]
+fn settings_no_filter_of_this_kind_can_keep_safe_are_refused() {
+    // Robots slower than the target, which carries them into its disc.
+    let mut slow = paper_section4();
+    for r in &mut slow.robots {
+        r.max_speed = Some(0.1);
+    }
+    let v = slow.validate().unwrap_err();
+    assert!(v.iter().any(|x| x.field == "robots[0].max_speed" && x.rule.contains("target")), "{v:?}");
+    // Half-second steps with a disc at 12 m/s: it could cross the proximity range unseen.
+    let mut coarse = paper_section4();
+    coarse.step = 0.5;
+    coarse.safety.speed_bound = 12.0;
+    let v = coarse.validate().unwrap_err();
+    assert!(v.iter().any(|x| x.field == "safety.speed_bound" && x.rule.contains("could not see it coming")), "{v:?}");
+}
