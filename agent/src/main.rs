@@ -61,10 +61,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
     let node = ipc::node(&args.run, &format!("agent-{}", args.robot)).context("creating the iceoryx2 node")?;
-    let timeouts = AgentTimeouts {
-        connect: Duration::from_secs_f64(args.connect_timeout),
-        world_silence: Duration::from_secs_f64(args.world_timeout),
-    };
+    let timeouts = AgentTimeouts { connect: Duration::from_secs_f64(args.connect_timeout), world_silence: Duration::from_secs_f64(args.world_timeout) };
     let options = AgentOptions { timeouts, trace_every: args.trace_every, timing: (!args.no_timing).then(|| args.run_dir.clone()) };
     let ending = transport::run(&node, &args.run, args.robot, &options);
     drop(node);

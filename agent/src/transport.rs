@@ -286,7 +286,15 @@ struct Ports<'a> {
 
 /// Computes and publishes the command answering `reading` (one that
 /// [`reading::refusal`] let through).
-fn answer(controller: &mut Controller, reading: &SensorReading, now: f64, ports: &Ports<'_>, robot: usize, trace_every: u64, hops: &mut Option<Hops>) -> anyhow::Result<()> {
+fn answer(
+    controller: &mut Controller,
+    reading: &SensorReading,
+    now: f64,
+    ports: &Ports<'_>,
+    robot: usize,
+    trace_every: u64,
+    hops: &mut Option<Hops>,
+) -> anyhow::Result<()> {
     let traced = trace_every > 0 && reading.step.is_multiple_of(trace_every);
     if traced {
         tracing::info!(step = reading.step, wall_ns = enclose_common::logging::wall_ns(), "reading_received");

@@ -122,7 +122,8 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
         if now >= next_beat {
             // A killed agent's subscription goes with iceoryx2's dead-node clean-up.
             let _ = node.try_cleanup_dead_nodes();
-            let live: Vec<u32> = options.robots.iter().zip(&ports.sensors).filter(|(_, s)| s.dynamic_config().number_of_subscribers() > 0).map(|(&r, _)| r as u32).collect();
+            let live: Vec<u32> =
+                options.robots.iter().zip(&ports.sensors).filter(|(_, s)| s.dynamic_config().number_of_subscribers() > 0).map(|(&r, _)| r as u32).collect();
             if live != alive.live {
                 tracing::info!(?live, "agents subscribed here");
             }
@@ -140,7 +141,9 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
                 return Ok(());
             }
         }
-        bus::timed_wait(&ports.ready, next_beat.saturating_duration_since(Instant::now()), |_| {}).map_err(ipc_error).with_context(|| format!("waiting on {}", names.commands_ready()))?;
+        bus::timed_wait(&ports.ready, next_beat.saturating_duration_since(Instant::now()), |_| {})
+            .map_err(ipc_error)
+            .with_context(|| format!("waiting on {}", names.commands_ready()))?;
         for (i, sub) in ports.commands.iter().enumerate() {
             while let Some(s) = sub.receive().map_err(ipc_error).with_context(|| format!("receiving on {}", names.commands(options.robots[i])))? {
                 outbox.send(&command_keys[i], Congestion::Block, wire::encode("to world", &ToWorld::Command(wire::bytes_of(s.payload())))?);
@@ -167,7 +170,11 @@ fn readings_in(options: &Options, host: &str, inbox: &Inbox<(usize, Vec<u8>)>, s
     let names = Names::new(&options.run);
     let mut robots = Vec::new();
     for &robot in &options.robots {
-        let sensor = services::sensor(&node, &names.sensor(robot))?.publisher_builder().create().map_err(ipc_error).with_context(|| format!("publishing on {}", names.sensor(robot)))?;
+        let sensor = services::sensor(&node, &names.sensor(robot))?
+            .publisher_builder()
+            .create()
+            .map_err(ipc_error)
+            .with_context(|| format!("publishing on {}", names.sensor(robot)))?;
         let wake = bus::event_notifier(&node, &names.robot_wake(robot), Reach::OpenOrCreate)?;
         let brief = services::bytes_publisher(&node, &names.brief(robot), 4096)?;
         robots.push(RobotOut { robot, sensor, wake, brief, last_brief: None, told_end: false });
@@ -205,7 +212,10 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
         ToAgent::Reading(b) => match wire::reading(&b) {
             Ok(reading) if reading.robot as usize == robot => {
                 r.sensor.send_copy(reading).map_err(ipc_error).with_context(|| format!("publishing on {}", names.sensor(robot)))?;
-                r.wake.notify_with_custom_event_id(EventId::new(event::DATA)).map_err(ipc_error).with_context(|| format!("notifying {}", names.robot_wake(robot)))?;
+                r.wake
+                    .notify_with_custom_event_id(EventId::new(event::DATA))
+                    .map_err(ipc_error)
+                    .with_context(|| format!("notifying {}", names.robot_wake(robot)))?;
             }
             Ok(reading) => dropped.add("reading_naming_another_robot", format!("on robot {robot}'s key, naming robot {}", reading.robot)),
             Err(e) => dropped.add("undecodable_reading", format!("robot {robot}: {e}")),
@@ -218,7 +228,10 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
             }
         }
         ToAgent::End => {
-            r.wake.notify_with_custom_event_id(EventId::new(event::END)).map_err(ipc_error).with_context(|| format!("notifying {}", names.robot_wake(robot)))?;
+            r.wake
+                .notify_with_custom_event_id(EventId::new(event::END))
+                .map_err(ipc_error)
+                .with_context(|| format!("notifying {}", names.robot_wake(robot)))?;
             if !r.told_end {
                 r.told_end = true;
                 shared.ended.fetch_add(1, Ordering::Relaxed);

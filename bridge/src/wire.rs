@@ -106,8 +106,8 @@ pub fn decode<T: serde::de::DeserializeOwned>(what: &'static str, bytes: &[u8]) 
         version: u32,
     }
     // The version first: another protocol's body need not decode as this one's.
-    let (v, _): (Version, usize) = bincode::serde::decode_from_slice(bytes, bincode::config::standard())
-        .map_err(|e| CodecError::Decode { what, message: e.to_string() })?;
+    let (v, _): (Version, usize) =
+        bincode::serde::decode_from_slice(bytes, bincode::config::standard()).map_err(|e| CodecError::Decode { what, message: e.to_string() })?;
     if v.version != PROTOCOL_VERSION {
         return Err(WireError::Version { got: v.version });
     }

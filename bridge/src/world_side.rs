@@ -71,7 +71,13 @@ pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
 
 /// Readings, briefs and the run's end, iceoryx2 to Zenoh (this thread), and the taps;
 /// ends with an error when the command thread ended (its error is the one reported).
-fn readings_out(options: &Options, session: &zenoh::Session, keys: &Keys, presence: &Mutex<Presence>, down: &std::thread::JoinHandle<anyhow::Result<()>>) -> anyhow::Result<()> {
+fn readings_out(
+    options: &Options,
+    session: &zenoh::Session,
+    keys: &Keys,
+    presence: &Mutex<Presence>,
+    down: &std::thread::JoinHandle<anyhow::Result<()>>,
+) -> anyhow::Result<()> {
     let node = bus::node(&options.run, "bridge-world-out").with_context(|| format!("creating the iceoryx2 node bridge-world-out of run {}", options.run))?;
     let names = Names::new(&options.run);
     let mut links = Links { session, outboxes: HashMap::new() };
@@ -238,7 +244,14 @@ struct CommandsIn {
 /// Commands and heartbeats, Zenoh to iceoryx2 (its own thread and node).
 fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Presence>, stop: &AtomicBool) -> anyhow::Result<()> {
     let node = bus::node(&options.run, "bridge-world-in").with_context(|| format!("creating the iceoryx2 node bridge-world-in of run {}", options.run))?;
-    let mut me = CommandsIn { node, names: Names::new(&options.run), carried: options.robots.clone(), publishers: BTreeMap::new(), ready: None, dropped: Dropped::default() };
+    let mut me = CommandsIn {
+        node,
+        names: Names::new(&options.run),
+        carried: options.robots.clone(),
+        publishers: BTreeMap::new(),
+        ready: None,
+        dropped: Dropped::default(),
+    };
     let mut batch = Vec::new();
     while !stop.load(Ordering::Relaxed) && !bus::termination_requested() {
         inbox.take(RECONCILE, &mut batch);
@@ -324,7 +337,9 @@ impl CommandsIn {
             }
         }
         if let Some(r) = &self.ready {
-            r.notify_with_custom_event_id(EventId::new(event::DATA)).map_err(ipc_error).with_context(|| format!("notifying {}", self.names.commands_ready()))?;
+            r.notify_with_custom_event_id(EventId::new(event::DATA))
+                .map_err(ipc_error)
+                .with_context(|| format!("notifying {}", self.names.commands_ready()))?;
         }
         Ok(())
     }

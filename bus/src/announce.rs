@@ -86,14 +86,9 @@ pub fn receive_announcement<T: DeserializeOwned>(
     kind: Announced<T>,
     timeout: Duration,
 ) -> Result<Option<Joined<T>>, JoinError> {
-    let opened = retry(node, run, &format!("service {service}"), timeout, || {
-        node.service_builder(service).publish_subscribe::<[u8]>().open()
-    })?;
+    let opened = retry(node, run, &format!("service {service}"), timeout, || node.service_builder(service).publish_subscribe::<[u8]>().open())?;
     let Some(opened) = opened else { return Ok(None) };
-    let sub = opened
-        .subscriber_builder()
-        .create()
-        .map_err(|e| JoinError::Ipc { run: run.into(), detail: format!("subscribing to {service}: {e:?}") })?;
+    let sub = opened.subscriber_builder().create().map_err(|e| JoinError::Ipc { run: run.into(), detail: format!("subscribing to {service}: {e:?}") })?;
     let mut undecodable = 0u64;
     let got = retry(node, run, &format!("a decodable {}", kind.what), timeout, || {
         let mut found = None;

@@ -190,11 +190,7 @@ fn event_service(
 }
 
 /// A listener on event service `name`.
-pub fn event_listener(
-    node: &Node<ipc::Service>,
-    name: &ServiceName,
-    reach: Reach,
-) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, EventPortError> {
+pub fn event_listener(node: &Node<ipc::Service>, name: &ServiceName, reach: Reach) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, EventPortError> {
     event_service(node, name, reach)?
         .listener_builder()
         .create()
@@ -202,11 +198,7 @@ pub fn event_listener(
 }
 
 /// A notifier on event service `name`.
-pub fn event_notifier(
-    node: &Node<ipc::Service>,
-    name: &ServiceName,
-    reach: Reach,
-) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, EventPortError> {
+pub fn event_notifier(node: &Node<ipc::Service>, name: &ServiceName, reach: Reach) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, EventPortError> {
     event_service(node, name, reach)?
         .notifier_builder()
         .create()
@@ -220,9 +212,7 @@ pub struct BadRunName(pub String);
 
 /// Checks a run name: it becomes part of file names and service names.
 pub fn check_run_name(run: &str) -> Result<(), BadRunName> {
-    let ok = !run.is_empty()
-        && run.len() <= 64
-        && run.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    let ok = !run.is_empty() && run.len() <= 64 && run.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
     if ok {
         Ok(())
     } else {

@@ -92,7 +92,10 @@ pub fn bytes_subscriber(node: &Node<ipc::Service>, name: &ServiceName) -> Result
 }
 
 /// A subscriber to robot `id`'s existing sensor service, as its agent has.
-pub fn reading_subscriber(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, SensorReading, ()>, Error> {
+pub fn reading_subscriber(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, SensorReading, ()>, Error> {
     node.service_builder(name)
         .publish_subscribe::<SensorReading>()
         .open()

@@ -115,7 +115,6 @@ impl RobotParams {
     }
 }
 
-
 /// Everything robot `robot`'s agent is told, and all it is told (it comes from the
 /// world's scenario, which the agent never sees).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -48,10 +48,9 @@ impl Clock {
     pub fn problem(&self) -> Option<String> {
         match *self {
             Clock::Lockstep => None,
-            Clock::Realtime { speed } if !(speed.is_finite() && (SPEED_RANGE.0..=SPEED_RANGE.1).contains(&speed)) => Some(format!(
-                "--clock realtime: speed={speed} must be within [{}, {}] times real time",
-                SPEED_RANGE.0, SPEED_RANGE.1
-            )),
+            Clock::Realtime { speed } if !(speed.is_finite() && (SPEED_RANGE.0..=SPEED_RANGE.1).contains(&speed)) => {
+                Some(format!("--clock realtime: speed={speed} must be within [{}, {}] times real time", SPEED_RANGE.0, SPEED_RANGE.1))
+            }
             Clock::Realtime { .. } => None,
         }
     }

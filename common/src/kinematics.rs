@@ -50,8 +50,7 @@ pub fn unicycle_step(pose: &Pose, v: f64, omega: f64, dt: f64) -> Pose {
 /// where `d` is the sensor offset (m); other symbols as in [`position_change`].
 pub fn sensor_point_change(theta: f64, v: f64, omega: f64, dt: f64, offset: f64) -> Vec2 {
     let end = theta + omega * dt;
-    position_change(theta, v, omega, dt)
-        + offset * Vec2::new(end.cos() - theta.cos(), end.sin() - theta.sin())
+    position_change(theta, v, omega, dt) + offset * Vec2::new(end.cos() - theta.cos(), end.sin() - theta.sin())
 }
 
 #[cfg(test)]

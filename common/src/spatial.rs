@@ -94,10 +94,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn brute_min(i: usize, points: &[Vec2], radii: &[f64]) -> f64 {
-        (0..points.len())
-            .filter(|&j| j != i)
-            .map(|j| (points[j] - points[i]).norm() - radii[i] - radii[j])
-            .fold(f64::INFINITY, f64::min)
+        (0..points.len()).filter(|&j| j != i).map(|j| (points[j] - points[i]).norm() - radii[i] - radii[j]).fold(f64::INFINITY, f64::min)
     }
 
     proptest! {

@@ -138,9 +138,7 @@ pub fn read_log(path: &Path) -> Result<Vec<(String, Histogram<u64>)>, TimingErro
     for entry in IntervalLogIterator::new(&bytes) {
         let LogEntry::Interval(h) = entry.map_err(|e| bad(format!("not an HdrHistogram interval log: {e:?}")))? else { continue };
         let name = h.tag().map(|t| t.as_str().to_string()).ok_or_else(|| bad("a histogram without a hop tag".into()))?;
-        let raw = base64::engine::general_purpose::STANDARD
-            .decode(h.encoded_histogram())
-            .map_err(|e| bad(format!("hop {name}: {e}")))?;
+        let raw = base64::engine::general_purpose::STANDARD.decode(h.encoded_histogram()).map_err(|e| bad(format!("hop {name}: {e}")))?;
         let hist: Histogram<u64> = deserializer.deserialize(&mut raw.as_slice()).map_err(|e| bad(format!("hop {name}: {e:?}")))?;
         out.push((name, hist));
     }

@@ -180,7 +180,8 @@ mod tests {
         Hosts::load(&p, robots)
     }
 
-    const GOOD: &str = "[world]\nzenoh = \"z.json5\"\n[[host]]\nname = \"b\"\nrobots = [5, 4]\nexec = [\"ip\", \"netns\", \"exec\", \"b\"]\nzenoh = \"z.json5\"\n";
+    const GOOD: &str =
+        "[world]\nzenoh = \"z.json5\"\n[[host]]\nname = \"b\"\nrobots = [5, 4]\nexec = [\"ip\", \"netns\", \"exec\", \"b\"]\nzenoh = \"z.json5\"\n";
 
     #[test]
     fn a_good_file_places_robots() {

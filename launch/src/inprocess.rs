@@ -3,16 +3,16 @@
 //! distributed run. Each agent is built from its robot's brief, exactly as a distributed
 //! agent is.
 
-use enclose_world::lockstep::{Flow, Link};
+use crate::monitor_thread::MonitorThread;
 use enclose_agent::Controller;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_common::msg::PROTOCOL_VERSION;
-use enclose_truth::scenario::Scenario;
-use crate::monitor_thread::MonitorThread;
 use enclose_monitor::summary::Summary;
 use enclose_monitor::Monitor;
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, RunReport};
+use enclose_world::lockstep::{Flow, Link};
 
 /// Agents and monitor called directly.
 pub struct InProcessLink {

@@ -16,12 +16,12 @@ pub mod supervise;
 use anyhow::Context;
 use cli::{Args, CpuChoice};
 use enclose_bus::TruthKey;
+use enclose_common::clock::Clock;
 use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::scenario::Scenario;
 use enclose_world::app::{check_fits_ipc, load_scenario, ScenarioChoice};
-use enclose_world::lockstep::{self, Fallback, RunOptions};
-use enclose_common::clock::Clock;
 use enclose_world::hops::Detail;
+use enclose_world::lockstep::{self, Fallback, RunOptions};
 use enclose_world::World;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -79,7 +79,10 @@ impl Setup {
             return Err(bad(format!("--clock {} needs the distributed mode (agents on their own timers): drop --in-process", args.clock)));
         }
         if args.clock != Clock::Lockstep && args.chaos.is_some() {
-            return Err(bad(format!("--clock {} cannot be combined with --chaos: its kills are held at exact steps, and a real-time world is never held", args.clock)));
+            return Err(bad(format!(
+                "--clock {} cannot be combined with --chaos: its kills are held at exact steps, and a real-time world is never held",
+                args.clock
+            )));
         }
         let n = scenario.robot_count();
         if let Some(spec) = args.link {
@@ -200,7 +203,11 @@ fn export_mcap(setup: &Setup, status: i32) -> i32 {
         }
         Err(e) => {
             eprintln!("enclose-launch: --mcap: {e}");
-            if status == 0 { 1 } else { status }
+            if status == 0 {
+                1
+            } else {
+                status
+            }
         }
     }
 }

@@ -149,11 +149,8 @@ fn exit_code(s: ExitStatus) -> i32 {
 impl<'a> Supervisor<'a> {
     pub fn new(setup: &'a Setup, stop: Arc<AtomicBool>) -> std::io::Result<Self> {
         let n = setup.scenario.robot_count();
-        let kills: Vec<Kill> = setup
-            .args
-            .chaos
-            .map(|c| plan(&c, n, setup.scenario.duration, setup.scenario.step, setup.scenario.steps_per_control()))
-            .unwrap_or_default();
+        let kills: Vec<Kill> =
+            setup.args.chaos.map(|c| plan(&c, n, setup.scenario.duration, setup.scenario.step, setup.scenario.steps_per_control())).unwrap_or_default();
         let mut pending: BTreeMap<u64, Vec<Gate>> = BTreeMap::new();
         for g in gates(&kills) {
             pending.entry(g.step).or_default().push(g);
@@ -177,10 +174,7 @@ impl<'a> Supervisor<'a> {
 
     /// The world's simulated time from its status file (for events not at a gate).
     fn status_time(&self) -> f64 {
-        std::fs::read_to_string(self.setup.out.join("status"))
-            .ok()
-            .and_then(|t| t.split_whitespace().nth(1).and_then(|x| x.parse().ok()))
-            .unwrap_or(0.0)
+        std::fs::read_to_string(self.setup.out.join("status")).ok().and_then(|t| t.split_whitespace().nth(1).and_then(|x| x.parse().ok())).unwrap_or(0.0)
     }
 
     fn event(&self, event: &'static str, p: Proc, step: Option<u64>, detail: String) {

@@ -1,12 +1,12 @@
 //! Constraint margins of one frame, computed from ground truth only.
 
 use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orbit_obstacle_distance, sensor_point};
-use enclose_truth::world_to_monitor::Frame;
-use enclose_truth::scenario::{RobotParams, Scenario};
-use serde::{Deserialize, Serialize};
 use enclose_common::math::PrecisionFunnel;
 use enclose_common::spatial::SweepIndex;
 use enclose_common::Vec2;
+use enclose_truth::scenario::{RobotParams, Scenario};
+use enclose_truth::world_to_monitor::Frame;
+use serde::{Deserialize, Serialize};
 
 /// Every margin of one robot at one step. Positive margins mean "satisfied".
 #[derive(Debug, Clone, Copy, PartialEq)]

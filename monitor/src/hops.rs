@@ -79,7 +79,8 @@ pub fn report(dir: &Path) -> anyhow::Result<String> {
     let logs: Vec<String> = merged.kinds.iter().map(|(k, (n, _))| format!("{k}: {n} log{}", if *n == 1 { "" } else { "s" })).collect();
     let mut s = String::new();
     let _ = writeln!(s, "timing of every step from {} ({}):", dir.join("timing").display(), logs.join(", "));
-    let _ = writeln!(s, "  {:<7} {:<13} {:>11}  {:>9}  {:>9}  {:>9}  {:>9}  {:>10}", "process", "hop", "count", "p50 us", "p90 us", "p99 us", "p99.9 us", "max us");
+    let _ =
+        writeln!(s, "  {:<7} {:<13} {:>11}  {:>9}  {:>9}  {:>9}  {:>9}  {:>10}", "process", "hop", "count", "p50 us", "p90 us", "p99 us", "p99.9 us", "max us");
     for (kind, (_, hops)) in &merged.kinds {
         for (hop, h) in hops {
             s += &row(kind, hop, h);

@@ -33,14 +33,7 @@ fn percentiles(name: &str, mut us: Vec<f64>) -> String {
     }
     us.sort_by(f64::total_cmp);
     let at = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize];
-    format!(
-        "  {name:<36} n {:>5}  p50 {:>8.1}  p90 {:>8.1}  p99 {:>8.1}  max {:>8.1} us\n",
-        us.len(),
-        at(0.5),
-        at(0.9),
-        at(0.99),
-        us[us.len() - 1]
-    )
+    format!("  {name:<36} n {:>5}  p50 {:>8.1}  p90 {:>8.1}  p99 {:>8.1}  max {:>8.1} us\n", us.len(), at(0.5), at(0.9), at(0.99), us[us.len() - 1])
 }
 
 /// The latency report of the run directory `dir`: the timing of every step (when the
@@ -100,11 +93,8 @@ mod tests {
         let logs = dir.path().join("logs");
         std::fs::create_dir_all(&logs).unwrap();
         let ev = |m: &str, step: u64, ns: u64| format!(r#"{{"fields":{{"message":"{m}","step":{step},"wall_ns":{ns}}}}}"#);
-        std::fs::write(
-            logs.join("world.jsonl"),
-            [ev("sensor_publish", 0, 1_000_000), ev("commands_received", 0, 1_090_000), "not json".into()].join("\n"),
-        )
-        .unwrap();
+        std::fs::write(logs.join("world.jsonl"), [ev("sensor_publish", 0, 1_000_000), ev("commands_received", 0, 1_090_000), "not json".into()].join("\n"))
+            .unwrap();
         std::fs::write(logs.join("agent-1.jsonl"), [ev("reading_received", 0, 1_040_000), ev("command_published", 0, 1_050_000)].join("\n")).unwrap();
         let r = report(dir.path()).unwrap();
         assert!(r.contains("1 traced steps, 1 agents"), "{r}");

@@ -11,17 +11,17 @@ pub mod faults;
 pub mod hops;
 pub mod latency;
 pub mod margins_csv;
-pub mod view;
 pub mod plots;
 pub mod record;
 pub mod show;
 pub mod summary;
 pub mod transport;
+pub mod view;
 
 use between_steps::{BetweenSteps, IntervalReport};
 use checks::{Checker, RobotMargins};
-use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, RunReport};
 use margins_csv::MarginsCsv;
 use plots::PlotData;
 use record::{Entry, RecordWriter};
@@ -159,9 +159,7 @@ impl Monitor {
         if record.cut_tail() > 0 {
             tracing::warn!(bytes = record.cut_tail(), "record.bin: cut off the entry a killed monitor left half-written");
         }
-        record
-            .append(&Entry::Start { scenario_toml: scenario_toml.clone(), step: dt, every: every.1 })
-            .map_err(io(record_path.clone()))?;
+        record.append(&Entry::Start { scenario_toml: scenario_toml.clone(), step: dt, every: every.1 }).map_err(io(record_path.clone()))?;
         let p1 = scenario.robot_params(1);
         let (db, ab) = (p1.distance_bounds(), p1.angle_bounds());
         let leader = scenario.leader_id();
@@ -229,12 +227,7 @@ impl Monitor {
             self.restore_points.truncate(i);
             p
         });
-        let restart = WorldRestart {
-            resumed_from_step: step,
-            resumed_from_time: frame.header.time,
-            discarded_steps: last + 1 - step,
-            exact: point.is_some(),
-        };
+        let restart = WorldRestart { resumed_from_step: step, resumed_from_time: frame.header.time, discarded_steps: last + 1 - step, exact: point.is_some() };
         tracing::warn!(step, discarded = restart.discarded_steps, exact = restart.exact, "the world resumed from an earlier step");
         if let Some(p) = &point {
             self.csv.truncate(p.csv_len).map_err(self.io("margins.csv"))?;
@@ -343,9 +336,7 @@ impl Monitor {
         let csv_path = self.dir.join("margins.csv");
         self.csv.flush().map_err(|source| MonitorError::Io { path: csv_path, source })?;
         let record_path = self.dir.join("record.bin");
-        self.record
-            .append(&Entry::End(report.clone()))
-            .map_err(|source| MonitorError::Io { path: record_path, source })?;
+        self.record.append(&Entry::End(report.clone())).map_err(|source| MonitorError::Io { path: record_path, source })?;
         let s = &self.scenario;
         let mut summary = self.summary.build(s, report);
         summary.chaos_events = read_chaos_events(&self.dir.join("chaos.jsonl"));
@@ -375,12 +366,7 @@ pub const RENDER_LIMIT: std::time::Duration = std::time::Duration::from_secs(60)
 ///
 /// `ENCLOSE_TEST_RENDER_DELAY` (seconds) delays the rendering: a test hook, to stop a run
 /// while it renders.
-pub fn render_bounded(
-    dir: PathBuf,
-    data: PlotData,
-    limit: std::time::Duration,
-    stop: fn() -> bool,
-) -> Result<anyhow::Result<Vec<PathBuf>>, String> {
+pub fn render_bounded(dir: PathBuf, data: PlotData, limit: std::time::Duration, stop: fn() -> bool) -> Result<anyhow::Result<Vec<PathBuf>>, String> {
     let delay = std::env::var("ENCLOSE_TEST_RENDER_DELAY").ok().and_then(|d| d.parse::<f64>().ok()).filter(|d| d.is_finite() && *d >= 0.0);
     tracing::info!(dir = %dir.display(), "rendering plots");
     bounded(
@@ -421,9 +407,9 @@ fn bounded<T: Send + 'static>(job: impl FnOnce() -> T + Send + 'static, limit: s
 #[cfg(test)]
 mod tests {
     use super::*;
-    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
     use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_truth::scenario::paper_section4;
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
 
     fn frame(step: u64, incarnation: u32) -> Frame {
         let s = paper_section4();

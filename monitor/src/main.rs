@@ -84,8 +84,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let (Some(run), Some(run_dir)) = (&args.run, &args.run_dir) else { unreachable!("clap requires both") };
     ipc::check_run_name(run)?;
     ipc::ipc_domain()?;
-    let _guard = enclose_common::logging::init(run_dir, "monitor")
-        .with_context(|| format!("creating the log file in {}", run_dir.display()))?;
+    let _guard = enclose_common::logging::init(run_dir, "monitor").with_context(|| format!("creating the log file in {}", run_dir.display()))?;
     ipc::quiet_iceoryx_logs();
     ipc::install_signal_handling();
     let key = ipc::TruthKey::from_env()?;

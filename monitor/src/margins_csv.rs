@@ -9,9 +9,26 @@ use std::path::Path;
 
 /// Column names of `margins.csv`, in order.
 pub const COLUMNS: [&str; 20] = [
-    "t", "robot", "x", "y", "theta", "rho", "e_rho", "alpha", "e_alpha", "funnel_lo", "funnel_hi",
-    "obstacle_margin", "clearance_robots", "clearance_obstacles", "v", "omega", "world_fallback", "agent_status",
-    "safety", "step",
+    "t",
+    "robot",
+    "x",
+    "y",
+    "theta",
+    "rho",
+    "e_rho",
+    "alpha",
+    "e_alpha",
+    "funnel_lo",
+    "funnel_hi",
+    "obstacle_margin",
+    "clearance_robots",
+    "clearance_obstacles",
+    "v",
+    "omega",
+    "world_fallback",
+    "agent_status",
+    "safety",
+    "step",
 ];
 
 /// Writer of `margins.csv`.

@@ -136,8 +136,8 @@ pub fn read_record(path: &Path) -> Result<Record, RecordError> {
     let mut at = MAGIC.len();
     let mut entries = Vec::new();
     for body in whole_entries(&bytes) {
-        let entry = codec::decode("record entry", body)
-            .map_err(|source| RecordError::Decode { path: path.display().to_string(), index: entries.len(), source })?;
+        let entry =
+            codec::decode("record entry", body).map_err(|source| RecordError::Decode { path: path.display().to_string(), index: entries.len(), source })?;
         entries.push(entry);
         at += 4 + body.len();
     }

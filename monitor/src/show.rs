@@ -256,9 +256,11 @@ mod tests {
     fn a_real_time_run_shows_latency_misses_and_tick_lateness() {
         let dir = tempfile::tempdir().unwrap();
         let q = |p50: f64, p99: f64, max: f64| serde_json::json!({ "count": 10, "p50": p50, "p99": p99, "max": max });
-        let robot = |i: u32, misses: u64| serde_json::json!({
+        let robot = |i: u32, misses: u64| {
+            serde_json::json!({
             "robot": i, "commands_applied": 990, "latency_ms": q(6.0, 9.0, 12.0), "latency_wall_ms": q(1.5, 2.3, 3.0),
-            "deadline_misses": misses, "periods": 1000, "stale_commands": 0, "first_command_s": 0.01 });
+            "deadline_misses": misses, "periods": 1000, "stale_commands": 0, "first_command_s": 0.01 })
+        };
         let v = serde_json::json!({
             "scenario": "s", "mode": "distributed", "n": 2, "steps": 10, "verdict": "pass", "violations": {},
             "timing": { "speed": 4.0, "control_period": 0.01, "watchdog_periods": 5, "tick_lateness_ms": q(0.2, 0.5, 5.8),

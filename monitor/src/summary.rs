@@ -4,8 +4,8 @@ use crate::between_steps::IntervalReport;
 use crate::checks::{Other, RobotMargins};
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
-use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport, FALLBACK_HOLD};
 use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport, FALLBACK_HOLD};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -526,9 +526,9 @@ impl SummaryBuilder {
 mod tests {
     use super::*;
     use crate::checks::Checker;
-    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
     use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_truth::scenario::paper_section4;
+    use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
 
     /// A one-step run of the paper's scenario with the robots at `poses`.
     fn one_step(poses: &[[f64; 3]]) -> Summary {

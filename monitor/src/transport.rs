@@ -4,15 +4,15 @@
 use crate::summary::Summary;
 use crate::{Monitor, OutputRates};
 use anyhow::Context;
+use enclose_bus::watch::WorldWatch;
 use enclose_bus::{self as bus, event, Announced, Reach, TruthKey, TruthNames};
 use enclose_common::drops::DropCounts;
 use enclose_common::msg::codec;
+use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunAnnouncement, RunReport};
-use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::prelude::*;
 use std::path::Path;
-use enclose_bus::watch::WorldWatch;
 use std::time::Duration;
 
 /// Bounded waits of the monitor.
@@ -52,8 +52,8 @@ pub fn run(
         return Ok(None);
     };
     let announcement = joined.announced;
-    let scenario = Scenario::from_toml_str(&announcement.scenario_toml, "run announcement")
-        .with_context(|| format!("run {run:?}: announced scenario refused"))?;
+    let scenario =
+        Scenario::from_toml_str(&announcement.scenario_toml, "run announcement").with_context(|| format!("run {run:?}: announced scenario refused"))?;
     let mut dropped = DropCounts::default();
     dropped.add("monitor", "monitor_undecodable_announcement", joined.undecodable);
     let frames_service = node

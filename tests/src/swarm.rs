@@ -82,10 +82,7 @@ pub fn wait_until_running(dir: &Path) {
 pub fn wait_until_step(dir: &Path, step: u64) {
     let deadline = Instant::now() + Duration::from_secs(30);
     while Instant::now() < deadline {
-        let done = std::fs::read_to_string(dir.join("status"))
-            .ok()
-            .and_then(|t| t.split_whitespace().next().and_then(|s| s.parse::<u64>().ok()))
-            .unwrap_or(0);
+        let done = std::fs::read_to_string(dir.join("status")).ok().and_then(|t| t.split_whitespace().next().and_then(|s| s.parse::<u64>().ok())).unwrap_or(0);
         if done >= step {
             return;
         }
@@ -115,4 +112,3 @@ pub fn processes_of(run: &str) -> Vec<String> {
     let out = Command::new("pgrep").args(["-af", run]).output().unwrap();
     String::from_utf8_lossy(&out.stdout).lines().filter(|l| !l.contains("pgrep")).map(String::from).collect()
 }
-

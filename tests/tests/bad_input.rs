@@ -16,10 +16,7 @@ fn paper_toml() -> String {
 fn refuse(text: &str) -> (i32, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = write_scenario(dir.path(), "bad.toml", text);
-    let out = run_bounded(
-        Command::new(bin("enclose-world")).arg("--scenario").arg(&path).arg("--print-scenario"),
-        Duration::from_secs(20),
-    );
+    let out = run_bounded(Command::new(bin("enclose-world")).arg("--scenario").arg(&path).arg("--print-scenario"), Duration::from_secs(20));
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(!err.contains("panicked"), "panic: {err}");
     assert!(err.contains("bad.toml"), "message does not name the file: {err}");

@@ -29,13 +29,8 @@ fn distributed_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -
     let key = truth_key();
     let n = robots.unwrap_or(5);
     let mut monitor = Guarded::spawn(Command::new(bin("enclose-monitor")).args(["--run", &run, "--run-dir"]).arg(dir).env(TRUTH_KEY_VAR, &key));
-    let mut agents: Vec<Guarded> = (1..=n)
-        .map(|i| {
-            Guarded::spawn(
-                Command::new(bin("enclose-agent")).args(["--robot", &i.to_string(), "--run", &run, "--run-dir"]).arg(dir),
-            )
-        })
-        .collect();
+    let mut agents: Vec<Guarded> =
+        (1..=n).map(|i| Guarded::spawn(Command::new(bin("enclose-agent")).args(["--robot", &i.to_string(), "--run", &run, "--run-dir"]).arg(dir))).collect();
     let mut cmd = Command::new(bin("enclose-world"));
     world_args(&mut cmd, &run, dir, duration);
     cmd.env(TRUTH_KEY_VAR, &key).args(extra);

@@ -79,10 +79,7 @@ fn a_second_agent_for_a_robot_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let s = start(dir.path(), "3");
     wait_until_running(dir.path());
-    let out = run_bounded(
-        Command::new(bin("enclose-agent")).args(["--robot", "2", "--run", &s.run, "--run-dir"]).arg(dir.path()),
-        Duration::from_secs(20),
-    );
+    let out = run_bounded(Command::new(bin("enclose-agent")).args(["--robot", "2", "--run", &s.run, "--run-dir"]).arg(dir.path()), Duration::from_secs(20));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("robot 2") && err.contains("already has a live agent"), "{err}");
@@ -124,7 +121,12 @@ fn launcher_sigterm_stops_everything_within_five_seconds() {
     // What was done is on disk: the monitor wrote a (partial) summary and a readable record.
     if !dir.path().join("summary.json").exists() {
         let log = |f: &str| std::fs::read_to_string(dir.path().join("logs").join(f)).unwrap_or_default();
-        panic!("no summary.json; monitor.stderr:\n{}\nmonitor.jsonl:\n{}\nworld.jsonl tail:\n{}", log("monitor.stderr"), log("monitor.jsonl"), log("world.jsonl").lines().rev().take(5).collect::<Vec<_>>().join("\n"));
+        panic!(
+            "no summary.json; monitor.stderr:\n{}\nmonitor.jsonl:\n{}\nworld.jsonl tail:\n{}",
+            log("monitor.stderr"),
+            log("monitor.jsonl"),
+            log("world.jsonl").lines().rev().take(5).collect::<Vec<_>>().join("\n")
+        );
     }
     let s = summary(dir.path());
     assert!(s["frames_seen"].as_u64().unwrap() > 0);
@@ -192,18 +194,22 @@ fn killed_monitor_is_replaced_and_the_record_stays_readable() {
 fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("chaos");
-    let mut l = Guarded::spawn(launcher().args([
-        "--run",
-        &run,
-        "--duration",
-        "22",
-        "--chaos",
-        // Kills at 4, 8 and 12 s; the last restarted agent has 9 s to recover.
-        "kill-every=4s,down=1s,seed=3,until=13s",
-        "--fallback",
-        "hold",
-        "--out",
-    ]).arg(dir.path()));
+    let mut l = Guarded::spawn(
+        launcher()
+            .args([
+                "--run",
+                &run,
+                "--duration",
+                "22",
+                "--chaos",
+                // Kills at 4, 8 and 12 s; the last restarted agent has 9 s to recover.
+                "kill-every=4s,down=1s,seed=3,until=13s",
+                "--fallback",
+                "hold",
+                "--out",
+            ])
+            .arg(dir.path()),
+    );
     l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     let v = summary(dir.path());
@@ -230,11 +236,8 @@ fn with_the_stop_fallback_no_robot_is_driven_into_a_stopped_one() {
     // with its proximity sensor.
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("chaos-stop");
-    let mut l = Guarded::spawn(
-        launcher()
-            .args(["--run", &run, "--duration", "20", "--chaos", "kill-every=6s,down=3s,seed=7,until=13s", "--out"])
-            .arg(dir.path()),
-    );
+    let mut l =
+        Guarded::spawn(launcher().args(["--run", &run, "--duration", "20", "--chaos", "kill-every=6s,down=3s,seed=7,until=13s", "--out"]).arg(dir.path()));
     l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     let v = summary(dir.path());
@@ -254,11 +257,7 @@ fn pid_of(run: &str, needle: &str) -> Option<u32> {
 fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("restart");
-    let mut l = Guarded::spawn(
-        launcher()
-            .args(["--run", &run, "--duration", "15", "--restart", "on-failure,max=2,backoff=0.2s", "--out"])
-            .arg(dir.path()),
-    );
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "15", "--restart", "on-failure,max=2,backoff=0.2s", "--out"]).arg(dir.path()));
     wait_until_step(dir.path(), 20_000);
     let victim = pid_of(&run, "--robot 2 ").expect("agent 2 runs");
     assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
@@ -266,10 +265,7 @@ fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     let v = summary(dir.path());
     let events = v["chaos_events"].as_array().unwrap();
-    assert!(
-        events.iter().any(|e| e["event"] == "restart" && e["process"] == "agent-2"),
-        "the supervisor restarted agent 2: {events:?}"
-    );
+    assert!(events.iter().any(|e| e["event"] == "restart" && e["process"] == "agent-2"), "the supervisor restarted agent 2: {events:?}");
     let faults = v["faults"].as_array().unwrap();
     assert_eq!(faults.len(), 1, "{faults:?}");
     assert_eq!(faults[0]["robot"], 2);
@@ -281,9 +277,7 @@ fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
 fn launcher_sigterm_during_a_restart_backoff_stops_within_five_seconds() {
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("backoff");
-    let mut l = Guarded::spawn(
-        launcher().args(["--run", &run, "--duration", "200", "--restart", "on-failure,backoff=30s", "--out"]).arg(dir.path()),
-    );
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "200", "--restart", "on-failure,backoff=30s", "--out"]).arg(dir.path()));
     wait_until_step(dir.path(), 2_000);
     let victim = pid_of(&run, "--robot 3 ").expect("agent 3 runs");
     assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());

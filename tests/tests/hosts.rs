@@ -146,7 +146,12 @@ fn real_time_runs_across_hosts() {
     let dir = tempfile::tempdir().unwrap();
     let file = hosts_file(dir.path(), &hosts);
     let out_dir = dir.path().join("rt");
-    let mut cmd = launcher_on(&hosts, &out_dir, &unique_run("rt-split"), &["--clock", "realtime,speed=2", "--law", "sampled", "--control-period", "0.01", "--duration", "8"]);
+    let mut cmd = launcher_on(
+        &hosts,
+        &out_dir,
+        &unique_run("rt-split"),
+        &["--clock", "realtime,speed=2", "--law", "sampled", "--control-period", "0.01", "--duration", "8"],
+    );
     cmd.arg("--hosts").arg(&file);
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
@@ -301,11 +306,20 @@ fn bad_hosts_input_is_refused_naming_what_is_wrong() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--hosts needs the distributed mode"));
     // The bridge itself: a missing Zenoh file and a bad robot list are named.
-    let bridge = |args: &[&str]| run_bounded(Command::new(bin("enclose-bridge")).args(["--run", &unique_run("bad-bridge"), "--run-dir"]).arg(dir.path()).args(args), Duration::from_secs(30));
+    let bridge = |args: &[&str]| {
+        run_bounded(
+            Command::new(bin("enclose-bridge")).args(["--run", &unique_run("bad-bridge"), "--run-dir"]).arg(dir.path()).args(args),
+            Duration::from_secs(30),
+        )
+    };
     let out = bridge(&["--side", "world", "--robots", "3-5", "--zenoh-config", "/nonexistent/zenoh.json5"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/nonexistent/zenoh.json5"), "{}", String::from_utf8_lossy(&out.stderr));
     let out = bridge(&["--side", "agents", "--host", "b", "--robots", "0", "--zenoh-config", "/nonexistent/zenoh.json5"]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--robots must list robot numbers from 1"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--robots must list robot numbers from 1"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = bridge(&["--side", "agents", "--robots", "4", "--zenoh-config", "/nonexistent/zenoh.json5"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--side agents needs --host NAME"));
 }

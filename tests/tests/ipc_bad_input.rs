@@ -3,8 +3,8 @@
 //! summary, logs them once per kind and keeps running; a NaN command never reaches the
 //! integrator.
 
-use enclose_monitor::record::read_record;
 use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_monitor::record::read_record;
 use enclose_tests::swarm::{agent, finish, monitor, truth_key, world, Swarm};
 use enclose_tests::{bin, summary, unique_run, Guarded};
 use std::path::Path;

@@ -90,9 +90,8 @@ fn an_agent_cannot_open_the_ground_truth_under_a_name_it_can_guess() {
     let node = enclose_bus::node(&run, "probe").unwrap();
     use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
     use iceoryx2::prelude::ServiceName;
-    let open_frames = |name: &str| {
-        node.service_builder(&ServiceName::new(name).unwrap()).publish_subscribe::<[RobotTruth]>().user_header::<FrameHeader>().open().is_ok()
-    };
+    let open_frames =
+        |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).publish_subscribe::<[RobotTruth]>().user_header::<FrameHeader>().open().is_ok();
     // The public services are there (the probe works) ...
     let sensor = enclose_bus::Names::new(&run).sensor(1);
     let reading = node.service_builder(&sensor).publish_subscribe::<enclose_common::msg::world_to_agent::SensorReading>().open();
@@ -138,9 +137,7 @@ fn a_scheduled_kill_of_a_process_that_already_exited_signals_nothing() {
     // whatever process may have its PID by then.
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("skip");
-    let mut l = Guarded::spawn(
-        launcher().args(["--run", &run, "--duration", "6", "--chaos", "kill-every=3s,down=1s,target=agent-2", "--out"]).arg(dir.path()),
-    );
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "6", "--chaos", "kill-every=3s,down=1s,target=agent-2", "--out"]).arg(dir.path()));
     wait_until_step(dir.path(), 2_000);
     let victim = processes_of(&run).iter().find(|p| p.contains("--robot 2 ")).and_then(|p| p.split_whitespace().next()?.parse::<u32>().ok());
     assert!(Command::new("kill").args(["-KILL", &victim.expect("agent 2 runs").to_string()]).status().unwrap().success());
@@ -177,11 +174,7 @@ fn a_return_and_the_next_kill_at_one_step_do_not_stall_the_run() {
     // must skip those returns instead.
     let events = exact_events(&v);
     let agent2: Vec<(&str, Option<u64>)> = events.iter().filter(|e| e.1 == "agent-2").map(|e| (e.0.as_str(), e.2)).collect();
-    assert_eq!(
-        agent2,
-        vec![("kill", Some(10_000)), ("skip", Some(20_000)), ("skip", Some(30_000)), ("restart", Some(40_000))],
-        "{events:?}"
-    );
+    assert_eq!(agent2, vec![("kill", Some(10_000)), ("skip", Some(20_000)), ("skip", Some(30_000)), ("restart", Some(40_000))], "{events:?}");
     let outages: Vec<(u64, u64, u64)> = v["faults"]
         .as_array()
         .unwrap()

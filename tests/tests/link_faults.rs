@@ -10,9 +10,7 @@ const SPEC: &str = "delay=5,jitter=2,loss=0.05,seed=3";
 
 fn run(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     let mut cmd = Command::new(bin("enclose-launch"));
-    cmd.args(["--duration", "3", "--control-period", "0.01", "--law", "sampled", "--run", &unique_run("link"), "--out"])
-        .arg(dir)
-        .args(extra);
+    cmd.args(["--duration", "3", "--control-period", "0.01", "--law", "sampled", "--run", &unique_run("link"), "--out"]).arg(dir).args(extra);
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
     summary(dir)

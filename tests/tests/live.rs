@@ -5,11 +5,11 @@
 
 use enclose_tests::{bin, summary, unique_run, Guarded};
 use foxglove::ws_protocol::server::ServerMessage;
-use tungstenite::{client::IntoClientRequest, stream::MaybeTlsStream, Message, WebSocket};
 use std::net::TcpStream;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
+use tungstenite::{client::IntoClientRequest, stream::MaybeTlsStream, Message, WebSocket};
 
 type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
 
@@ -57,9 +57,8 @@ fn a_client_of_the_live_view_receives_a_robots_state_and_a_client_that_never_rea
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let deadline = Instant::now() + Duration::from_secs(60);
-    let mut run = Guarded::spawn(
-        Command::new(bin("enclose-launch")).args(["--duration", "40", "--live=0", "--no-timing", "--run", &unique_run("live"), "--out"]).arg(d),
-    );
+    let mut run =
+        Guarded::spawn(Command::new(bin("enclose-launch")).args(["--duration", "40", "--live=0", "--no-timing", "--run", &unique_run("live"), "--out"]).arg(d));
     // The silent client first: it subscribes to the scene and never reads again.
     let mut silent = connect(d, deadline);
     let scene = channel_of(&mut silent, "/scene", deadline);

@@ -64,7 +64,8 @@ fn a_distributed_run_with_faults_records_an_mcap_file_an_independent_reader_open
     assert!(by_stats["/events"] > chaos, "the chaos events and at least one outage: {by_stats:?}");
 
     // A robot's state is JSON with its schema's fields, stamped with its simulated time.
-    let state = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).find(|m| m.channel.topic == "/robot/2/state" && m.log_time > 1_000_000_000).unwrap();
+    let state =
+        mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).find(|m| m.channel.topic == "/robot/2/state" && m.log_time > 1_000_000_000).unwrap();
     let json: serde_json::Value = serde_json::from_slice(&state.data).unwrap();
     assert!((json["t"].as_f64().unwrap() * 1e9 - state.log_time as f64).abs() < 1.0, "{json}");
     for field in ["e_rho", "e_alpha", "margin_6", "margin_11", "margin_14", "margin_18", "v", "omega", "status", "fallback"] {

@@ -96,10 +96,7 @@ fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
 
 #[test]
 fn real_time_refuses_what_it_cannot_keep() {
-    for (extra, says) in [
-        (&["--in-process"][..], "needs the distributed mode"),
-        (&["--chaos", "kill-every=1"][..], "cannot be combined with --chaos"),
-    ] {
+    for (extra, says) in [(&["--in-process"][..], "needs the distributed mode"), (&["--chaos", "kill-every=1"][..], "cannot be combined with --chaos")] {
         let mut cmd = Command::new(bin("enclose-launch"));
         cmd.args(["--clock", "realtime", "--duration", "1", "--run", &unique_run("rt-refused")]).args(extra);
         let out = run_bounded(&mut cmd, Duration::from_secs(20));

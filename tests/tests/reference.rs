@@ -1,9 +1,9 @@
 //! The in-process Section IV run against `shared/reference/paper-section4.json`, from an
 //! independent continuous-time simulation.
 
-use enclose_truth::scenario::paper_section4;
-use enclose_monitor::{Monitor, OutputRates};
 use enclose_launch::inprocess::InProcessLink;
+use enclose_monitor::{Monitor, OutputRates};
+use enclose_truth::scenario::paper_section4;
 use enclose_world::lockstep::{self, RunOptions};
 use enclose_world::World;
 use std::collections::HashMap;
@@ -70,11 +70,7 @@ fn in_process_paper_run_matches_reference() {
             assert!((value(row, "e_rho") - e_rho).abs() < 1e-3, "t {t} robot {robot}: e_rho {} vs {e_rho}", row["e_rho"]);
             if robot < 5 {
                 let e_alpha = cp["e_alpha"][robot - 1].as_f64().unwrap();
-                assert!(
-                    (value(row, "e_alpha") - e_alpha).abs() < 1e-4,
-                    "t {t} robot {robot}: e_alpha {} vs {e_alpha}",
-                    row["e_alpha"]
-                );
+                assert!((value(row, "e_alpha") - e_alpha).abs() < 1e-4, "t {t} robot {robot}: e_alpha {} vs {e_alpha}", row["e_alpha"]);
             }
             let pose = &cp["robots_xy_theta"][robot - 1];
             for (k, key) in ["x", "y", "theta"].iter().enumerate() {

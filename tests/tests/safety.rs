@@ -2,13 +2,13 @@
 //! a robot whose agent is gone, or in the generated rings. `scripts/safety.sh` runs the
 //! full-length versions whose figures are in the README.
 
-use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario};
-use enclose_monitor::summary::Summary;
-use enclose_monitor::{Monitor, OutputRates};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_launch::inprocess::InProcessLink;
+use enclose_monitor::summary::Summary;
+use enclose_monitor::{Monitor, OutputRates};
+use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario};
+use enclose_truth::world_to_monitor::{Frame, RunReport};
 use enclose_world::lockstep::{self, Fallback, Flow, Link, RunOptions};
 use enclose_world::World;
 

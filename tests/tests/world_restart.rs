@@ -82,9 +82,7 @@ fn killed_world_resumes_from_its_snapshot_and_agents_and_monitor_carry_on() {
 fn chaos_kills_the_world_and_the_run_completes_from_its_snapshots() {
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run("chaos-world");
-    let mut l = Guarded::spawn(
-        launcher().args(["--run", &run, "--duration", "7", "--chaos", "kill-every=2s,down=0.5s,target=world", "--out"]).arg(dir.path()),
-    );
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "7", "--chaos", "kill-every=2s,down=0.5s,target=world", "--out"]).arg(dir.path()));
     l.wait_for(Duration::from_secs(180)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     let v = summary(dir.path());

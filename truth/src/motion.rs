@@ -138,12 +138,9 @@ impl Motion {
             Motion::SinusoidalVelocity { position, mean_velocity, amplitude, angular_frequency, phase } => {
                 Motion::SinusoidalVelocity { position: at(position), mean_velocity, amplitude, angular_frequency, phase }
             }
-            Motion::Circular { center, radius, angular_velocity, phase } => Motion::Circular {
-                center: at(center),
-                radius: radius * factor,
-                angular_velocity: angular_velocity / factor,
-                phase,
-            },
+            Motion::Circular { center, radius, angular_velocity, phase } => {
+                Motion::Circular { center: at(center), radius: radius * factor, angular_velocity: angular_velocity / factor, phase }
+            }
         }
     }
 }

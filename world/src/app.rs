@@ -11,8 +11,8 @@ use anyhow::Context;
 use enclose_bus::{self as ipc, TruthKey};
 use enclose_common::brief::{Law, RobotBrief};
 use enclose_common::clock::Clock;
-use enclose_truth::link::LinkSpec;
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_truth::link::LinkSpec;
 use enclose_truth::scenario::{paper_section4, ring_scenario, Scenario, ScenarioError};
 use enclose_truth::world_to_monitor::RunAnnouncement;
 use std::path::PathBuf;
@@ -198,7 +198,11 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
     ipc::check_run_name(&c.run)?;
     ipc::ipc_domain()?;
     if c.clock != Clock::Lockstep && (c.resume || c.gated) {
-        anyhow::bail!("--clock {} cannot be combined with {}: a real-time world is never held or rewound", c.clock, if c.resume { "--resume" } else { "--gated" });
+        anyhow::bail!(
+            "--clock {} cannot be combined with {}: a real-time world is never held or rewound",
+            c.clock,
+            if c.resume { "--resume" } else { "--gated" }
+        );
     }
     if let Some(spec) = c.link.filter(|_| c.resume) {
         anyhow::bail!("--link {spec} cannot be combined with --resume: the messages on the link's way are not in a snapshot");

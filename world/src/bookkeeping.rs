@@ -59,7 +59,13 @@ impl Ledger {
 
 /// The end of a run, in either loop: the last progress line, the status file marked
 /// finished, the timing of every step written.
-pub(crate) fn close_out(options: &RunOptions, world: &World, clock: &mut StepClock, progress: &Progress, (first, last, started): (u64, u64, Instant)) -> anyhow::Result<()> {
+pub(crate) fn close_out(
+    options: &RunOptions,
+    world: &World,
+    clock: &mut StepClock,
+    progress: &Progress,
+    (first, last, started): (u64, u64, Instant),
+) -> anyhow::Result<()> {
     if options.progress {
         progress.print(world, first, last, started);
         if progress.terminal {
@@ -105,13 +111,7 @@ impl Progress {
         let elapsed = started.elapsed().as_secs_f64();
         let rate = (world.step() - first) as f64 / elapsed.max(1e-9);
         let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
-        let text = format!(
-            "  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ",
-            world.time(),
-            last as f64 * world.scenario().step,
-            rate,
-            left
-        );
+        let text = format!("  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ", world.time(), last as f64 * world.scenario().step, rate, left);
         if self.terminal {
             eprint!("\r{text}");
         } else {
@@ -119,4 +119,3 @@ impl Progress {
         }
     }
 }
-

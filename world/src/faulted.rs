@@ -43,7 +43,14 @@ pub(crate) struct Actuation<'a> {
 
 /// Runs the exchange of world step `step` under link faults and decides what each robot
 /// gets over it. `Stop` on a termination signal.
-pub(crate) fn step(world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, f: &mut Faulted, act: &mut Actuation<'_>, step: u64) -> anyhow::Result<Flow> {
+pub(crate) fn step(
+    world: &mut World,
+    link: &mut dyn Link,
+    io: &mut ControlIo<'_>,
+    f: &mut Faulted,
+    act: &mut Actuation<'_>,
+    step: u64,
+) -> anyhow::Result<Flow> {
     let n = world.scenario().robot_count();
     if world.scenario().is_control_step(step) {
         world.sense_all(io.readings);

@@ -250,9 +250,7 @@ impl Gatekeeper {
                     self.gone.clear();
                     return Ok(Some(done));
                 }
-                Some(other) => {
-                    return Err(GateError::Garbled { line: format!("{other:?}"), message: format!("expected the release of step {step}") })
-                }
+                Some(other) => return Err(GateError::Garbled { line: format!("{other:?}"), message: format!("expected the release of step {step}") }),
                 None if std::time::Instant::now() < deadline => {}
                 None => return Err(GateError::Timeout { what: format!("release step {step}"), waited: self.patience }),
             }

@@ -14,10 +14,10 @@ pub const NAMES: [&str; 8] = [
     "round_trip",   // readings out -> every command in (or the bounded wait over)
     "command_age",  // per command: agent's publish (its wall stamp) -> world has all
     // Every step:
-    "checks",       // safety saturation, fallbacks, wild-input check
-    "frame_out",    // ground-truth frame handed to the monitor
-    "integrate",    // kinematics (1) over one step
-    "step",         // the whole step
+    "checks",    // safety saturation, fallbacks, wild-input check
+    "frame_out", // ground-truth frame handed to the monitor
+    "integrate", // kinematics (1) over one step
+    "step",      // the whole step
 ];
 const SENSE: usize = 0;
 const READINGS_OUT: usize = 1;

@@ -5,11 +5,11 @@
 
 pub mod app;
 mod bookkeeping;
+mod faulted;
 pub mod fingerprint;
 pub mod gate;
 pub mod hops;
 pub mod link_faults;
-mod faulted;
 pub mod lockstep;
 pub mod realtime;
 pub mod sim;

@@ -1,15 +1,15 @@
 //! The lockstep loop, the same for every transport: sense, collect commands (bounded),
 //! publish the frame, integrate.
 
+use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
+use crate::faulted::{self, Actuation, Faulted};
 use crate::gate::{settle, GateAction, Gatekeeper};
 use crate::hops::{Detail, Hop, StepClock};
-use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
+use crate::link_faults::LinkLines;
 use crate::sim::{Applied, World};
 use enclose_common::clock::Clock;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use crate::faulted::{self, Actuation, Faulted};
-use crate::link_faults::LinkLines;
 use enclose_truth::link::LinkSpec;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use serde::{Deserialize, Serialize};
@@ -161,7 +161,17 @@ impl Default for RunOptions {
     /// A quiet run: no tracing, progress, status file, snapshot or timing; the stop
     /// fallback.
     fn default() -> Self {
-        Self { mode: "test".into(), trace_every: 0, progress: false, status_file: None, fallback: Fallback::Stop, snapshot: None, timing: None, clock: Clock::Lockstep, link: None }
+        Self {
+            mode: "test".into(),
+            trace_every: 0,
+            progress: false,
+            status_file: None,
+            fallback: Fallback::Stop,
+            snapshot: None,
+            timing: None,
+            clock: Clock::Lockstep,
+            link: None,
+        }
     }
 }
 
@@ -245,10 +255,12 @@ fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[
     // also killed.
     for a in settle(&done).iter().filter(|a| actions.contains(a)) {
         let peer = a.peer();
-        let mut gone = || Ok(match peer {
-            Some(p) => gates.gone(p)?,
-            None => false,
-        });
+        let mut gone = || {
+            Ok(match peer {
+                Some(p) => gates.gone(p)?,
+                None => false,
+            })
+        };
         if link.apply_gate(*a, step, &mut gone)? == Flow::Stop {
             return Ok(Flow::Stop);
         }
@@ -256,13 +268,7 @@ fn pass_gate(link: &mut dyn Link, gates: &mut Gatekeeper, step: u64, actions: &[
     Ok(Flow::Continue)
 }
 
-fn run_loop(
-    world: &mut World,
-    link: &mut dyn Link,
-    options: &RunOptions,
-    state: LoopState,
-    mut gates: Option<&mut Gatekeeper>,
-) -> anyhow::Result<RunReport> {
+fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state: LoopState, mut gates: Option<&mut Gatekeeper>) -> anyhow::Result<RunReport> {
     if let Clock::Realtime { speed } = options.clock {
         if gates.is_some() || options.snapshot.is_some() || state != LoopState::default() {
             anyhow::bail!("--clock realtime runs without gates, snapshots or a resume (they hold or rewind the world)");
@@ -279,8 +285,7 @@ fn run_loop(
     let mut last_print = started;
     let progress = Progress::new();
     let mut last_status = started;
-    let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before, unmonitored_frames: unmonitored_before } =
-        state;
+    let LoopState { mut ledger, mut last_valid, resumed_from, wall_seconds: wall_before, unmonitored_frames: unmonitored_before } = state;
     last_valid.resize(n, None);
     let scenario_toml = options.snapshot.as_ref().map(|_| world.scenario().to_toml()).unwrap_or_default();
     let first_step = world.step();
@@ -299,9 +304,7 @@ fn run_loop(
     }
     let mut clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
     let fallback = |last: Option<(f64, f64, u64)>, step: u64| match (options.fallback, last) {
-        (Fallback::Hold { limit }, Some((v, omega, at))) if step.saturating_sub(at) <= (limit / dt).round() as u64 => {
-            Applied::Hold { v, omega }
-        }
+        (Fallback::Hold { limit }, Some((v, omega, at))) if step.saturating_sub(at) <= (limit / dt).round() as u64 => Applied::Hold { v, omega },
         _ => Applied::Stop,
     };
     loop {
@@ -351,8 +354,14 @@ fn run_loop(
                     }
                 }
             }
-        } else if control_step(world, link, &mut ControlIo { readings: &mut readings, expect: &mut expect, commands: &mut commands, extra: &mut extra, clock: &mut clock }, &mut ledger, step, trace_every)?
-            == Flow::Stop
+        } else if control_step(
+            world,
+            link,
+            &mut ControlIo { readings: &mut readings, expect: &mut expect, commands: &mut commands, extra: &mut extra, clock: &mut clock },
+            &mut ledger,
+            step,
+            trace_every,
+        )? == Flow::Stop
         {
             break;
         } else {
@@ -437,9 +446,9 @@ fn run_loop(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::realtime::WATCHDOG_PERIODS;
     use enclose_common::msg::PROTOCOL_VERSION;
     use enclose_truth::scenario::{paper_section4, Scenario};
-    use crate::realtime::WATCHDOG_PERIODS;
     use std::collections::BTreeMap;
 
     /// A link whose agents answer every reading with a command that varies with the step
@@ -457,7 +466,17 @@ mod tests {
             for (i, slot) in out.iter_mut().enumerate() {
                 let (robot, k) = (i as u32 + 1, step as f64);
                 let v = 0.5 + 0.01 * k + 0.1 * robot as f64;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.2 - 0.01 * k, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
+                *slot = Some(Command {
+                    version: PROTOCOL_VERSION,
+                    robot,
+                    step,
+                    sent_ns: 0,
+                    v,
+                    omega: 0.2 - 0.01 * k,
+                    start_by: u64::MAX - 1,
+                    valid_until: u64::MAX,
+                    diagnostics: Default::default(),
+                });
             }
             if let Some(c) = out[1].as_mut() {
                 (self.twist)(step, c);
@@ -495,7 +514,14 @@ mod tests {
 
     #[test]
     fn hold_fallback_keeps_the_last_valid_inputs_for_a_bounded_time() {
-        let (_, frames) = run_with_fallback(|step, c| if step >= 5 { c.v = f64::NAN }, Fallback::Hold { limit: 3e-4 });
+        let (_, frames) = run_with_fallback(
+            |step, c| {
+                if step >= 5 {
+                    c.v = f64::NAN
+                }
+            },
+            Fallback::Hold { limit: 3e-4 },
+        );
         let r = |k: usize| frames[k].robots[1];
         assert_eq!(r(4).fallback, 0);
         for k in 5..=7 {
@@ -572,12 +598,7 @@ mod tests {
         assert_eq!(report.steps, 10, "every step run");
         assert_eq!(
             link.applied,
-            vec![
-                (3, AgentDown { robot: 2 }, false),
-                (5, AgentUp { robot: 2 }, false),
-                (5, AgentDown { robot: 4 }, false),
-                (7, AgentUp { robot: 4 }, true),
-            ],
+            vec![(3, AgentDown { robot: 2 }, false), (5, AgentUp { robot: 2 }, false), (5, AgentDown { robot: 4 }, false), (7, AgentUp { robot: 4 }, true),],
             "never a return killed at its own gate; the exit of robot 4's old agent (before step 7's release) is not its new one's"
         );
     }
@@ -596,7 +617,17 @@ mod tests {
         fn collect_commands(&mut self, step: u64, _: &[Option<u64>], out: &mut [Option<Command>], _: &mut Vec<Command>) -> anyhow::Result<Flow> {
             for (i, slot) in out.iter_mut().enumerate() {
                 let robot = i as u32 + 1;
-                *slot = Some(Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v: 1.0 + 0.01 * step as f64, omega: 0.1 * robot as f64, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
+                *slot = Some(Command {
+                    version: PROTOCOL_VERSION,
+                    robot,
+                    step,
+                    sent_ns: 0,
+                    v: 1.0 + 0.01 * step as f64,
+                    omega: 0.1 * robot as f64,
+                    start_by: u64::MAX - 1,
+                    valid_until: u64::MAX,
+                    diagnostics: Default::default(),
+                });
             }
             Ok(Flow::Continue)
         }
@@ -648,7 +679,17 @@ mod tests {
                 assert_eq!(r.sent_time, step as f64 * 1e-4, "stamped with the time it was handed over");
                 self.deliveries.push((r.robot, r.step, step));
                 let v = 0.01 * r.step as f64;
-                out[r.robot as usize - 1] = Some(Command { version: PROTOCOL_VERSION, robot: r.robot, step: r.step, sent_ns: 0, v, omega: 0.0, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() });
+                out[r.robot as usize - 1] = Some(Command {
+                    version: PROTOCOL_VERSION,
+                    robot: r.robot,
+                    step: r.step,
+                    sent_ns: 0,
+                    v,
+                    omega: 0.0,
+                    start_by: u64::MAX - 1,
+                    valid_until: u64::MAX,
+                    diagnostics: Default::default(),
+                });
             }
             Ok(Flow::Continue)
         }
@@ -728,7 +769,11 @@ mod tests {
     #[test]
     fn a_run_gone_wild_is_stopped_with_the_robot_step_and_quantity() {
         // With the safety layer on, the world holds every sensor point to the speed bound.
-        let (report, frames) = run_with(|step, c| if step == 5 { c.v = 3e12 });
+        let (report, frames) = run_with(|step, c| {
+            if step == 5 {
+                c.v = 3e12
+            }
+        });
         assert!(report.aborted.is_none(), "{:?}", report.aborted);
         let r = frames[5].robots[1];
         let bound = paper_section4().safety.speed_bound;
@@ -736,7 +781,15 @@ mod tests {
         // Without it, a wild command is stopped before it is integrated.
         let mut unsafe_run = paper_section4();
         unsafe_run.safety.enabled = false;
-        let (report, frames) = run_on(unsafe_run.clone(), |step, c| if step == 5 { c.v = 3e12 }, Fallback::Stop);
+        let (report, frames) = run_on(
+            unsafe_run.clone(),
+            |step, c| {
+                if step == 5 {
+                    c.v = 3e12
+                }
+            },
+            Fallback::Stop,
+        );
         let why = report.aborted.expect("aborted");
         assert!(why.contains("robot 2 at step 5") && why.contains("speed 3e12 m/s"), "{why}");
         assert_eq!(frames.len(), 6, "steps 0-5 recorded, nothing integrated after");
@@ -790,7 +843,17 @@ mod tests {
                 let robot = i as u32 + 1;
                 let bad = robot == 2 && (7..=9).contains(&step);
                 let v = if bad { f64::NAN } else { 1.0 };
-                let c = Command { version: PROTOCOL_VERSION, robot, step, sent_ns: 0, v, omega: 0.1 * robot as f64, start_by: u64::MAX - 1, valid_until: u64::MAX, diagnostics: Default::default() };
+                let c = Command {
+                    version: PROTOCOL_VERSION,
+                    robot,
+                    step,
+                    sent_ns: 0,
+                    v,
+                    omega: 0.1 * robot as f64,
+                    start_by: u64::MAX - 1,
+                    valid_until: u64::MAX,
+                    diagnostics: Default::default(),
+                };
                 *slot = Some(c);
                 if robot == 2 && step == 5 {
                     extra.push(Command { step: 4, ..c });

@@ -172,7 +172,6 @@ fn main() -> ExitCode {
 
 fn run(config: &Config, scenario: enclose_truth::scenario::Scenario, key: &TruthKey) -> anyhow::Result<()> {
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("creating {}", config.run_dir.display()))?;
-    let _guard = enclose_common::logging::init(&config.run_dir, "world")
-        .with_context(|| format!("creating the log file in {}", config.run_dir.display()))?;
+    let _guard = enclose_common::logging::init(&config.run_dir, "world").with_context(|| format!("creating the log file in {}", config.run_dir.display()))?;
     app::run(config, scenario, key)
 }

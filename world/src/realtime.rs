@@ -296,10 +296,7 @@ impl Loop<'_> {
         if !all.is_empty() {
             // Bins of a tenth of the control period, up to the largest latency.
             let bin = ((control_period * 1e9 / 10.0) as u64).max(1);
-            latency_histogram = all
-                .iter_linear(bin)
-                .map(|v| (v.value_iterated_to() as f64 / 1e6, v.count_since_last_iteration()))
-                .collect();
+            latency_histogram = all.iter_linear(bin).map(|v| (v.value_iterated_to() as f64 / 1e6, v.count_since_last_iteration())).collect();
         }
         RealtimeTiming {
             speed,

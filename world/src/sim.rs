@@ -1,16 +1,16 @@
 //! Ground truth: robots, target and obstacles, advanced by the exact update of (1).
 
+use crate::fingerprint::Fingerprint;
 use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
-use enclose_truth::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
 use enclose_common::msg::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use enclose_common::spatial::SweepIndex;
-use enclose_truth::scenario::Scenario;
-use crate::fingerprint::Fingerprint;
-use serde::{Deserialize, Serialize};
 use enclose_common::Vec2;
+use enclose_truth::scenario::Scenario;
+use enclose_truth::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
+use serde::{Deserialize, Serialize};
 
 /// Fastest a sensor point may be commanded to move (m/s) before the run counts as gone
 /// numerically wild: far beyond any robot, short of an overflow.
@@ -393,12 +393,7 @@ mod tests {
             assert!((Vec2::from(r.neighbour) - (next - me)).norm() < 1e-12);
             // Exactly the obstacles whose centres lie within the 30 m range, as offsets.
             let seen: Vec<Vec2> = r.sensed_obstacles().iter().map(|o| Vec2::from(o.offset)).collect();
-            let want: Vec<Vec2> = s
-                .obstacles
-                .iter()
-                .map(|o| o.motion.position(0.0) - me)
-                .filter(|v| v.norm() <= 30.0)
-                .collect();
+            let want: Vec<Vec2> = s.obstacles.iter().map(|o| o.motion.position(0.0) - me).filter(|v| v.norm() <= 30.0).collect();
             assert_eq!(seen.len(), want.len(), "robot {id}");
             for (a, b) in seen.iter().zip(&want) {
                 assert!((a - b).norm() < 1e-12);

@@ -116,11 +116,7 @@ impl IpcLink {
             .history_size(0)
             .open_or_create()
             .with_context(|| format!("creating service {}", truth.frames()))?;
-        let frames = frames_service
-            .publisher_builder()
-            .initial_max_slice_len(n)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()?;
+        let frames = frames_service.publisher_builder().initial_max_slice_len(n).backpressure_strategy(BackpressureStrategy::DiscardData).create()?;
         let frames_ready = bus::event_notifier(&node, &truth.frames_ready(), Reach::OpenOrCreate)?;
         let monitor_progress = bus::event_listener(&node, &truth.monitor_progress(), Reach::OpenOrCreate)?;
         let checked = node
@@ -179,13 +175,8 @@ impl IpcLink {
             // A publisher hands its history (briefs, announcement) to late subscribers
             // when it updates its connections.
             self.hand_over_history()?;
-            let missing: Vec<usize> = self
-                .robots
-                .iter()
-                .enumerate()
-                .filter(|(_, r)| r.sensor_service.dynamic_config().number_of_subscribers() == 0)
-                .map(|(i, _)| i + 1)
-                .collect();
+            let missing: Vec<usize> =
+                self.robots.iter().enumerate().filter(|(_, r)| r.sensor_service.dynamic_config().number_of_subscribers() == 0).map(|(i, _)| i + 1).collect();
             let monitor = self.frames_service.dynamic_config().number_of_subscribers() > 0;
             if missing.is_empty() && monitor {
                 return Ok(Flow::Continue);

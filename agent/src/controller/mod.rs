@@ -1,9 +1,7 @@
 //! One robot's controller: the observer (25) and the law (26) or (27), computed from a
 //! [`SensorReading`] only: relative vectors, its own compass heading and its own commands.
 
-use enclose_common::math::control::{
-    encircling_speed, radial_drive, radial_input, sensor_velocity, tangential_input, TangentialInputs,
-};
+use enclose_common::math::control::{encircling_speed, radial_drive, radial_input, sensor_velocity, tangential_input, TangentialInputs};
 use enclose_common::math::geometry::{bearing, included_angle, inverse_input_map, orbit_obstacle_distance, tangent};
 use enclose_common::math::observer::VelocityObserver;
 use enclose_common::math::potential::PotentialValue;
@@ -209,11 +207,8 @@ impl Controller {
         } else {
             (u1, drive)
         };
-        let tangential = if self.params.leader {
-            encircling_speed(self.gains.encircling_rate, rho)
-        } else {
-            self.tangential(reading, &to_target, rho, t, &mut d)
-        };
+        let tangential =
+            if self.params.leader { encircling_speed(self.gains.encircling_rate, rho) } else { self.tangential(reading, &to_target, rho, t, &mut d) };
         let velocity = sensor_velocity(&phi, &phibar, u1, tangential, &vhat);
         let command = inverse_input_map(reading.heading, self.offset, &velocity);
         self.observer.hold(t, target_estimate, phi, drive);
@@ -319,14 +314,7 @@ impl Controller {
 
 /// Diagnostics before a law measured anything: errors unknown (NaN), no obstacle.
 fn unmeasured() -> Diagnostics {
-    Diagnostics {
-        e_rho: f64::NAN,
-        e_alpha: f64::NAN,
-        eta_rho: f64::NAN,
-        eta_alpha: f64::NAN,
-        obstacle_margin: f64::INFINITY,
-        ..Diagnostics::default()
-    }
+    Diagnostics { e_rho: f64::NAN, e_alpha: f64::NAN, eta_rho: f64::NAN, eta_alpha: f64::NAN, obstacle_margin: f64::INFINITY, ..Diagnostics::default() }
 }
 
 #[cfg(test)]

@@ -83,7 +83,11 @@ mod tests {
         let l = Lead { lead, moved: me(t + lead) - me(t), turned: 0.01, target_velocity: Vec2::new(0.3, -0.1), neighbour_rate: 0.8 };
         let ahead = reading_ahead(&sensed(t), &l);
         let truth = sensed(t + lead);
-        for (got, want, what) in [(ahead.target, truth.target, "target"), (ahead.neighbour, truth.neighbour, "neighbour"), (ahead.obstacles[0].offset, truth.obstacles[0].offset, "obstacle")] {
+        for (got, want, what) in [
+            (ahead.target, truth.target, "target"),
+            (ahead.neighbour, truth.neighbour, "neighbour"),
+            (ahead.obstacles[0].offset, truth.obstacles[0].offset, "obstacle"),
+        ] {
             assert!((Vec2::from(got) - Vec2::from(want)).norm() < 1e-12, "{what}: {got:?} vs {want:?}");
         }
         assert_eq!((ahead.time, ahead.heading, ahead.step), (t + lead, 0.26, 0));

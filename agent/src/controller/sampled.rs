@@ -153,11 +153,8 @@ impl Controller {
         let radial = RadialLimits { rho_min: p.rho_min, rho_max: p.rho_max, desired: p.desired_radius };
         let rho_next = next_radius(rho, decay(self.gains.k1, hold), radial, limits);
         let s = self.direction.sign();
-        let turn = if p.leader {
-            self.gains.encircling_rate * hold
-        } else {
-            self.sampled_turn(reading, &to_target, (rho, rho_next), est.neighbour_rate, t, &mut d)
-        };
+        let turn =
+            if p.leader { self.gains.encircling_rate * hold } else { self.sampled_turn(reading, &to_target, (rho, rho_next), est.neighbour_rate, t, &mut d) };
         let step = displacement(phi, rho, rho_next, s * turn, vhat, hold);
         let command = hold_inputs(reading.heading, self.offset, step, hold);
         d.vhat = vhat.into();

@@ -56,8 +56,7 @@ pub fn tangential_input(x: &TangentialInputs) -> f64 {
     let (rate_lo, rate_hi) = x.bound_rates;
     let funnel_motion = (a.d_upper * rate_hi + a.d_lower * rate_lo) / a.d_error;
     let coupling = a.eta * a.d_error;
-    -x.k2 * x.bounds.upper * x.bounds.lower * a.eta * x.rho - funnel_motion * x.rho - coupling / x.rho
-        - coupling * x.rho
+    -x.k2 * x.bounds.upper * x.bounds.lower * a.eta * x.rho - funnel_motion * x.rho - coupling / x.rho - coupling * x.rho
 }
 
 /// Encircling speed of the leading robot in (27): `wbar * rho_n` (m/s).
@@ -102,9 +101,7 @@ mod tests {
         let eta_dot = angle.d_upper * rates.1 + angle.d_lower * rates.0 + angle.d_error * e_dot;
         let lhs = angle.eta * eta_dot;
         let c = angle.eta * angle.d_error;
-        let rhs = -k2 * bounds.upper * bounds.lower * angle.d_error * angle.eta * angle.eta
-            - (c / rho).powi(2)
-            - c * c;
+        let rhs = -k2 * bounds.upper * bounds.lower * angle.d_error * angle.eta * angle.eta - (c / rho).powi(2) - c * c;
         assert!((lhs - rhs).abs() < 1e-9 * (1.0 + rhs.abs()), "{lhs} vs {rhs}");
         // And the same with a finite-difference time derivative of eta along the motion.
         let h = 1e-7;

@@ -67,12 +67,7 @@ impl PrecisionFunnel {
         let now = self.bounds(t);
         let lower0 = widen(now.lower, -error, hard.lower);
         let upper0 = widen(now.upper, error, hard.upper);
-        let restart = |f: ExpFunnel, initial: f64| ExpFunnel {
-            initial: initial.max(f.limit),
-            limit: f.limit,
-            rate: f.rate,
-            start: t,
-        };
+        let restart = |f: ExpFunnel, initial: f64| ExpFunnel { initial: initial.max(f.limit), limit: f.limit, rate: f.rate, start: t };
         Some(PrecisionFunnel { lower: restart(self.lower, lower0), upper: restart(self.upper, upper0) })
     }
 }

@@ -55,10 +55,7 @@ impl ObstaclePotential {
         let a = 27.0 / (4.0 * w * w * w);
         let b = 27.0 * big_r / (2.0 * w * w * w);
         let c = 27.0 * big_r * big_r / (4.0 * w * w * w);
-        Some(PotentialValue {
-            delta: a * distance * distance - b * distance + c,
-            d_distance: 2.0 * a * distance - b,
-        })
+        Some(PotentialValue { delta: a * distance * distance - b * distance + c, d_distance: 2.0 * a * distance - b })
     }
 }
 

@@ -15,14 +15,13 @@ pub enum CodecError {
 
 /// Encodes `value`; `what` names the message in errors.
 pub fn encode<T: Serialize>(what: &'static str, value: &T) -> Result<Vec<u8>, CodecError> {
-    bincode::serde::encode_to_vec(value, bincode::config::standard())
-        .map_err(|e| CodecError::Encode { what, message: e.to_string() })
+    bincode::serde::encode_to_vec(value, bincode::config::standard()).map_err(|e| CodecError::Encode { what, message: e.to_string() })
 }
 
 /// Decodes a `T` that must fill `bytes` exactly.
 pub fn decode<T: DeserializeOwned>(what: &'static str, bytes: &[u8]) -> Result<T, CodecError> {
-    let (value, used) = bincode::serde::decode_from_slice(bytes, bincode::config::standard())
-        .map_err(|e| CodecError::Decode { what, message: e.to_string() })?;
+    let (value, used) =
+        bincode::serde::decode_from_slice(bytes, bincode::config::standard()).map_err(|e| CodecError::Decode { what, message: e.to_string() })?;
     if used != bytes.len() {
         return Err(CodecError::TrailingBytes { what, extra: bytes.len() - used });
     }

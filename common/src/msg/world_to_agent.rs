@@ -130,9 +130,6 @@ impl SensorReading {
     pub fn is_finite(&self) -> bool {
         let discs = || self.sensed_obstacles().iter().chain(self.proximity_discs());
         let vectors = [self.target, self.neighbour].into_iter().chain(discs().map(|o| o.offset));
-        self.time.is_finite()
-            && self.heading.is_finite()
-            && discs().all(|o| o.radius.is_finite())
-            && vectors.flatten().all(f64::is_finite)
+        self.time.is_finite() && self.heading.is_finite() && discs().all(|o| o.radius.is_finite()) && vectors.flatten().all(f64::is_finite)
     }
 }

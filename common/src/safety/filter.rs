@@ -188,12 +188,7 @@ impl FilterParams {
     /// Largest `|u|` (m/s) the horizon and the speed bound allow.
     fn top_speed(&self, sight: &Sight<'_>) -> f64 {
         let gap = sight.horizon - self.distance;
-        let by_horizon = self
-            .corners(&sight.window, gap)
-            .into_iter()
-            .flatten()
-            .map(|c| c.budget / c.tau)
-            .fold(f64::INFINITY, f64::min);
+        let by_horizon = self.corners(&sight.window, gap).into_iter().flatten().map(|c| c.budget / c.tau).fold(f64::INFINITY, f64::min);
         by_horizon.min(self.speed_bound)
     }
 
@@ -204,10 +199,7 @@ impl FilterParams {
         u.norm() <= self.top_speed(sight)
             && sight.discs.iter().all(|d| {
                 let n = d.offset / d.offset.norm();
-                self.corners(&sight.window, self.gap(d))
-                    .into_iter()
-                    .flatten()
-                    .all(|c| advance_bound(c.tau, u, omega, beta, &n) <= c.budget)
+                self.corners(&sight.window, self.gap(d)).into_iter().flatten().all(|c| advance_bound(c.tau, u, omega, beta, &n) <= c.budget)
             })
     }
 
@@ -255,10 +247,7 @@ impl Allowance {
     /// Raised to cover the candidate `u`, `omega` with room to spare.
     fn raised(self, u: &Vec2, omega: f64, beta: f64) -> Self {
         let speed = u.norm();
-        Allowance {
-            turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15,
-            misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15,
-        }
+        Allowance { turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15, misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15 }
     }
 }
 
@@ -350,7 +339,13 @@ impl FilterParams {
                 let k = 0.5 * c.tau * c.tau * speed * omega.abs();
                 let a = c.tau * (n.dot(u) + speed * beta);
                 // Largest root of k s^2 + a s - b = 0 (the advance is at most b below it).
-                let root = if k > 0.0 { (-a + (a * a + 4.0 * k * b).sqrt()) / (2.0 * k) } else if a > 0.0 { b / a } else { f64::INFINITY };
+                let root = if k > 0.0 {
+                    (-a + (a * a + 4.0 * k * b).sqrt()) / (2.0 * k)
+                } else if a > 0.0 {
+                    b / a
+                } else {
+                    f64::INFINITY
+                };
                 s = s.min(root);
             }
         }

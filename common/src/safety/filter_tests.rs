@@ -4,17 +4,7 @@ use crate::math::geometry::sensor_point;
 use proptest::prelude::*;
 
 fn params(hold: f64) -> FilterParams {
-    FilterParams {
-        hold,
-        rate: 1.0,
-        distance: 0.05,
-        range: 1.0,
-        radius: 0.5,
-        offset: 0.2,
-        max_speed: None,
-        max_turn_rate: None,
-        speed_bound: 2.0,
-    }
+    FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound: 2.0 }
 }
 
 fn still(x: f64, y: f64, radius: f64) -> Neighbour {

@@ -70,11 +70,7 @@ impl LatencyPlot {
 impl PlotData {
     /// Adds a sample from a frame and its margins.
     pub fn push(&mut self, frame: &Frame, margins: &[RobotMargins]) {
-        let funnel = margins
-            .iter()
-            .find(|m| m.robot != self.leader)
-            .map(|m| (m.funnel_lo, m.funnel_hi))
-            .unwrap_or((f64::NAN, f64::NAN));
+        let funnel = margins.iter().find(|m| m.robot != self.leader).map(|m| (m.funnel_lo, m.funnel_hi)).unwrap_or((f64::NAN, f64::NAN));
         self.samples.push(PlotSample {
             t: frame.header.time,
             robots: frame.robots.iter().map(|r| (r.pose[0], r.pose[1])).collect(),

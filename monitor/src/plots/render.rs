@@ -18,7 +18,6 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-
 /// One figure, drawn the same way on any backend.
 trait Figure {
     /// File name without extension.

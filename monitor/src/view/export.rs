@@ -115,7 +115,9 @@ fn run_events(entries: &[Entry], dt: f64, summary: Option<&serde_json::Value>) -
     for e in entries {
         match e {
             Entry::Frame(f) => end = end.max(f.header.time),
-            Entry::Resumed { step } => out.push((*step as f64 * dt, log::Level::Warning, format!("the world resumed the run from its snapshot at step {step}"))),
+            Entry::Resumed { step } => {
+                out.push((*step as f64 * dt, log::Level::Warning, format!("the world resumed the run from its snapshot at step {step}")))
+            }
             Entry::End(report) => {
                 for o in &report.outages {
                     let what = format!("robot {}: outage, steps {}..={} ({})", o.robot, o.first_step, o.last_step, o.reason);

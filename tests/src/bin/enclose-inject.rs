@@ -28,9 +28,9 @@ use enclose_bus::{self as ipc, Names, Reach, TruthKey, TruthNames};
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_truth::scenario::paper_section4;
 use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth, RunAnnouncement};
-use enclose_common::msg::PROTOCOL_VERSION;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
@@ -94,8 +94,8 @@ fn main() -> anyhow::Result<()> {
     let foreign = [codec::encode("robot brief", &brief)?, codec::encode("run announcement", &announcement)?];
     let mut keep = Vec::new();
     for (t, bytes) in topics.iter().zip(&foreign) {
-        let service = ipc::retry(&node, &args.run, &format!("topic {t}"), limit, || node.service_builder(t).publish_subscribe::<[u8]>().open())?
-            .context("terminated")?;
+        let service =
+            ipc::retry(&node, &args.run, &format!("topic {t}"), limit, || node.service_builder(t).publish_subscribe::<[u8]>().open())?.context("terminated")?;
         let garbage = service.publisher_builder().initial_max_slice_len(16).create()?;
         garbage.loan_slice_uninit(7)?.write_from_slice(&[0xff; 7]).send()?;
         let other_version = service.publisher_builder().initial_max_slice_len(bytes.len()).create()?;

@@ -1,8 +1,8 @@
 //! Scenarios for any number of robots, built from the paper's parameters.
 
 use super::{paper_section4, RobotSpec, Scenario};
-use enclose_common::math::geometry::sensor_point;
 use crate::Vec2;
+use enclose_common::math::geometry::sensor_point;
 use std::f64::consts::TAU;
 
 /// Radial offsets of the generated start positions about the desired radius (m): the

@@ -14,11 +14,11 @@ pub use validate::{limits, proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS}
 pub use enclose_common::brief::{Gains, RobotParams, SafetySpec};
 
 use crate::motion::Motion;
+use crate::Vec2;
 use enclose_common::brief::RobotBrief;
 use enclose_common::kinematics::Pose;
 use enclose_common::math::{geometry, Direction, ExpFunnel, PrecisionFunnel};
 use enclose_common::msg::PROTOCOL_VERSION;
-use crate::Vec2;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -137,32 +137,21 @@ pub struct RobotSpec {
 impl RobotSpec {
     /// A robot at `pose` of radius `radius` with no overrides and no input limits.
     pub fn at(pose: [f64; 3], radius: f64) -> Self {
-        Self {
-            pose,
-            radius,
-            desired_radius: None,
-            desired_angle: None,
-            angle_min: None,
-            angle_max: None,
-            max_speed: None,
-            max_turn_rate: None,
-        }
+        Self { pose, radius, desired_radius: None, desired_angle: None, angle_min: None, angle_max: None, max_speed: None, max_turn_rate: None }
     }
 }
 
 impl Scenario {
     /// Parses and validates a scenario; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-        let scenario: Scenario =
-            toml::from_str(text).map_err(|e| ScenarioError::Parse { path: origin.to_string(), message: e.to_string() })?;
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse { path: origin.to_string(), message: e.to_string() })?;
         scenario.validate().map_err(|violations| ScenarioError::Invalid { path: origin.to_string(), violations })?;
         Ok(scenario)
     }
 
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ScenarioError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io { path: path.display().to_string(), message: e.to_string() })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -237,12 +226,7 @@ impl Scenario {
     pub fn funnel(&self, id: usize) -> PrecisionFunnel {
         let hard = self.robot_params(id).angle_bounds();
         let f = &self.funnel;
-        let side = |initial: Option<f64>, hard: f64| ExpFunnel {
-            initial: initial.unwrap_or(hard),
-            limit: f.limit,
-            rate: f.rate,
-            start: 0.0,
-        };
+        let side = |initial: Option<f64>, hard: f64| ExpFunnel { initial: initial.unwrap_or(hard), limit: f.limit, rate: f.rate, start: 0.0 };
         PrecisionFunnel { lower: side(f.initial_lower, hard.lower), upper: side(f.initial_upper, hard.upper) }
     }
 

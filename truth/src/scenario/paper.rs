@@ -1,8 +1,8 @@
 //! Section IV of the paper, the default scenario.
 
 use super::{Constraints, FunnelSpec, Gains, Obstacle, RobotSpec, SafetySpec, Scenario, Target};
-use enclose_common::math::Direction;
 use crate::motion::Motion;
+use enclose_common::math::Direction;
 use std::f64::consts::{PI, SQRT_2};
 
 /// The paper's Section IV: five robots, a sinusoidally moving target, two moving
@@ -21,13 +21,7 @@ pub fn paper_section4() -> Scenario {
         sensor_offset: 0.2,
         target: Target {
             radius: 1.0,
-            motion: Motion::SinusoidalVelocity {
-                position: [5.0, 5.0],
-                mean_velocity: [0.2, 0.0],
-                amplitude: [0.0, 0.2],
-                angular_frequency: 0.05,
-                phase: 0.0,
-            },
+            motion: Motion::SinusoidalVelocity { position: [5.0, 5.0], mean_velocity: [0.2, 0.0], amplitude: [0.0, 0.2], angular_frequency: 0.05, phase: 0.0 },
         },
         constraints: Constraints {
             sensing_range: 30.0,
@@ -44,22 +38,8 @@ pub fn paper_section4() -> Scenario {
             Obstacle { radius: 3.0, motion: Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [0.0, -0.6] } },
             // From (-5, 35(1 - sqrt 2)) with v = 7 sqrt2 pi/100 [cos(2 pi t/1000 - pi/4), -sin(...)]:
             // a clockwise circle of radius 35 sqrt 2 about (30, -35 sqrt 2), period 1000 s.
-            Obstacle {
-                radius: 2.0,
-                motion: Motion::Circular {
-                    center: [30.0, -r2],
-                    radius: r2,
-                    angular_velocity: -2.0 * PI / 1000.0,
-                    phase: 0.75 * PI,
-                },
-            },
+            Obstacle { radius: 2.0, motion: Motion::Circular { center: [30.0, -r2], radius: r2, angular_velocity: -2.0 * PI / 1000.0, phase: 0.75 * PI } },
         ],
-        robots: vec![
-            robot(9.0, 7.0, 0.0),
-            robot(6.0, 12.0, -PI / 3.0),
-            robot(-1.0, 11.0, 0.0),
-            robot(-4.0, 5.0, PI / 6.0),
-            robot(3.0, 2.0, -3.0 * PI / 4.0),
-        ],
+        robots: vec![robot(9.0, 7.0, 0.0), robot(6.0, 12.0, -PI / 3.0), robot(-1.0, 11.0, 0.0), robot(-4.0, 5.0, PI / 6.0), robot(3.0, 2.0, -3.0 * PI / 4.0)],
     }
 }

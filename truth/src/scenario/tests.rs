@@ -161,12 +161,18 @@ fn absurd_but_finite_numbers_are_refused_with_field_value_and_limit() {
         _ => unreachable!(),
     };
     let cases: Vec<(Box<dyn Fn(&mut Scenario)>, &str, &str)> = vec![
-        (Box::new(|s| s.target.motion = match s.target.motion {
-            Motion::SinusoidalVelocity { position, amplitude, angular_frequency, phase, .. } => {
-                Motion::SinusoidalVelocity { position, mean_velocity: [1e308, -1e308], amplitude, angular_frequency, phase }
-            }
-            m => m,
-        }), "target.motion", "top speed must lie in [0, 100] m/s"),
+        (
+            Box::new(|s| {
+                s.target.motion = match s.target.motion {
+                    Motion::SinusoidalVelocity { position, amplitude, angular_frequency, phase, .. } => {
+                        Motion::SinusoidalVelocity { position, mean_velocity: [1e308, -1e308], amplitude, angular_frequency, phase }
+                    }
+                    m => m,
+                }
+            }),
+            "target.motion",
+            "top speed must lie in [0, 100] m/s",
+        ),
         (Box::new(|s| s.robots[0].radius = 1e-320), "robots[0].radius", "[0.001, 1e5] m"),
         (Box::new(|s| s.gains.k2 = 1e308), "gains.k2", "[1e-6, 1e6]"),
         (Box::new(|s| s.gains.encircling_rate = 1e-320), "gains.encircling_rate", "[1e-6, 1000] 1/s"),

@@ -145,7 +145,8 @@ fn sanitized(panel: &Panel) -> (Panel, bool) {
             Line { points, ..l.clone() }
         })
         .collect();
-    let notes = panel.notes.iter().filter(|n| n.at.0.abs() <= PLOT_LIMIT && n.at.1.abs() <= PLOT_LIMIT).map(|n| Note { at: n.at, text: n.text.clone() }).collect();
+    let notes =
+        panel.notes.iter().filter(|n| n.at.0.abs() <= PLOT_LIMIT && n.at.1.abs() <= PLOT_LIMIT).map(|n| Note { at: n.at, text: n.text.clone() }).collect();
     let safe = Panel {
         caption: panel.caption.clone(),
         x_desc: panel.x_desc.clone(),
@@ -173,11 +174,8 @@ where
     };
     let (x0, x1) = panel.x_range;
     let (y0, y1) = panel.y_range;
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABEL_AREA)
-        .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let mut chart =
+        ChartBuilder::on(&area).margin(MARGIN).x_label_area_size(X_LABEL_AREA).y_label_area_size(Y_LABEL_AREA).build_cartesian_2d(x0..x1, y0..y1)?;
     draw_mesh(&mut chart, panel)?;
     for line in &panel.lines {
         draw_line(&mut chart, line, panel.y_range)?;
@@ -250,9 +248,7 @@ where
         if let (0, Some(label)) = (k, &line.label) {
             let gap = line.dash.map_or(0, |_| 5);
             anno.label(label.as_str()).legend(move |(x, y)| {
-                EmptyElement::at((x, y))
-                    + PathElement::new([(0, 0), (10, 0)], style)
-                    + PathElement::new([(10 + gap, 0), (22, 0)], style)
+                EmptyElement::at((x, y)) + PathElement::new([(0, 0), (10, 0)], style) + PathElement::new([(10 + gap, 0), (22, 0)], style)
             });
         }
     }

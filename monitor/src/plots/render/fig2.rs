@@ -48,9 +48,7 @@ fn obstacle_count(data: &PlotData) -> usize {
 }
 
 fn robot_lines(data: &PlotData) -> Vec<Line> {
-    (0..robot_count(data))
-        .map(|i| Line::solid(robot_colour(i), path(data, |s| s.robots.get(i).copied())).labelled(format!("robot {}", i + 1)))
-        .collect()
+    (0..robot_count(data)).map(|i| Line::solid(robot_colour(i), path(data, |s| s.robots.get(i).copied())).labelled(format!("robot {}", i + 1))).collect()
 }
 
 /// Centre paths (dashed) and discs at the start, the end and the closest approach to the target.

@@ -78,10 +78,7 @@ fn constant_bounds(data: &PlotData, (lo, hi): (f64, f64), make: impl Fn(Vec<(f64
 }
 
 fn funnel_lines(data: &PlotData) -> Vec<Line> {
-    vec![
-        Line::dashed(BOUND, series(data, |s| s.funnel.0)).labelled("funnel −Ω_lo(t), Ω_hi(t)"),
-        Line::dashed(BOUND, series(data, |s| s.funnel.1)),
-    ]
+    vec![Line::dashed(BOUND, series(data, |s| s.funnel.0)).labelled("funnel −Ω_lo(t), Ω_hi(t)"), Line::dashed(BOUND, series(data, |s| s.funnel.1))]
 }
 
 /// y range holding every finite point of `lines`.

@@ -27,11 +27,7 @@ impl Figure for Latency {
         let bin = l.bin_ms.max(f64::MIN_POSITIVE);
         let x_hi = l.bins.iter().map(|b| b.0).fold(l.control_period_ms, f64::max) + bin;
         let y_hi = l.bins.iter().map(|b| b.1).max().unwrap_or(0).max(1) as f64 * 1.1;
-        let mut chart = ChartBuilder::on(&area)
-            .margin(20)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x_hi, 0.0..y_hi)?;
+        let mut chart = ChartBuilder::on(&area).margin(20).x_label_area_size(45).y_label_area_size(70).build_cartesian_2d(0.0..x_hi, 0.0..y_hi)?;
         chart
             .configure_mesh()
             .x_desc("latency: reading sampled -> command applied (simulated ms)")
@@ -40,9 +36,7 @@ impl Figure for Latency {
             .axis_desc_style((FONT, 15))
             .light_line_style(RGBColor(240, 240, 240))
             .draw()?;
-        chart.draw_series(
-            l.bins.iter().map(|&(upper, count)| Rectangle::new([(upper - bin, 0.0), (upper, count as f64)], BAR.filled())),
-        )?;
+        chart.draw_series(l.bins.iter().map(|&(upper, count)| Rectangle::new([(upper - bin, 0.0), (upper, count as f64)], BAR.filled())))?;
         for (x, label, dash) in [
             (l.p50, format!("p50 {:.2} ms", l.p50), false),
             (l.p99, format!("p99 {:.2} ms", l.p99), false),

@@ -19,30 +19,20 @@ pub fn path(data: &PlotData, f: impl Fn(&PlotSample) -> Option<(f64, f64)>) -> V
 fn sampled(data: &PlotData) -> impl Iterator<Item = &PlotSample> {
     let n = data.samples.len();
     let stride = n.div_ceil(MAX_POINTS).max(1);
-    data.samples
-        .iter()
-        .enumerate()
-        .filter(move |(k, _)| k % stride == 0 || k + 1 == n)
-        .map(|(_, s)| s)
+    data.samples.iter().enumerate().filter(move |(k, _)| k % stride == 0 || k + 1 == n).map(|(_, s)| s)
 }
 
 /// The runs of finite points: a NaN (or infinite) coordinate is a gap.
 pub fn split_gaps(points: &[(f64, f64)]) -> Vec<&[(f64, f64)]> {
-    points
-        .split(|(x, y)| !x.is_finite() || !y.is_finite())
-        .filter(|run| !run.is_empty())
-        .collect()
+    points.split(|(x, y)| !x.is_finite() || !y.is_finite()).filter(|run| !run.is_empty()).collect()
 }
 
 /// Smallest and largest plottable value (finite, within [`super::chart::PLOT_LIMIT`]), if any.
 pub fn finite_range(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
-    values
-        .into_iter()
-        .filter(|v| v.abs() <= super::chart::PLOT_LIMIT)
-        .fold(None, |acc, v| match acc {
-            None => Some((v, v)),
-            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-        })
+    values.into_iter().filter(|v| v.abs() <= super::chart::PLOT_LIMIT).fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
 }
 
 /// `range` widened by `frac` of its span on each side; never empty.
@@ -93,12 +83,8 @@ pub fn time_range(data: &PlotData) -> (f64, f64) {
 
 /// Index of the sample where obstacle `j` is closest to the target.
 pub fn closest_approach(data: &PlotData, j: usize) -> Option<usize> {
-    let dist = |s: &PlotSample| {
-        s.obstacles.get(j).map_or(f64::INFINITY, |o| (o.0 - s.target.0).hypot(o.1 - s.target.1))
-    };
-    (0..data.samples.len())
-        .filter(|&k| dist(&data.samples[k]).is_finite())
-        .min_by(|&a, &b| dist(&data.samples[a]).total_cmp(&dist(&data.samples[b])))
+    let dist = |s: &PlotSample| s.obstacles.get(j).map_or(f64::INFINITY, |o| (o.0 - s.target.0).hypot(o.1 - s.target.1));
+    (0..data.samples.len()).filter(|&k| dist(&data.samples[k]).is_finite()).min_by(|&a, &b| dist(&data.samples[a]).total_cmp(&dist(&data.samples[b])))
 }
 
 #[cfg(test)]

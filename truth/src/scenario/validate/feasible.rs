@@ -3,8 +3,8 @@
 //! and a `[safety]` table whose proximity sensor can carry every disc it may see.
 
 use super::Checker;
-use enclose_common::msg::MAX_PROXIMITY_DISCS;
 use crate::scenario::Scenario;
+use enclose_common::msg::MAX_PROXIMITY_DISCS;
 use std::f64::consts::TAU;
 
 /// Overlaps reported one by one before the rest are summed up in one line.

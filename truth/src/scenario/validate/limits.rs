@@ -94,7 +94,11 @@ pub(super) fn check_limits(c: &mut Checker, s: &Scenario) {
         c.within("control_period", cp, STEP, "the control period");
         let k = cp / s.step;
         if !(k >= 1.0 - 1e-9 && (k - k.round()).abs() <= 1e-9 * k.max(1.0)) {
-            c.fail("control_period", cp, format!("must be a whole multiple of step = {} s (it is {k} steps): the world holds each command for whole steps", s.step));
+            c.fail(
+                "control_period",
+                cp,
+                format!("must be a whole multiple of step = {} s (it is {k} steps): the world holds each command for whole steps", s.step),
+            );
         }
     }
     c.within("duration", s.duration, DURATION, "the duration");

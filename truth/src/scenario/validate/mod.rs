@@ -9,8 +9,8 @@ pub mod limits;
 pub use feasible::proximity_capacity_needed;
 
 use super::{Scenario, Violation};
-use enclose_common::math::geometry::{bearing, included_angle};
 use crate::motion::Motion;
+use enclose_common::math::geometry::{bearing, included_angle};
 use std::f64::consts::TAU;
 
 /// Most robots a scenario may hold (the distributed mode's iceoryx2 limits are sized
@@ -117,12 +117,7 @@ fn check_numbers(c: &mut Checker, s: &Scenario) {
             c.finite(&format!("robots[{i}].pose[{a}]"), *v);
         }
         c.positive(&f("radius"), r.radius, "safety radius r_i, Section II-A");
-        for (name, v) in [
-            ("desired_radius", r.desired_radius),
-            ("desired_angle", r.desired_angle),
-            ("angle_min", r.angle_min),
-            ("angle_max", r.angle_max),
-        ] {
+        for (name, v) in [("desired_radius", r.desired_radius), ("desired_angle", r.desired_angle), ("angle_min", r.angle_min), ("angle_max", r.angle_max)] {
             if let Some(v) = v {
                 c.positive(&f(name), v, "per-robot override of the constraint of the same name");
             }
@@ -144,11 +139,9 @@ fn check_motion(c: &mut Checker, field: &str, m: &Motion) {
         Motion::Circular { radius, .. } if radius.is_finite() && radius <= 0.0 => {
             c.fail(format!("{field}.radius"), radius, "a circular motion needs a radius > 0")
         }
-        Motion::SinusoidalVelocity { angular_frequency, .. } if angular_frequency == 0.0 => c.fail(
-            format!("{field}.angular_frequency"),
-            angular_frequency,
-            "must be non-zero (use constant_velocity for a constant velocity)",
-        ),
+        Motion::SinusoidalVelocity { angular_frequency, .. } if angular_frequency == 0.0 => {
+            c.fail(format!("{field}.angular_frequency"), angular_frequency, "must be non-zero (use constant_velocity for a constant velocity)")
+        }
         _ => {}
     }
 }
@@ -183,17 +176,18 @@ fn check_bounds(c: &mut Checker, s: &Scenario) {
     for id in 1..=n {
         let p = s.robot_params(id);
         let at = |name: &str, over: bool| {
-            if over { format!("robots[{}].{name}", id - 1) } else { format!("constraints.{name}") }
+            if over {
+                format!("robots[{}].{name}", id - 1)
+            } else {
+                format!("constraints.{name}")
+            }
         };
         let r = &s.robots[id - 1];
         if !(p.rho_min < p.desired_radius && p.desired_radius < p.rho_max) {
             c.fail(
                 at("desired_radius", r.desired_radius.is_some()),
                 p.desired_radius,
-                format!(
-                    "robot {id}: must satisfy 0 < rho_lo = r_i + r_0 = {} < r_des < rho_hi = {} (8)",
-                    p.rho_min, p.rho_max
-                ),
+                format!("robot {id}: must satisfy 0 < rho_lo = r_i + r_0 = {} < r_des < rho_hi = {} (8)", p.rho_min, p.rho_max),
             );
         }
         for obstacle in &s.obstacles {
@@ -223,9 +217,7 @@ fn check_bounds(c: &mut Checker, s: &Scenario) {
         sum_max += p.angle_max;
         let hard = p.angle_bounds();
         let f = s.funnel(id);
-        for (name, initial, bound) in
-            [("initial_lower", f.lower.initial, hard.lower), ("initial_upper", f.upper.initial, hard.upper)]
-        {
+        for (name, initial, bound) in [("initial_lower", f.lower.initial, hard.lower), ("initial_upper", f.upper.initial, hard.upper)] {
             if !funnel_reported && (initial > bound + 1e-12 || initial < s.funnel.limit) {
                 funnel_reported = true;
                 c.fail(
@@ -284,7 +276,11 @@ fn check_initial_state(c: &mut Checker, s: &Scenario) {
                     ),
                 );
             } else if !s.funnel(id).bounds(0.0).contains(alpha - p.desired_angle) {
-                c.fail(&field, format!("{pose:?}"), format!("robot {id}: initial angle error {:.4} rad is outside the precision funnel (14) at t = 0", alpha - p.desired_angle));
+                c.fail(
+                    &field,
+                    format!("{pose:?}"),
+                    format!("robot {id}: initial angle error {:.4} rad is outside the precision funnel (14) at t = 0", alpha - p.desired_angle),
+                );
             }
         }
         for (j, o) in s.obstacles.iter().enumerate() {
