@@ -9,5 +9,11 @@ if ! command -v ip > /dev/null && command -v apt-get > /dev/null; then
   apt-get install -y -q iproute2 > /dev/null 2>&1 || { apt-get update -q > /dev/null && apt-get install -y -q iproute2 > /dev/null; } ||
     echo "test.sh: could not install iproute2; the tests in tests/tests/hosts.rs will fail" >&2
 fi
+# Formatting first: it costs a second and keeps every change readable as a diff.
+if cargo fmt --version > /dev/null 2>&1; then
+  cargo fmt --all -- --check || { echo "test.sh: cargo fmt --all would change the files above" >&2; exit 1; }
+else
+  echo "test.sh: rustfmt is not installed (rustup component add rustfmt); formatting not checked" >&2
+fi
 cargo build --release --workspace --bins
 cargo test --release --workspace "$@"

@@ -1,5 +1,5 @@
-//! The in-process Section IV run against `shared/reference/paper-section4.json`, from an
-//! independent continuous-time simulation.
+//! The in-process Section IV run against `tests/reference/paper-section4.json`, from an
+//! independent continuous-time simulation (kept in the repository, as the team received it).
 
 use enclose_launch::inprocess::InProcessLink;
 use enclose_monitor::{Monitor, OutputRates};
@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 fn reference() -> serde_json::Value {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/paper-section4.json");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/paper-section4.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()
 }
