@@ -46,12 +46,7 @@ fn the_same_chaos_schedule_gives_the_same_faults_steps_and_trajectory() {
         assert_eq!(a[key], b[key], "{key} differs between two runs of the same schedule");
     }
     // The agents' outages are exactly the down time: 0.5 s = 5 000 steps each.
-    let outages: Vec<(u64, u64, u64)> = a["faults"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap()))
-        .collect();
+    let outages = outages(&a);
     assert_eq!(outages, vec![(1, 20_000, 24_999), (2, 40_000, 44_999)]);
 }
 
@@ -175,11 +170,12 @@ fn a_return_and_the_next_kill_at_one_step_do_not_stall_the_run() {
     let events = exact_events(&v);
     let agent2: Vec<(&str, Option<u64>)> = events.iter().filter(|e| e.1 == "agent-2").map(|e| (e.0.as_str(), e.2)).collect();
     assert_eq!(agent2, vec![("kill", Some(10_000)), ("skip", Some(20_000)), ("skip", Some(30_000)), ("restart", Some(40_000))], "{events:?}");
-    let outages: Vec<(u64, u64, u64)> = v["faults"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap()))
-        .collect();
+    let outages = outages(&v);
     assert_eq!(outages, vec![(2, 10_000, 39_999)], "one outage, exactly from the first kill to the last return");
+}
+
+/// The summary's outages as (robot, first step, last step).
+fn outages(v: &serde_json::Value) -> Vec<(u64, u64, u64)> {
+    let steps = |f: &serde_json::Value| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap());
+    v["faults"].as_array().unwrap().iter().map(steps).collect()
 }
