@@ -80,7 +80,8 @@ impl RobotPath {
     /// `|u_i| = sqrt(v^2 + (d omega)^2)` (m/s): the sensor point's speed, the same at every
     /// instant of the step.
     pub fn speed(&self) -> f64 {
-        self.v.hypot(self.offset * self.omega)
+        // No overflow to guard against at robot speeds; hypot costs several times more.
+        (self.v * self.v + (self.offset * self.omega).powi(2)).sqrt()
     }
 }
 

@@ -294,9 +294,9 @@ impl World {
             c.omega = c.omega.clamp(-m, m);
         }
         let safety = &self.scenario.safety;
-        let speed = (c.v * c.v + (self.scenario.sensor_offset * c.omega).powi(2)).sqrt();
-        if safety.enabled && speed > safety.speed_bound {
-            let scale = safety.speed_bound / speed;
+        let squared = c.v * c.v + (self.scenario.sensor_offset * c.omega).powi(2);
+        if safety.enabled && squared > safety.speed_bound * safety.speed_bound {
+            let scale = safety.speed_bound / squared.sqrt();
             c.v *= scale;
             c.omega *= scale;
         }

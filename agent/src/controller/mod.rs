@@ -157,7 +157,7 @@ impl Controller {
             let change = enclose_common::math::geometry::input_map(reading.heading, self.offset, nominal.0, nominal.1).norm();
             enclose_common::safety::Filtered { v: 0.0, omega: 0.0, action: Action::Braked, change }
         } else {
-            layer.apply(reading, plan.age, nominal)
+            layer.apply(reading, enclose_common::safety::Horizon { age: plan.age, extra: plan.extra }, nominal)
         };
         d.status |= match f.action {
             Action::Kept => 0,

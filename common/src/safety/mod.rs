@@ -42,6 +42,14 @@ pub struct Certificate {
     pub valid_until: u64,
 }
 
+/// When a command may act, relative to its reading: it starts at most `age` s after the
+/// reading was sampled and stays in force at most its hold plus `extra` s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Horizon {
+    pub age: f64,
+    pub extra: f64,
+}
+
 /// A command sent and the step it expires at: what may still be in force.
 #[derive(Debug, Clone, Copy)]
 struct Sent {
@@ -99,13 +107,16 @@ impl SafetyLayer {
     }
 
     /// Filters the law's command `nominal = (v, omega)` for `reading`, for a command that
-    /// may start up to `age` s after the reading was sampled.
-    pub fn apply(&mut self, reading: &SensorReading, age: f64, nominal: (f64, f64)) -> Filtered {
+    /// may start up to `when.age` s after the reading was sampled and stays in force its
+    /// hold plus `when.extra` s.
+    pub fn apply(&mut self, reading: &SensorReading, when: Horizon, nominal: (f64, f64)) -> Filtered {
+        let Horizon { age, extra } = when;
         self.neighbours.clear();
         self.neighbours.extend(reading.proximity_discs().iter().map(|d| Neighbour { offset: Vec2::from(d.offset), radius: d.radius }));
         if let Some(to_target) = reading.target_vector() {
-            let clearance = to_target.norm() - self.params.radius - self.target_radius;
-            if clearance <= self.params.range {
+            // Within range: |c| - r_i - r_0 <= R_p, compared squared.
+            let reach = self.params.range + self.params.radius + self.target_radius;
+            if to_target.norm_squared() <= reach * reach {
                 self.neighbours.push(Neighbour { offset: to_target, radius: self.target_radius });
             }
         }
@@ -118,7 +129,11 @@ impl SafetyLayer {
             self.params.range
         };
         let sight = Sight { heading: reading.heading, discs: &self.neighbours, horizon, window: self.window(reading.step, age) };
-        filter::filter(&self.params, &sight, nominal, &mut self.planes)
+        let mut params = self.params;
+        if extra > 0.0 {
+            params.hold += extra;
+        }
+        filter::filter(&params, &sight, nominal, &mut self.planes)
     }
 
     /// Records the command `(v, omega)` answering the reading of step `step`, sent under
