@@ -185,9 +185,10 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     };
     let _ = writeln!(
         s,
-        "safety filter: changed {} robot-steps (braked {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
+        "safety filter: changed {} robot-steps (braked {}, of which on stale readings {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
         steps("filter_steps"),
         steps("brake_steps"),
+        steps("stale_steps"),
         steps("limit_steps"),
         steps("guard_steps"),
         steps("proximity_overflow_steps")

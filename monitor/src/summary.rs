@@ -127,6 +127,10 @@ pub struct Safety {
     pub guard_steps: u64,
     /// More discs were in proximity range than a reading carries.
     pub proximity_overflow_steps: u64,
+    /// Of the braked steps, those on a reading older than `[safety] max_age` (status bit
+    /// `SAFETY_STALE`): the agent would not rely on it.
+    #[serde(default)]
+    pub stale_steps: u64,
     /// Largest change `|u - u_nominal|` of the sensor point's velocity (m/s).
     pub max_change: Extreme,
 }
@@ -139,6 +143,7 @@ impl Default for Safety {
             limit_steps: 0,
             guard_steps: 0,
             proximity_overflow_steps: 0,
+            stale_steps: 0,
             max_change: Extreme { value: 0.0, t: f64::NAN, robot: 0 },
         }
     }
@@ -153,6 +158,7 @@ impl Safety {
         self.limit_steps += has(SAFETY_LIMITED);
         self.guard_steps += has(GUARDED);
         self.proximity_overflow_steps += has(PROXIMITY_OVERFLOW);
+        self.stale_steps += has(SAFETY_STALE);
         if change > self.max_change.value {
             self.max_change = Extreme { value: change, t, robot };
         }

@@ -65,6 +65,17 @@ fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() 
     assert_no_contact(&v, "loss=0.2");
 }
 
+#[test]
+fn readings_older_than_the_filter_was_built_for_brake_and_are_counted() {
+    // A round trip of 100 ms and more on a filter built for 60 ms: every agent brakes.
+    let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
+    s.duration = 3.0;
+    let v = run(&s, Some(link("delay=50")));
+    assert!(v.safety.stale_steps > 0, "{:?}", v.safety);
+    assert!(v.safety.stale_steps <= v.safety.brake_steps, "a stale reading is a brake: {:?}", v.safety);
+    assert_no_contact(&v, "stale readings");
+}
+
 /// Section IV with one more obstacle.
 fn with_obstacle(radius: f64, motion: Motion) -> Scenario {
     let mut s = sampled(paper_section4(), 0.1, 5.0, 0.015);
