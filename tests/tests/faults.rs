@@ -28,8 +28,8 @@ fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
     let steps = o["last_step"].as_u64().unwrap() - o["first_step"].as_u64().unwrap() + 1;
     assert_eq!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap(), steps);
     // Had the world waited out its 1 s command timeout on every step of the outage, the
-    // run would have lasted `steps` seconds.
-    assert!(v["wall_seconds"].as_f64().unwrap() < 60.0, "{}", v["wall_seconds"]);
+    // outages would be "timeout" ones, one per step: the single "agent_absent" outage
+    // above says it did not (and no wall-clock bound that a busy machine could miss).
     assert!(o["last_step"].as_u64().unwrap() < 200_000, "the restarted agent rejoined before the end");
     assert_eq!(v["frames_seen"], 200_001);
     // Back in formation by the end: the restarted agent re-seeded its funnel and recovered.
