@@ -248,7 +248,7 @@ mod tests {
         let violations = text.lines().position(|l| l.starts_with("violations")).unwrap();
         assert!(first < violations && text.contains("robot-robot 12"), "{text}");
         assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
-        assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
     }
