@@ -28,8 +28,6 @@
 //! `D` over `T` along its arc is found by [`hold_inputs`].
 
 use super::barrier::BarrierBounds;
-use super::geometry::inverse_input_map;
-use crate::kinematics::sensor_point_change;
 use crate::Vec2;
 
 /// Share of the room to a bound that one hold may use (the rest is kept).
@@ -112,88 +110,40 @@ pub fn displacement(phi: f64, rho: f64, rho_next: f64, dphi: f64, vhat: Vec2, ho
 
 /// The held `(v, omega)` that move the sensor point by `target` (m) over `hold` s from
 /// heading `heading` (rad), with sensor offset `d` (m): the arc of the hold, not the
-/// straight line of its first instant. The exact displacement is
-/// `Delta = T sinc(phi / 2) R(phi / 2) u` with `u = H(theta) [v, omega]` and `phi =
-/// omega T` (the sensor point's velocity turns with the robot,
-/// [`crate::kinematics::sensor_point_change`]), so for a guess of `phi` the velocity is
-/// `u = R(-phi / 2) Delta / (T sinc(phi / 2))`, and `phi = T omega(u(phi))` is
-/// found by Newton's method on `phi`, from the straight line; the best of its rounds is
-/// returned (exact to rounding for the turns of a hold, `|phi| < pi`).
+/// straight line of its first instant, in closed form over the whole range of turns.
+///
+/// Over a hold with `h = omega T / 2` the axle moves `v T sinc(h)` along `e(theta + h)`
+/// and the offset adds `2 d sin(h)` across it ([`crate::kinematics::sensor_point_change`]),
+/// so in the robot's frame, with `target = |D| e(theta + b)`,
+///
+/// `[v T sinc(h), 2 d sin(h)] = |D| e(b - h)`,
+///
+/// whose second row gives `tan h = |D| sin b / (2 d + |D| cos b)` and whose first gives
+/// `v = |D| cos(b - h) / (T sinc h)`.
+///
+/// where:
+/// - `h` (rad): half the turn over the hold, taken in `[-pi/2, pi/2]`, the gentlest turn
+///   that gets there (`|omega T| <= pi`; a half turn exactly when `|D| cos b = -2 d`);
+/// - `b` (rad): the bearing of `target` from the heading;
+/// - `T = hold` (s), `d` (m).
+///
+/// With `|D| sin b = 0` the gentlest move is straight (`h = 0`), also at `D = (-2 d, 0)`
+/// where every turn gets there.
 pub fn hold_inputs(heading: f64, d: f64, target: Vec2, hold: f64) -> (f64, f64) {
-    let velocity_for = |phi: f64| {
-        let half = 0.5 * phi;
-        let sinc = if half.abs() < 1e-4 { 1.0 - half * half / 6.0 } else { half.sin() / half };
-        let (s, c) = (-half).sin_cos();
-        let rotated = Vec2::new(c * target.x - s * target.y, s * target.x + c * target.y);
-        rotated / (hold * sinc.max(0.05))
-    };
-    // The turn over the hold is a fixed point: phi = T omega(u(phi)). Newton's method on
-    // h(phi) = T omega(phi) - phi, from the straight line (phi = T omega(0)).
-    let omega_for = |phi: f64| inverse_input_map(heading, d, &velocity_for(phi)).1;
-    let h = |phi: f64| hold * omega_for(phi) - phi;
-    let mut phi = hold * inverse_input_map(heading, d, &(target / hold)).1;
-    let mut best = ((0.0, 0.0), f64::INFINITY);
-    for _ in 0..20 {
-        let inputs = inverse_input_map(heading, d, &velocity_for(phi));
-        let miss = (sensor_point_change(heading, inputs.0, inputs.1, hold, d) - target).norm();
-        if miss < best.1 {
-            best = (inputs, miss);
-        }
-        if miss <= 1e-12 * (1.0 + target.norm()) {
-            break;
-        }
-        let step = 1e-7 * (1.0 + phi.abs());
-        let slope = (h(phi + step) - h(phi - step)) / (2.0 * step);
-        let next = phi - h(phi) / if slope.abs() > 1e-9 { slope } else { -1.0 };
-        phi = next.clamp(phi - 0.5, phi + 0.5).clamp(-3.0, 3.0);
-    }
-    if best.1 > 1e-12 * (1.0 + target.norm()) {
-        // Newton lost its way (a turn near the clamp, found by the property test below):
-        // the gentlest turn that bisection finds in [-3, 3] rad, when it misses less.
-        if let Some(phi) = gentlest_root(h, 3.0) {
-            let inputs = inverse_input_map(heading, d, &velocity_for(phi));
-            let miss = (sensor_point_change(heading, inputs.0, inputs.1, hold, d) - target).norm();
-            if miss < best.1 {
-                best = (inputs, miss);
-            }
-        }
-    }
-    best.0
-}
-
-/// The root of `h` in `[-limit, limit]` nearest 0, by bisection of the first sign change
-/// of a scan outward from 0 (None without one).
-fn gentlest_root(h: impl Fn(f64) -> f64, limit: f64) -> Option<f64> {
-    const CELLS: usize = 64;
-    let width = limit / CELLS as f64;
-    for k in 0..CELLS {
-        for side in [1.0, -1.0] {
-            let (mut a, mut b) = (side * width * k as f64, side * width * (k + 1) as f64);
-            let (mut ha, hb) = (h(a), h(b));
-            if ha == 0.0 {
-                return Some(a);
-            }
-            if !(ha.is_finite() && hb.is_finite()) || (ha > 0.0) == (hb > 0.0) {
-                continue;
-            }
-            for _ in 0..100 {
-                let m = 0.5 * (a + b);
-                let hm = h(m);
-                if (hm > 0.0) == (ha > 0.0) {
-                    (a, ha) = (m, hm);
-                } else {
-                    b = m;
-                }
-            }
-            return Some(0.5 * (a + b));
-        }
-    }
-    None
+    let (s, c) = heading.sin_cos();
+    // The target in the robot's frame: `along = |D| cos b`, `across = |D| sin b`.
+    let along = c * target.x + s * target.y;
+    let across = -s * target.x + c * target.y;
+    let h = if across == 0.0 { 0.0 } else { (across / (2.0 * d + along)).atan() };
+    let (sh, ch) = h.sin_cos();
+    let sinc = if h.abs() < 1e-4 { 1.0 - h * h / 6.0 } else { sh / h };
+    ((along * ch + across * sh) / (hold * sinc), 2.0 * h / hold)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::sensor_point_change;
     use proptest::prelude::*;
 
     #[test]
@@ -237,6 +187,47 @@ mod tests {
             let (v, w) = hold_inputs(heading, 0.2, target, hold);
             let got = sensor_point_change(heading, v, w, hold, 0.2);
             prop_assert!((got - target).norm() <= 1e-9 * (1.0 + target.norm()), "{got:?} vs {target:?}");
+        }
+    }
+
+    /// The band near half a turn, where `|D| cos b` is near `-2 d`: `|D| = 0.5` m at 140 to
+    /// 145 degrees from the heading with `d = 0.2` m, `T = 0.03` s.
+    #[test]
+    fn hold_inputs_are_exact_near_half_a_turn() {
+        for k in 0..=50 {
+            let b = (140.0 + 0.1 * k as f64).to_radians();
+            let heading = 0.3;
+            let target = 0.5 * Vec2::new((heading + b).cos(), (heading + b).sin());
+            let (v, w) = hold_inputs(heading, 0.2, target, 0.03);
+            let got = sensor_point_change(heading, v, w, 0.03, 0.2);
+            assert!((got - target).norm() < 1e-12, "b = {b}: turn {} rad, miss {:e}", w * 0.03, (got - target).norm());
+        }
+        // Exactly at `|D| cos b = -2 d`: a half turn.
+        let target = Vec2::new(-0.4, 0.3);
+        let (v, w) = hold_inputs(0.0, 0.2, target, 0.03);
+        assert!(((w * 0.03).abs() - std::f64::consts::PI).abs() < 1e-12, "{w}");
+        assert!((sensor_point_change(0.0, v, w, 0.03, 0.2) - target).norm() < 1e-12);
+        // Straight back through the point where every turn would do: no turn.
+        let (v, w) = hold_inputs(0.0, 0.2, Vec2::new(-0.4, 0.0), 0.03);
+        assert_eq!(w, 0.0);
+        assert!((v + 0.4 / 0.03).abs() < 1e-12);
+    }
+
+    proptest! {
+        /// Every command whose turn over the hold is at most half a turn is recovered from
+        /// the displacement it makes; and the displacement is met exactly.
+        #[test]
+        fn hold_inputs_invert_the_forward_arc_over_every_turn(
+            heading in -3.2f64..3.2, v in -20.0f64..20.0, turn in -3.14159f64..3.14159, hold_exp in -4.0f64..0.0, d in 0.01f64..1.0,
+        ) {
+            let hold = 10f64.powf(hold_exp);
+            let w = turn / hold;
+            let target = sensor_point_change(heading, v, w, hold, d);
+            let (gv, gw) = hold_inputs(heading, d, target, hold);
+            let got = sensor_point_change(heading, gv, gw, hold, d);
+            let scale = 1.0 + target.norm() + d;
+            prop_assert!((got - target).norm() <= 1e-11 * scale, "{got:?} vs {target:?}");
+            prop_assert!((gw * hold - turn).abs() <= 1e-9, "turn {} vs {turn}", gw * hold);
         }
     }
 
