@@ -185,8 +185,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     };
     let _ = writeln!(
         s,
-        "safety filter: changed {} robot-steps (braked {}, of which on stale readings {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
+        "safety filter: changed {} robot-steps (escapes found by the search {}, braked {}, of which on stale readings {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
         steps("filter_steps"),
+        steps("search_steps"),
         steps("brake_steps"),
         steps("stale_steps"),
         steps("limit_steps"),
@@ -234,7 +235,7 @@ mod tests {
             "violations": { "collision_robots": collision_robots, "collision_obstacles": 0 },
             "contacts": [{ "t": 1.5, "robot": 2, "other": "obstacle 1", "clearance": -0.2, "between_steps": true }],
             "extremes": { "min_clearance_robots": { "value": -0.2, "t": 1.5, "robot": 2 } },
-            "safety": { "filter_steps": 7, "brake_steps": 1, "limit_steps": 0, "guard_steps": 0, "proximity_overflow_steps": 0,
+            "safety": { "filter_steps": 7, "search_steps": 2, "brake_steps": 1, "limit_steps": 0, "guard_steps": 0, "proximity_overflow_steps": 0,
                         "max_change": { "value": 0.5, "t": 1.0, "robot": 3 } },
         });
         std::fs::write(dir.path().join("summary.json"), v.to_string()).unwrap();
@@ -248,7 +249,7 @@ mod tests {
         let violations = text.lines().position(|l| l.starts_with("violations")).unwrap();
         assert!(first < violations && text.contains("robot-robot 12"), "{text}");
         assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
-        assert!(text.contains("safety filter: changed 7 robot-steps (braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        assert!(text.contains("safety filter: changed 7 robot-steps (escapes found by the search 2, braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
     }

@@ -131,6 +131,11 @@ pub struct Safety {
     /// `SAFETY_STALE`): the agent would not rely on it.
     #[serde(default)]
     pub stale_steps: u64,
+    /// Of the changed steps, those whose command the filter's search of the whole
+    /// command set found after its first solve found nothing (status bit
+    /// `SAFETY_SEARCHED`): without the search these would have braked.
+    #[serde(default)]
+    pub search_steps: u64,
     /// Largest change `|u - u_nominal|` of the sensor point's velocity (m/s).
     pub max_change: Extreme,
 }
@@ -144,6 +149,7 @@ impl Default for Safety {
             guard_steps: 0,
             proximity_overflow_steps: 0,
             stale_steps: 0,
+            search_steps: 0,
             max_change: Extreme { value: 0.0, t: f64::NAN, robot: 0 },
         }
     }
@@ -159,6 +165,7 @@ impl Safety {
         self.guard_steps += has(GUARDED);
         self.proximity_overflow_steps += has(PROXIMITY_OVERFLOW);
         self.stale_steps += has(SAFETY_STALE);
+        self.search_steps += has(SAFETY_SEARCHED);
         if change > self.max_change.value {
             self.max_change = Extreme { value: change, t, robot };
         }

@@ -163,6 +163,7 @@ impl Controller {
             Action::Kept => 0,
             Action::Limited => status::SAFETY_LIMITED,
             Action::Avoided => status::SAFETY_AVOIDED,
+            Action::Searched => status::SAFETY_AVOIDED | status::SAFETY_SEARCHED,
             Action::Braked => status::SAFETY_BRAKED,
         };
         if plan.stale {

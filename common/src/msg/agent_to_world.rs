@@ -38,6 +38,9 @@ pub mod status {
     /// The reading would be older than the filter is built for (`[safety] max_age`) when
     /// its command starts: the agent braked.
     pub const SAFETY_STALE: u32 = 1 << 12;
+    /// The filter's first solve found nothing and its search of the whole command set
+    /// found the command (set with `SAFETY_AVOIDED`).
+    pub const SAFETY_SEARCHED: u32 = 1 << 13;
     /// Any bit by which the safety filter changed the command.
     pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED | SAFETY_STALE;
 }

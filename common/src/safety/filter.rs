@@ -42,19 +42,17 @@
 //!
 //! Each (B) is a half-plane in `u` once the curvature term is fixed: the filter solves
 //! with an allowance for it, checks (A) exactly on the result, and raises the allowance
-//! if needed. With no command satisfying every constraint it brakes (`v = omega = 0`: the
-//! sensor point stands still) and says so.
+//! if needed. When that finds nothing, it searches the whole command set with both inputs
+//! free and every constraint exact ([`super::escape`]); only when that finds nothing
+//! either it brakes (`v = omega = 0`: the sensor point stands still) and says so.
 
-use super::qp::{nearest_feasible, HalfPlane};
+use super::qp::{nearest_feasible_in_disc, HalfPlane};
 use crate::math::geometry::{input_map, inverse_input_map};
 use crate::Vec2;
 
 /// Attempts at the curvature allowance before the filter slows its last candidate down
 /// instead.
 const ATTEMPTS: usize = 6;
-
-/// Sides of the polygon inscribed in the speed disc `|u| <= U`.
-const SPEED_SIDES: usize = 8;
 
 /// Everything the filter knows about its robot and the hold.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,7 +124,10 @@ pub enum Action {
     Limited,
     /// It was changed to keep clear of a disc (or of what lies beyond the range).
     Avoided,
-    /// No command kept clear of everything: the robot brakes.
+    /// As `Avoided`, by the search of the whole command set after the first solve found
+    /// nothing ([`super::escape`]).
+    Searched,
+    /// No command kept clear of everything (none the search finds): the robot brakes.
     Braked,
 }
 
@@ -142,9 +143,9 @@ pub struct Filtered {
 
 /// One corner of (B): the command held for `tau` s after a start that leaves `budget` m.
 #[derive(Debug, Clone, Copy)]
-struct Corner {
-    tau: f64,
-    budget: f64,
+pub(super) struct Corner {
+    pub tau: f64,
+    pub budget: f64,
 }
 
 /// The most the sensor point can advance along the unit vector `normal` during `tau` s
@@ -161,7 +162,7 @@ fn curvature(tau: f64, speed: f64, omega: f64, beta: f64) -> f64 {
 
 impl FilterParams {
     /// Gap `g_j` to `disc` beyond the safety distance (m).
-    fn gap(&self, disc: &Neighbour) -> f64 {
+    pub(super) fn gap(&self, disc: &Neighbour) -> f64 {
         disc.offset.norm() - self.radius - disc.radius - self.distance
     }
 
@@ -171,7 +172,7 @@ impl FilterParams {
 
     /// The corners of (B) that depend on `u` for a gap `gap` (m): `(0, T)` and, when the
     /// start may be late, `(A, H)`.
-    fn corners(&self, w: &Window, gap: f64) -> [Option<Corner>; 2] {
+    pub(super) fn corners(&self, w: &Window, gap: f64) -> [Option<Corner>; 2] {
         let total = w.age + self.hold;
         let room = self.rate * gap.max(0.0) - self.speed_bound * total;
         let early = Corner { tau: total, budget: room };
@@ -186,7 +187,7 @@ impl FilterParams {
     }
 
     /// Largest `|u|` (m/s) the horizon and the speed bound allow.
-    fn top_speed(&self, sight: &Sight<'_>) -> f64 {
+    pub(super) fn top_speed(&self, sight: &Sight<'_>) -> f64 {
         let gap = sight.horizon - self.distance;
         let by_horizon = self.corners(&sight.window, gap).into_iter().flatten().map(|c| c.budget / c.tau).fold(f64::INFINITY, f64::min);
         by_horizon.min(self.speed_bound)
@@ -203,7 +204,8 @@ impl FilterParams {
             })
     }
 
-    /// The constraints on `u`, with the curvature allowance `allow` in every (B).
+    /// The constraints on `u` but the speed disc, with the curvature allowance `allow` in
+    /// every (B).
     fn planes(&self, sight: &Sight<'_>, allow: &Allowance, out: &mut Vec<HalfPlane>) {
         out.clear();
         let heading = sight.heading;
@@ -221,11 +223,6 @@ impl FilterParams {
             for c in self.corners(&sight.window, self.gap(d)).into_iter().flatten() {
                 out.extend(HalfPlane::new(n, (c.budget - allow.at(c.tau)) / c.tau));
             }
-        }
-        let apothem = self.top_speed(sight) * (std::f64::consts::PI / SPEED_SIDES as f64).cos();
-        for k in 0..SPEED_SIDES {
-            let a = std::f64::consts::TAU * k as f64 / SPEED_SIDES as f64;
-            out.extend(HalfPlane::new(Vec2::new(a.cos(), a.sin()), apothem));
         }
     }
 }
@@ -291,7 +288,7 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     let mut last = None;
     for _ in 0..ATTEMPTS {
         p.planes(sight, &allow, scratch);
-        let Some(u) = nearest_feasible(u_nom, scratch) else { break };
+        let Some(u) = nearest_feasible_in_disc(u_nom, scratch, top) else { break };
         let (v, o) = p.clamp(inverse_input_map(heading, p.offset, &u));
         if let Some(done) = accept(v, o) {
             return done;
@@ -307,7 +304,12 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
             return done;
         }
     }
-    brake
+    // Both inputs free, every constraint exact.
+    let exact = |v: f64, o: f64| p.within_limits(v, o) && p.keeps_clear(sight, &input_map(heading, p.offset, v, o), o);
+    match super::escape::search(p, sight, nominal, exact) {
+        Some(f) => Filtered { v: f.v, omega: f.omega, action: if clear { Action::Limited } else { Action::Searched }, change: f.change },
+        None => brake,
+    }
 }
 
 impl FilterParams {

@@ -271,3 +271,121 @@ proptest! {
         }
     }
 }
+
+/// The worst a disc straight ahead may do over the window: come straight at the robot at
+/// `V`. Its smallest gap while `out` is held from the reading (`A = 0`).
+fn worst_gap_ahead(p: &FilterParams, heading: f64, disc: &Neighbour, out: &Filtered) -> f64 {
+    let toward = -disc.offset / disc.offset.norm();
+    (0..=400)
+        .map(|i| {
+            let t = p.hold * i as f64 / 400.0;
+            (disc.offset + toward * p.speed_bound * t - arc(p, heading, out.v, out.omega, t).0).norm() - p.radius - disc.radius - p.distance
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn a_sharp_nominal_turn_against_a_closing_disc_ahead_finds_the_retreat() {
+    // T = 0.1 s, a disc 0.01 m beyond the safety distance straight ahead that may close
+    // at 0.2 m/s, the law turning on the spot at 20 rad/s (2 rad over the hold): the
+    // first solve's curvature allowance diverges, yet backing off at 0.1..0.2 m/s keeps
+    // the gap.
+    let p = FilterParams { speed_bound: 0.2, ..params(0.1) };
+    let disc = still(1.06, 0.0, 0.5);
+    let out = run(&p, 0.0, (0.0, 20.0), &[disc]);
+    assert!(matches!(out.action, Action::Avoided | Action::Searched), "{out:?}");
+    assert!(worst_gap_ahead(&p, 0.0, &disc, &out) >= -1e-12, "{out:?}");
+    // The retreat straight back is what the search finds, as near the nominal as it can.
+    let straight = run(&p, 0.0, (-0.15, 0.0), &[disc]);
+    assert_eq!(straight.action, Action::Kept);
+    assert!(out.change <= (0.15f64.powi(2) + (p.offset * 20.0).powi(2)).sqrt() + 1e-9, "{out:?}");
+}
+
+#[test]
+fn the_speed_disc_is_exact_not_an_inscribed_polygon() {
+    // Nothing near, a command far faster than V at 22.5 degrees off the heading (the
+    // middle of an octagon's side): the filter keeps the full V.
+    let p = params(0.01);
+    let a = 22.5f64.to_radians();
+    let (v, w) = crate::math::geometry::inverse_input_map(0.0, p.offset, &(Vec2::new(a.cos(), a.sin()) * 30.0));
+    let out = run(&p, 0.0, (v, w), &[]);
+    let speed = input_map(0.0, p.offset, out.v, out.omega).norm();
+    assert!(speed <= p.speed_bound + 1e-12 && speed > p.speed_bound * (1.0 - 1e-9), "{out:?}: {speed}");
+}
+
+/// Whether the command `(v, omega)` keeps every constraint the filter must meet, in the
+/// filter's own exact terms: the input limits, the corners of (B) against every disc and
+/// the horizon, and nothing in flight that already closes a gap.
+fn admissible(p: &FilterParams, sight: &Sight<'_>, v: f64, omega: f64) -> bool {
+    let w = &sight.window;
+    let overrun = sight.discs.iter().any(|d| p.overrun(w, p.gap(d))) || p.overrun(w, sight.horizon - p.distance);
+    !overrun && p.within_limits(v, omega) && p.keeps_clear(sight, &input_map(sight.heading, p.offset, v, omega), omega)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(768))]
+
+    /// Random tight cases (gaps near zero, discs that may close in, sharp nominal turns,
+    /// stale windows): wherever a dense sampling of the command set finds a speed that
+    /// keeps every constraint over a band of turn rates wider than the search's cell, the
+    /// filter does not brake, and what it returns keeps every constraint.
+    #[test]
+    fn the_filter_brakes_only_when_no_escape_exists(
+        heading in -3.2f64..3.2,
+        v in -3.0f64..3.0,
+        omega in -40.0f64..40.0,
+        hold_exp in -3.0f64..-1.0,
+        age_share in prop_oneof![Just(0.0), 0.0f64..1.0],
+        rate in 0.2f64..1.0,
+        bound in 0.2f64..3.0,
+        limits in proptest::option::of((0.2f64..3.0, 1.0f64..10.0)),
+        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..0.05, 0.1f64..1.0), 1..4),
+    ) {
+        let hold = 10f64.powf(hold_exp);
+        let p = FilterParams { hold, rate, speed_bound: bound, max_speed: limits.map(|l| l.0), max_turn_rate: limits.map(|l| l.1), ..params(hold) };
+        let window = Window { age: age_share * hold, inflight_speed: 0.5 * bound, inflight_turn: 0.3 * age_share };
+        let discs: Vec<Neighbour> = raw.iter().map(|&(b, gap, r)| {
+            let n = Vec2::new(b.cos(), b.sin());
+            Neighbour { offset: n * (p.radius + r + p.distance + gap), radius: r }
+        }).collect();
+        let sight = Sight { heading, discs: &discs, horizon: p.range, window };
+        let out = filter(&p, &sight, (v, omega), &mut Vec::new());
+        if out.action != Action::Braked {
+            prop_assert!(admissible(&p, &sight, out.v, out.omega), "{out:?} breaks a constraint");
+            return Ok(());
+        }
+        // The search's range of turn rates and its cell.
+        let top = p.top_speed(&sight);
+        let v_top = p.max_speed.map_or(top, |m| m.min(top));
+        let turn_top = p.max_turn_rate.map_or(top / p.offset, |m| m.min(top / p.offset));
+        let cell = 2.0 * turn_top / crate::safety::escape::TURNS as f64;
+        let band = 0.6 * cell;
+        for i in 0..=120 {
+            let vt = -v_top + 2.0 * v_top * i as f64 / 120.0;
+            for j in 0..=120 {
+                let wt = -turn_top + band + 2.0 * (turn_top - band) * j as f64 / 120.0;
+                let mut probes = vec![wt - band, wt, wt + band];
+                if (wt - band) * (wt + band) < 0.0 {
+                    probes.push(0.0);
+                }
+                let escape = probes.iter().all(|&w| admissible(&p, &sight, vt, w));
+                prop_assert!(!escape, "braked, but ({vt}, {wt} +- {band}) keeps every constraint");
+            }
+        }
+    }
+}
+
+#[test]
+fn when_the_first_solve_finds_nothing_the_search_does() {
+    // A case from a random sweep: a small disc close on the right (gap 0.032 m, the disc
+    // may close 0.038 m of it over the hold), the law turning hard at 28.8 rad/s. The
+    // half-planes with a curvature allowance find nothing; a gentler turn escapes.
+    let p = FilterParams { speed_bound: 2.1762988062225603, rate: 0.8972855356408236, ..params(0.017534864490566494) };
+    let disc = still(0.23577170757854038, -0.6910864352004548, 0.1484152682330956);
+    let heading = 1.5390133889942268;
+    let out = run(&p, heading, (1.3816307306376627, 28.808879453903202), &[disc]);
+    assert_eq!(out.action, Action::Searched, "{out:?}");
+    let before = p.gap(&disc);
+    let worst = worst_gap_ahead(&p, heading, &disc, &out);
+    assert!(worst >= (1.0 - p.rate) * before - 1e-12, "{out:?}: {before} -> {worst}");
+}

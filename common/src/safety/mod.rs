@@ -5,6 +5,7 @@
 //! time ([`Certificate`]): the world refuses it later than its latest start and brakes
 //! the robot when it expires.
 
+pub mod escape;
 pub mod filter;
 pub mod qp;
 
@@ -145,5 +146,54 @@ impl SafetyLayer {
         }
         let speed = (v * v + (self.params.offset * omega).powi(2)).sqrt();
         self.sent.push_back(Sent { until: certificate.valid_until, speed, turn: omega.abs() });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::sensor_point_change;
+    use crate::msg::world_to_agent::SensedDisc;
+
+    /// A layer that has just started (a restarted agent, or the run's first reading)
+    /// knows nothing of the disc's motion nor of what is in flight; it still meets a disc
+    /// coming straight at it at the speed bound, with the worst command in flight, and
+    /// keeps the safety distance. No tracker has to see the disc twice first.
+    #[test]
+    fn a_layer_started_next_to_a_moving_disc_keeps_the_gap() {
+        let params = FilterParams {
+            hold: 0.1,
+            rate: 1.0,
+            distance: 0.05,
+            range: 1.0,
+            radius: 0.5,
+            offset: 0.2,
+            max_speed: None,
+            max_turn_rate: None,
+            speed_bound: 1.25,
+        };
+        for age in [0.0, 0.005, 0.01] {
+            let mut layer = SafetyLayer::new(params, 1.0, 100);
+            // 0.2 m of clearance straight ahead to an obstacle of radius 0.3 m that comes at
+            // V = 1.25 m/s, a hold's worth 0.125 m.
+            let mut reading = SensorReading::empty(1, 500, 50.0, 0.0);
+            let centre = params.radius + 0.3 + 0.2;
+            reading.proximity[0] = SensedDisc { offset: [centre, 0.0], radius: 0.3 };
+            reading.proximity_count = 1;
+            let out = layer.apply(&reading, Horizon { age, extra: 0.0 }, (1.0, 0.0));
+            assert_ne!(out.action, Action::Braked, "age {age}: {out:?}");
+            // Until the command starts the robot may run at V straight at the disc (the
+            // layer knows nothing of what its predecessor sent).
+            let gap_at = |t: f64| {
+                let own = if t <= age {
+                    Vec2::new(params.speed_bound * t, 0.0)
+                } else {
+                    Vec2::new(params.speed_bound * age, 0.0) + sensor_point_change(0.0, out.v, out.omega, t - age, params.offset)
+                };
+                (Vec2::new(centre - params.speed_bound * t, 0.0) - own).norm() - params.radius - 0.3 - params.distance
+            };
+            let worst = (0..=1000).map(|i| gap_at((age + params.hold) * i as f64 / 1000.0)).fold(f64::INFINITY, f64::min);
+            assert!(worst >= -1e-12, "age {age}: {out:?} leaves {worst}");
+        }
     }
 }

@@ -69,6 +69,46 @@ pub fn nearest_feasible(nominal: Vec2, planes: &[HalfPlane]) -> Option<Vec2> {
     Some(x)
 }
 
+/// `argmin |u - nominal|^2` subject to every `planes[k]` and `|u| <= radius`, or None
+/// when they leave nothing.
+///
+/// The set is convex, so when the optimum over the half-planes alone lies outside the
+/// disc, the optimum lies on the circle: the circle's point nearest `nominal` (radially
+/// out from the centre) if the half-planes hold there, otherwise an end of the arc of
+/// the circle they leave, which is where the circle crosses one of their lines.
+pub fn nearest_feasible_in_disc(nominal: Vec2, planes: &[HalfPlane], radius: f64) -> Option<Vec2> {
+    if !(radius >= 0.0) {
+        return None;
+    }
+    let x = nearest_feasible(nominal, planes)?;
+    let eps = 1e-12 * (1.0 + nominal.norm() + radius);
+    if x.norm() <= radius + eps {
+        return Some(x);
+    }
+    let inside = |u: &Vec2| planes.iter().all(|p| p.excess(u) <= eps);
+    let mut best: Option<Vec2> = None;
+    let mut consider = |u: Vec2| {
+        if inside(&u) && best.is_none_or(|b| (u - nominal).norm_squared() < (b - nominal).norm_squared()) {
+            best = Some(u);
+        }
+    };
+    let norm = nominal.norm();
+    if norm > 0.0 {
+        consider(nominal * (radius / norm));
+    }
+    for p in planes {
+        // The line `normal . u = bound` meets the circle at `bound normal +- half dir`.
+        let chord = radius * radius - p.bound * p.bound;
+        if chord >= 0.0 {
+            let dir = Vec2::new(-p.normal.y, p.normal.x) * chord.sqrt();
+            let foot = p.normal * p.bound;
+            consider(foot + dir);
+            consider(foot - dir);
+        }
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,7 +159,44 @@ mod tests {
         candidates.into_iter().filter(inside).min_by(|a, b| (a - nominal).norm().total_cmp(&(b - nominal).norm()))
     }
 
+    #[test]
+    fn the_disc_cuts_where_the_polygon_does_not() {
+        // Far out along x: the circle's point radially out.
+        assert_eq!(nearest_feasible_in_disc(Vec2::new(3.0, 0.0), &[], 1.0), Some(Vec2::new(1.0, 0.0)));
+        // y >= 0.6 leaves the arc above it: its end nearest (3, 0) is (0.8, 0.6).
+        let got = nearest_feasible_in_disc(Vec2::new(3.0, 0.0), &[plane(0.0, -1.0, -0.6)], 1.0).unwrap();
+        assert!((got - Vec2::new(0.8, 0.6)).norm() < 1e-12, "{got:?}");
+        // y >= 1.5 misses the unit disc.
+        assert_eq!(nearest_feasible_in_disc(Vec2::zeros(), &[plane(0.0, -1.0, -1.5)], 1.0), None);
+    }
+
     proptest! {
+        /// Against the best of a dense sampling of the circle and the polygon's own optimum
+        /// and corners inside the disc.
+        #[test]
+        fn the_disc_optimum_is_feasible_and_nothing_sampled_is_nearer(
+            nominal in (-5.0f64..5.0, -5.0f64..5.0),
+            raw in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -3.0f64..3.0), 0..6),
+            radius in 0.01f64..4.0,
+        ) {
+            let nominal = Vec2::new(nominal.0, nominal.1);
+            let planes: Vec<HalfPlane> = raw.iter().filter_map(|&(x, y, b)| HalfPlane::new(Vec2::new(x, y), b)).collect();
+            let inside = |u: &Vec2| u.norm() <= radius * (1.0 + 1e-9) && planes.iter().all(|p| p.excess(u) <= 1e-9);
+            let mut samples: Vec<Vec2> = (0..4000).map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 4000.0;
+                Vec2::new(a.cos(), a.sin()) * radius
+            }).collect();
+            samples.extend(brute_force(nominal, &planes));
+            let sampled = samples.into_iter().filter(|u| inside(u)).map(|u| (u - nominal).norm()).fold(f64::INFINITY, f64::min);
+            match nearest_feasible_in_disc(nominal, &planes, radius) {
+                Some(g) => {
+                    prop_assert!(inside(&g), "{g:?} outside");
+                    prop_assert!((g - nominal).norm() <= sampled + 1e-9, "{g:?} farther than a sample at {sampled}");
+                }
+                None => prop_assert!(sampled.is_infinite(), "None, but a sample at {sampled} is feasible"),
+            }
+        }
+
         #[test]
         fn matches_the_brute_force_optimum(
             nominal in (-5.0f64..5.0, -5.0f64..5.0),
