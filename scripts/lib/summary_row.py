@@ -3,14 +3,14 @@ scripts/rates.sh): python3 summary_row.py NAME DIR, or --header."""
 import json
 import sys
 
-HEADER = ("run", "coll r-r", "coll r-o", "coll r-t", "coll btw", "clr r-r", "clr r-o", "filter", "brake", "guard", "(6)/(11)/(10)/(14)/(18)", "verdict", "wall")
+HEADER = ("run", "coll r-r", "coll r-o", "coll r-t", "coll btw", "clr r-r", "clr r-o", "filter", "escape", "brake", "guard", "(6)/(11)/(10)/(14)/(18)", "verdict", "wall")
 
 
 def fmt(cells):
-    widths = (34, 9, 9, 9, 9, 8, 8, 9, 7, 8, 32, 10, 7)
+    widths = (34, 9, 9, 9, 9, 8, 8, 9, 7, 7, 8, 32, 10, 7)
     out = []
     for i, (c, w) in enumerate(zip(cells, widths)):
-        out.append(f"{c:<{w}}" if i in (0, 10, 11) else f"{c:>{w}}")
+        out.append(f"{c:<{w}}" if i in (0, 11, 12) else f"{c:>{w}}")
     return " ".join(out)
 
 
@@ -25,7 +25,7 @@ def row(name, d):
     # Summaries written before the target and between-step checks have neither count.
     return fmt((name, v["collision_robots"], v["collision_obstacles"], v.get("collision_target", "-"),
                 v.get("collision_between_steps", "-"), f'{clear("min_clearance_robots"):.3f}',
-                f'{clear("min_clearance_obstacles"):.3f}', f["filter_steps"], f["brake_steps"], f["guard_steps"],
+                f'{clear("min_clearance_obstacles"):.3f}', f["filter_steps"], f.get("search_steps", "-"), f["brake_steps"], f["guard_steps"],
                 paper, s["verdict"], f'{s["wall_seconds"]:.1f}'))
 
 
