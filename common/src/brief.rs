@@ -139,6 +139,8 @@ pub struct RobotBrief {
     pub funnel: PrecisionFunnel,
     pub gains: Gains,
     pub safety: SafetySpec,
+    /// The largest errors of the robot's sensors (exact: zero), as a data sheet gives them.
+    pub sensing: crate::sensing::SensingBounds,
     /// How the run keeps time: in lockstep the agent answers each reading as it comes;
     /// in real time it runs on its own timer at `step / speed` of wall time.
     pub clock: crate::clock::Clock,

@@ -214,11 +214,22 @@ pub struct Summary {
     /// and delayed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<enclose_truth::link::LinkReport>,
+    /// The sensor models applied (`[sensing]`; absent: exact sensing) and the error bounds
+    /// the agents were told.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensing: Option<SensingReport>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched (robots, obstacles, the target; at a step or
     /// between two) and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
     pub verdict: String,
+}
+
+/// The sensors of a run: the `[sensing]` table and the bounds it gives.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SensingReport {
+    pub model: enclose_common::sensing::SensingSpec,
+    pub bounds: enclose_common::sensing::SensingBounds,
 }
 
 /// A restart of the world, as the monitor saw it: the run went on from the world's
@@ -530,6 +541,7 @@ impl SummaryBuilder {
             aborted: report.aborted.clone(),
             timing: report.timing.clone(),
             link: report.link,
+            sensing: (!scenario.sensing.is_exact()).then(|| SensingReport { model: scenario.sensing.clone(), bounds: scenario.sensing.bounds() }),
             verdict: verdict.to_string(),
         }
     }

@@ -122,6 +122,35 @@ fn at_a_control_period_of_ten_steps_distributed_and_in_process_runs_are_identica
     assert_eq!(t.get("agents", "compute").unwrap().len(), 5 * 3_001);
 }
 
+/// Noisy sensors (every term of `[sensing]`) draw the same in every process: the
+/// distributed run equals the in-process one, another seed gives another run, and the
+/// summary states the model and the bounds the agents were told.
+#[test]
+fn noisy_sensors_draw_the_same_distributed_as_in_process() {
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let text = run_bounded(Command::new(bin("enclose-world")).arg("--print-default-scenario"), Duration::from_secs(20)).stdout;
+    let base =
+        String::from_utf8(text).unwrap().replace("step = 0.0001\n", "step = 0.0001\ncontrol_period = 0.01\n").replace("law = \"paper\"", "law = \"sampled\"");
+    assert!(base.contains("law = \"sampled\""), "the default scenario names its law");
+    let sensing = |seed: u64| {
+        format!(
+            "{base}\n[sensing]\nposition_noise = 0.01\nposition_noise_per_range = 0.001\nposition_bias_mean = 0.002\nposition_dynamic_bias_stddev = 0.002\nposition_precision = 0.001\nheading_noise = 0.002\nheading_bias = 0.001\ndropout = 0.05\nfield_of_view = 5.0\nseed = {seed}\n"
+        )
+    };
+    let file = enclose_tests::write_scenario(a.path(), "noisy.toml", &sensing(1));
+    let other = enclose_tests::write_scenario(c.path(), "noisy2.toml", &sensing(2));
+    let dist = distributed_run_with(a.path(), "2", &["--scenario", file.to_str().unwrap()]);
+    let local = in_process_run_with(b.path(), "2", &["--scenario", file.to_str().unwrap()]);
+    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
+    assert_eq!(dist["fingerprint"], local["fingerprint"], "the draws differ between processes");
+    let reseeded = in_process_run_with(c.path(), "2", &["--scenario", other.to_str().unwrap()]);
+    assert_ne!(reseeded["fingerprint"], local["fingerprint"], "the seed must change the draws");
+    assert_eq!(dist["sensing"]["model"]["dropout"], 0.05);
+    let bound = dist["sensing"]["bounds"]["position"].as_f64().unwrap();
+    let want = std::f64::consts::SQRT_2 * (3.0 * 0.01 + 0.002 + 3.0 * 0.002 + 0.0005);
+    assert!((bound - want).abs() < 1e-12, "{bound} vs {want}");
+}
+
 #[test]
 fn a_ring_of_more_robots_than_the_old_cap_of_64_runs_distributed_as_in_process() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());

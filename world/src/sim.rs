@@ -1,6 +1,7 @@
 //! Ground truth: robots, target and obstacles, advanced by the exact update of (1).
 
 use crate::fingerprint::Fingerprint;
+use crate::noise::{Noise, NoiseState};
 use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::msg::agent_to_world::{Command, Diagnostics};
@@ -60,6 +61,8 @@ pub struct World {
     fingerprint: Fingerprint,
     hash_buffer: Vec<u8>,
     senses: Senses,
+    /// The imperfect sensors of `[sensing]` (None: exact sensing).
+    noise: Option<Noise>,
 }
 
 /// What sensing needs besides the poses, rebuilt from them each step.
@@ -83,6 +86,9 @@ pub struct WorldState {
     pub step: u64,
     pub poses: Vec<Pose>,
     pub fingerprint: Fingerprint,
+    /// The sensors' slowly varying biases (None with exact sensing). Always written: the
+    /// snapshot is bincode, which has no optional fields.
+    pub sensing: Option<NoiseState>,
 }
 
 impl World {
@@ -96,7 +102,8 @@ impl World {
         let radii: Vec<f64> = scenario.robots.iter().map(|r| r.radius).collect();
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
         let senses = Senses { radii, r_max, ..Senses::default() };
-        let mut world = Self { scenario, poses, step, fingerprint, hash_buffer: Vec::new(), senses };
+        let noise = Noise::new(&scenario.sensing, poses.len());
+        let mut world = Self { scenario, poses, step, fingerprint, hash_buffer: Vec::new(), senses, noise };
         if fresh {
             world.hash_state();
         }
@@ -115,12 +122,24 @@ impl World {
             return Err(format!("robot {}'s pose is not finite", i + 1));
         }
         state.fingerprint.check()?;
-        Ok(Self::from_parts(scenario, state.poses, state.step, state.fingerprint, false))
+        let mut world = Self::from_parts(scenario, state.poses, state.step, state.fingerprint, false);
+        match (world.noise.as_mut(), state.sensing) {
+            (Some(noise), Some(saved)) => noise.restore(saved)?,
+            (None, Some(_)) => return Err("it holds a sensor state, the scenario senses exactly".into()),
+            // A snapshot of before the first reading: the biases start afresh.
+            (_, None) => {}
+        }
+        Ok(world)
     }
 
     /// The state a snapshot saves (the scenario is saved beside it).
     pub fn state(&self) -> WorldState {
-        WorldState { step: self.step, poses: self.poses.clone(), fingerprint: self.fingerprint.clone() }
+        WorldState {
+            step: self.step,
+            poses: self.poses.clone(),
+            fingerprint: self.fingerprint.clone(),
+            sensing: self.noise.as_ref().map(|n| n.state().clone()),
+        }
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -153,6 +172,9 @@ impl World {
         self.locate();
         out.resize(n, SensorReading::empty(0, 0, 0.0, 0.0));
         let mut found = std::mem::take(&mut self.senses.found);
+        if let Some(noise) = self.noise.as_mut() {
+            noise.advance(self.step as f64 * self.scenario.step, self.step);
+        }
         for (i, r) in out.iter_mut().enumerate() {
             self.sense_into(i + 1, r, &mut found);
         }
@@ -209,6 +231,9 @@ impl World {
         }
         r.obstacle_count = count as u8;
         self.sense_proximity(id, r, found);
+        if let Some(noise) = &self.noise {
+            noise.apply(id, self.poses[id - 1].theta, r);
+        }
     }
 
     /// The proximity sensor of robot `id`: every robot and obstacle disc whose clearance
@@ -471,5 +496,46 @@ mod tests {
         let mut bad = a.state();
         bad.poses[2].x = f64::NAN;
         assert!(World::restore(s, bad).unwrap_err().contains("robot 3"));
+    }
+
+    /// With noisy sensors a restored world senses what the saved one would have: the
+    /// slowly varying biases travel with the snapshot.
+    #[test]
+    fn a_restored_world_with_noisy_sensors_senses_as_the_saved_one() {
+        let mut s = paper_section4();
+        s.sensing.position_noise = 0.01;
+        s.sensing.position_dynamic_bias_stddev = 0.01;
+        s.sensing.position_dynamic_bias_correlation_time = 0.05;
+        s.sensing.heading_dynamic_bias_stddev = 0.002;
+        s.sensing.seed = 9;
+        let hold = vec![Applied::Hold { v: 0.5, omega: 0.1 }; 5];
+        let (mut a, mut b) = (World::new(s.clone()), World::new(s.clone()));
+        let (mut ra, mut rb) = (Vec::new(), Vec::new());
+        for _ in 0..300 {
+            a.sense_all(&mut ra);
+            a.advance(&hold);
+            b.sense_all(&mut rb);
+            b.advance(&hold);
+        }
+        let mut b = World::restore(s.clone(), b.state()).unwrap();
+        for _ in 0..300 {
+            a.sense_all(&mut ra);
+            b.sense_all(&mut rb);
+            assert_eq!(ra, rb, "step {}", a.step());
+            a.advance(&hold);
+            b.advance(&hold);
+        }
+        assert_ne!(
+            ra[0].target,
+            {
+                let mut exact = World::new(paper_section4());
+                (0..600).for_each(|_| exact.advance(&hold));
+                exact.sense(1).target
+            },
+            "noise applied"
+        );
+        let mut exact = a.state();
+        exact.sensing = None;
+        assert!(World::restore(s, exact).is_ok(), "a snapshot from before the first reading starts the biases afresh");
     }
 }

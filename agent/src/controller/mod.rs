@@ -88,7 +88,7 @@ impl Controller {
             gains: g,
             odometry: Odometry::default(),
             funnel_reseeds: 0,
-            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), target_radius, ages.longest())),
+            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), target_radius, ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
         }
@@ -356,6 +356,7 @@ mod tests {
             funnel: PrecisionFunnel { lower: side(des - min), upper: side(max - des) },
             gains: Gains { law: Default::default(), k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0; 2], observer_k: [80.0; 2] },
             safety: SafetySpec::default(),
+            sensing: Default::default(),
         }
     }
 

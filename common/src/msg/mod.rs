@@ -13,7 +13,7 @@ pub mod world_to_agent;
 
 /// Version of the message layouts below (and of the services they travel on: 5 gives
 /// each robot its own command service); a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;

@@ -13,6 +13,7 @@ pub use filter::{Action, FilterParams, Filtered, Neighbour, Sight, Window};
 
 use crate::brief::RobotBrief;
 use crate::msg::world_to_agent::SensorReading;
+use crate::sensing::SensingBounds;
 use crate::Vec2;
 use qp::HalfPlane;
 
@@ -80,12 +81,30 @@ pub struct SafetyLayer {
     known_from: Option<u64>,
     neighbours: Vec<Neighbour>,
     planes: Vec<HalfPlane>,
+    /// The largest errors of the sensed vectors: each disc may lie that much nearer than
+    /// sensed, so the filter sees it that much larger.
+    blur: SensingBounds,
 }
 
 impl SafetyLayer {
     /// The layer of a robot whose commands stay in force at most `longest` world steps.
     pub fn new(params: FilterParams, target_radius: f64, longest: u64) -> Self {
-        Self { params, target_radius, sent: Default::default(), longest, known_from: None, neighbours: Vec::new(), planes: Vec::new() }
+        Self {
+            params,
+            target_radius,
+            sent: Default::default(),
+            longest,
+            known_from: None,
+            neighbours: Vec::new(),
+            planes: Vec::new(),
+            blur: SensingBounds::default(),
+        }
+    }
+
+    /// The same layer for sensors whose vectors are off by at most `blur` (a compass
+    /// error turns the whole reading and keeps its distances: it needs nothing).
+    pub fn with_sensing(self, blur: SensingBounds) -> Self {
+        Self { blur, ..self }
     }
 
     pub fn params(&self) -> &FilterParams {
@@ -113,18 +132,26 @@ impl SafetyLayer {
     pub fn apply(&mut self, reading: &SensorReading, when: Horizon, nominal: (f64, f64)) -> Filtered {
         let Horizon { age, extra } = when;
         self.neighbours.clear();
-        self.neighbours.extend(reading.proximity_discs().iter().map(|d| Neighbour { offset: Vec2::from(d.offset), radius: d.radius }));
+        let blur = self.blur;
+        let seen = |offset: Vec2, radius: f64| Neighbour { offset, radius: radius + blur.position_error(offset.norm()) };
+        self.neighbours.extend(reading.proximity_discs().iter().map(|d| seen(Vec2::from(d.offset), d.radius)));
         if let Some(to_target) = reading.target_vector() {
-            // Within range: |c| - r_i - r_0 <= R_p, compared squared.
+            // Within range: |c| - r_i - r_0 <= R_p (plus what the sensor may be off by),
+            // compared squared.
             let reach = self.params.range + self.params.radius + self.target_radius;
+            let reach = reach + blur.position_error(reach);
             if to_target.norm_squared() <= reach * reach {
-                self.neighbours.push(Neighbour { offset: to_target, radius: self.target_radius });
+                self.neighbours.push(seen(to_target, self.target_radius));
             }
         }
         // With more discs in range than the reading holds, the nearest are given: nothing
         // unseen lies nearer than the farthest of them.
         let horizon = if reading.proximity_overflow != 0 {
-            let gap = |d: &crate::msg::world_to_agent::SensedDisc| Vec2::from(d.offset).norm() - self.params.radius - d.radius;
+            // (Each true clearance may be less than sensed by what the sensor may be off by.)
+            let gap = |d: &crate::msg::world_to_agent::SensedDisc| {
+                let r = Vec2::from(d.offset).norm();
+                r - self.params.radius - d.radius - blur.position_error(r)
+            };
             reading.proximity_discs().iter().map(gap).fold(0.0, f64::max)
         } else {
             self.params.range
@@ -154,6 +181,64 @@ mod tests {
     use super::*;
     use crate::kinematics::sensor_point_change;
     use crate::msg::world_to_agent::SensedDisc;
+    use proptest::prelude::*;
+
+    fn turned(v: Vec2, angle: f64) -> Vec2 {
+        let (s, c) = angle.sin_cos();
+        Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// Sensors within their declared bounds, at their worst: every sensed vector off
+        /// by up to the bound in any direction, the compass off by up to its bound (which
+        /// turns the whole reading). Discs moving anywhere within V. Unless the filter
+        /// brakes, every true clearance stays above the safety distance over the hold.
+        #[test]
+        fn the_filter_keeps_true_gaps_under_worst_case_bounded_noise(
+            heading in -3.2f64..3.2,
+            compass_error in -0.2f64..0.2,
+            v in -3.0f64..3.0, omega in -20.0f64..20.0,
+            hold_exp in -3.0f64..-1.3,
+            bound in 0.2f64..3.0,
+            blur in 0.0f64..0.05, per_range in 0.0f64..0.02,
+            raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..0.6, 0.1f64..1.0, 0.9f64..1.0), 1..4),
+        ) {
+            let hold = 10f64.powf(hold_exp);
+            let params = FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound: bound };
+            let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2 };
+            let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(bounds);
+            let mut reading = SensorReading::empty(1, 500, 50.0, heading + compass_error);
+            let mut truth = Vec::new();
+            for (k, &(b, gap, r, e)) in raw.iter().enumerate() {
+                let n = Vec2::new(b.cos(), b.sin());
+                let c = n * (params.radius + r + params.distance + gap);
+                // The worst: the disc sensed farther than it is by (nearly) the bound, and
+                // coming straight at the robot at V.
+                let err = turned(n, compass_error) * e * (blur + per_range * c.norm());
+                reading.proximity[k] = SensedDisc { offset: (turned(c, compass_error) + err).into(), radius: r };
+                truth.push((c, r, -n * bound));
+            }
+            reading.proximity_count = raw.len() as u8;
+            let out = layer.apply(&reading, Horizon::default(), (v, omega));
+            if out.action != Action::Braked {
+                for (c, r, w) in truth {
+                    // Where the sensed discs say the robot starts with room: it keeps it.
+                    let sensed_gap = (turned(c, compass_error)).norm() - params.radius - r - params.distance;
+                    if sensed_gap - bounds.position_error(c.norm()) < 0.0 {
+                        continue;
+                    }
+                    for i in 0..=200 {
+                        let t = hold * i as f64 / 200.0;
+                        let own = sensor_point_change(heading, out.v, out.omega, t, params.offset);
+                        let clearance = (c + w * t - own).norm() - params.radius - r;
+                        prop_assert!(clearance >= params.distance - 1e-9, "{out:?}: clearance {clearance} at t = {t}");
+                    }
+                }
+            }
+        }
+    }
 
     /// A layer that has just started (a restarted agent, or the run's first reading)
     /// knows nothing of the disc's motion nor of what is in flight; it still meets a disc

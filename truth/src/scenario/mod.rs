@@ -12,6 +12,7 @@ pub use paper::paper_section4;
 pub use validate::{limits, proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
 
 pub use enclose_common::brief::{Gains, RobotParams, SafetySpec};
+pub use enclose_common::sensing::SensingSpec;
 
 use crate::motion::Motion;
 use crate::Vec2;
@@ -51,6 +52,10 @@ pub struct Scenario {
     /// The proximity sensor and the safety filter every agent runs after the law.
     #[serde(default)]
     pub safety: SafetySpec,
+    /// Imperfect sensors: noise, biases, quantisation, dropout, field of view (absent:
+    /// exact sensing).
+    #[serde(default, skip_serializing_if = "SensingSpec::is_exact")]
+    pub sensing: SensingSpec,
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
     pub robots: Vec<RobotSpec>,
@@ -246,6 +251,7 @@ impl Scenario {
             funnel: self.funnel(id),
             gains: self.gains.clone(),
             safety: self.safety.clone(),
+            sensing: self.sensing.bounds(),
             clock: Default::default(),
         }
     }

@@ -208,3 +208,28 @@ fn a_first_command_that_would_overflow_is_refused() {
     });
     assert!(v.iter().any(|x| x.field == "robots[0]" && x.rule.contains("first command")), "{v:?}");
 }
+
+#[test]
+fn bad_sensing_values_are_refused_naming_the_field() {
+    let v = broken(|s| {
+        s.sensing.position_noise = -0.01;
+        s.sensing.dropout = 1.0;
+        s.sensing.field_of_view = 0.0;
+    });
+    for field in ["sensing.position_noise", "sensing.dropout", "sensing.field_of_view"] {
+        assert!(v.iter().any(|x| x.field == field), "{field} not named: {v:?}");
+    }
+    let dropout = v.iter().find(|x| x.field == "sensing.dropout").unwrap();
+    assert!(dropout.value == "1.0" && dropout.rule.contains("[0, 1)"), "{dropout:?}");
+    // Noise so large that a disc at the edge of the proximity range cannot be told from
+    // one in contact: refused by what it breaks.
+    let v = broken(|s| s.sensing.position_noise = 0.3);
+    assert!(v.iter().any(|x| x.field == "sensing.position_noise" && x.rule.contains("proximity range")), "{v:?}");
+    // A modest table is valid, printed and read back, and absent when exact.
+    let mut s = paper_section4();
+    s.sensing.position_noise = 0.02;
+    s.sensing.seed = 4;
+    s.validate().unwrap();
+    assert_eq!(Scenario::from_toml_str(&s.to_toml(), "printed").unwrap(), s);
+    assert!(!paper_section4().to_toml().contains("[sensing]"));
+}

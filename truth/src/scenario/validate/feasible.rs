@@ -88,7 +88,19 @@ fn check_reach(c: &mut Checker, s: &Scenario) {
     }
     let window = k.max_age + s.hold();
     let reach = bound * window;
-    let room = k.rate * (k.proximity_range - k.distance);
+    // A sensed disc may lie this much nearer than it appears (the farthest one in range
+    // the most): the filter takes it off every gap.
+    let r_max = s.robots.iter().map(|r| r.radius).fold(s.obstacles.iter().map(|o| o.radius).fold(0.0, f64::max), f64::max);
+    let blur = s.sensing.bounds().position_error(k.proximity_range + 2.0 * r_max);
+    let room = k.rate * (k.proximity_range - k.distance - blur);
+    if blur > 0.0 && !(room > 0.0) {
+        c.fail(
+            "sensing.position_noise",
+            format!("error bound {blur:.4} m"),
+            format!("the sensed position of a disc at the edge of the proximity range may be off by {blur:.4} m, not less than proximity_range - distance = {:.4} m: the filter could not tell a disc at the edge from one in contact (lower the noise or lengthen safety.proximity_range)", k.proximity_range - k.distance),
+        );
+        return;
+    }
     if !(reach < room) {
         c.fail(
             "safety.speed_bound",

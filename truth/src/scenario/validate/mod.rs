@@ -129,6 +129,10 @@ fn check_numbers(c: &mut Checker, s: &Scenario) {
             c.positive(&f("max_turn_rate"), v, "input limit |omega_i| <= max_turn_rate (rad/s)");
         }
     }
+    for (field, rule) in s.sensing.problems() {
+        let value = toml::Value::try_from(&s.sensing).ok().and_then(|t| t.get(field).map(|v| v.to_string())).unwrap_or_default();
+        c.fail(format!("sensing.{field}"), value, rule);
+    }
 }
 
 fn check_motion(c: &mut Checker, field: &str, m: &Motion) {
