@@ -99,6 +99,9 @@ pub struct SensingBounds {
     pub position_per_range: f64,
     /// Largest compass error (rad).
     pub heading: f64,
+    /// Whether the target, neighbour or obstacle sensor may miss an item within its range
+    /// (dropout, or a field of view narrower than a full turn).
+    pub may_miss: bool,
 }
 
 impl SensingBounds {
@@ -138,6 +141,7 @@ impl SensingSpec {
             position: std::f64::consts::SQRT_2 * component,
             position_per_range: std::f64::consts::SQRT_2 * t * self.position_noise_per_range,
             heading,
+            may_miss: self.dropout > 0.0 || self.field_of_view < std::f64::consts::TAU,
         }
     }
 

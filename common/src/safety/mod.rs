@@ -84,6 +84,8 @@ pub struct SafetyLayer {
     /// The largest errors of the sensed vectors: each disc may lie that much nearer than
     /// sensed, so the filter sees it that much larger.
     blur: SensingBounds,
+    /// When the target was last sensed (s) and the vector to it then (m).
+    last_target: Option<(f64, Vec2)>,
 }
 
 impl SafetyLayer {
@@ -98,6 +100,7 @@ impl SafetyLayer {
             neighbours: Vec::new(),
             planes: Vec::new(),
             blur: SensingBounds::default(),
+            last_target: None,
         }
     }
 
@@ -135,13 +138,26 @@ impl SafetyLayer {
         let blur = self.blur;
         let seen = |offset: Vec2, radius: f64| Neighbour { offset, radius: radius + blur.position_error(offset.norm()) };
         self.neighbours.extend(reading.proximity_discs().iter().map(|d| seen(Vec2::from(d.offset), d.radius)));
-        if let Some(to_target) = reading.target_vector() {
+        // The target's disc: as sensed, or, when the sensor missed it (dropout, field of
+        // view), where it was last sensed, larger by how far it and this robot may have
+        // moved since (each at most V).
+        let target = match reading.target_vector() {
+            Some(to_target) => {
+                self.last_target = Some((reading.time, to_target));
+                Some((to_target, 0.0))
+            }
+            // (With sensors that miss nothing in range, a target not sensed is out of range.)
+            None if self.blur.may_miss => self.last_target.map(|(t, c)| (c, 2.0 * self.params.speed_bound * (reading.time - t).max(0.0))),
+            None => None,
+        };
+        if let Some((to_target, grown)) = target {
             // Within range: |c| - r_i - r_0 <= R_p (plus what the sensor may be off by),
             // compared squared.
-            let reach = self.params.range + self.params.radius + self.target_radius;
+            let reach = self.params.range + self.params.radius + self.target_radius + grown;
             let reach = reach + blur.position_error(reach);
             if to_target.norm_squared() <= reach * reach {
-                self.neighbours.push(seen(to_target, self.target_radius));
+                let d = seen(to_target, self.target_radius);
+                self.neighbours.push(Neighbour { radius: d.radius + grown, ..d });
             }
         }
         // With more discs in range than the reading holds, the nearest are given: nothing
@@ -188,6 +204,37 @@ mod tests {
         Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
     }
 
+    /// A target the sensor missed (dropout, field of view) is still a disc to keep clear
+    /// of: where it was last sensed, grown by how far it and the robot may have moved.
+    #[test]
+    fn a_missed_target_is_kept_clear_of_where_it_may_be() {
+        let params = FilterParams {
+            hold: 0.01,
+            rate: 1.0,
+            distance: 0.05,
+            range: 1.0,
+            radius: 0.5,
+            offset: 0.2,
+            max_speed: None,
+            max_turn_rate: None,
+            speed_bound: 2.0,
+        };
+        let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(SensingBounds { may_miss: true, ..Default::default() });
+        // The target's disc 0.3 m ahead of contact, then missed for 0.055 s.
+        let mut seen = SensorReading::empty(1, 100, 1.0, 0.0);
+        seen.target = [1.8, 0.0];
+        seen.target_visible = 1;
+        let first = layer.apply(&seen, Horizon::default(), (10.0, 0.0));
+        let missed = SensorReading::empty(1, 105, 1.055, 0.0);
+        let out = layer.apply(&missed, Horizon::default(), (10.0, 0.0));
+        // Gap 0.25 m beyond the safety distance, less 2 V 0.055 s = 0.22 m it may have
+        // closed unseen, less V H = 0.02 m it may close over the hold: 0.01 m of room over
+        // the hold, 1 m/s (seen, the robot may go at V = 2 m/s).
+        assert_eq!(out.action, Action::Avoided);
+        assert!((out.v - 1.0).abs() < 1e-6, "{out:?}");
+        assert!(out.v < first.v, "{out:?} vs {first:?}");
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(512))]
 
@@ -207,7 +254,7 @@ mod tests {
         ) {
             let hold = 10f64.powf(hold_exp);
             let params = FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound: bound };
-            let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2 };
+            let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2, may_miss: false };
             let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(bounds);
             let mut reading = SensorReading::empty(1, 500, 50.0, heading + compass_error);
             let mut truth = Vec::new();
