@@ -12,6 +12,7 @@ mod certify;
 mod odometry;
 mod predict;
 mod sampled;
+mod track;
 
 use certify::{AgePlanner, Plan};
 
@@ -68,6 +69,9 @@ pub struct Controller {
     ages: AgePlanner,
     /// What the sampled-data law remembers from the last reading.
     memory: sampled::Memory,
+    /// Kalman tracks of the target and the next neighbour for the sampled-data law, when
+    /// the sensors are noisy (None: exact sensing, or the paper's law as printed).
+    tracks: Option<track::Tracks>,
 }
 
 impl Controller {
@@ -75,6 +79,7 @@ impl Controller {
     /// [`RobotBrief::problems`]).
     pub fn new(brief: &RobotBrief) -> Self {
         let g = brief.gains.clone();
+        let g_law = g.law;
         let dt = brief.step / brief.period_steps.max(1) as f64;
         let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock);
         let target_radius = brief.params.rho_min - brief.params.radius;
@@ -91,6 +96,7 @@ impl Controller {
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), target_radius, ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
+            tracks: (g_law == Law::Sampled).then(|| track::Tracks::new(brief.sensing)).flatten(),
         }
     }
 
@@ -123,6 +129,9 @@ impl Controller {
         let (nominal, mut d) = match self.gains.law {
             Law::Paper => self.law(reading, position),
             Law::Sampled => {
+                // With noisy sensors the law plans from the tracks, not the raw vectors.
+                let cleaned = self.tracks.as_mut().map(|t| t.clean(reading, position));
+                let reading = cleaned.as_ref().unwrap_or(reading);
                 let est = self.estimate(reading, position, effect > reading.time);
                 let ahead = (effect > reading.time).then(|| self.ahead(reading, position, effect, est.as_ref()));
                 let sensed = ahead.as_ref().map_or(reading, |(r, _)| r);

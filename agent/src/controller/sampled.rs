@@ -107,12 +107,20 @@ impl Controller {
         let raw = self.observer.advance(t, target_estimate);
         self.observer.hold(t, target_estimate, rel / rho, 0.0);
         let vhat = if lagging { self.memory.smoothed(t, raw, self.step) } else { raw };
-        let neighbour_rate = match reading.neighbour_vector() {
+        let mut neighbour_rate = match reading.neighbour_vector() {
             Some(to_next) => self.memory.neighbour_rate(t, bearing(&(to_next - to_target)), self.direction.sign()),
             None => {
                 self.memory.neighbour = None;
                 0.0
             }
+        };
+        // Noisy sensors: the tracks' velocities, not differences of noisy readings.
+        let vhat = match &self.tracks {
+            Some(tracks) => {
+                neighbour_rate = tracks.neighbour_rate(self.direction.sign()).unwrap_or(0.0);
+                tracks.target_velocity().unwrap_or(vhat)
+            }
+            None => vhat,
         };
         let sensed: Vec<(f64, Vec2)> = reading.sensed_obstacles().iter().map(|o| (o.radius, Vec2::from(o.offset) - to_target)).collect();
         let obstacle_rates = self.memory.obstacle_rates(t, sensed).into_iter().map(|(_, _, rate)| rate).collect();
