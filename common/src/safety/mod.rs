@@ -199,6 +199,12 @@ mod tests {
     use crate::msg::world_to_agent::SensedDisc;
     use proptest::prelude::*;
 
+    /// A robot of radius 0.5 m with its sensor 0.2 m ahead, proximity range 1 m, safety
+    /// distance 0.05 m, rate 1, no input limits.
+    fn params(hold: f64, speed_bound: f64) -> FilterParams {
+        FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound }
+    }
+
     fn turned(v: Vec2, angle: f64) -> Vec2 {
         let (s, c) = angle.sin_cos();
         Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
@@ -208,17 +214,7 @@ mod tests {
     /// of: where it was last sensed, grown by how far it and the robot may have moved.
     #[test]
     fn a_missed_target_is_kept_clear_of_where_it_may_be() {
-        let params = FilterParams {
-            hold: 0.01,
-            rate: 1.0,
-            distance: 0.05,
-            range: 1.0,
-            radius: 0.5,
-            offset: 0.2,
-            max_speed: None,
-            max_turn_rate: None,
-            speed_bound: 2.0,
-        };
+        let params = params(0.01, 2.0);
         let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(SensingBounds { may_miss: true, ..Default::default() });
         // The target's disc 0.3 m ahead of contact, then missed for 0.055 s.
         let mut seen = SensorReading::empty(1, 100, 1.0, 0.0);
@@ -253,7 +249,7 @@ mod tests {
             raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..0.6, 0.1f64..1.0, 0.9f64..1.0), 1..4),
         ) {
             let hold = 10f64.powf(hold_exp);
-            let params = FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound: bound };
+            let params = params(hold, bound);
             let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2, may_miss: false };
             let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(bounds);
             let mut reading = SensorReading::empty(1, 500, 50.0, heading + compass_error);
@@ -293,17 +289,7 @@ mod tests {
     /// keeps the safety distance. No tracker has to see the disc twice first.
     #[test]
     fn a_layer_started_next_to_a_moving_disc_keeps_the_gap() {
-        let params = FilterParams {
-            hold: 0.1,
-            rate: 1.0,
-            distance: 0.05,
-            range: 1.0,
-            radius: 0.5,
-            offset: 0.2,
-            max_speed: None,
-            max_turn_rate: None,
-            speed_bound: 1.25,
-        };
+        let params = params(0.1, 1.25);
         for age in [0.0, 0.005, 0.01] {
             let mut layer = SafetyLayer::new(params, 1.0, 100);
             // 0.2 m of clearance straight ahead to an obstacle of radius 0.3 m that comes at
