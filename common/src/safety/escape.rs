@@ -19,6 +19,7 @@
 //! when every escape is narrower than a cell (`2 Omega / TURNS`).
 
 use super::filter::{Corner, FilterParams, Sight};
+use super::qp::{nearest_feasible_in_disc, HalfPlane};
 use crate::Vec2;
 
 /// Turn rates tried evenly across `[-Omega, Omega]`.
@@ -31,8 +32,9 @@ const NEAR_STRAIGHT: i32 = 16;
 /// Steps of the refinement on either side of the best turn rate, over one cell.
 const REFINE: usize = 16;
 
-/// Halvings that locate an interval's end.
-const HALVINGS: usize = 48;
+/// Halvings that locate an interval's end (a speed within `2 top 2^-32` of it, kept on
+/// the side where the constraint holds).
+const HALVINGS: usize = 32;
 
 /// One constraint `f(v) <= bound` at a fixed turn rate, with `f` convex in `v`:
 /// `f(v) = tau n . u(v) + kappa |u(v)|`, or the speed `|u(v)|` when `normal` is None.
@@ -159,6 +161,13 @@ pub fn search(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), accept: 
             p.corners(&sight.window, p.gap(disc)).into_iter().flatten().map(move |c| (n, c))
         })
         .collect();
+    // Every command advances along `n` by at least `tau n . u` (the curvature term is not
+    // negative): when no `u` within the speed bound meets those half-planes alone, no
+    // command meets the constraints, and the search is spared.
+    let relaxed: Vec<HalfPlane> = corners.iter().filter_map(|(n, c)| HalfPlane::new(*n, c.budget / c.tau)).collect();
+    if nearest_feasible_in_disc(Vec2::zeros(), &relaxed, top).is_none() {
+        return None;
+    }
     let mut constraints: Vec<Convex> = Vec::with_capacity(corners.len() + 1);
     let (vn, wn) = nominal;
     let mut best: Option<Found> = None;
