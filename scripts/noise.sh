@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Robustness to imperfect sensors (README, "Imperfect sensors"): Section IV (200 s) and
+# the generated 20-robot ring (60 s) in-process, with the paper's law at its 1e-4 s step
+# and the sampled-data law at a 1e-2 s control period, over a grid of `[sensing]` levels:
+# position noise (m, sd per component), compass noise (rad), dropout, each alone and the
+# three together. One table row per run from its summary.json (collisions, clearances,
+# the filter's work, the paper's constraints, the verdict).
+#
+#   scripts/noise.sh [--quick] [--out DIR]
+#
+# --quick: Section IV only, 30 s. About 4 minutes on 2 cores in full.
+set -uo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+out="" quick=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) quick=1; shift ;;
+    --out) out="${2:?--out needs a directory}"; shift 2 ;;
+    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "noise.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+. "$repo/scripts/lib/prelude.sh" noise
+row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
+inproc() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
+# law BASE LAW: BASE with the law, at a 1e-2 s period for the sampled one.
+law() {
+  if [ "$2" = sampled ]; then
+    sed -e 's/^step = 0.0001$/step = 0.0001\ncontrol_period = 0.01/' -e 's/^law = "paper"$/law = "sampled"/' "$1"
+  else
+    cat "$1"
+  fi
+}
+
+"$bin/enclose-world" --print-default-scenario > "$out/paper.toml"
+"$bin/enclose-world" -n 20 --duration 60 --print-scenario > "$out/ring-20.toml"
+bases="paper ring-20" duration=()
+[ $quick = 1 ] && bases="paper" duration=(--duration 30)
+levels=(
+  "exact|"
+  "pos 0.005|position_noise = 0.005"
+  "pos 0.02|position_noise = 0.02"
+  "pos 0.05|position_noise = 0.05"
+  "compass 0.01|heading_noise = 0.01"
+  "dropout 0.05|dropout = 0.05"
+  "dropout 0.2|dropout = 0.2"
+  "pos 0.02 + compass 0.01 + dropout 0.05|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05"
+)
+python3 "$repo/scripts/lib/summary_row.py" --header
+for base in $bases; do
+  for l in paper sampled; do
+    for level in "${levels[@]}"; do
+      label=${level%%|*} table=${level#*|}
+      name="$base-$l-${label//[ .+]/_}"
+      { law "$out/$base.toml" "$l"; [ -n "$table" ] && printf '\n[sensing]\n%b\nseed = 1\n' "$table"; } > "$out/$name.toml"
+      inproc --scenario "$out/$name.toml" "${duration[@]}" --out "$out/$name" --run "noise-$name"
+      row "$base, $l, $label" "$out/$name"
+    done
+  done
+done
+echo "run directories: $out"
