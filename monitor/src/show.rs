@@ -194,6 +194,20 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         steps("guard_steps"),
         steps("proximity_overflow_steps")
     );
+    if let Some(sensing) = v.get("sensing").filter(|x| x.is_object()) {
+        let (m, b) = (&sensing["model"], &sensing["bounds"]);
+        let num = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "sensing: vectors off by at most {:.4} m + {:.4} of their length, compass by {:.4} rad; dropout {}, field of view {:.3} rad (seed {})",
+            num(&b["position"]),
+            num(&b["position_per_range"]),
+            num(&b["heading"]),
+            num(&m["dropout"]),
+            num(&m["field_of_view"]),
+            m["seed"]
+        );
+    }
     if let Some(t) = v.get("timing").filter(|t| t.is_object()) {
         timing_lines(&mut s, t);
     }
@@ -250,8 +264,28 @@ mod tests {
         assert!(first < violations && text.contains("robot-robot 12"), "{text}");
         assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
         assert!(text.contains("safety filter: changed 7 robot-steps (escapes found by the search 2, braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        assert!(!text.contains("sensing:"), "exact sensing says nothing");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
+    }
+
+    #[test]
+    fn a_run_with_noisy_sensors_says_what_they_may_be_off_by() {
+        let dir = tempfile::tempdir().unwrap();
+        let v = serde_json::json!({
+            "scenario": "s", "mode": "in-process", "n": 5, "steps": 10, "verdict": "pass",
+            "violations": { "collision_robots": 0, "collision_obstacles": 0 },
+            "sensing": { "model": { "dropout": 0.05, "field_of_view": 6.283185307179586, "seed": 3 },
+                         "bounds": { "position": 0.0849, "position_per_range": 0.0, "heading": 0.03, "may_miss": true } },
+        });
+        std::fs::write(dir.path().join("summary.json"), v.to_string()).unwrap();
+        let text = summary_text(dir.path()).unwrap().0;
+        assert!(
+            text.contains(
+                "sensing: vectors off by at most 0.0849 m + 0.0000 of their length, compass by 0.0300 rad; dropout 0.05, field of view 6.283 rad (seed 3)"
+            ),
+            "{text}"
+        );
     }
 
     #[test]
