@@ -3,7 +3,7 @@
 # the generated 20-robot ring (60 s) in-process, with the paper's law at its 1e-4 s step
 # and the sampled-data law at a 1e-2 s control period, over a grid of `[sensing]` levels:
 # position noise (m, sd per component), compass noise (rad), dropout, each alone and the
-# three together. One table row per run from its summary.json (collisions, clearances,
+# three together ("all three": 0.02 m, 0.01 rad, 0.05). One table row per run from its summary.json (collisions, clearances,
 # the filter's work, the paper's constraints, the verdict).
 #
 #   scripts/noise.sh [--quick] [--out DIR]
@@ -44,14 +44,14 @@ levels=(
   "compass 0.01|heading_noise = 0.01"
   "dropout 0.05|dropout = 0.05"
   "dropout 0.2|dropout = 0.2"
-  "pos 0.02 + compass 0.01 + dropout 0.05|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05"
+  "all three|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05"
 )
 python3 "$repo/scripts/lib/summary_row.py" --header
 for base in $bases; do
   for l in paper sampled; do
     for level in "${levels[@]}"; do
       label=${level%%|*} table=${level#*|}
-      name="$base-$l-${label//[ .+]/_}"
+      name="$base-$l-${label//[ .+:,]/_}"
       { law "$out/$base.toml" "$l"; [ -n "$table" ] && printf '\n[sensing]\n%b\nseed = 1\n' "$table"; } > "$out/$name.toml"
       inproc --scenario "$out/$name.toml" "${duration[@]}" --out "$out/$name" --run "noise-$name"
       row "$base, $l, $label" "$out/$name"
