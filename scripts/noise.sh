@@ -3,12 +3,14 @@
 # the generated 20-robot ring (60 s) in-process, with the paper's law at its 1e-4 s step
 # and the sampled-data law at a 1e-2 s control period, over a grid of `[sensing]` levels:
 # position noise (m, sd per component), compass noise (rad), dropout, each alone and the
-# three together ("all three": 0.02 m, 0.01 rad, 0.05). One table row per run from its summary.json (collisions, clearances,
-# the filter's work, the paper's constraints, the verdict).
+# three together ("all three": 0.02 m, 0.01 rad, 0.05). One table row per run from its
+# summary.json (collisions, clearances, the filter's work, the paper's constraints, the
+# verdict).
 #
 #   scripts/noise.sh [--quick] [--out DIR]
 #
-# --quick: Section IV only, 30 s. About 4 minutes on 2 cores in full.
+# --quick: Section IV only, 30 s (under a minute). In full about 25 minutes on 2 cores,
+# most of it the ring with the paper's law under 5 cm of noise (over a million brakes).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 out="" quick=0
@@ -16,7 +18,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --quick) quick=1; shift ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "noise.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
