@@ -208,6 +208,14 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
             m["seed"]
         );
     }
+    if let Some(e) = v.get("estimation").filter(|x| x.is_object()) {
+        let _ = writeln!(
+            s,
+            "estimation: the target tracks' mean normalised innovation squared {:.2} over {} robot-steps (about 2 when their model fits)",
+            e["target_nis_mean"].as_f64().unwrap_or(f64::NAN),
+            e["robot_steps"]
+        );
+    }
     if let Some(t) = v.get("timing").filter(|t| t.is_object()) {
         timing_lines(&mut s, t);
     }
@@ -277,9 +285,11 @@ mod tests {
             "violations": { "collision_robots": 0, "collision_obstacles": 0 },
             "sensing": { "model": { "dropout": 0.05, "field_of_view": 6.283185307179586, "seed": 3 },
                          "bounds": { "position": 0.0849, "position_per_range": 0.0, "heading": 0.03, "may_miss": true } },
+            "estimation": { "target_nis_mean": 2.125, "robot_steps": 900 },
         });
         std::fs::write(dir.path().join("summary.json"), v.to_string()).unwrap();
         let text = summary_text(dir.path()).unwrap().0;
+        assert!(text.contains("estimation: the target tracks' mean normalised innovation squared 2.12 over 900 robot-steps"), "{text}");
         assert!(
             text.contains(
                 "sensing: vectors off by at most 0.0849 m + 0.0000 of their length, compass by 0.0300 rad; dropout 0.05, field of view 6.283 rad (seed 3)"

@@ -218,11 +218,28 @@ pub struct Summary {
     /// the agents were told.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensing: Option<SensingReport>,
+    /// What the agents' estimators did (absent when none ran: exact sensing, or the
+    /// paper's law).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimation: Option<Estimation>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched (robots, obstacles, the target; at a step or
     /// between two) and no fallback was used; "incomplete" when it stopped early
     /// without a violation; "fail" otherwise.
     pub verdict: String,
+}
+
+/// The agents' target tracks, from the status bit `TRACKED` and `Diagnostics::track_nis`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Estimation {
+    /// Mean normalised innovation squared of the target tracks' measurements: about 2
+    /// when the tracks' model (the declared noise, the planned acceleration) fits; much
+    /// more means the tracks trust themselves too much, much less that the declared
+    /// bounds are loose.
+    pub target_nis_mean: f64,
+    /// Robot-steps over which it was taken (each measurement counts for the steps its
+    /// command is held).
+    pub robot_steps: u64,
 }
 
 /// The sensors of a run: the `[sensing]` table and the bounds it gives.
@@ -307,6 +324,8 @@ pub struct SummaryBuilder {
     incarnation: u32,
     contacts: Vec<ContactRecord>,
     between: BetweenStats,
+    /// Sum of the target tracks' NIS and its robot-steps.
+    nis: (f64, u64),
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -343,6 +362,7 @@ impl Default for SummaryBuilder {
             fallbacks: Fallbacks::default(),
             safety: Safety::default(),
             final_errors: FinalErrors::default(),
+            nis: (0.0, 0),
             frames: 0,
             last_step: 0,
             last_time: 0.0,
@@ -419,6 +439,9 @@ impl SummaryBuilder {
             self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
             self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;
             self.safety.add(s, r.diagnostics.safety_change, t, i);
+            if s & status::TRACKED != 0 && r.diagnostics.track_nis.is_finite() {
+                self.nis = (self.nis.0 + r.diagnostics.track_nis, self.nis.1 + 1);
+            }
         }
         self.faults.add(frame, margins, leader);
         let f = &mut self.final_errors;
@@ -542,6 +565,7 @@ impl SummaryBuilder {
             timing: report.timing.clone(),
             link: report.link,
             sensing: (!scenario.sensing.is_exact()).then(|| SensingReport { model: scenario.sensing.clone(), bounds: scenario.sensing.bounds() }),
+            estimation: (self.nis.1 > 0).then(|| Estimation { target_nis_mean: self.nis.0 / self.nis.1 as f64, robot_steps: self.nis.1 }),
             verdict: verdict.to_string(),
         }
     }

@@ -149,6 +149,11 @@ fn noisy_sensors_draw_the_same_distributed_as_in_process() {
     let bound = dist["sensing"]["bounds"]["position"].as_f64().unwrap();
     let want = std::f64::consts::SQRT_2 * (3.0 * 0.01 + 0.002 + 3.0 * 0.002 + 0.0005);
     assert!((bound - want).abs() < 1e-12, "{bound} vs {want}");
+    // The sampled law's target tracks ran, and their innovations are of the size their
+    // model expects (2 on average; the declared bounds are worst cases, so less).
+    let nis = dist["estimation"]["target_nis_mean"].as_f64().expect("estimation reported");
+    assert!(dist["estimation"]["robot_steps"].as_u64().unwrap() > 0 && nis > 0.05 && nis < 10.0, "{:#}", dist["estimation"]);
+    assert_eq!(dist["estimation"], local["estimation"]);
 }
 
 #[test]

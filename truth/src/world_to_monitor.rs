@@ -195,14 +195,14 @@ mod diag_serde {
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     #[derive(Serialize, Deserialize)]
-    struct D(f64, f64, f64, f64, [f64; 2], f64, u32, u64, f64);
+    struct D(f64, f64, f64, f64, [f64; 2], f64, u32, u64, f64, f64);
 
     pub fn serialize<S: Serializer>(d: &Diagnostics, s: S) -> Result<S::Ok, S::Error> {
-        D(d.e_rho, d.e_alpha, d.eta_rho, d.eta_alpha, d.vhat, d.obstacle_margin, d.status, d.compute_ns, d.safety_change).serialize(s)
+        D(d.e_rho, d.e_alpha, d.eta_rho, d.eta_alpha, d.vhat, d.obstacle_margin, d.status, d.compute_ns, d.safety_change, d.track_nis).serialize(s)
     }
 
     pub fn deserialize<'de, De: Deserializer<'de>>(de: De) -> Result<Diagnostics, De::Error> {
-        let D(e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, compute_ns, safety_change) = D::deserialize(de)?;
-        Ok(Diagnostics { e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, reserved: 0, compute_ns, safety_change })
+        let D(e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, compute_ns, safety_change, track_nis) = D::deserialize(de)?;
+        Ok(Diagnostics { e_rho, e_alpha, eta_rho, eta_alpha, vhat, obstacle_margin, status, reserved: 0, compute_ns, safety_change, track_nis })
     }
 }

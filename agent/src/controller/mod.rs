@@ -131,11 +131,16 @@ impl Controller {
             Law::Sampled => {
                 // With noisy sensors the law plans from the tracks, not the raw vectors.
                 let cleaned = self.tracks.as_mut().map(|t| t.clean(reading, position));
-                let reading = cleaned.as_ref().unwrap_or(reading);
+                let reading = cleaned.as_ref().map_or(reading, |c| &c.0);
                 let est = self.estimate(reading, position, effect > reading.time);
                 let ahead = (effect > reading.time).then(|| self.ahead(reading, position, effect, est.as_ref()));
                 let sensed = ahead.as_ref().map_or(reading, |(r, _)| r);
-                self.sampled(sensed, est.as_ref())
+                let (command, mut d) = self.sampled(sensed, est.as_ref());
+                if let Some(nis) = cleaned.and_then(|c| c.1) {
+                    d.track_nis = nis;
+                    d.status |= status::TRACKED;
+                }
+                (command, d)
             }
         };
         let plan = self.ages.plan(reading, now);

@@ -138,7 +138,7 @@ impl Tracks {
     /// `reading` with the vectors to the target and the next neighbour replaced by the
     /// tracks' estimates (and filled in from them when the sensor missed one), the sensor
     /// point dead-reckoned at `position`.
-    pub fn clean(&mut self, reading: &SensorReading, position: Vec2) -> SensorReading {
+    pub fn clean(&mut self, reading: &SensorReading, position: Vec2) -> (SensorReading, Option<f64>) {
         let t = reading.time;
         let (target, nis) = self.follow(self.target, t, position, reading.target_vector(), TARGET_ACCEL);
         let (neighbour, _) = self.follow(self.neighbour, t, position, reading.neighbour_vector(), NEIGHBOUR_ACCEL);
@@ -156,7 +156,7 @@ impl Tracks {
         fill(self.target, &mut out.target_visible, &mut out.target);
         fill(self.neighbour, &mut out.neighbour_visible, &mut out.neighbour);
         self.keep_obstacles(&mut out, position);
-        out
+        (out, nis)
     }
 
     /// The obstacles of `out` as sensed, plus each one sensed within the last [`COAST`] s
@@ -281,13 +281,14 @@ mod tests {
         }
         // Missed for 0.3 s: predicted at about 1 m/s, filled into the reading.
         let missed = SensorReading::empty(1, 130, 1.29, 0.0);
-        let out = tracks.clean(&missed, Vec2::zeros());
+        let (out, nis) = tracks.clean(&missed, Vec2::zeros());
+        assert_eq!(nis, None, "a missed target is no measurement");
         assert_eq!(out.target_visible, 1);
         assert!((out.target[0] - 6.29).abs() < 0.01, "{:?}", out.target);
         assert!(tracks.target.unwrap().spread() > 0.001);
         // Missed for longer than the coast: given up, and the reading says so.
         let gone = SensorReading::empty(1, 200, 2.0, 0.0);
-        assert_eq!(tracks.clean(&gone, Vec2::zeros()).target_visible, 0);
+        assert_eq!(tracks.clean(&gone, Vec2::zeros()).0.target_visible, 0);
         assert!(tracks.target.is_none());
         assert!(Tracks::new(SensingBounds::default()).is_none(), "exact sensing tracks nothing");
     }

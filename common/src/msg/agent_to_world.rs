@@ -41,6 +41,9 @@ pub mod status {
     /// The filter's first solve found nothing and its search of the whole command set
     /// found the command (set with `SAFETY_AVOIDED`).
     pub const SAFETY_SEARCHED: u32 = 1 << 13;
+    /// The target's track took a measurement this step (`Diagnostics::track_nis` holds
+    /// its normalised innovation squared).
+    pub const TRACKED: u32 = 1 << 14;
     /// Any bit by which the safety filter changed the command.
     pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED | SAFETY_STALE;
 }
@@ -69,6 +72,9 @@ pub struct Diagnostics {
     /// How much the safety filter changed the command: `|u - u_nominal|`, the change of
     /// the sensor point's velocity (m/s); 0 when it kept the command.
     pub safety_change: f64,
+    /// The target track's normalised innovation squared at this reading (about 2 when
+    /// its model fits; meaningful with status bit `TRACKED`).
+    pub track_nis: f64,
 }
 
 /// The command `u_i = [v_i, omega_i]` for step `step`.
