@@ -55,6 +55,26 @@ fn a_ring_on_a_delayed_jittered_and_lossy_link_keeps_every_disc_apart() {
     }
 }
 
+/// Late and noisy at once: a ring on a delayed, jittered link whose sensors are off by up
+/// to their declared bounds (2 cm per component, 0.01 rad of compass, 5% of the target,
+/// neighbour and obstacle readings missing, a field of view of 3 rad): no contact, and
+/// the summary says which sensors ran.
+#[test]
+fn a_ring_with_noisy_sensors_on_a_delayed_link_keeps_every_disc_apart() {
+    let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
+    s.duration = 6.0;
+    s.sensing.position_noise = 0.02;
+    s.sensing.heading_noise = 0.01;
+    s.sensing.dropout = 0.05;
+    s.sensing.field_of_view = 3.0;
+    s.sensing.seed = 2;
+    let v = run(&s, Some(link("delay=10,jitter=3")));
+    assert_no_contact(&v, "noisy and late");
+    assert_eq!(v.steps, 60_000, "the whole run");
+    assert_eq!(v.sensing.as_ref().map(|x| x.model.dropout), Some(0.05));
+    assert!(v.estimation.is_some_and(|e| e.robot_steps > 0), "the target tracks ran: {:?}", v.estimation);
+}
+
 #[test]
 fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() {
     let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
