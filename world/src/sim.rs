@@ -236,9 +236,10 @@ impl World {
         }
     }
 
-    /// The proximity sensor of robot `id`: every robot and obstacle disc whose clearance
-    /// to its disc is within `safety.proximity_range`, nearest surface first (ties in a
-    /// fixed order, so runs stay deterministic).
+    /// The proximity sensor of robot `id`: every robot, obstacle and target disc whose
+    /// clearance to its disc is within `safety.proximity_range`, nearest surface first
+    /// (ties in a fixed order, so runs stay deterministic). It sees all round and misses
+    /// nothing, unlike the target sensor: the safety filter relies on it alone.
     fn sense_proximity(&self, id: usize, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
         let s = &self.scenario;
         let (me, mine) = (self.senses.points[id - 1], self.senses.radii[id - 1]);
@@ -258,6 +259,11 @@ impl World {
             if clearance <= range {
                 found.push((clearance, n + k, offset, o.radius));
             }
+        }
+        let to_target = self.senses.target - me;
+        let clearance = to_target.norm() - mine - s.target.radius;
+        if clearance <= range {
+            found.push((clearance, n + s.obstacles.len(), to_target, s.target.radius));
         }
         found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let count = found.len().min(MAX_PROXIMITY_DISCS);
@@ -448,6 +454,10 @@ mod tests {
                     let c = o.motion.position(0.0) - me;
                     (c.norm() - 0.5 - o.radius, c, o.radius)
                 }))
+                .chain(std::iter::once({
+                    let c = s.target.motion.position(0.0) - me;
+                    (c.norm() - 0.5 - s.target.radius, c, s.target.radius)
+                }))
                 .filter(|d| d.0 <= 2.0)
                 .collect();
             want.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -461,6 +471,29 @@ mod tests {
         assert!(all[2].proximity_discs().iter().any(|d| d.radius == 2.0), "robot 3 senses the obstacle");
         let sensed: usize = all.iter().map(|r| r.proximity_count as usize).sum();
         assert!(sensed > 40, "the comparison is not vacuous: {sensed} discs sensed in all");
+    }
+
+    /// The target's disc is one of the proximity sensor's discs, seen all round and
+    /// never dropped, also where the target sensor misses it (behind the robot, outside
+    /// a narrow field of view, in a dropout).
+    #[test]
+    fn the_proximity_sensor_sees_the_target_where_the_target_sensor_does_not() {
+        let mut s = paper_section4();
+        s.sensing.field_of_view = 0.5;
+        s.sensing.dropout = 0.5;
+        // The target's disc 0.3 m beyond robot 1's disc, straight behind its sensor point.
+        let (p1, theta) = (s.initial_sensor_point(1), s.robots[0].pose[2]);
+        let behind = p1 - (s.robots[0].radius + s.target.radius + 0.3) * Vec2::new(theta.cos(), theta.sin());
+        s.target.motion = enclose_truth::motion::Motion::Static { position: behind.into() };
+        let mut w = World::new(s.clone());
+        for _ in 0..20 {
+            let r = w.sense(1);
+            assert_eq!(r.target_visible, 0, "behind, outside the field of view");
+            let disc = r.proximity_discs().iter().find(|d| d.radius == s.target.radius);
+            let disc = disc.unwrap_or_else(|| panic!("step {}: no target disc in {:?}", w.step(), r.proximity_discs()));
+            assert!((Vec2::from(disc.offset) - (behind - p1)).norm() < 1e-12, "{disc:?}");
+            w.advance(&[Applied::Hold { v: 0.0, omega: 0.0 }; 5]);
+        }
     }
 
     #[test]

@@ -82,7 +82,6 @@ impl Controller {
         let g_law = g.law;
         let dt = brief.step / brief.period_steps.max(1) as f64;
         let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock);
-        let target_radius = brief.params.rho_min - brief.params.radius;
         Self {
             params: brief.params,
             direction: brief.direction,
@@ -93,7 +92,7 @@ impl Controller {
             gains: g,
             odometry: Odometry::default(),
             funnel_reseeds: 0,
-            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), target_radius, ages.longest()).with_sensing(brief.sensing)),
+            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
             tracks: (g_law == Law::Sampled).then(|| track::Tracks::new(brief.sensing)).flatten(),

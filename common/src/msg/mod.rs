@@ -12,13 +12,14 @@ pub mod codec;
 pub mod world_to_agent;
 
 /// Version of the message layouts below (and of the services they travel on: 5 gives
-/// each robot its own command service); a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 7;
+/// each robot its own command service, 8 puts the target's disc in the proximity reading);
+/// a receiver drops any other version.
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;
 
-/// Most discs (robots and obstacles) one proximity reading can carry; validation keeps
+/// Most discs (robots, obstacles and the target) one proximity reading can carry; validation keeps
 /// every scenario's densest possible reading within it
 /// (`enclose_truth::scenario::proximity_capacity_needed`).
 pub const MAX_PROXIMITY_DISCS: usize = 64;

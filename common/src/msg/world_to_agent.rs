@@ -7,14 +7,14 @@ use iceoryx2::prelude::ZeroCopySend;
 // host can carry the very bytes iceoryx2 does.
 use bytemuck::{Pod, Zeroable};
 
-/// A disc as a robot's sensors see it: an obstacle (range sensor) or any robot or
-/// obstacle disc (proximity sensor).
+/// A disc as a robot's sensors see it: an obstacle (range sensor) or any robot,
+/// obstacle or target disc (proximity sensor).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct SensedDisc {
     /// Vector from the robot's sensor point to the disc's centre, world axes (m).
     pub offset: [f64; 2],
-    /// The disc's radius (m): `r_ob` of an obstacle, `r_j` of a robot.
+    /// The disc's radius (m): `r_ob` of an obstacle, `r_j` of a robot, `r_0` of the target.
     pub radius: f64,
 }
 
@@ -56,8 +56,9 @@ pub struct SensorReading {
     pub reserved: [u8; 3],
     /// Obstacles whose centres are within sensing range.
     pub obstacles: [SensedDisc; MAX_SENSED_OBSTACLES],
-    /// Proximity sensor: every robot or obstacle disc whose clearance to this robot's
-    /// disc is within the scenario's `safety.proximity_range`, nearest surface first.
+    /// Proximity sensor: every robot, obstacle or target disc whose clearance to this
+    /// robot's disc is within the scenario's `safety.proximity_range`, nearest surface
+    /// first, all round and never missed (its vectors carry the sensing noise).
     pub proximity: [SensedDisc; MAX_PROXIMITY_DISCS],
 }
 

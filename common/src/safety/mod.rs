@@ -1,5 +1,5 @@
 //! The safety layer every agent runs after the paper's law: from its proximity sensor
-//! and its target sensor only, the smallest change of the command that keeps its disc
+//! only (which reports every disc near it, the target's included), the smallest change of the command that keeps its disc
 //! clear of every other disc wherever that disc may have gone since it was sensed, over
 //! the whole time the command may be in force ([`filter`]). Each command states that
 //! time ([`Certificate`]): the world refuses it later than its latest start and brakes
@@ -69,8 +69,6 @@ const SENT_KEPT: usize = 64;
 #[derive(Debug, Clone)]
 pub struct SafetyLayer {
     params: FilterParams,
-    /// Radius of the target's disc `r_0 = rho_lo - r_i` (m).
-    target_radius: f64,
     sent: std::collections::VecDeque<Sent>,
     /// The longest a command may be in force, in world steps (the largest age accepted
     /// plus the hold).
@@ -84,24 +82,12 @@ pub struct SafetyLayer {
     /// The largest errors of the sensed vectors: each disc may lie that much nearer than
     /// sensed, so the filter sees it that much larger.
     blur: SensingBounds,
-    /// When the target was last sensed (s) and the vector to it then (m).
-    last_target: Option<(f64, Vec2)>,
 }
 
 impl SafetyLayer {
     /// The layer of a robot whose commands stay in force at most `longest` world steps.
-    pub fn new(params: FilterParams, target_radius: f64, longest: u64) -> Self {
-        Self {
-            params,
-            target_radius,
-            sent: Default::default(),
-            longest,
-            known_from: None,
-            neighbours: Vec::new(),
-            planes: Vec::new(),
-            blur: SensingBounds::default(),
-            last_target: None,
-        }
+    pub fn new(params: FilterParams, longest: u64) -> Self {
+        Self { params, sent: Default::default(), longest, known_from: None, neighbours: Vec::new(), planes: Vec::new(), blur: SensingBounds::default() }
     }
 
     /// The same layer for sensors whose vectors are off by at most `blur` (a compass
@@ -138,28 +124,6 @@ impl SafetyLayer {
         let blur = self.blur;
         let seen = |offset: Vec2, radius: f64| Neighbour { offset, radius: radius + blur.position_error(offset.norm()) };
         self.neighbours.extend(reading.proximity_discs().iter().map(|d| seen(Vec2::from(d.offset), d.radius)));
-        // The target's disc: as sensed, or, when the sensor missed it (dropout, field of
-        // view), where it was last sensed, larger by how far it and this robot may have
-        // moved since (each at most V).
-        let target = match reading.target_vector() {
-            Some(to_target) => {
-                self.last_target = Some((reading.time, to_target));
-                Some((to_target, 0.0))
-            }
-            // (With sensors that miss nothing in range, a target not sensed is out of range.)
-            None if self.blur.may_miss => self.last_target.map(|(t, c)| (c, 2.0 * self.params.speed_bound * (reading.time - t).max(0.0))),
-            None => None,
-        };
-        if let Some((to_target, grown)) = target {
-            // Within range: |c| - r_i - r_0 <= R_p (plus what the sensor may be off by),
-            // compared squared.
-            let reach = self.params.range + self.params.radius + self.target_radius + grown;
-            let reach = reach + blur.position_error(reach);
-            if to_target.norm_squared() <= reach * reach {
-                let d = seen(to_target, self.target_radius);
-                self.neighbours.push(Neighbour { radius: d.radius + grown, ..d });
-            }
-        }
         // With more discs in range than the reading holds, the nearest are given: nothing
         // unseen lies nearer than the farthest of them.
         let horizon = if reading.proximity_overflow != 0 {
@@ -210,25 +174,25 @@ mod tests {
         Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
     }
 
-    /// A target the sensor missed (dropout, field of view) is still a disc to keep clear
-    /// of: where it was last sensed, grown by how far it and the robot may have moved.
+    /// The layer keeps clear of what the proximity sensor reports, the target's disc
+    /// among them; the target sensor (which may miss it: dropout, field of view) is not a
+    /// second source, so a target sensed but not in proximity range asks for nothing.
     #[test]
-    fn a_missed_target_is_kept_clear_of_where_it_may_be() {
-        let params = params(0.01, 2.0);
-        let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(SensingBounds { may_miss: true, ..Default::default() });
-        // The target's disc 0.3 m ahead of contact, then missed for 0.055 s.
-        let mut seen = SensorReading::empty(1, 100, 1.0, 0.0);
-        seen.target = [1.8, 0.0];
-        seen.target_visible = 1;
-        let first = layer.apply(&seen, Horizon::default(), (10.0, 0.0));
-        let missed = SensorReading::empty(1, 105, 1.055, 0.0);
-        let out = layer.apply(&missed, Horizon::default(), (10.0, 0.0));
-        // Gap 0.25 m beyond the safety distance, less 2 V 0.055 s = 0.22 m it may have
-        // closed unseen, less V H = 0.02 m it may close over the hold: 0.01 m of room over
-        // the hold, 1 m/s (seen, the robot may go at V = 2 m/s).
+    fn the_target_is_a_proximity_disc_and_the_target_sensor_is_not_consulted() {
+        let mut layer = SafetyLayer::new(params(0.01, 2.0), 100).with_sensing(SensingBounds { may_miss: true, ..Default::default() });
+        // The target's disc (radius 1 m) 0.025 m beyond the safety distance, straight ahead.
+        let mut near = SensorReading::empty(1, 100, 1.0, 0.0);
+        near.target = [1.575, 0.0];
+        near.target_visible = 1;
+        let free = layer.apply(&near, Horizon::default(), (1.0, 0.0));
+        assert_eq!(free.action, Action::Kept, "{free:?}");
+        near.proximity[0] = SensedDisc { offset: [1.575, 0.0], radius: 1.0 };
+        near.proximity_count = 1;
+        near.target_visible = 0;
+        let out = layer.apply(&near, Horizon::default(), (1.0, 0.0));
+        // 0.025 m of room less V H = 0.02 m the disc may close: 0.5 m/s over the hold.
         assert_eq!(out.action, Action::Avoided);
-        assert!((out.v - 1.0).abs() < 1e-6, "{out:?}");
-        assert!(out.v < first.v, "{out:?} vs {first:?}");
+        assert!((out.v - 0.5).abs() < 1e-6, "{out:?}");
     }
 
     proptest! {
@@ -251,7 +215,7 @@ mod tests {
             let hold = 10f64.powf(hold_exp);
             let params = params(hold, bound);
             let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2, may_miss: false };
-            let mut layer = SafetyLayer::new(params, 1.0, 100).with_sensing(bounds);
+            let mut layer = SafetyLayer::new(params, 100).with_sensing(bounds);
             let mut reading = SensorReading::empty(1, 500, 50.0, heading + compass_error);
             let mut truth = Vec::new();
             for (k, &(b, gap, r, e)) in raw.iter().enumerate() {
@@ -291,7 +255,7 @@ mod tests {
     fn a_layer_started_next_to_a_moving_disc_keeps_the_gap() {
         let params = params(0.1, 1.25);
         for age in [0.0, 0.005, 0.01] {
-            let mut layer = SafetyLayer::new(params, 1.0, 100);
+            let mut layer = SafetyLayer::new(params, 100);
             // 0.2 m of clearance straight ahead to an obstacle of radius 0.3 m that comes at
             // V = 1.25 m/s, a hold's worth 0.125 m.
             let mut reading = SensorReading::empty(1, 500, 50.0, 0.0);

@@ -94,10 +94,10 @@ fn the_proximity_capacity_bound_counts_what_can_fit() {
     let mut s = ring_scenario(256);
     s.obstacles.clear();
     s.safety.proximity_range = 1.0;
-    // r = 0.5, R_p = 1: ((0.5 + 1 + 2 * 0.5)^2 - 0.5^2) / 0.5^2 = 24 discs.
-    assert_eq!(proximity_capacity_needed(&s), 24);
+    // r = 0.5, R_p = 1: ((0.5 + 1 + 2 * 0.5)^2 - 0.5^2) / 0.5^2 = 24 discs, and the target's.
+    assert_eq!(proximity_capacity_needed(&s), 25);
     s.robots.truncate(4);
-    assert_eq!(proximity_capacity_needed(&s), 3, "never more than the other robots");
+    assert_eq!(proximity_capacity_needed(&s), 4, "never more than the other robots and the target");
 }
 
 fn broken(edit: impl FnOnce(&mut Scenario)) -> Vec<Violation> {

@@ -10,8 +10,8 @@ use std::f64::consts::TAU;
 /// Overlaps reported one by one before the rest are summed up in one line.
 const LISTED_OVERLAPS: usize = 8;
 
-/// How many discs one proximity reading may have to carry in `s`: every obstacle, plus
-/// the most robot discs that fit, without overlapping each other or the sensing robot,
+/// How many discs one proximity reading may have to carry in `s`: every obstacle and the
+/// target, plus the most robot discs that fit, without overlapping each other or the sensing robot,
 /// within `proximity_range` of a robot's disc.
 ///
 /// Each such disc `j` holds a disc of the smallest robot radius `r_min` touching its
@@ -28,7 +28,7 @@ pub fn proximity_capacity_needed(s: &Scenario) -> usize {
     let outer = r_max + s.safety.proximity_range + 2.0 * r_min;
     let robots = ((outer * outer - r_max * r_max) / (r_min * r_min)).floor();
     let robots = if robots.is_finite() { (robots as usize).min(s.robots.len().saturating_sub(1)) } else { usize::MAX };
-    robots.saturating_add(s.obstacles.len())
+    robots.saturating_add(s.obstacles.len() + 1)
 }
 
 /// The `[safety]` table and what it implies for the sensor reading and the obstacles.
@@ -47,7 +47,7 @@ pub(super) fn check_safety(c: &mut Checker, s: &Scenario) {
             "safety.proximity_range",
             k.proximity_range,
             format!(
-                "a proximity reading may have to carry {needed} discs (robots that fit within range of a robot, plus {} obstacles), more than the {MAX_PROXIMITY_DISCS} it holds: shorten the range",
+                "a proximity reading may have to carry {needed} discs (robots that fit within range of a robot, plus {} obstacles and the target), more than the {MAX_PROXIMITY_DISCS} it holds: shorten the range",
                 s.obstacles.len()
             ),
         );
