@@ -141,6 +141,8 @@ pub struct RobotBrief {
     pub safety: SafetySpec,
     /// The largest errors of the robot's sensors (exact: zero), as a data sheet gives them.
     pub sensing: crate::sensing::SensingBounds,
+    /// What the robot's motors do to its commands, as their data sheet says.
+    pub motors: crate::actuation::Motors,
     /// How the run keeps time: in lockstep the agent answers each reading as it comes;
     /// in real time it runs on its own timer at `step / speed` of wall time.
     pub clock: crate::clock::Clock,
@@ -159,6 +161,15 @@ impl RobotBrief {
         if let Some(p) = self.clock.problem() {
             out.push(p);
         }
+        let m = &self.motors;
+        let declared = crate::actuation::ActuationSpec {
+            lag: m.lag,
+            max_accel: m.max_accel,
+            max_angular_accel: m.max_angular_accel,
+            odometry_scale_error: m.scale_error,
+            seed: 0,
+        };
+        out.extend(declared.problems().into_iter().map(|(field, rule)| format!("motors.{field}: {rule}")));
         if self.period_steps == 0 {
             out.push("period_steps = 0: readings would never follow each other".into());
         }

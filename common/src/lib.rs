@@ -7,6 +7,7 @@
 //! anything here that names a pose of another robot. [`msg`] only defines payloads (the
 //! hot-path ones derive iceoryx2's `ZeroCopySend`); nothing here opens a service.
 
+pub mod actuation;
 pub mod brief;
 pub mod cli;
 pub mod clock;

@@ -194,6 +194,18 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         steps("guard_steps"),
         steps("proximity_overflow_steps")
     );
+    if let Some(a) = v.get("actuation").filter(|x| x.is_object()) {
+        let limit = |x: &serde_json::Value, unit: &str| x.as_f64().map_or("unlimited".to_string(), |l| format!("{l} {unit}"));
+        let _ = writeln!(
+            s,
+            "actuation: lag {} s, acceleration {}, angular acceleration {}, wheel scale error up to {} (seed {})",
+            a["lag"],
+            limit(&a["max_accel"], "m/s^2"),
+            limit(&a["max_angular_accel"], "rad/s^2"),
+            a["odometry_scale_error"],
+            a["seed"]
+        );
+    }
     if let Some(sensing) = v.get("sensing").filter(|x| x.is_object()) {
         let (m, b) = (&sensing["model"], &sensing["bounds"]);
         let num = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN);

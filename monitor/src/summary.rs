@@ -218,6 +218,10 @@ pub struct Summary {
     /// the agents were told.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensing: Option<SensingReport>,
+    /// The motor model applied (`[actuation]`; absent: ideal motors), as the agents were
+    /// told it (the per-robot scale errors drawn are not reported to them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation: Option<enclose_common::actuation::ActuationSpec>,
     /// What the agents' estimators did (absent when none ran: exact sensing, or the
     /// paper's law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -565,6 +569,7 @@ impl SummaryBuilder {
             timing: report.timing.clone(),
             link: report.link,
             sensing: (!scenario.sensing.is_exact()).then(|| SensingReport { model: scenario.sensing.clone(), bounds: scenario.sensing.bounds() }),
+            actuation: (!scenario.actuation.is_ideal()).then(|| scenario.actuation.clone()),
             estimation: (self.nis.1 > 0).then(|| Estimation { target_nis_mean: self.nis.0 / self.nis.1 as f64, robot_steps: self.nis.1 }),
             verdict: verdict.to_string(),
         }

@@ -11,6 +11,7 @@ pub mod gate;
 pub mod hops;
 pub mod link_faults;
 pub mod lockstep;
+pub mod motors;
 pub mod noise;
 pub mod realtime;
 pub mod sim;

@@ -56,7 +56,7 @@ fn truncated(rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-fn generator(seed: u64, robot: usize, step: u64, tag: u64) -> ChaCha8Rng {
+pub(crate) fn generator(seed: u64, robot: usize, step: u64, tag: u64) -> ChaCha8Rng {
     let mut key = [0u8; 32];
     for (chunk, word) in key.chunks_exact_mut(8).zip([seed, robot as u64, step, tag]) {
         chunk.copy_from_slice(&word.to_le_bytes());

@@ -1,6 +1,7 @@
 //! Ground truth: robots, target and obstacles, advanced by the exact update of (1).
 
 use crate::fingerprint::Fingerprint;
+use crate::motors::Drives;
 use crate::noise::{Noise, NoiseState};
 use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
@@ -63,6 +64,10 @@ pub struct World {
     senses: Senses,
     /// The imperfect sensors of `[sensing]` (None: exact sensing).
     noise: Option<Noise>,
+    /// The motors of `[actuation]` (None: ideal, the command is the motion).
+    drives: Option<Drives>,
+    /// Each robot's velocity `(v, omega)` over the last step: its motors' state.
+    velocities: Vec<(f64, f64)>,
 }
 
 /// What sensing needs besides the poses, rebuilt from them each step.
@@ -89,6 +94,9 @@ pub struct WorldState {
     /// The sensors' slowly varying biases (None with exact sensing). Always written: the
     /// snapshot is bincode, which has no optional fields.
     pub sensing: Option<NoiseState>,
+    /// Each robot's velocity `(v, omega)` over the last step (the motors' state, and what
+    /// the odometry reports).
+    pub velocities: Vec<(f64, f64)>,
 }
 
 impl World {
@@ -103,7 +111,9 @@ impl World {
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
         let senses = Senses { radii, r_max, ..Senses::default() };
         let noise = Noise::new(&scenario.sensing, poses.len());
-        let mut world = Self { scenario, poses, step, fingerprint, hash_buffer: Vec::new(), senses, noise };
+        let drives = Drives::new(&scenario.actuation, poses.len());
+        let velocities = vec![(0.0, 0.0); poses.len()];
+        let mut world = Self { scenario, poses, step, fingerprint, hash_buffer: Vec::new(), senses, noise, drives, velocities };
         if fresh {
             world.hash_state();
         }
@@ -122,7 +132,12 @@ impl World {
             return Err(format!("robot {}'s pose is not finite", i + 1));
         }
         state.fingerprint.check()?;
+        if state.velocities.len() != state.poses.len() || state.velocities.iter().any(|(v, w)| !(v.is_finite() && w.is_finite())) {
+            return Err(format!("its {} robot velocities do not fit its {} robots or are not finite", state.velocities.len(), state.poses.len()));
+        }
+        let velocities = state.velocities;
         let mut world = Self::from_parts(scenario, state.poses, state.step, state.fingerprint, false);
+        world.velocities = velocities;
         match (world.noise.as_mut(), state.sensing) {
             (Some(noise), Some(saved)) => noise.restore(saved)?,
             (None, Some(_)) => return Err("it holds a sensor state, the scenario senses exactly".into()),
@@ -139,6 +154,7 @@ impl World {
             poses: self.poses.clone(),
             fingerprint: self.fingerprint.clone(),
             sensing: self.noise.as_ref().map(|n| n.state().clone()),
+            velocities: self.velocities.clone(),
         }
     }
 
@@ -211,6 +227,9 @@ impl World {
         let me = self.senses.points[id - 1];
         let range = s.robot_params(id).rho_max;
         r.reset(id as u32, self.step, t, self.poses[id - 1].theta);
+        let (v, omega) = self.velocities[id - 1];
+        let k = self.drives.as_ref().map_or(1.0, |d| d.scale(id));
+        r.odometry = [v / k, omega / k];
         let to_target = self.senses.target - me;
         if to_target.norm() <= range {
             r.target = to_target.into();
@@ -317,21 +336,44 @@ impl World {
     /// (both inputs scaled), which every other robot's filter relies on. Unchanged, bit
     /// for bit, within them.
     pub fn saturate(&self, id: usize, mut c: Command) -> Command {
+        (c.v, c.omega) = self.limit(id, (c.v, c.omega));
+        c
+    }
+
+    /// Inputs `(v, omega)` within robot `id`'s limits, as [`World::saturate`] says.
+    fn limit(&self, id: usize, (mut v, mut omega): (f64, f64)) -> (f64, f64) {
         let r = &self.scenario.robots[id - 1];
         if let Some(m) = r.max_speed {
-            c.v = c.v.clamp(-m, m);
+            v = v.clamp(-m, m);
         }
         if let Some(m) = r.max_turn_rate {
-            c.omega = c.omega.clamp(-m, m);
+            omega = omega.clamp(-m, m);
         }
         let safety = &self.scenario.safety;
-        let squared = c.v * c.v + (self.scenario.sensor_offset * c.omega).powi(2);
+        let squared = v * v + (self.scenario.sensor_offset * omega).powi(2);
         if safety.enabled && squared > safety.speed_bound * safety.speed_bound {
             let scale = safety.speed_bound / squared.sqrt();
-            c.v *= scale;
-            c.omega *= scale;
+            v *= scale;
+            omega *= scale;
         }
-        c
+        (v, omega)
+    }
+
+    /// Robot `id`'s true velocity over this step under `applied`: the inputs themselves
+    /// with ideal motors; else its motors' response to them as its wheels turn them
+    /// (scaled, then within its limits), from its velocity over the last step; a stop for
+    /// want of a valid command is the drivers' hard brake (at the acceleration limits,
+    /// without the lag), which the agents' safety filters plan for.
+    fn actual(&self, id: usize, applied: &Applied) -> (f64, f64) {
+        let (v, omega) = applied.inputs();
+        match &self.drives {
+            None => (v, omega),
+            Some(d) if matches!(applied, Applied::Stop) => d.brake(self.velocities[id - 1], self.scenario.step),
+            Some(d) => {
+                let k = d.scale(id);
+                d.respond(self.velocities[id - 1], self.limit(id, (k * v, k * omega)), self.scenario.step)
+            }
+        }
     }
 
     /// The ground-truth frame of the current step with the inputs applied over it.
@@ -360,8 +402,8 @@ impl World {
             obstacles,
         };
         out.robots.clear();
-        out.robots.extend(self.poses.iter().zip(applied).map(|(p, a)| {
-            let (v, omega) = a.inputs();
+        out.robots.extend(self.poses.iter().zip(applied).enumerate().map(|(i, (p, a))| {
+            let (v, omega) = self.actual(i + 1, a);
             let (fallback, diagnostics) = match a {
                 Applied::Command(c) => (0, c.diagnostics),
                 Applied::Awaiting => (0, Diagnostics::default()),
@@ -372,12 +414,14 @@ impl World {
         }));
     }
 
-    /// Integrates (1) over one step with the applied inputs held, exactly.
+    /// Integrates (1) over one step with each robot's true velocity held, exactly (the
+    /// applied inputs with ideal motors).
     pub fn advance(&mut self, applied: &[Applied]) {
         let dt = self.scenario.step;
-        for (pose, a) in self.poses.iter_mut().zip(applied) {
-            let (v, omega) = a.inputs();
-            *pose = unicycle_step(pose, v, omega, dt);
+        for (i, a) in applied.iter().enumerate().take(self.poses.len()) {
+            let (v, omega) = self.actual(i + 1, a);
+            self.velocities[i] = (v, omega);
+            self.poses[i] = unicycle_step(&self.poses[i], v, omega, dt);
         }
         self.step += 1;
         self.hash_state();
@@ -529,6 +573,60 @@ mod tests {
         let mut bad = a.state();
         bad.poses[2].x = f64::NAN;
         assert!(World::restore(s, bad).unwrap_err().contains("robot 3"));
+    }
+
+    /// Real motors: the frame reports the true velocity (the lagged, rate-limited response,
+    /// scaled by the robot's wheels), the pose follows it, odometry reads it off by the
+    /// wheels' factor, an expired command brakes hard at the acceleration limit, and a
+    /// restored world goes on exactly.
+    #[test]
+    fn real_motors_lag_and_limit_the_motion_and_odometry_reads_it() {
+        let mut s = paper_section4();
+        s.actuation = enclose_truth::scenario::ActuationSpec { lag: 0.05, max_accel: Some(2.0), max_angular_accel: None, odometry_scale_error: 0.1, seed: 2 };
+        let mut w = World::new(s.clone());
+        let c = Command {
+            version: PROTOCOL_VERSION,
+            robot: 1,
+            step: 0,
+            sent_ns: 0,
+            v: 1.0,
+            omega: 0.5,
+            start_by: u64::MAX - 1,
+            valid_until: u64::MAX,
+            diagnostics: Default::default(),
+        };
+        let go = vec![Applied::Command(c); 5];
+        let k = w.drives.as_ref().unwrap().scale(1);
+        assert!(k != 1.0 && (0.9..=1.1).contains(&k));
+        for _ in 0..100 {
+            w.advance(&go);
+        }
+        // 0.01 s at 2 m/s^2 at most: 0.02 m/s; the lag alone would give 1 - e^(-0.2) of k.
+        let (v, omega) = w.velocities[0];
+        assert!(v > 0.0 && v <= 0.02 + 1e-12 && omega > 0.0, "{v} {omega}");
+        assert_eq!(w.frame(&go).robots[0].v, w.actual(1, &go[0]).0, "the frame reports the true velocity");
+        let r = w.sense(1);
+        assert!((r.odometry[0] - v / k).abs() < 1e-15 && (r.odometry[1] - omega / k).abs() < 1e-15, "{:?}", r.odometry);
+        let saved = w.state();
+        let mut again = World::restore(s.clone(), saved).unwrap();
+        for _ in 0..500 {
+            w.advance(&go);
+            again.advance(&go);
+        }
+        assert_eq!(w.poses(), again.poses(), "a restored world goes on exactly");
+        // A hard brake at 2 m/s^2 from v: v / 2 s (and omega with it, on the same line).
+        let v = w.velocities[0].0;
+        let stop = vec![Applied::Stop; 5];
+        let steps = (v / 2.0 / s.step).ceil() as usize;
+        for _ in 0..steps {
+            w.advance(&stop);
+        }
+        assert_eq!(w.velocities[0], (0.0, 0.0), "stopped after {steps} steps from {v} m/s");
+        // Ideal motors: the command is the motion, and odometry reads it exactly.
+        let mut ideal = World::new(paper_section4());
+        ideal.advance(&go);
+        assert_eq!(ideal.velocities[0], (1.0, 0.5));
+        assert_eq!(ideal.sense(1).odometry, [1.0, 0.5]);
     }
 
     /// With noisy sensors a restored world senses what the saved one would have: the

@@ -370,6 +370,7 @@ mod tests {
             gains: Gains { law: Default::default(), k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0; 2], observer_k: [80.0; 2] },
             safety: SafetySpec::default(),
             sensing: Default::default(),
+            motors: Default::default(),
         }
     }
 

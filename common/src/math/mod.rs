@@ -7,6 +7,7 @@ pub mod barrier;
 pub mod control;
 pub mod funnel;
 pub mod geometry;
+pub mod motors;
 pub mod observer;
 pub mod potential;
 pub mod sampled;

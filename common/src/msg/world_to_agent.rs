@@ -38,6 +38,9 @@ pub struct SensorReading {
     pub published_ns: u64,
     /// Own heading `theta_i` from the compass (rad, unwrapped).
     pub heading: f64,
+    /// Own velocity `(v_i, omega_i)` over the last step as the wheel encoders count it
+    /// (m/s, rad/s): the true one, but for the scale error of the wheels (`[actuation]`).
+    pub odometry: [f64; 2],
     /// Vector from the sensor point to the target, world axes (m): `p0 - p_si`.
     pub target: [f64; 2],
     /// Vector from the sensor point to the next neighbour's sensor point (m).
@@ -73,6 +76,7 @@ impl SensorReading {
             sent_time: time,
             published_ns: 0,
             heading,
+            odometry: [0.0; 2],
             target: [0.0; 2],
             neighbour: [0.0; 2],
             target_visible: 0,
@@ -97,6 +101,7 @@ impl SensorReading {
         self.sent_time = time;
         self.published_ns = 0;
         self.heading = heading;
+        self.odometry = [0.0; 2];
         self.target = [0.0; 2];
         self.neighbour = [0.0; 2];
         self.target_visible = 0;

@@ -37,12 +37,16 @@ const REFINE: usize = 16;
 const HALVINGS: usize = 32;
 
 /// One constraint `f(v) <= bound` at a fixed turn rate, with `f` convex in `v`:
-/// `f(v) = tau n . u(v) + kappa |u(v)|`, or the speed `|u(v)|` when `normal` is None.
+/// `f(v) = tau n . u(v) + kappa |u(v)|`, or `tau |u(v)|` when `normal` is None; plus, with
+/// real motors and `strays`, how far the path may stray from the arc (convex in `v` too:
+/// [`crate::math::motors::excursion`] is a sum of convex non-decreasing functions of
+/// `|v - v_0|` and `|v|`).
 struct Convex {
     normal: Option<Vec2>,
     tau: f64,
     kappa: f64,
     bound: f64,
+    strays: bool,
 }
 
 /// The sensor point's velocity `u = H(theta) [v, omega]` (2), from the heading's sine
@@ -58,14 +62,20 @@ struct AtTurn<'a> {
     d: f64,
     omega: f64,
     constraints: &'a [Convex],
+    /// How far the path under `(v, omega)` may stray (m), None with ideal motors.
+    stray: Option<&'a dyn Fn(f64) -> f64>,
 }
 
 impl AtTurn<'_> {
     fn value(&self, k: &Convex, v: f64) -> f64 {
         let u = velocity(self.sc, self.d, v, self.omega);
-        match k.normal {
-            None => u.norm(),
+        let arc = match k.normal {
+            None => k.tau * u.norm(),
             Some(n) => k.tau * n.dot(&u) + k.kappa * u.norm(),
+        };
+        match self.stray {
+            Some(stray) if k.strays => arc + stray(v),
+            _ => arc,
         }
     }
 
@@ -75,6 +85,9 @@ impl AtTurn<'_> {
 
     /// Where `k` is least, within `[lo, hi]`.
     fn minimiser(&self, k: &Convex, lo: f64, hi: f64) -> f64 {
+        if k.strays && self.stray.is_some() {
+            return self.golden_minimiser(k, lo, hi);
+        }
         let q = (self.d * self.omega).abs();
         let best = match k.normal {
             None => 0.0,
@@ -91,6 +104,32 @@ impl AtTurn<'_> {
             }
         };
         best.clamp(lo, hi)
+    }
+
+    /// Where the convex `k` is least within `[lo, hi]`, by golden-section search (to
+    /// `(hi - lo) 0.618^HALVINGS`).
+    fn golden_minimiser(&self, k: &Convex, mut lo: f64, mut hi: f64) -> f64 {
+        let r = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut a, mut b) = (hi - r * (hi - lo), lo + r * (hi - lo));
+        let (mut fa, mut fb) = (self.value(k, a), self.value(k, b));
+        for _ in 0..HALVINGS {
+            if fa <= fb {
+                hi = b;
+                (b, fb) = (a, fa);
+                a = hi - r * (hi - lo);
+                fa = self.value(k, a);
+            } else {
+                lo = a;
+                (a, fa) = (b, fb);
+                b = lo + r * (hi - lo);
+                fb = self.value(k, b);
+            }
+        }
+        if fa <= fb {
+            a
+        } else {
+            b
+        }
     }
 
     /// The end of `k`'s interval between a point `inside` where it holds and one
@@ -168,7 +207,8 @@ pub fn search(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), accept: 
     if nearest_feasible_in_disc(Vec2::zeros(), &relaxed, top).is_none() {
         return None;
     }
-    let mut constraints: Vec<Convex> = Vec::with_capacity(corners.len() + 1);
+    let mut constraints: Vec<Convex> = Vec::with_capacity(corners.len() + 3);
+    let straying = !p.motors.is_ideal();
     let (vn, wn) = nominal;
     let mut best: Option<Found> = None;
     let mut try_turn = |omega: f64, best: &mut Option<Found>| {
@@ -178,12 +218,20 @@ pub fn search(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), accept: 
             return;
         }
         constraints.clear();
-        constraints.push(Convex { normal: None, tau: 0.0, kappa: 0.0, bound: top });
+        constraints.push(Convex { normal: None, tau: 1.0, kappa: 0.0, bound: top, strays: false });
+        if straying {
+            // The horizon: what lies beyond the range, coming at V.
+            let gap = sight.horizon - p.distance;
+            for c in p.corners(&sight.window, gap).into_iter().flatten() {
+                constraints.push(Convex { normal: None, tau: c.tau, kappa: 0.0, bound: c.budget, strays: true });
+            }
+        }
         for (n, c) in &corners {
             let kappa = c.tau * (0.5 * omega.abs() * c.tau + beta);
-            constraints.push(Convex { normal: Some(*n), tau: c.tau, kappa, bound: c.budget });
+            constraints.push(Convex { normal: Some(*n), tau: c.tau, kappa, bound: c.budget, strays: true });
         }
-        let at = AtTurn { sc, d, omega, constraints: &constraints };
+        let stray = |v: f64| p.stray(&sight.window, v, omega);
+        let at = AtTurn { sc, d, omega, constraints: &constraints, stray: straying.then_some(&stray as &dyn Fn(f64) -> f64) };
         let Some((lo, hi)) = at.interval(v_top) else { return };
         for v in [vn.clamp(lo, hi), 0.5 * (lo + hi)] {
             let change = ((v - vn).powi(2) + (d * (omega - wn)).powi(2)).sqrt();

@@ -47,12 +47,17 @@
 //! either it brakes (`v = omega = 0`: the sensor point stands still) and says so.
 
 use super::qp::{nearest_feasible_in_disc, HalfPlane};
+use crate::actuation::Motors;
 use crate::math::geometry::{input_map, inverse_input_map};
+use crate::math::motors::{excursion, VelocityBox};
 use crate::Vec2;
 
 /// Attempts at the curvature allowance before the filter slows its last candidate down
 /// instead.
 const ATTEMPTS: usize = 6;
+
+/// Halvings of the share of the last candidate kept with real motors (to 2^-20 of it).
+const SCALE_HALVINGS: usize = 20;
 
 /// Everything the filter knows about its robot and the hold.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,6 +78,8 @@ pub struct FilterParams {
     pub max_turn_rate: Option<f64>,
     /// `V` (m/s): the fastest any disc moves, this robot's sensor point included.
     pub speed_bound: f64,
+    /// The robot's motors as declared (ideal: the command is the motion, at once).
+    pub motors: Motors,
 }
 
 /// The time the command may act over and what is in force before it starts.
@@ -86,11 +93,14 @@ pub struct Window {
     /// `beta` (rad): the most the heading may turn before the new command starts (at most
     /// 2, the bound of `|R(y) - I|` for any turn).
     pub inflight_turn: f64,
+    /// Where the velocity state `(v, omega)` may be when the new command starts (with
+    /// ideal motors unused: the command is the motion).
+    pub start: VelocityBox,
 }
 
 impl Window {
     /// Lockstep on a perfect link: the command starts with the reading.
-    pub const NOW: Window = Window { age: 0.0, inflight_speed: 0.0, inflight_turn: 0.0 };
+    pub const NOW: Window = Window { age: 0.0, inflight_speed: 0.0, inflight_turn: 0.0, start: VelocityBox::STILL };
 }
 
 /// One disc near the robot, as the filter sees it.
@@ -188,19 +198,42 @@ impl FilterParams {
 
     /// Largest `|u|` (m/s) the horizon and the speed bound allow.
     pub(super) fn top_speed(&self, sight: &Sight<'_>) -> f64 {
+        self.top_speed_straying(sight, 0.0)
+    }
+
+    /// Largest `|u|` (m/s) the horizon and the speed bound allow to a robot whose path
+    /// may stray `stray` m from its command's arc.
+    pub(super) fn top_speed_straying(&self, sight: &Sight<'_>, stray: f64) -> f64 {
         let gap = sight.horizon - self.distance;
-        let by_horizon = self.corners(&sight.window, gap).into_iter().flatten().map(|c| c.budget / c.tau).fold(f64::INFINITY, f64::min);
+        let by_horizon = self.corners(&sight.window, gap).into_iter().flatten().map(|c| (c.budget - stray) / c.tau).fold(f64::INFINITY, f64::min);
         by_horizon.min(self.speed_bound)
     }
 
+    /// How far (m) the true path under `(v, omega)` may stray from the command's arc over
+    /// the window and coast after it, plus how far any disc may come at `V` while the
+    /// brake takes ([`excursion`]); 0 with ideal motors.
+    pub(super) fn stray(&self, w: &Window, v: f64, omega: f64) -> f64 {
+        if self.motors.is_ideal() {
+            return 0.0;
+        }
+        let e = excursion(&self.motors, self.offset, &w.start, (v, omega), w.age + self.hold, self.speed_bound);
+        e.stray + self.speed_bound * e.stop
+    }
+
     /// Whether `u` (with the `omega` it means) keeps (B) against every disc and the
-    /// horizon, exactly as (A) bounds the arc.
+    /// horizon, exactly as (A) bounds the arc and [`excursion`] the motors' straying.
     fn keeps_clear(&self, sight: &Sight<'_>, u: &Vec2, omega: f64) -> bool {
         let beta = sight.window.inflight_turn;
-        u.norm() <= self.top_speed(sight)
+        let stray = if self.motors.is_ideal() {
+            0.0
+        } else {
+            let v = u.dot(&Vec2::new(sight.heading.cos(), sight.heading.sin()));
+            self.stray(&sight.window, v, omega)
+        };
+        u.norm() <= self.top_speed_straying(sight, stray)
             && sight.discs.iter().all(|d| {
                 let n = d.offset / d.offset.norm();
-                self.corners(&sight.window, self.gap(d)).into_iter().flatten().all(|c| advance_bound(c.tau, u, omega, beta, &n) <= c.budget)
+                self.corners(&sight.window, self.gap(d)).into_iter().flatten().all(|c| advance_bound(c.tau, u, omega, beta, &n) + stray <= c.budget)
             })
     }
 
@@ -221,7 +254,7 @@ impl FilterParams {
         for d in sight.discs {
             let n = d.offset / d.offset.norm();
             for c in self.corners(&sight.window, self.gap(d)).into_iter().flatten() {
-                out.extend(HalfPlane::new(n, (c.budget - allow.at(c.tau)) / c.tau));
+                out.extend(HalfPlane::new(n, (c.budget - allow.at(c.tau) - allow.stray) / c.tau));
             }
         }
     }
@@ -229,11 +262,12 @@ impl FilterParams {
 
 /// The allowance for the curvature term of (A) in the linear constraints: `tau (turning
 /// tau / 2 + misalignment)` (m), with `turning ~ |u| |omega|` and `misalignment ~ |u|
-/// beta` of the candidate.
+/// beta` of the candidate, and for the motors' straying (m).
 #[derive(Debug, Clone, Copy, Default)]
 struct Allowance {
     turning: f64,
     misalignment: f64,
+    stray: f64,
 }
 
 impl Allowance {
@@ -241,10 +275,14 @@ impl Allowance {
         tau * (0.5 * self.turning * tau + self.misalignment)
     }
 
-    /// Raised to cover the candidate `u`, `omega` with room to spare.
-    fn raised(self, u: &Vec2, omega: f64, beta: f64) -> Self {
+    /// Raised to cover the candidate `u`, `omega` (straying `stray` m) with room to spare.
+    fn raised(self, u: &Vec2, omega: f64, beta: f64, stray: f64) -> Self {
         let speed = u.norm();
-        Allowance { turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15, misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15 }
+        Allowance {
+            turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15,
+            misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15,
+            stray: if stray > 0.0 { self.stray.max(1.25 * stray) } else { 0.0 },
+        }
     }
 }
 
@@ -256,7 +294,7 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     // The range check: with no disc in range only the speed bound and the horizon bind,
     // and `|u|^2 = v^2 + d^2 omega^2` needs no trigonometry (H is a rotation times diag(1, d)).
     let top = p.top_speed(sight);
-    if sight.discs.is_empty() && v * v + (p.offset * omega).powi(2) <= top * top && p.within_limits(v, omega) {
+    if sight.discs.is_empty() && p.motors.is_ideal() && v * v + (p.offset * omega).powi(2) <= top * top && p.within_limits(v, omega) {
         return Filtered { v, omega, action: Action::Kept, change: 0.0 };
     }
     let u_nom = input_map(heading, p.offset, v, omega);
@@ -288,13 +326,14 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     let mut last = None;
     for _ in 0..ATTEMPTS {
         p.planes(sight, &allow, scratch);
+        let top = if allow.stray > 0.0 { p.top_speed_straying(sight, allow.stray) } else { top };
         let Some(u) = nearest_feasible_in_disc(u_nom, scratch, top) else { break };
         let (v, o) = p.clamp(inverse_input_map(heading, p.offset, &u));
         if let Some(done) = accept(v, o) {
             return done;
         }
         let u = input_map(heading, p.offset, v, o);
-        allow = allow.raised(&u, o, w.inflight_turn);
+        allow = allow.raised(&u, o, w.inflight_turn, p.stray(w, v, o));
         last = Some((v, o));
     }
     // Still turning too sharply for its allowance: the same command, slower.
@@ -302,6 +341,22 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
         let s = p.safe_scale(sight, &input_map(heading, p.offset, v, o), o);
         if let Some(done) = s.and_then(|s| accept(s * v, s * o)) {
             return done;
+        }
+        // Real motors: the straying grows with the speed; the fastest share of the
+        // command found by halving that keeps clear, if even a stop does.
+        if !p.motors.is_ideal() && accept(0.0, 0.0).is_some() {
+            let (mut inside, mut outside) = (0.0, 1.0);
+            for _ in 0..SCALE_HALVINGS {
+                let mid = 0.5 * (inside + outside);
+                if accept(mid * v, mid * o).is_some() {
+                    inside = mid;
+                } else {
+                    outside = mid;
+                }
+            }
+            if let Some(done) = (inside > 0.0).then(|| accept(inside * v, inside * o)).flatten() {
+                return done;
+            }
         }
     }
     // Both inputs free, every constraint exact.

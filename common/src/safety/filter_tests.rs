@@ -1,10 +1,23 @@
 use super::*;
+use crate::actuation::Motors;
 use crate::kinematics::{unicycle_step, Pose};
 use crate::math::geometry::sensor_point;
+use crate::math::motors::VelocityBox;
 use proptest::prelude::*;
 
 fn params(hold: f64) -> FilterParams {
-    FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound: 2.0 }
+    FilterParams {
+        hold,
+        rate: 1.0,
+        distance: 0.05,
+        range: 1.0,
+        radius: 0.5,
+        offset: 0.2,
+        max_speed: None,
+        max_turn_rate: None,
+        speed_bound: 2.0,
+        motors: Motors::default(),
+    }
 }
 
 fn still(x: f64, y: f64, radius: f64) -> Neighbour {
@@ -65,15 +78,15 @@ fn an_older_reading_leaves_less_and_a_fast_command_in_flight_less_still() {
     let p = params(0.05);
     let disc = [still(1.23, 0.0, 0.5)]; // gap 0.18 m
     let now = run(&p, 0.0, (4.0, 0.0), &disc);
-    let aged = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.02, inflight_speed: 0.0, inflight_turn: 0.0 });
-    let moving = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.02, inflight_speed: 1.0, inflight_turn: 0.0 });
+    let aged = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.02, inflight_speed: 0.0, inflight_turn: 0.0, start: VelocityBox::STILL });
+    let moving = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.02, inflight_speed: 1.0, inflight_turn: 0.0, start: VelocityBox::STILL });
     // Now: v H <= 0.18 - 2 * 0.05. Aged: the early corner, v (A + H) <= 0.18 - 2 (A + H).
     assert!((now.v - 0.08 / 0.05).abs() < 1e-9, "{now:?}");
     assert!((aged.v - (0.18 - 2.0 * 0.07) / 0.07).abs() < 1e-9, "{aged:?}");
     // In flight at 1 m/s for up to 0.02 s: the late corner, 0.02 + v H <= 0.18 - 0.14.
     assert!((moving.v - (0.18 - 0.14 - 0.02) / 0.05).abs() < 1e-9, "{moving:?}");
     // So much in flight that the disc may be reached before the command starts: brake.
-    let late = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.1, inflight_speed: 1.0, inflight_turn: 0.0 });
+    let late = run_in(&p, 0.0, (4.0, 0.0), &disc, Window { age: 0.1, inflight_speed: 1.0, inflight_turn: 0.0, start: VelocityBox::STILL });
     assert_eq!(late.action, Action::Braked);
 }
 
@@ -202,7 +215,7 @@ proptest! {
         let s_max = 0.5 * bound;
         let v0 = inflight.0 * s_max;
         let w0 = inflight.1 * (s_max * s_max - v0 * v0).sqrt() / p.offset;
-        let window = Window { age, inflight_speed: s_max, inflight_turn: (w0.abs() * age).min(2.0) };
+        let window = Window { age, inflight_speed: s_max, inflight_turn: (w0.abs() * age).min(2.0), start: VelocityBox::STILL };
         let movers: Vec<Mover> = raw
             .iter()
             .map(|&(b, gap, r, (s1, a1), (s2, a2), switch)| {
@@ -253,7 +266,7 @@ proptest! {
             (v0, f.1 * (bound * bound - v0 * v0).max(0.0).sqrt() / p.offset)
         };
         let (i1, i2) = (inflight(f1), inflight(f2));
-        let window = |w0: f64| Window { age, inflight_speed: bound, inflight_turn: (w0.abs() * age).min(2.0) };
+        let window = |w0: f64| Window { age, inflight_speed: bound, inflight_turn: (w0.abs() * age).min(2.0), start: VelocityBox::STILL };
         let c = Vec2::new(bearing.cos(), bearing.sin()) * (1.0 + p.distance + gap);
         let a = run_in(&p, h1, (v1, w1), &[still(c.x, c.y, 0.5)], window(i1.1));
         let b = run_in(&p, h2, (v2, w2), &[still(-c.x, -c.y, 0.5)], window(i2.1));
@@ -343,7 +356,7 @@ proptest! {
     ) {
         let hold = 10f64.powf(hold_exp);
         let p = FilterParams { hold, rate, speed_bound: bound, max_speed: limits.map(|l| l.0), max_turn_rate: limits.map(|l| l.1), ..params(hold) };
-        let window = Window { age: age_share * hold, inflight_speed: 0.5 * bound, inflight_turn: 0.3 * age_share };
+        let window = Window { age: age_share * hold, inflight_speed: 0.5 * bound, inflight_turn: 0.3 * age_share, start: VelocityBox::STILL };
         let discs: Vec<Neighbour> = raw.iter().map(|&(b, gap, r)| {
             let n = Vec2::new(b.cos(), b.sin());
             Neighbour { offset: n * (p.radius + r + p.distance + gap), radius: r }

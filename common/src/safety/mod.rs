@@ -12,6 +12,7 @@ pub mod qp;
 pub use filter::{Action, FilterParams, Filtered, Neighbour, Sight, Window};
 
 use crate::brief::RobotBrief;
+use crate::math::motors::VelocityBox;
 use crate::msg::world_to_agent::SensorReading;
 use crate::sensing::SensingBounds;
 use crate::Vec2;
@@ -31,6 +32,7 @@ impl FilterParams {
             max_speed: p.max_speed,
             max_turn_rate: p.max_turn_rate,
             speed_bound: s.speed_bound,
+            motors: brief.motors,
         }
     }
 }
@@ -58,6 +60,8 @@ struct Sent {
     until: u64,
     speed: f64,
     turn: f64,
+    v: f64,
+    omega: f64,
 }
 
 /// Commands remembered as possibly in force (the newest; older ones have expired long
@@ -100,19 +104,52 @@ impl SafetyLayer {
         &self.params
     }
 
-    /// What may be in force between the reading of step `step` and the latest start
-    /// `age` (s) later: the commands sent that have not expired by then, or, before the
-    /// layer knows its own commands, anything within the speed bound.
-    fn window(&self, step: u64, age: f64) -> Window {
+    /// What may be in force between the reading `reading` and the latest start `age` (s)
+    /// later: the commands sent that have not expired by then, or, before the layer knows
+    /// its own commands, anything within the speed bound. With real motors, also where
+    /// the velocity state may be when the new command starts.
+    fn window(&self, reading: &SensorReading, age: f64) -> Window {
+        let p = &self.params;
+        if p.motors.is_ideal() {
+            return self.window_ideal(reading.step, age);
+        }
+        // The state at the reading, as odometry off by the scale error reports it; until
+        // the start it heads for a command in flight, or for a stop when one expires.
+        let eps = p.motors.scale_error;
+        let [v, omega] = reading.odometry;
+        let mut start = VelocityBox::measured(v, omega, eps);
+        if age > 0.0 {
+            start = start.with(0.0, 0.0, 0.0);
+            if self.known_from.is_none_or(|k| reading.step < k) {
+                let v_top = p.max_speed.map_or(p.speed_bound, |m| m.min(p.speed_bound));
+                let w_top = if p.offset > 0.0 { p.speed_bound / p.offset } else { f64::INFINITY };
+                let w_top = p.max_turn_rate.map_or(w_top, |m| m.min(w_top));
+                start = start.with(v_top, w_top, 0.0).with(-v_top, -w_top, 0.0);
+            } else {
+                for c in self.sent.iter().filter(|c| c.until > reading.step) {
+                    start = start.with(c.v, c.omega, eps);
+                }
+            }
+        }
+        let (lv, lw) = start.largest();
+        let speed = (lv * lv + (p.offset * lw).powi(2)).sqrt().min(p.speed_bound);
+        if age <= 0.0 {
+            return Window { start, ..Window::NOW };
+        }
+        Window { age, inflight_speed: speed, inflight_turn: (lw * age).min(2.0), start }
+    }
+
+    /// [`SafetyLayer::window`] with ideal motors.
+    fn window_ideal(&self, step: u64, age: f64) -> Window {
         if age <= 0.0 {
             return Window::NOW;
         }
         if self.known_from.is_none_or(|k| step < k) {
-            return Window { age, inflight_speed: self.params.speed_bound, inflight_turn: 2.0 };
+            return Window { age, inflight_speed: self.params.speed_bound, inflight_turn: 2.0, start: VelocityBox::STILL };
         }
         let live = self.sent.iter().filter(|s| s.until > step);
         let (speed, turn) = live.fold((0.0, 0.0), |(s, t): (f64, f64), c| (s.max(c.speed), t.max(c.turn)));
-        Window { age, inflight_speed: speed, inflight_turn: (turn * age).min(2.0) }
+        Window { age, inflight_speed: speed, inflight_turn: (turn * age).min(2.0), start: VelocityBox::STILL }
     }
 
     /// Filters the law's command `nominal = (v, omega)` for `reading`, for a command that
@@ -136,7 +173,7 @@ impl SafetyLayer {
         } else {
             self.params.range
         };
-        let sight = Sight { heading: reading.heading, discs: &self.neighbours, horizon, window: self.window(reading.step, age) };
+        let sight = Sight { heading: reading.heading, discs: &self.neighbours, horizon, window: self.window(reading, age) };
         let mut params = self.params;
         if extra > 0.0 {
             params.hold += extra;
@@ -152,7 +189,7 @@ impl SafetyLayer {
             self.sent.pop_front();
         }
         let speed = (v * v + (self.params.offset * omega).powi(2)).sqrt();
-        self.sent.push_back(Sent { until: certificate.valid_until, speed, turn: omega.abs() });
+        self.sent.push_back(Sent { until: certificate.valid_until, speed, turn: omega.abs(), v, omega });
     }
 }
 
@@ -166,7 +203,18 @@ mod tests {
     /// A robot of radius 0.5 m with its sensor 0.2 m ahead, proximity range 1 m, safety
     /// distance 0.05 m, rate 1, no input limits.
     fn params(hold: f64, speed_bound: f64) -> FilterParams {
-        FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound }
+        FilterParams {
+            hold,
+            rate: 1.0,
+            distance: 0.05,
+            range: 1.0,
+            radius: 0.5,
+            offset: 0.2,
+            max_speed: None,
+            max_turn_rate: None,
+            speed_bound,
+            motors: Default::default(),
+        }
     }
 
     fn turned(v: Vec2, angle: f64) -> Vec2 {
@@ -279,3 +327,7 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "motors_tests.rs"]
+mod motors_tests;

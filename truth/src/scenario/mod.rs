@@ -11,6 +11,7 @@ pub use generate::{ring_radius, ring_scenario};
 pub use paper::paper_section4;
 pub use validate::{limits, proximity_capacity_needed, MAX_OBSTACLES, MAX_ROBOTS};
 
+pub use enclose_common::actuation::ActuationSpec;
 pub use enclose_common::brief::{Gains, RobotParams, SafetySpec};
 pub use enclose_common::sensing::SensingSpec;
 
@@ -56,6 +57,10 @@ pub struct Scenario {
     /// exact sensing).
     #[serde(default, skip_serializing_if = "SensingSpec::is_exact")]
     pub sensing: SensingSpec,
+    /// Real motors: a lag, acceleration limits, a scale error of the wheels and the
+    /// odometry (absent: ideal motors, the command is the motion).
+    #[serde(default, skip_serializing_if = "ActuationSpec::is_ideal")]
+    pub actuation: ActuationSpec,
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
     pub robots: Vec<RobotSpec>,
@@ -252,6 +257,7 @@ impl Scenario {
             gains: self.gains.clone(),
             safety: self.safety.clone(),
             sensing: self.sensing.bounds(),
+            motors: self.actuation.motors(),
             clock: Default::default(),
         }
     }

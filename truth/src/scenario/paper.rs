@@ -35,6 +35,7 @@ pub fn paper_section4() -> Scenario {
         gains: Gains { law: Default::default(), k1: 5.0, k2: 1.0, encircling_rate: 0.5, observer_gamma: [60.0, 60.0], observer_k: [80.0, 80.0] },
         safety: SafetySpec::default(),
         sensing: Default::default(),
+        actuation: Default::default(),
         obstacles: vec![
             Obstacle { radius: 3.0, motion: Motion::ConstantVelocity { position: [53.0, 19.0], velocity: [0.0, -0.6] } },
             // From (-5, 35(1 - sqrt 2)) with v = 7 sqrt2 pi/100 [cos(2 pi t/1000 - pi/4), -sin(...)]:

@@ -233,3 +233,27 @@ fn bad_sensing_values_are_refused_naming_the_field() {
     assert_eq!(Scenario::from_toml_str(&s.to_toml(), "printed").unwrap(), s);
     assert!(!paper_section4().to_toml().contains("[sensing]"));
 }
+
+#[test]
+fn bad_actuation_values_are_refused_naming_the_field() {
+    let v = broken(|s| {
+        s.actuation.lag = -0.05;
+        s.actuation.max_accel = Some(0.0);
+        s.actuation.odometry_scale_error = 0.7;
+    });
+    for field in ["actuation.lag", "actuation.max_accel", "actuation.odometry_scale_error"] {
+        assert!(v.iter().any(|x| x.field == field), "{field} not named: {v:?}");
+    }
+    let lag = v.iter().find(|x| x.field == "actuation.lag").unwrap();
+    assert!(lag.value == "-0.05" && lag.rule.contains("[0, 10]"), "{lag:?}");
+    // A table with limits is valid, printed and read back (an absent limit is none), and
+    // absent when the motors are ideal.
+    let mut s = paper_section4();
+    s.actuation.lag = 0.05;
+    s.actuation.max_accel = Some(2.0);
+    s.validate().unwrap();
+    let printed = s.to_toml();
+    assert!(printed.contains("[actuation]") && !printed.contains("max_angular_accel"), "{printed}");
+    assert_eq!(Scenario::from_toml_str(&printed, "printed").unwrap(), s);
+    assert!(!paper_section4().to_toml().contains("[actuation]"));
+}

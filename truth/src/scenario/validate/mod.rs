@@ -133,6 +133,10 @@ fn check_numbers(c: &mut Checker, s: &Scenario) {
         let value = toml::Value::try_from(&s.sensing).ok().and_then(|t| t.get(field).map(|v| v.to_string())).unwrap_or_default();
         c.fail(format!("sensing.{field}"), value, rule);
     }
+    for (field, rule) in s.actuation.problems() {
+        let value = toml::Value::try_from(&s.actuation).ok().and_then(|t| t.get(field).map(|v| v.to_string())).unwrap_or_default();
+        c.fail(format!("actuation.{field}"), value, rule);
+    }
 }
 
 fn check_motion(c: &mut Checker, field: &str, m: &Motion) {
