@@ -75,6 +75,27 @@ fn a_ring_with_noisy_sensors_on_a_delayed_link_keeps_every_disc_apart() {
     assert!(v.estimation.is_some_and(|e| e.robot_steps > 0), "the target tracks ran: {:?}", v.estimation);
 }
 
+/// Real motors on a late, lossy link: a 50 ms lag, 2 m/s^2 and 10 rad/s^2 limits and 2%
+/// of wheel scale error, commands lost and expiring (the world brakes hard at the
+/// limits): no contact, and the summary names the motors.
+#[test]
+fn a_ring_with_real_motors_on_a_late_lossy_link_keeps_every_disc_apart() {
+    let mut s = sampled(ring_scenario(20), 0.05, 3.0, 0.06);
+    s.duration = 6.0;
+    s.safety.proximity_range = 2.0;
+    s.actuation.lag = 0.05;
+    s.actuation.max_accel = Some(2.0);
+    s.actuation.max_angular_accel = Some(10.0);
+    s.actuation.odometry_scale_error = 0.02;
+    s.actuation.seed = 3;
+    let v = run(&s, Some(link("delay=10,jitter=3,loss=0.05")));
+    assert_no_contact(&v, "real motors");
+    assert_eq!(v.steps, 60_000, "the whole run");
+    assert!(v.fallbacks.outages.iter().any(|o| o.reason == "expired"), "a lost command expired and the world braked");
+    assert_eq!(v.actuation.as_ref().map(|a| a.max_accel), Some(Some(2.0)));
+    assert!(v.safety.brake_steps < 20 * 60_000 / 10, "the robots move, mostly on certified commands: {:?}", v.safety);
+}
+
 #[test]
 fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() {
     let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
