@@ -412,5 +412,25 @@ impl FilterParams {
 }
 
 #[cfg(test)]
+impl FilterParams {
+    /// The robot of the tests: radius 0.5 m, sensor 0.2 m ahead, proximity range 1 m,
+    /// safety distance 0.05 m, rate 1, no input limits, ideal motors.
+    pub(crate) fn for_tests(hold: f64, speed_bound: f64) -> Self {
+        FilterParams {
+            hold,
+            rate: 1.0,
+            distance: 0.05,
+            range: 1.0,
+            radius: 0.5,
+            offset: 0.2,
+            max_speed: None,
+            max_turn_rate: None,
+            speed_bound,
+            motors: Motors::default(),
+        }
+    }
+}
+
+#[cfg(test)]
 #[path = "filter_tests.rs"]
 mod tests;

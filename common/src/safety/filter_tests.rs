@@ -1,23 +1,11 @@
 use super::*;
-use crate::actuation::Motors;
 use crate::kinematics::{unicycle_step, Pose};
 use crate::math::geometry::sensor_point;
 use crate::math::motors::VelocityBox;
 use proptest::prelude::*;
 
 fn params(hold: f64) -> FilterParams {
-    FilterParams {
-        hold,
-        rate: 1.0,
-        distance: 0.05,
-        range: 1.0,
-        radius: 0.5,
-        offset: 0.2,
-        max_speed: None,
-        max_turn_rate: None,
-        speed_bound: 2.0,
-        motors: Motors::default(),
-    }
+    FilterParams::for_tests(hold, 2.0)
 }
 
 fn still(x: f64, y: f64, radius: f64) -> Neighbour {

@@ -200,21 +200,8 @@ mod tests {
     use crate::msg::world_to_agent::SensedDisc;
     use proptest::prelude::*;
 
-    /// A robot of radius 0.5 m with its sensor 0.2 m ahead, proximity range 1 m, safety
-    /// distance 0.05 m, rate 1, no input limits.
     fn params(hold: f64, speed_bound: f64) -> FilterParams {
-        FilterParams {
-            hold,
-            rate: 1.0,
-            distance: 0.05,
-            range: 1.0,
-            radius: 0.5,
-            offset: 0.2,
-            max_speed: None,
-            max_turn_rate: None,
-            speed_bound,
-            motors: Default::default(),
-        }
+        FilterParams::for_tests(hold, speed_bound)
     }
 
     fn turned(v: Vec2, angle: f64) -> Vec2 {

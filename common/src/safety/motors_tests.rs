@@ -10,7 +10,7 @@ use crate::msg::world_to_agent::SensedDisc;
 use proptest::prelude::*;
 
 fn params(hold: f64, speed_bound: f64, motors: Motors) -> FilterParams {
-    FilterParams { hold, rate: 1.0, distance: 0.05, range: 1.0, radius: 0.5, offset: 0.2, max_speed: None, max_turn_rate: None, speed_bound, motors }
+    FilterParams { motors, ..FilterParams::for_tests(hold, speed_bound) }
 }
 
 /// The command as the world's motors turn it: scaled by the wheels' factor, then within
