@@ -48,86 +48,25 @@ fn an_acceleration_limited_robot_is_allowed_less() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig::with_cases(512))]
 
     /// Motors within their declared model (any lag, acceleration limits and scale error up
     /// to the bound; the true velocity anywhere the odometry allows), discs coming straight
-    /// at the robot at V until it has stopped: unless the filter brakes, every true
-    /// clearance stays above the safety distance over the hold and the hard brake after it
-    /// expires.
+    /// at the robot at V until it has stopped, on a fresh reading (lockstep) or a stale
+    /// one (the new command starts anywhere up to `A` s after the reading, the motors
+    /// heading for the command in flight until then, and runs to its expiry at `A + H`):
+    /// unless the filter brakes, every true clearance stays above the safety distance over
+    /// the window and the hard brake after it expires.
     #[test]
     fn the_filter_keeps_true_gaps_with_real_motors(
         heading in -3.2f64..3.2,
         lag in 0.0f64..0.1, a in proptest::option::of(1.0f64..20.0), alpha in proptest::option::of(5.0f64..100.0),
         eps in 0.0f64..0.2, scale in -1.0f64..1.0,
         odometry in (-1.0f64..1.0, -3.0f64..3.0),
-        v in -2.0f64..2.0, omega in -10.0f64..10.0,
-        hold_exp in -2.5f64..-1.3,
-        bound in 1.0f64..3.0,
-        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..0.6, 0.1f64..1.0), 1..4),
-    ) {
-        let hold = 10f64.powf(hold_exp);
-        let motors = Motors { lag, max_accel: a, max_angular_accel: alpha, scale_error: eps };
-        let p = params(hold, bound, motors);
-        let mut layer = SafetyLayer::new(p, 100);
-        let mut reading = SensorReading::empty(1, 500, 50.0, heading);
-        reading.odometry = [odometry.0, odometry.1];
-        let mut discs = Vec::new();
-        for (j, &(b, gap, r)) in raw.iter().enumerate() {
-            let n = Vec2::new(b.cos(), b.sin());
-            let c = n * (p.radius + r + p.distance + gap);
-            reading.proximity[j] = SensedDisc { offset: c.into(), radius: r };
-            discs.push((c, r, -n * bound));
-        }
-        reading.proximity_count = raw.len() as u8;
-        let out = layer.apply(&reading, Horizon::default(), (v, omega));
-        if out.action == Action::Braked {
-            return Ok(());
-        }
-        let k = 1.0 + eps * scale;
-        let target = wheels(k, (out.v, out.omega), p.offset, bound);
-        let mut x = (k * odometry.0, k * odometry.1);
-        let mut pose = Pose { x: 0.0, y: 0.0, theta: heading };
-        let me0 = sensor_point(&pose.position(), pose.theta, p.offset);
-        pose.x -= me0.x;
-        pose.y -= me0.y;
-        let steps = 400;
-        let dt = hold / steps as f64;
-        for i in 1..=100_000 {
-            x = if i <= steps { respond(&motors, x, target, dt) } else { brake(&motors, x, dt) };
-            pose = unicycle_step(&pose, x.0, x.1, dt);
-            let t = i as f64 * dt;
-            let me = sensor_point(&pose.position(), pose.theta, p.offset);
-            for &(c, r, w) in &discs {
-                let clearance = (c + w * t - me).norm() - p.radius - r;
-                // Only a start with room is promised anything.
-                if c.norm() - p.radius - r - p.distance >= 0.0 {
-                    prop_assert!(clearance >= p.distance - 1e-9, "{out:?}: clearance {clearance} at step {i}");
-                }
-            }
-            if i > steps && x == (0.0, 0.0) {
-                break;
-            }
-        }
-    }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
-
-    /// As above on a stale reading: the new command starts anywhere up to `A` s after the
-    /// reading, the robot's motors heading for the command in flight until then, and runs
-    /// to its expiry at `A + H`.
-    #[test]
-    fn the_filter_keeps_true_gaps_with_real_motors_on_stale_readings(
-        heading in -3.2f64..3.2,
-        lag in 0.0f64..0.1, a in proptest::option::of(1.0f64..20.0), alpha in proptest::option::of(5.0f64..100.0),
-        eps in 0.0f64..0.2, scale in -1.0f64..1.0,
-        odometry in (-1.0f64..1.0, -3.0f64..3.0),
         inflight in (-1.5f64..1.5, -5.0f64..5.0),
         v in -2.0f64..2.0, omega in -10.0f64..10.0,
-        hold_exp in -2.5f64..-1.5,
-        age_share in 0.0f64..2.0, start_share in 0.0f64..1.0,
+        hold_exp in -2.5f64..-1.3,
+        age_share in prop_oneof![Just(0.0), 0.0f64..2.0], start_share in 0.0f64..1.0,
         bound in 1.0f64..3.0,
         raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..1.0, 0.1f64..1.0), 1..4),
     ) {
