@@ -10,7 +10,7 @@ use std::time::Duration;
 
 /// Runs one robot's observer (25) and control law (26)/(27) against a running world.
 #[derive(Debug, Parser)]
-#[command(name = "enclose-agent", version)]
+#[command(name = "enclose-agent", version, allow_negative_numbers = true)]
 struct Args {
     /// Robot number, 1..=n as in the paper.
     #[arg(long)]
@@ -39,6 +39,11 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // Bad input: exit 2, as every binary of the project.
+    if let Err(e) = check(&args) {
+        eprintln!("enclose-agent (robot {}): error: {e}", args.robot);
+        return ExitCode::from(2);
+    }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -49,12 +54,17 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<()> {
-    ipc::check_run_name(&args.run)?;
-    ipc::ipc_domain()?;
+/// What is wrong with the flags, if anything.
+fn check(args: &Args) -> Result<(), String> {
+    ipc::check_run_name(&args.run).map_err(|e| e.to_string())?;
     if args.robot == 0 {
-        anyhow::bail!("--robot 0 is out of range: robots are numbered from 1");
+        return Err("--robot 0 is out of range: robots are numbered from 1".into());
     }
+    Ok(())
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    ipc::ipc_domain()?;
     let _claim = transport::claim_robot(&args.run, args.robot)?;
     let _guard = enclose_common::logging::init(&args.run_dir, &format!("agent-{}", args.robot))
         .with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;

@@ -63,7 +63,7 @@ pub struct RobotClaim {
 
 /// Claims robot `robot` of run `run`, or says which robot already has a live agent.
 pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
-    let path = std::env::temp_dir().join(format!("enclose-{run}-robot-{robot}.lock"));
+    let path = bus::claim_path(run, robot);
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)

@@ -12,7 +12,7 @@ use std::process::ExitCode;
 /// (--side agents --host NAME) it stands in for the world. Only briefs, readings, the
 /// run's end, commands and which agents are alive cross; never ground truth.
 #[derive(Debug, Parser)]
-#[command(name = "enclose-bridge", version)]
+#[command(name = "enclose-bridge", version, allow_negative_numbers = true)]
 struct Args {
     /// Name of the run (the world's --run).
     #[arg(long)]
@@ -59,7 +59,15 @@ fn robot_list(s: &str) -> Result<Vec<usize>, String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    match run(&args) {
+    // Bad input: exit 2, as every binary of the project.
+    let (robots, side) = match settings(&args) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("enclose-bridge: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args, robots, side) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
@@ -69,24 +77,26 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<()> {
-    enclose_bus::check_run_name(&args.run)?;
-    enclose_bus::ipc_domain()?;
-    let robots = {
-        let mut r = robot_list(&args.robots).map_err(anyhow::Error::msg)?;
-        r.sort_unstable();
-        r.dedup();
-        r
-    };
+/// The robots and the side the flags name, or what is wrong with them.
+fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
+    enclose_bus::check_run_name(&args.run).map_err(|e| e.to_string())?;
+    let mut robots = robot_list(&args.robots)?;
+    robots.sort_unstable();
+    robots.dedup();
     let side = match (args.side.as_str(), &args.host) {
         ("world", None) => Side::World,
-        ("world", Some(_)) => anyhow::bail!("--host names a host of agents: drop it with --side world"),
+        ("world", Some(_)) => return Err("--host names a host of agents: drop it with --side world".into()),
         ("agents", Some(h)) => {
-            enclose_bus::check_domain(h).map_err(|_| anyhow::anyhow!("--host {h:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
+            enclose_bus::check_domain(h).map_err(|_| format!("--host {h:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
             Side::Agents { host: h.clone() }
         }
-        _ => anyhow::bail!("--side agents needs --host NAME"),
+        _ => return Err("--side agents needs --host NAME".into()),
     };
+    Ok((robots, side))
+}
+
+fn run(args: &Args, robots: Vec<usize>, side: Side) -> anyhow::Result<()> {
+    enclose_bus::ipc_domain()?;
     let log_name = match &side {
         Side::World => "bridge-world".to_string(),
         Side::Agents { host } => format!("bridge-{host}"),

@@ -262,6 +262,15 @@ fn run_files(run: &str) -> String {
     format!("iox2_enclose_{run}.")
 }
 
+/// Where robot `robot`'s one-agent claim of run `run` lives: among the run's own files
+/// in `/dev/shm` of this IPC domain (whatever `TMPDIR` a process has), so that every
+/// agent of this machine sees it and the run's clean-up ([`remove_leftovers`],
+/// [`remove_leftovers_if_last`]) removes it with the rest.
+pub fn claim_path(run: &str, robot: usize) -> std::path::PathBuf {
+    let domain = ipc_domain().ok().flatten();
+    std::path::Path::new("/dev/shm").join(format!("{}claim-robot-{robot}.lock", file_prefix(run, domain.as_deref())))
+}
+
 /// Removes what iceoryx2 leaves in `/dev/shm` and `/tmp/iceoryx2` for run `run` once all
 /// its processes are gone (a small management segment even after a clean exit), so that
 /// nothing is ever left to clean up by hand: the files of every IPC domain of the run on

@@ -33,10 +33,13 @@ pub struct ChaosSpec {
 fn seconds(key: &str, value: &str) -> Result<f64, String> {
     let v = value.strip_suffix('s').unwrap_or(value);
     match v.parse::<f64>() {
-        Ok(x) if x.is_finite() && x >= 0.0 && !v.starts_with('+') => Ok(x),
-        _ => Err(format!("{key} needs a number of seconds, got '{value}'")),
+        Ok(x) if x.is_finite() && (0.0..=MAX_SECONDS).contains(&x) && !v.starts_with('+') => Ok(x),
+        _ => Err(format!("{key} needs a number of seconds, got '{value}' (from 0 to {MAX_SECONDS:e})")),
     }
 }
+
+/// Longest time a schedule or a policy may name (about 31 years).
+const MAX_SECONDS: f64 = 1e9;
 
 impl ChaosSpec {
     /// Parses the `--chaos` value (a clap value parser: errors exit with status 2).

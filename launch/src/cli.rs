@@ -11,7 +11,7 @@ use std::path::PathBuf;
 /// Exit status: 0 when the run kept every constraint and no two discs touched, 1 when it
 /// did not, 2 on bad input, 130 when interrupted, other non-zero on a failed process.
 #[derive(Debug, Clone, Parser)]
-#[command(name = "enclose-launch", version)]
+#[command(name = "enclose-launch", version, allow_negative_numbers = true)]
 pub struct Args {
     /// Without --scenario: a generated ring scenario for N robots (2..=256).
     #[arg(short = 'n', value_name = "N", value_parser = whole_number)]
@@ -121,10 +121,12 @@ fn whole_number(s: &str) -> Result<usize, String> {
 
 fn existing(kind: &str, s: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(s);
-    if p.is_file() {
-        Ok(p)
-    } else {
-        Err(format!("{kind} file '{s}' does not exist"))
+    match std::fs::metadata(&p) {
+        Ok(m) if m.is_file() => Ok(p),
+        Ok(m) if m.is_dir() => Err(format!("{kind} file '{s}' is a directory")),
+        Ok(_) => Err(format!("{kind} file '{s}' is not a regular file")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(format!("{kind} file '{s}' does not exist")),
+        Err(e) => Err(format!("{kind} file '{s}': {e}")),
     }
 }
 
@@ -136,24 +138,36 @@ fn existing_hosts_file(s: &str) -> Result<PathBuf, String> {
     existing("hosts", s)
 }
 
+/// CPUs an affinity mask can name (Linux's `CPU_SETSIZE`).
+const MAX_CPUS: usize = 1024;
+
 fn cpu_list(s: &str) -> Result<CpuChoice, String> {
     if s == "all" {
         return Ok(CpuChoice::All);
     }
     let bad = || format!("--cpus must be a list of CPU numbers such as 0 or 0,1 or 0-1, or 'all'; got '{s}'");
+    let number = |x: &str| -> Result<usize, String> {
+        let n: usize = x.parse().map_err(|_| bad())?;
+        if n >= MAX_CPUS {
+            return Err(format!("--cpus {s}: CPU {n} is beyond the {MAX_CPUS} CPUs an affinity mask can name"));
+        }
+        Ok(n)
+    };
     let mut cpus = Vec::new();
     for part in s.split(',') {
         match part.split_once('-') {
             Some((a, b)) => {
-                let (a, b): (usize, usize) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+                let (a, b) = (number(a)?, number(b)?);
                 if a > b {
                     return Err(bad());
                 }
                 cpus.extend(a..=b);
             }
-            None => cpus.push(part.parse().map_err(|_| bad())?),
+            None => cpus.push(number(part)?),
         }
     }
+    cpus.sort_unstable();
+    cpus.dedup();
     Ok(CpuChoice::List(cpus))
 }
 
@@ -171,5 +185,14 @@ mod tests {
         let e = Args::try_parse_from(["enclose-launch", "--cpus", "x"]).unwrap_err().to_string();
         assert!(e.contains("--cpus must be a list"), "{e}");
         assert_eq!(Args::try_parse_from(["enclose-launch", "--no-such-flag"]).unwrap_err().exit_code(), 2);
+        let e = Args::try_parse_from(["enclose-launch", "--cpus", "0-18446744073709551615"]).unwrap_err().to_string();
+        assert!(e.contains("beyond the 1024 CPUs"), "{e}");
+        // A negative number is a value of its flag, refused by its rule, not an unknown flag.
+        let e = Args::try_parse_from(["enclose-launch", "--duration", "-1"]).unwrap_err().to_string();
+        assert!(e.contains("--duration") && e.contains("not negative"), "{e}");
+        let e = Args::try_parse_from(["enclose-launch", "--scenario", "/"]).unwrap_err().to_string();
+        assert!(e.contains("is a directory"), "{e}");
+        let e = Args::try_parse_from(["enclose-launch", "--restart", "on-failure,backoff=1e300"]).unwrap_err().to_string();
+        assert!(e.contains("backoff"), "{e}");
     }
 }

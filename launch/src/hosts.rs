@@ -77,7 +77,8 @@ impl Hosts {
     /// Reads and checks `path` for a scenario of `robots` robots; the error names the file,
     /// the field and what is wrong.
     pub fn load(path: &Path, robots: usize) -> Result<Hosts, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+        let text =
+            enclose_truth::scenario::read_text_file(path, enclose_truth::scenario::MAX_FILE_BYTES).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
         let file: File = toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."));
         let base = base.as_path();

@@ -12,7 +12,7 @@ use std::time::Duration;
 /// Checks every step of a run from ground truth and writes record.bin, margins.csv,
 /// summary.json and plots/ into the run directory.
 #[derive(Debug, Parser)]
-#[command(name = "enclose-monitor", version)]
+#[command(name = "enclose-monitor", version, allow_negative_numbers = true)]
 struct Args {
     /// Name of the run to monitor (the world's --run).
     #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap"])]

@@ -137,8 +137,15 @@ fn missing_file_and_bad_arguments() {
     let out = run_bounded(Command::new(bin("enclose-world")).arg("--no-such-flag"), Duration::from_secs(20));
     assert_ne!(out.status.code(), Some(0));
     let out = run_bounded(Command::new(bin("enclose-agent")).args(["--robot", "0", "--run", "x"]), Duration::from_secs(20));
-    assert_ne!(out.status.code(), Some(0));
+    assert_eq!(out.status.code(), Some(2), "bad input is exit 2 for every binary");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--robot 0"));
+    let bridge = ["--run", "x", "--side", "agents", "--robots", "1", "--zenoh-config", "/nonexistent.json5"];
+    let out = run_bounded(Command::new(bin("enclose-bridge")).args(bridge), Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--side agents needs --host"));
+    let out = run_bounded(Command::new(bin("enclose-world")).args(["--scenario", "/dev/zero", "--print-scenario"]), Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a regular file"), "a device is not read until memory runs out");
     let out = run_bounded(Command::new(bin("enclose-world")).args(["-n", "1", "--print-scenario"]), Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("n >= 2"));
@@ -166,6 +173,11 @@ fn launcher_refuses_bad_arguments_before_starting_anything() {
         (&["--chaos", "kill-every=1s,target=agent-9"], "target=agent-9: the scenario has 5 robots"),
         (&["--restart", "always"], "--restart must be 'no' or 'on-failure[,max=N][,backoff=S]', got 'always'"),
         (&["--in-process", "--chaos", "kill-every=1s"], "--chaos and --restart need the distributed mode"),
+        (&["--restart", "on-failure,backoff=1e300"], "backoff needs a number of seconds, got '1e300'"),
+        (&["--cpus", "0-18446744073709551615"], "CPU 18446744073709551615 is beyond the 1024 CPUs"),
+        (&["--scenario", "/"], "scenario file '/' is a directory"),
+        (&["--scenario", "/dev/zero"], "scenario file '/dev/zero' is not a regular file"),
+        (&["--speed-bound", "-5"], "'-5' is not a speed"),
     ];
     for (args, message) in cases {
         let dir = tempfile::tempdir().unwrap();

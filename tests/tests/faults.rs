@@ -74,17 +74,33 @@ fn assert_recovered_without_collision(v: &serde_json::Value) {
     assert_eq!(v["violations"]["collision_obstacles"], 0, "{:#}", v["violations"]);
 }
 
+/// A second agent for a robot is refused, whatever its `TMPDIR` (the claim lives among the
+/// run's own files), and the claims go with the run's files when it ends.
 #[test]
 fn a_second_agent_for_a_robot_is_refused() {
     let dir = tempfile::tempdir().unwrap();
+    let elsewhere = tempfile::tempdir().unwrap();
     let s = start(dir.path(), "3");
     wait_until_running(dir.path());
-    let out = run_bounded(Command::new(bin("enclose-agent")).args(["--robot", "2", "--run", &s.run, "--run-dir"]).arg(dir.path()), Duration::from_secs(20));
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("robot 2") && err.contains("already has a live agent"), "{err}");
+    for tmp in [None, Some(elsewhere.path())] {
+        let mut agent = Command::new(bin("enclose-agent"));
+        agent.args(["--robot", "2", "--run", &s.run, "--run-dir"]).arg(dir.path());
+        if let Some(t) = tmp {
+            agent.env("TMPDIR", t);
+        }
+        let out = run_bounded(&mut agent, Duration::from_secs(20));
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("robot 2") && err.contains("already has a live agent"), "TMPDIR {tmp:?}: {err}");
+    }
+    let prefix = format!("iox2_enclose_{}.", s.run);
+    let files = || -> Vec<String> {
+        std::fs::read_dir("/dev/shm").unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(&prefix)).collect()
+    };
+    assert!(files().iter().any(|n| n.ends_with("claim-robot-2.lock")), "the claim is among the run's files: {:?}", files());
     finish(s);
     assert_eq!(summary(dir.path())["fallbacks"]["world_stop_steps"], 0, "the running agent was not disturbed");
+    assert!(files().is_empty(), "the run's clean-up removes the claims with its files: {:?}", files());
 }
 
 #[test]

@@ -16,7 +16,7 @@ use std::time::Duration;
 /// every robot and waits in lockstep for their commands. The ground-truth topics are
 /// named by the secret in ENCLOSE_TRUTH_KEY, which the monitor must be given too.
 #[derive(Debug, Parser)]
-#[command(name = "enclose-world", version)]
+#[command(name = "enclose-world", version, allow_negative_numbers = true)]
 struct Args {
     /// Scenario TOML file (default: the paper's Section IV).
     #[arg(long)]

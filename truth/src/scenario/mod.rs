@@ -66,6 +66,30 @@ pub struct Scenario {
     pub robots: Vec<RobotSpec>,
 }
 
+/// Largest scenario (or hosts) file read (bytes): a generated ring of 256 robots is about
+/// 60 kB; `/dev/zero` or a log given by mistake is refused instead of read until memory
+/// runs out.
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
+
+/// The text of the regular file `path`, if it holds at most `limit` bytes of UTF-8; else
+/// what is wrong (a directory, not a regular file, too large, unreadable).
+pub fn read_text_file(path: &Path, limit: u64) -> Result<String, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if meta.is_dir() {
+        return Err("it is a directory".into());
+    }
+    if !meta.is_file() {
+        return Err("it is not a regular file".into());
+    }
+    let mut text = String::new();
+    std::fs::File::open(path).and_then(|f| f.take(limit + 1).read_to_string(&mut text)).map_err(|e| e.to_string())?;
+    if text.len() as u64 > limit {
+        return Err(format!("it is larger than {limit} bytes, more than such a file may be"));
+    }
+    Ok(text)
+}
+
 /// The moving target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -159,9 +183,9 @@ impl Scenario {
         Ok(scenario)
     }
 
-    /// Reads, parses and validates a scenario file.
+    /// Reads, parses and validates a scenario file (at most [`MAX_FILE_BYTES`]).
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        let text = read_text_file(path, MAX_FILE_BYTES).map_err(|message| ScenarioError::Io { path: path.display().to_string(), message })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
