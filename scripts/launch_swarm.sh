@@ -11,7 +11,8 @@
 # Run directories go under runs/ of the repository unless --out says otherwise.
 # `scripts/launch_swarm.sh --help` lists every flag; the README explains them.
 # Exit status: 0 when the run kept every constraint and no two discs touched, 1 when it
-# did not, 2 on bad input, 130 when interrupted, other non-zero on a failed process.
+# did not, 2 on bad input, 4 when an output could not be written (a full disk), 130
+# when interrupted, other non-zero on a failed process.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 if ! (cd "$repo" && cargo build --release --quiet --bins); then

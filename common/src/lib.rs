@@ -12,6 +12,7 @@ pub mod brief;
 pub mod cli;
 pub mod clock;
 pub mod drops;
+pub mod files;
 pub mod kinematics;
 pub mod logging;
 pub mod math;

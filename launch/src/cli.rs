@@ -9,7 +9,8 @@ use std::path::PathBuf;
 /// Without arguments: the paper's Section IV (5 robots, 200 s, dt = 1e-4 s), distributed.
 ///
 /// Exit status: 0 when the run kept every constraint and no two discs touched, 1 when it
-/// did not, 2 on bad input, 130 when interrupted, other non-zero on a failed process.
+/// did not, 2 on bad input, 4 when an output could not be written (a full disk), 130
+/// when interrupted, other non-zero on a failed process.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "enclose-launch", version, allow_negative_numbers = true)]
 pub struct Args {

@@ -34,6 +34,10 @@ pub const BAD_INPUT: i32 = 2;
 /// Exit status after Ctrl-C or SIGTERM.
 pub const INTERRUPTED: i32 = 130;
 
+/// Exit status of a run the machine failed (an output that cannot be written: a full
+/// disk), whatever its verdict.
+pub const MACHINE_FAULT: i32 = 4;
+
 /// What a run needs, decided before anything starts.
 #[derive(Debug)]
 pub struct Setup {
@@ -237,7 +241,7 @@ fn distributed(setup: &Setup) -> i32 {
     };
     match sup.run() {
         Ok(Ended::World(code)) => {
-            let monitor = sup.wind_down();
+            let monitor = sup.wind_down(code != 0);
             if stop.load(std::sync::atomic::Ordering::Relaxed) {
                 INTERRUPTED
             } else if code != 0 {
@@ -267,8 +271,11 @@ fn finish(setup: &Setup, status: i32) -> i32 {
     match enclose_monitor::show::summary_text(&setup.out) {
         Ok((text, pass)) => {
             print!("{text}");
+            let outputs_lost = !enclose_monitor::show::output_errors(&setup.out).is_empty();
             if status != 0 {
                 status
+            } else if outputs_lost {
+                MACHINE_FAULT
             } else if pass {
                 0
             } else {

@@ -475,12 +475,17 @@ impl<'a> Supervisor<'a> {
     /// After the world ended the run: the monitor writes its outputs (bounded), the
     /// agents leave on the world's end event; then whatever is left is stopped. The
     /// monitor's exit code (None if it did not finish in time).
-    pub fn wind_down(&mut self) -> Option<i32> {
+    pub fn wind_down(&mut self, world_failed: bool) -> Option<i32> {
         let monitor = if self.monitor.running() {
             // A Ctrl-C meanwhile reaches only the launcher: pass it on, so that the monitor
-            // stops rendering at once (its summary is already written).
+            // stops rendering at once (its summary is already written). A world that failed
+            // sends no end of the run: the monitor writes what it checked now, instead of
+            // waiting out its world timeout.
             let deadline = Instant::now() + MONITOR_FINISH;
-            let mut passed_on = false;
+            if world_failed {
+                self.monitor.signal(nix::sys::signal::Signal::SIGTERM);
+            }
+            let mut passed_on = world_failed;
             let s = loop {
                 if let Some(s) = self.monitor.wait_for(Duration::from_millis(50)) {
                     break Some(s);

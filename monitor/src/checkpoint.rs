@@ -25,9 +25,7 @@ fn path(dir: &Path) -> PathBuf {
 pub fn save(dir: &Path, run: &str, scenario_toml: &str, summary: &SummaryBuilder) -> std::io::Result<()> {
     let c = Checkpoint { run: run.to_string(), scenario_toml: scenario_toml.to_string(), summary: summary.clone() };
     let bytes = codec::encode("monitor checkpoint", &c).map_err(std::io::Error::other)?;
-    let tmp = dir.join(format!("{FILE}.tmp"));
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(tmp, path(dir))
+    enclose_common::files::write_atomically(&path(dir), bytes)
 }
 
 /// The saved state, if `dir` holds a checkpoint of this very run and scenario (of `n`

@@ -11,6 +11,7 @@ pub mod faults;
 pub mod hops;
 pub mod latency;
 pub mod margins_csv;
+pub mod outputs;
 pub mod plots;
 pub mod record;
 pub mod show;
@@ -81,6 +82,8 @@ pub struct Monitor {
     restore_every: u64,
     restore_points: VecDeque<RestorePoint>,
     live: Option<view::live::LiveView>,
+    /// The outputs that could not be written, which the monitor goes on without.
+    faults: outputs::OutputFaults,
 }
 
 /// The monitor as it was before the frame of a step at which the world wrote a
@@ -96,6 +99,10 @@ struct RestorePoint {
 /// Restore points kept: the world resumes from its latest snapshot, which the monitor
 /// passed at most a couple of snapshots ago.
 const RESTORE_POINTS: usize = 4;
+
+/// The outputs the monitor writes as it goes.
+const CSV: &str = "margins.csv";
+const RECORD: &str = "record.bin";
 
 /// Steps between two checkpoints of the summary state.
 const CHECKPOINT_EVERY: u64 = 10_000;
@@ -174,6 +181,7 @@ impl Monitor {
         let mut checker = Checker::new(scenario);
         let plot = if resumed.is_some() { replot(&record_path, &mut checker, plot, every.2) } else { plot };
         let live = rates.live.map(|port| view::live::LiveView::start(scenario, port, dir)).transpose()?;
+        outputs::reserve(dir);
         Ok(Self {
             dir: dir.to_path_buf(),
             checker,
@@ -192,6 +200,7 @@ impl Monitor {
             restore_every: 0,
             restore_points: VecDeque::new(),
             live,
+            faults: Default::default(),
         })
     }
 
@@ -200,11 +209,6 @@ impl Monitor {
     /// the plots roll back to that step and count the run as it stands.
     pub fn keep_restore_points(&mut self, steps: u64) {
         self.restore_every = steps;
-    }
-
-    fn io(&self, file: &str) -> impl Fn(std::io::Error) -> MonitorError {
-        let path = self.dir.join(file);
-        move |source| MonitorError::Io { path: path.clone(), source }
     }
 
     /// The first frame of a restarted world (a higher incarnation): it resumed from its
@@ -230,13 +234,26 @@ impl Monitor {
         let restart = WorldRestart { resumed_from_step: step, resumed_from_time: frame.header.time, discarded_steps: last + 1 - step, exact: point.is_some() };
         tracing::warn!(step, discarded = restart.discarded_steps, exact = restart.exact, "the world resumed from an earlier step");
         if let Some(p) = &point {
-            self.csv.truncate(p.csv_len).map_err(self.io("margins.csv"))?;
+            if self.faults.writes(CSV) {
+                if let Err(e) = self.csv.truncate(p.csv_len) {
+                    self.faults.failed(&self.dir, CSV, &e);
+                }
+            }
             self.plot.samples.truncate(p.plot_len);
         }
         self.summary.roll_back(point.map(|p| p.summary), restart, frame.header.incarnation);
         // The checkpoint on disk may be of a later step of the lost world.
-        checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary).map_err(self.io(checkpoint::FILE))?;
-        self.record.append(&Entry::Resumed { step }).map_err(self.io("record.bin"))
+        if self.faults.writes(checkpoint::FILE) {
+            if let Err(e) = checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary) {
+                self.faults.failed(&self.dir, checkpoint::FILE, &e);
+            }
+        }
+        if self.faults.writes(RECORD) {
+            if let Err(e) = self.record.append(&Entry::Resumed { step }) {
+                self.faults.failed(&self.dir, RECORD, &e);
+            }
+        }
+        Ok(())
     }
 
     /// Why a frame cannot be checked as the next one of this run, if it cannot.
@@ -273,7 +290,15 @@ impl Monitor {
             Some(_) => {}
         }
         if self.restore_every > 0 && k.is_multiple_of(self.restore_every) {
-            let csv_len = self.csv.len().map_err(self.io("margins.csv"))?;
+            // (Where the CSV stands, to roll back to; a CSV that cannot be written has none.)
+            let csv_len = match self.faults.writes(CSV).then(|| self.csv.len()) {
+                Some(Ok(n)) => n,
+                Some(Err(e)) => {
+                    self.faults.failed(&self.dir, CSV, &e);
+                    0
+                }
+                None => 0,
+            };
             let point = RestorePoint { step: k, summary: self.summary.clone(), csv_len, plot_len: self.plot.samples.len() };
             if self.restore_points.len() == RESTORE_POINTS {
                 self.restore_points.pop_front();
@@ -288,13 +313,17 @@ impl Monitor {
         if let Some(live) = self.live.as_mut() {
             live.watch_fallbacks(frame);
         }
-        if k.is_multiple_of(self.every.0) {
-            let path = self.dir.join("margins.csv");
-            self.csv.write(frame, &self.margins, self.leader).map_err(|source| MonitorError::Io { path, source })?;
+        if k.is_multiple_of(self.every.0) && self.faults.writes(CSV) {
+            if let Err(e) = self.csv.write(frame, &self.margins, self.leader) {
+                self.faults.failed(&self.dir, CSV, &e);
+            }
         }
         if k.is_multiple_of(self.every.1) {
-            let path = self.dir.join("record.bin");
-            self.record.append(&Entry::Frame(Box::new(frame.clone()))).map_err(|source| MonitorError::Io { path, source })?;
+            if self.faults.writes(RECORD) {
+                if let Err(e) = self.record.append(&Entry::Frame(Box::new(frame.clone()))) {
+                    self.faults.failed(&self.dir, RECORD, &e);
+                }
+            }
             if let Some(live) = &self.live {
                 live.serve(frame, &self.margins);
             }
@@ -302,9 +331,10 @@ impl Monitor {
         if k.is_multiple_of(self.every.2) {
             self.plot.push(frame, &self.margins);
         }
-        if k.is_multiple_of(CHECKPOINT_EVERY) {
-            checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary)
-                .map_err(|source| MonitorError::Io { path: self.dir.join(checkpoint::FILE), source })?;
+        if k.is_multiple_of(CHECKPOINT_EVERY) && self.faults.writes(checkpoint::FILE) {
+            if let Err(e) = checkpoint::save(&self.dir, &self.run, &self.scenario_toml, &self.summary) {
+                self.faults.failed(&self.dir, checkpoint::FILE, &e);
+            }
         }
         Ok(None)
     }
@@ -331,18 +361,32 @@ impl Monitor {
         &self.margins
     }
 
-    /// Ends the run: writes the report into the record, `summary.json` and the plots.
+    /// Ends the run: writes the report into the record, `summary.json` and the plots. An
+    /// output that cannot be written does not keep the summary from being written (with
+    /// the reserve given back first); the first such error is returned after it.
     pub fn finish(mut self, report: &RunReport) -> Result<Summary, MonitorError> {
-        let csv_path = self.dir.join("margins.csv");
-        self.csv.flush().map_err(|source| MonitorError::Io { path: csv_path, source })?;
-        let record_path = self.dir.join("record.bin");
-        self.record.append(&Entry::End(report.clone())).map_err(|source| MonitorError::Io { path: record_path, source })?;
+        if self.faults.writes(CSV) {
+            if let Err(e) = self.csv.flush() {
+                self.faults.failed(&self.dir, CSV, &e);
+            }
+        }
+        if self.faults.writes(RECORD) {
+            if let Err(e) = self.record.append(&Entry::End(report.clone())) {
+                self.faults.failed(&self.dir, RECORD, &e);
+            }
+        }
         let s = &self.scenario;
         let mut summary = self.summary.build(s, report);
         summary.chaos_events = read_chaos_events(&self.dir.join("chaos.jsonl"));
+        summary.output_errors = self.faults.errors.clone();
+        outputs::release(&self.dir);
         let path = self.dir.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
-        std::fs::write(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
+        enclose_common::files::write_atomically(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })?;
+        if !summary.output_errors.is_empty() {
+            // The plots would fill what the summary needed: they are left out.
+            return Ok(summary);
+        }
         let plots = self.dir.join("plots");
         self.plot.latency = report.timing.as_ref().and_then(plots::LatencyPlot::of);
         match render_bounded(plots.clone(), std::mem::take(&mut self.plot), RENDER_LIMIT, enclose_bus::termination_requested) {

@@ -5,6 +5,7 @@ use clap::Parser;
 use enclose_bus as ipc;
 use enclose_monitor::transport::{self, MonitorEnding, MonitorTimeouts};
 use enclose_monitor::OutputRates;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -59,8 +60,11 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-monitor: error: {e:#}");
-            ExitCode::FAILURE
+            let _ = writeln!(std::io::stderr(), "enclose-monitor: error: {e:#}");
+            // A file that cannot be written (a full disk) is the machine's fault.
+            let io =
+                e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some() || matches!(c.downcast_ref(), Some(enclose_monitor::MonitorError::Io { .. })));
+            ExitCode::from(if io { 4 } else { 1 })
         }
     }
 }
@@ -97,12 +101,16 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     };
     match transport::run(&node, run, &key, run_dir, rates, timeouts)? {
         None => Ok(ExitCode::SUCCESS),
+        Some(MonitorEnding::Complete(s)) if !s.output_errors.is_empty() => {
+            let _ = writeln!(std::io::stderr(), "enclose-monitor: summary written, but not every output: {}", s.output_errors.join("; "));
+            Ok(ExitCode::from(4))
+        }
         Some(MonitorEnding::Complete(s)) => {
             tracing::info!(verdict = %s.verdict, "summary written");
             Ok(ExitCode::SUCCESS)
         }
         Some(MonitorEnding::Incomplete(_, why)) => {
-            eprintln!("enclose-monitor: run record incomplete: {why}");
+            let _ = writeln!(std::io::stderr(), "enclose-monitor: run record incomplete: {why}");
             Ok(ExitCode::from(3))
         }
     }

@@ -100,6 +100,14 @@ fn contact_lines(s: &mut String, v: &Value) {
     }
 }
 
+/// The outputs the run directory `dir`'s summary says could not be written (none when
+/// there is no summary to read).
+pub fn output_errors(dir: &Path) -> Vec<String> {
+    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else { return Vec::new() };
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+    v["output_errors"].as_array().map(|a| a.iter().filter_map(|x| x.as_str().map(String::from)).collect()).unwrap_or_default()
+}
+
 /// Renders `summary.json` of `dir` as text; returns it with whether the verdict is "pass".
 pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
     let path = dir.join("summary.json");
@@ -254,6 +262,9 @@ pub fn summary_text(dir: &Path) -> anyhow::Result<(String, bool)> {
         let _ = writeln!(s, "chaos: {kills} kill(s), {restarts} restart(s) (chaos_events in summary.json)");
     }
     let pass = v["verdict"].as_str() == Some("pass");
+    for e in v["output_errors"].as_array().into_iter().flatten() {
+        let _ = writeln!(s, "OUTPUT NOT WRITTEN: {} (every frame was still checked; the figures above cover the whole run)", e.as_str().unwrap_or("?"));
+    }
     let _ = writeln!(s, "verdict: {}", v["verdict"].as_str().unwrap_or("?").to_uppercase());
     Ok((s, pass))
 }

@@ -200,6 +200,10 @@ pub struct Summary {
     pub faults: Vec<FaultRecord>,
     /// Kills and restarts by the launcher (`chaos.jsonl` of the run directory).
     pub chaos_events: Vec<serde_json::Value>,
+    /// Outputs of the run directory that could not be written (a full disk): each path and
+    /// its error. The checks went on without them: the figures here cover every frame.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub output_errors: Vec<String>,
     pub dropped_messages: BTreeMap<String, u64>,
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
@@ -562,6 +566,7 @@ impl SummaryBuilder {
             between_steps: self.between,
             faults: self.faults.records().to_vec(),
             chaos_events: Vec::new(),
+            output_errors: Vec::new(),
             dropped_messages: report.dropped.iter().cloned().collect(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),

@@ -8,6 +8,7 @@ use enclose_common::drops::DropCounts;
 use enclose_truth::world_to_monitor::Outage;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::time::Instant;
 
 /// Bookkeeping of fallbacks and dropped messages.
@@ -75,8 +76,14 @@ pub(crate) fn close_out(
     if let Some(path) = options.status_file.as_deref() {
         write_status(path, world, true);
     }
-    if let Some(path) = clock.write()? {
-        tracing::info!(path = %path.display(), "timing of every step written");
+    // The timing is a report of the run, not the run: a full disk loses it, and says so.
+    match clock.write() {
+        Ok(Some(path)) => tracing::info!(path = %path.display(), "timing of every step written"),
+        Ok(None) => {}
+        Err(e) => {
+            tracing::error!("the timing of every step is lost: {e:#}");
+            let _ = writeln!(std::io::stderr(), "enclose-world: the timing of every step is lost: {e:#}");
+        }
     }
     Ok(())
 }
@@ -84,11 +91,8 @@ pub(crate) fn close_out(
 /// Writes "<step> <time> running|finished" to `path` atomically (temporary file, then
 /// rename).
 pub(crate) fn write_status(path: &std::path::Path, world: &World, finished: bool) {
-    let tmp = path.with_extension("tmp");
     let state = if finished { "finished" } else { "running" };
-    if std::fs::write(&tmp, format!("{} {} {state}\n", world.step(), world.time())).is_ok() {
-        let _ = std::fs::rename(&tmp, path);
-    }
+    let _ = enclose_common::files::write_atomically(path, format!("{} {} {state}\n", world.step(), world.time()));
 }
 
 /// How progress is shown: in place on a terminal, else a whole line now and then (a log

@@ -13,6 +13,7 @@ use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_truth::link::LinkSpec;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use serde::{Deserialize, Serialize};
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -289,6 +290,7 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
     last_valid.resize(n, None);
     let scenario_toml = options.snapshot.as_ref().map(|_| world.scenario().to_toml()).unwrap_or_default();
     let first_step = world.step();
+    let mut snapshot_failed = false;
     let mut readings = Vec::with_capacity(n);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut extra = Vec::new();
@@ -325,7 +327,20 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
                     wall_seconds: wall_before + started.elapsed().as_secs_f64(),
                     unmonitored_frames: unmonitored_before + link.unmonitored_frames(),
                 };
-                save_snapshot(plan, &scenario_toml, world, state)?;
+                match save_snapshot(plan, &scenario_toml, world, state) {
+                    // Without a first snapshot a lost world could not resume: the run does
+                    // not start.
+                    Err(e) if step == first_step => return Err(e),
+                    // Later, a full disk costs the restarts from here on, not the run.
+                    Err(e) => {
+                        if !snapshot_failed {
+                            tracing::error!("{e:#}: the run goes on; a world restarted now resumes from an older snapshot");
+                            let _ = writeln!(std::io::stderr(), "enclose-world: {e:#}: the run goes on; a world restarted now resumes from an older snapshot");
+                        }
+                        snapshot_failed = true;
+                    }
+                    Ok(()) => {}
+                }
             }
         }
         if step.is_multiple_of(1024) && enclose_bus::termination_requested() {

@@ -160,13 +160,26 @@ fn main() -> ExitCode {
         Err(e) => {
             tracing::error!("{e:#}");
             eprintln!("enclose-world: error: {e:#}");
-            // A snapshot that cannot be resumed is bad input, like a bad scenario.
-            if e.downcast_ref::<SnapshotError>().is_some() || e.downcast_ref::<app::TooManyForIpc>().is_some() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::FAILURE
-            }
+            ExitCode::from(exit_status(&e))
         }
+    }
+}
+
+/// The exit status of a failed run: 4 for the machine's faults (a snapshot or an output
+/// that cannot be written: a full disk), 2 for bad input (a snapshot that cannot be
+/// resumed, a scenario too large for IPC), 1 otherwise.
+fn exit_status(e: &anyhow::Error) -> u8 {
+    match e.downcast_ref::<SnapshotError>() {
+        Some(SnapshotError::Io { .. }) => return 4,
+        Some(_) => return 2,
+        None => {}
+    }
+    if e.downcast_ref::<app::TooManyForIpc>().is_some() {
+        2
+    } else if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some()) {
+        4
+    } else {
+        1
     }
 }
 

@@ -64,9 +64,7 @@ impl Snapshot {
     pub fn save(&self, dir: &Path) -> Result<(), SnapshotError> {
         let file = path(dir);
         let bytes = codec::encode("world snapshot", self).map_err(|source| SnapshotError::Codec { path: file.clone(), source })?;
-        let tmp = dir.join(format!("{FILE}.tmp"));
-        std::fs::write(&tmp, bytes).map_err(|source| SnapshotError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, &file).map_err(|source| SnapshotError::Io { path: file, source })
+        enclose_common::files::write_atomically(&file, bytes).map_err(|source| SnapshotError::Io { path: file.clone(), source })
     }
 
     /// Reads the snapshot of run `run` from `dir`.
