@@ -283,7 +283,22 @@ fn finish(setup: &Setup, status: i32) -> i32 {
             }
         }
         Err(e) => {
-            eprintln!("no summary.json was written (status {status}): {e}; see {}/logs/", setup.out.display());
+            // No monitor summary (stopped before the first frame, or the monitor lost): one
+            // that says no step was checked, so that every run directory has a summary.
+            let why = if status == INTERRUPTED {
+                "interrupted before the monitor checked a frame".to_string()
+            } else {
+                format!("the monitor wrote no summary (status {status})")
+            };
+            match enclose_monitor::write_unchecked_summary(&setup.out, &setup.scenario, &why) {
+                Ok(()) => {
+                    eprintln!("the monitor wrote no summary.json ({e}); written one that says no step was checked; see {}/logs/", setup.out.display());
+                    if let Ok((text, _)) = enclose_monitor::show::summary_text(&setup.out) {
+                        print!("{text}");
+                    }
+                }
+                Err(w) => eprintln!("no summary.json was written (status {status}): {e}; and none could be: {w}; see {}/logs/", setup.out.display()),
+            }
             if status == 0 {
                 1
             } else {

@@ -521,7 +521,13 @@ impl<'a> Supervisor<'a> {
         use nix::sys::signal::Signal;
         self.world.child.signal(Signal::SIGTERM);
         self.world.child.wait_for(Duration::from_secs(3));
-        self.monitor.wait_for(Duration::from_secs(3));
+        // The world's report reaches a monitor that is following the run within moments;
+        // one still waiting for the run to start (or for a report that will not come) is
+        // told to write what it has.
+        if self.monitor.wait_for(Duration::from_millis(500)).is_none() {
+            self.monitor.signal(Signal::SIGTERM);
+            self.monitor.wait_for(Duration::from_secs(3));
+        }
         self.stop_all(Duration::from_secs(1));
     }
 

@@ -401,6 +401,23 @@ impl Monitor {
     }
 }
 
+/// Writes `summary.json` into `dir` for a run of `scenario` whose monitor checked no
+/// frame (stopped before the world's first step, or lost before it could write one),
+/// unless one is there: verdict "incomplete", no step checked, `why` in its mode. A run
+/// directory always has a summary that says what was checked.
+pub fn write_unchecked_summary(dir: &Path, scenario: &Scenario, why: &str) -> Result<(), MonitorError> {
+    let path = dir.join("summary.json");
+    if path.exists() {
+        return Ok(());
+    }
+    let report = RunReport { mode: format!("distributed (incomplete: {why})"), wall_seconds: f64::NAN, ..RunReport::default() };
+    let mut summary = summary::SummaryBuilder::default().build(scenario, &report);
+    summary.chaos_events = read_chaos_events(&dir.join("chaos.jsonl"));
+    outputs::release(dir);
+    let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
+    enclose_common::files::write_atomically(&path, text + "\n").map_err(|source| MonitorError::Io { path, source })
+}
+
 /// How long the end-of-run plots may take before the run ends without them.
 pub const RENDER_LIMIT: std::time::Duration = std::time::Duration::from_secs(60);
 

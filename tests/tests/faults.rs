@@ -150,6 +150,27 @@ fn launcher_sigterm_stops_everything_within_five_seconds() {
     enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
 }
 
+/// Ctrl-C as soon as the monitor is up, before (or as) the world starts stepping: the run
+/// directory still gets a summary, incomplete, saying how much was checked.
+#[test]
+fn an_interrupt_at_the_start_still_leaves_a_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = unique_run("early");
+    let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "200", "--out"]).arg(dir.path()));
+    let log = dir.path().join("logs/monitor.jsonl");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !log.exists() {
+        assert!(Instant::now() < deadline, "the monitor did not start within 120 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(Command::new("kill").args(["-INT", &l.pid().to_string()]).status().unwrap().success());
+    let status = l.wait_for(Duration::from_secs(30)).expect("launcher exits");
+    assert_eq!(status.code(), Some(130));
+    assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
+    let s = summary(dir.path());
+    assert_eq!(s["verdict"], "incomplete", "{s:#}");
+}
+
 #[test]
 fn a_run_right_after_sigkill_of_everything_needs_no_cleanup() {
     let dir = tempfile::tempdir().unwrap();
