@@ -48,7 +48,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-agent (robot {}): error: {e:#}", args.robot);
+            eprintln!("enclose-agent (robot {}): error: {}", args.robot, enclose_common::cli::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

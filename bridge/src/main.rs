@@ -71,7 +71,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-bridge: error: {e:#}");
+            eprintln!("enclose-bridge: error: {}", enclose_common::cli::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

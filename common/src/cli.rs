@@ -22,9 +22,46 @@ pub fn speed(s: &str) -> Result<f64, String> {
     }
 }
 
+/// An error and its causes in one line, each cause once: a cause whose text its error's
+/// message already holds (`{path}: {source}` messages) is not repeated, as `{:#}` would.
+pub fn describe(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        cause = c.source();
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[derive(Debug)]
+    struct Wrapped(String, std::io::Error);
+    impl std::fmt::Display for Wrapped {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "{}: {}", self.0, self.1)
+        }
+    }
+    impl std::error::Error for Wrapped {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.1)
+        }
+    }
+
+    #[test]
+    fn each_cause_is_said_once() {
+        let e = Wrapped("/run/record.bin".into(), std::io::Error::other("No space left on device"));
+        assert_eq!(describe(&e), "/run/record.bin: No space left on device");
+        let plain = std::io::Error::other("disk on fire");
+        assert_eq!(describe(&plain), "disk on fire");
+    }
 
     #[test]
     fn seconds_accepts_durations_and_names_what_is_wrong_otherwise() {

@@ -219,7 +219,7 @@ fn export_mcap(setup: &Setup, status: i32) -> i32 {
 fn in_process(setup: &Setup) -> i32 {
     run_in_process(setup).unwrap_or_else(|e| {
         tracing::error!("{e:#}");
-        eprintln!("enclose-launch: error: {e:#}");
+        eprintln!("enclose-launch: error: {}", enclose_common::cli::describe(e.as_ref()));
         1
     })
 }

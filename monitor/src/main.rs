@@ -60,7 +60,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             tracing::error!("{e:#}");
-            let _ = writeln!(std::io::stderr(), "enclose-monitor: error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "enclose-monitor: error: {}", enclose_common::cli::describe(e.as_ref()));
             // A file that cannot be written (a full disk) is the machine's fault.
             let io =
                 e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some() || matches!(c.downcast_ref(), Some(enclose_monitor::MonitorError::Io { .. })));

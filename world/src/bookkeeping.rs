@@ -82,7 +82,7 @@ pub(crate) fn close_out(
         Ok(None) => {}
         Err(e) => {
             tracing::error!("the timing of every step is lost: {e:#}");
-            let _ = writeln!(std::io::stderr(), "enclose-world: the timing of every step is lost: {e:#}");
+            let _ = writeln!(std::io::stderr(), "enclose-world: the timing of every step is lost: {}", enclose_common::cli::describe(e.as_ref()));
         }
     }
     Ok(())

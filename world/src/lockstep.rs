@@ -335,7 +335,11 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
                     Err(e) => {
                         if !snapshot_failed {
                             tracing::error!("{e:#}: the run goes on; a world restarted now resumes from an older snapshot");
-                            let _ = writeln!(std::io::stderr(), "enclose-world: {e:#}: the run goes on; a world restarted now resumes from an older snapshot");
+                            let _ = writeln!(
+                                std::io::stderr(),
+                                "enclose-world: {}: the run goes on; a world restarted now resumes from an older snapshot",
+                                enclose_common::cli::describe(e.as_ref())
+                            );
                         }
                         snapshot_failed = true;
                     }

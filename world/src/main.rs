@@ -159,7 +159,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-world: error: {e:#}");
+            eprintln!("enclose-world: error: {}", enclose_common::cli::describe(e.as_ref()));
             ExitCode::from(exit_status(&e))
         }
     }
