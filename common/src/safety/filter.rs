@@ -281,7 +281,7 @@ impl Allowance {
         Allowance {
             turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15,
             misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15,
-            stray: if stray > 0.0 { self.stray.max(1.25 * stray) } else { 0.0 },
+            stray: self.stray.max(1.25 * stray),
         }
     }
 }
