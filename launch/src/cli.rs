@@ -122,13 +122,8 @@ fn whole_number(s: &str) -> Result<usize, String> {
 
 fn existing(kind: &str, s: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(s);
-    match std::fs::metadata(&p) {
-        Ok(m) if m.is_file() => Ok(p),
-        Ok(m) if m.is_dir() => Err(format!("{kind} file '{s}' is a directory")),
-        Ok(_) => Err(format!("{kind} file '{s}' is not a regular file")),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(format!("{kind} file '{s}' does not exist")),
-        Err(e) => Err(format!("{kind} file '{s}': {e}")),
-    }
+    enclose_truth::scenario::regular_file(&p).map_err(|why| format!("{kind} file '{s}': {why}"))?;
+    Ok(p)
 }
 
 fn existing_file(s: &str) -> Result<PathBuf, String> {
@@ -192,7 +187,7 @@ mod tests {
         let e = Args::try_parse_from(["enclose-launch", "--duration", "-1"]).unwrap_err().to_string();
         assert!(e.contains("--duration") && e.contains("not negative"), "{e}");
         let e = Args::try_parse_from(["enclose-launch", "--scenario", "/"]).unwrap_err().to_string();
-        assert!(e.contains("is a directory"), "{e}");
+        assert!(e.contains("'/': it is a directory"), "{e}");
         let e = Args::try_parse_from(["enclose-launch", "--restart", "on-failure,backoff=1e300"]).unwrap_err().to_string();
         assert!(e.contains("backoff"), "{e}");
     }

@@ -164,7 +164,7 @@ fn launcher_refuses_bad_arguments_before_starting_anything() {
     let cases: &[(&[&str], &str)] = &[
         (&["--no-such-flag"], "unexpected argument '--no-such-flag'"),
         (&["-n", "two"], "-n must be a whole number, got 'two'"),
-        (&["--scenario", "/nonexistent/s.toml"], "scenario file '/nonexistent/s.toml' does not exist"),
+        (&["--scenario", "/nonexistent/s.toml"], "scenario file '/nonexistent/s.toml': it does not exist"),
         (&["--chaos", "down=1s"], "--chaos needs kill-every=S"),
         (&["--chaos", "kill-every=soon"], "kill-every needs a number of seconds, got 'soon'"),
         (&["--chaos", "kill-every=1s,foo=1"], "unknown --chaos item 'foo=1'"),
@@ -175,8 +175,8 @@ fn launcher_refuses_bad_arguments_before_starting_anything() {
         (&["--in-process", "--chaos", "kill-every=1s"], "--chaos and --restart need the distributed mode"),
         (&["--restart", "on-failure,backoff=1e300"], "backoff needs a number of seconds, got '1e300'"),
         (&["--cpus", "0-18446744073709551615"], "CPU 18446744073709551615 is beyond the 1024 CPUs"),
-        (&["--scenario", "/"], "scenario file '/' is a directory"),
-        (&["--scenario", "/dev/zero"], "scenario file '/dev/zero' is not a regular file"),
+        (&["--scenario", "/"], "scenario file '/': it is a directory"),
+        (&["--scenario", "/dev/zero"], "scenario file '/dev/zero': it is not a regular file"),
         (&["--speed-bound", "-5"], "'-5' is not a speed"),
     ];
     for (args, message) in cases {

@@ -71,17 +71,22 @@ pub struct Scenario {
 /// runs out.
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
+/// Whether `path` is a regular file, or what it is instead (missing, a directory, a device).
+pub fn regular_file(path: &Path) -> Result<(), String> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) if m.is_dir() => Err("it is a directory".into()),
+        Ok(_) => Err("it is not a regular file".into()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err("it does not exist".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 /// The text of the regular file `path`, if it holds at most `limit` bytes of UTF-8; else
 /// what is wrong (a directory, not a regular file, too large, unreadable).
 pub fn read_text_file(path: &Path, limit: u64) -> Result<String, String> {
     use std::io::Read;
-    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
-    if meta.is_dir() {
-        return Err("it is a directory".into());
-    }
-    if !meta.is_file() {
-        return Err("it is not a regular file".into());
-    }
+    regular_file(path)?;
     let mut text = String::new();
     std::fs::File::open(path).and_then(|f| f.take(limit + 1).read_to_string(&mut text)).map_err(|e| e.to_string())?;
     if text.len() as u64 > limit {
