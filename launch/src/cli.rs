@@ -88,6 +88,21 @@ pub struct Args {
     /// that it gets the run from its first frame (in-process too).
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = enclose_common::cli::seconds, requires = "live")]
     pub live_wait: f64,
+    /// Simulated seconds between the frames record.bin keeps, which are what --mcap
+    /// records and --live serves (default 0.05; the step or less: every step). The
+    /// monitor checks every step whatever this is.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.05, value_parser = enclose_common::cli::seconds)]
+    pub record_interval: f64,
+    /// Lockstep (in-process too): run at most X simulated seconds per wall second (1:
+    /// real time), so that a viewer of --live can watch; the run is the same, only
+    /// slower. (--clock realtime,speed=X is the wall-clock run itself.)
+    #[arg(long, value_name = "X", value_parser = enclose_common::cli::pace)]
+    pub pace: Option<f64>,
+    /// What the clock of --mcap's recording and of --live reads: simulated (simulated
+    /// time from 1970-01-01 00:00:00, the default) or wall (simulated time from the
+    /// instant the run's world started, as summary.json's started_unix_ns records it).
+    #[arg(long, value_enum, default_value_t = enclose_monitor::view::scene::TimelineChoice::Simulated)]
+    pub timeline: enclose_monitor::view::scene::TimelineChoice,
     /// Agents on other computers: a TOML file naming, for each other host, its robots,
     /// the command prefix that starts a program there (ssh HOST, ip netns exec NS) and
     /// its Zenoh configuration. The launcher starts an enclose-bridge on each host and

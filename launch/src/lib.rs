@@ -87,6 +87,9 @@ impl Setup {
         if args.clock != Clock::Lockstep && args.in_process {
             return Err(bad(format!("--clock {} needs the distributed mode (agents on their own timers): drop --in-process", args.clock)));
         }
+        if args.clock != Clock::Lockstep && args.pace.is_some() {
+            return Err(bad(format!("--pace holds a lockstep run to a pace; --clock {} keeps its own (its speed)", args.clock)));
+        }
         if args.clock != Clock::Lockstep && args.chaos.is_some() {
             return Err(bad(format!(
                 "--clock {} cannot be combined with --chaos: its kills are held at exact steps, and a real-time world is never held",
@@ -152,8 +155,10 @@ fn pin(cpus: &CpuChoice) -> anyhow::Result<()> {
 fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
     enclose_bus::install_signal_handling();
     let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-    let rates = OutputRates { live: s.args.live, live_wait: s.args.live_wait, ..OutputRates::default() };
-    let monitor = Monitor::create(&s.out, &s.scenario, rates, &format!("{}#{epoch}", s.run))?;
+    let rates =
+        OutputRates { record: s.args.record_interval, live: s.args.live, live_wait: s.args.live_wait, timeline: s.args.timeline, ..OutputRates::default() };
+    let mut monitor = Monitor::create(&s.out, &s.scenario, rates, &format!("{}#{epoch}", s.run))?;
+    monitor.started_at(epoch);
     monitor.wait_for_viewer();
     let mut link = inprocess::InProcessLink::new(&s.scenario, monitor)?;
     let options = RunOptions {
@@ -166,6 +171,7 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
         timing: (!s.args.no_timing).then(|| (s.out.clone(), Detail::Steps)),
         clock: Clock::Lockstep,
         link: s.args.link,
+        pace: s.args.pace,
     };
     let report = lockstep::run(&mut World::new(s.scenario.clone()), &mut link, &options)?;
     tracing::info!(wall_seconds = report.wall_seconds, fingerprint = %report.fingerprint, "run finished");
@@ -201,7 +207,7 @@ pub fn launch(args: Args) -> i32 {
 /// `--mcap`: writes run.mcap from what the monitor recorded (also after a failed or
 /// interrupted run: what was recorded is worth a look). A failed export fails the launch.
 fn export_mcap(setup: &Setup, status: i32) -> i32 {
-    match enclose_monitor::view::export::export(&setup.out) {
+    match enclose_monitor::view::export::export(&setup.out, setup.args.timeline) {
         Ok(e) => {
             let total: u64 = e.messages.values().sum();
             eprintln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);

@@ -10,6 +10,7 @@ use crate::Setup;
 use enclose_bus::names::TRUTH_KEY_VAR;
 use enclose_bus::IPC_DOMAIN_VAR;
 use enclose_common::clock::Clock;
+use enclose_monitor::view::scene::TimelineChoice;
 use enclose_world::gate::{line_channel, settle, Gate, GateAction, Peer, ToLauncher, ToWorld};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -263,10 +264,14 @@ impl<'a> Supervisor<'a> {
             Proc::Monitor => {
                 let mut cmd = Command::new(bin("enclose-monitor"));
                 cmd.args(["--run", &s.run, "--run-dir"]).arg(&s.out).env(TRUTH_KEY_VAR, s.key.expose());
+                cmd.args(["--record-interval", &s.args.record_interval.to_string()]);
                 if let Some(port) = s.args.live {
                     cmd.args(["--live", &port.to_string()]);
                     if s.args.live_wait > 0.0 {
                         cmd.args(["--live-wait", &s.args.live_wait.to_string()]);
+                    }
+                    if s.args.timeline == TimelineChoice::Wall {
+                        cmd.args(["--timeline", "wall"]);
                     }
                 }
                 if let Some(t) = s.args.peers_world_timeout() {
@@ -333,6 +338,9 @@ impl<'a> Supervisor<'a> {
                 }
                 if let Some(spec) = s.args.link {
                     cmd.args(["--link", &spec.to_string()]);
+                }
+                if let Some(x) = s.args.pace {
+                    cmd.args(["--pace", &x.to_string()]);
                 }
                 if let Some(t) = s.args.command_timeout {
                     cmd.args(["--command-timeout", &t.to_string()]);

@@ -50,11 +50,13 @@ pub struct OutputRates {
     /// it joins the run, so that the viewer gets the run from its first frame (0: no
     /// wait).
     pub live_wait: f64,
+    /// What the live view's clock reads (`--timeline`).
+    pub timeline: view::scene::TimelineChoice,
 }
 
 impl Default for OutputRates {
     fn default() -> Self {
-        Self { csv: 0.1, record: 0.05, plot: 0.05, live: None, live_wait: 0.0 }
+        Self { csv: 0.1, record: 0.05, plot: 0.05, live: None, live_wait: 0.0, timeline: view::scene::TimelineChoice::Simulated }
     }
 }
 
@@ -94,6 +96,10 @@ pub struct Monitor {
     live_wait: f64,
     /// The outputs that could not be written, which the monitor goes on without.
     faults: outputs::OutputFaults,
+    /// When the run's world started (ns since the Unix epoch), once told.
+    started_unix_ns: Option<u64>,
+    /// What the live view's clock reads.
+    timeline: view::scene::TimelineChoice,
 }
 
 /// The monitor as it was before the frame of a step at which the world wrote a
@@ -214,7 +220,20 @@ impl Monitor {
             live,
             live_wait,
             faults: Default::default(),
+            started_unix_ns: None,
+            timeline: rates.timeline,
         })
+    }
+
+    /// Tells the monitor when the run's world started (ns since the Unix epoch: the
+    /// world's epoch, which a restarted world keeps): `summary.json` records it, and a
+    /// live view on `--timeline wall` stamps its messages from it. Call it before the
+    /// first frame.
+    pub fn started_at(&mut self, unix_ns: u64) {
+        self.started_unix_ns = Some(unix_ns);
+        if let (Some(live), view::scene::TimelineChoice::Wall) = (self.live.as_mut(), self.timeline) {
+            live.set_timeline(view::scene::Timeline::starting_at(unix_ns));
+        }
     }
 
     /// With a live view and a `live_wait` of its rates > 0 s (a fresh run, not one it
@@ -331,7 +350,24 @@ impl Monitor {
             self.restore_points.push_back(point);
         }
         self.checker.check(frame, &mut self.margins);
+        let gaps = self.summary.gaps().len();
         self.summary.add(frame, &self.margins, self.leader);
+        if let Some(gap) = self.summary.gaps().get(gaps) {
+            // No monitor ran over these steps (this one took over from one that went down):
+            // a live viewer sees a hole in its plots and is told why.
+            let dt = self.scenario.step;
+            let message = format!(
+                "no monitor checked or served steps {} to {} (t = {:.3} to {:.3} s): the monitor was down",
+                gap.first_step,
+                gap.last_step,
+                gap.first_step as f64 * dt,
+                gap.last_step as f64 * dt
+            );
+            tracing::warn!("{message}");
+            if let Some(live) = &self.live {
+                live.event(frame.header.time, foxglove::messages::log::Level::Warning, message);
+            }
+        }
         self.between.check(frame, &self.margins, &mut self.interval);
         self.summary.add_between(&self.interval);
         self.keep_step_contacts(frame);
@@ -403,6 +439,7 @@ impl Monitor {
         let s = &self.scenario;
         let mut summary = self.summary.build(s, report).with_chaos_events(read_chaos_events(&self.dir.join("chaos.jsonl")));
         summary.output_errors = self.faults.errors.clone();
+        summary.started_unix_ns = self.started_unix_ns;
         if let Some(live) = &self.live {
             // What the recording's events have at the end, for the viewers still connected.
             use foxglove::messages::log::Level;
@@ -422,6 +459,7 @@ impl Monitor {
                     self.dir.display()
                 ),
             );
+            live.summary(end, &summary);
         }
         outputs::release(&self.dir);
         let path = self.dir.join("summary.json");

@@ -4,6 +4,7 @@ use anyhow::Context;
 use clap::Parser;
 use enclose_bus as ipc;
 use enclose_monitor::transport::{self, MonitorEnding, MonitorTimeouts};
+use enclose_monitor::view::scene::TimelineChoice;
 use enclose_monitor::OutputRates;
 use std::io::Write;
 use std::path::PathBuf;
@@ -57,6 +58,11 @@ struct Args {
     /// within its --connect-timeout).
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = enclose_common::cli::seconds, requires = "live")]
     live_wait: f64,
+    /// What the clock of --export-mcap's recording and of --live reads: simulated
+    /// (simulated time from 1970-01-01 00:00:00) or wall (simulated time from the instant
+    /// the run's world started).
+    #[arg(long, value_enum, default_value_t = TimelineChoice::Simulated)]
+    timeline: TimelineChoice,
 }
 
 fn main() -> ExitCode {
@@ -80,7 +86,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.export_mcap {
-        let e = enclose_monitor::view::export::export(dir)?;
+        let e = enclose_monitor::view::export::export(dir, args.timeline)?;
         let total: u64 = e.messages.values().sum();
         println!("{}: {total} messages on {} channels, {} bytes", e.path.display(), e.messages.len(), e.bytes);
         return Ok(ExitCode::SUCCESS);
@@ -98,8 +104,14 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     ipc::install_signal_handling();
     let key = ipc::TruthKey::from_env()?;
     let node = ipc::node(run, "monitor").context("creating the iceoryx2 node")?;
-    let rates =
-        OutputRates { csv: args.csv_interval, record: args.record_interval, plot: OutputRates::default().plot, live: args.live, live_wait: args.live_wait };
+    let rates = OutputRates {
+        csv: args.csv_interval,
+        record: args.record_interval,
+        live: args.live,
+        live_wait: args.live_wait,
+        timeline: args.timeline,
+        ..OutputRates::default()
+    };
     let timeouts = MonitorTimeouts {
         connect: Duration::from_secs_f64(args.connect_timeout),
         world_silence: Duration::from_secs_f64(args.world_timeout),

@@ -181,6 +181,10 @@ pub struct Summary {
     pub steps: u64,
     pub simulated_seconds: f64,
     pub wall_seconds: f64,
+    /// When the run's world started, ns since the Unix epoch (the origin of `--timeline
+    /// wall`); absent when the monitor was not told (a monitor of a test harness).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_unix_ns: Option<u64>,
     pub frames_seen: u64,
     /// Steps no monitor checked (a monitor was down); the counts below exclude them.
     pub unchecked_gaps: Vec<Gap>,
@@ -576,6 +580,7 @@ impl SummaryBuilder {
             steps: report.steps,
             simulated_seconds: report.steps as f64 * dt,
             wall_seconds: report.wall_seconds,
+            started_unix_ns: None,
             frames_seen: self.frames,
             unchecked_gaps: self.gaps,
             world_restarts: with_reported_restarts(self.world_restarts, report, dt),

@@ -64,6 +64,7 @@ pub fn run(
         .with_context(|| format!("opening service {}", names.frames()))?;
     // A viewer waited for before the monitor subscribes: the world starts only then.
     let mut monitor = Monitor::create(run_dir, &scenario, rates, &format!("{run}#{}", announcement.epoch))?;
+    monitor.started_at(announcement.epoch);
     monitor.wait_for_viewer();
     let frames = frames_service.subscriber_builder().create()?;
     let ready = bus::event_listener(node, &names.frames_ready(), Reach::Open)?;

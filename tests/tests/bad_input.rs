@@ -178,6 +178,9 @@ fn launcher_refuses_bad_arguments_before_starting_anything() {
         (&["--scenario", "/"], "scenario file '/': it is a directory"),
         (&["--scenario", "/dev/zero"], "scenario file '/dev/zero': it is not a regular file"),
         (&["--speed-bound", "-5"], "'-5' is not a speed"),
+        (&["--pace", "0"], "'0' is not a pace"),
+        (&["--pace", "2", "--clock", "realtime"], "--pace holds a lockstep run to a pace"),
+        (&["--timeline", "local"], "invalid value 'local' for '--timeline"),
     ];
     for (args, message) in cases {
         let dir = tempfile::tempdir().unwrap();

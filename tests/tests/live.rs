@@ -156,7 +156,7 @@ fn a_live_client_across_a_world_restart_never_sees_time_go_back() {
 
 /// A monitor killed and restarted by the chaos schedule serves its live view on the port
 /// it had (`--live=0` picks one free port for the run, not one per monitor), so that a
-/// viewer reconnects where it was.
+/// viewer reconnects where it was, and says which steps no monitor saw.
 #[test]
 fn a_restarted_monitor_serves_the_live_view_on_the_same_port() {
     let dir = tempfile::tempdir().unwrap();
@@ -188,6 +188,8 @@ fn a_restarted_monitor_serves_the_live_view_on_the_same_port() {
     };
     channel_of(&mut again, "/scene", deadline);
     assert_eq!(std::fs::read_to_string(d.join("live.addr")).unwrap(), address, "the same address");
+    // The steps no monitor saw are announced (live on /events, and in the monitor's log).
+    enclose_tests::swarm::wait_for_log(d, "monitor.jsonl", "no monitor checked or served steps");
     drop(again);
     run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes");
 }
@@ -260,4 +262,48 @@ fn a_flood_of_invalid_client_messages_leaves_the_logs_bounded() {
         let size = std::fs::metadata(d.join(log)).map_or(0, |m| m.len());
         assert!(size < 200_000, "{log}: {size} bytes after 20 000 invalid messages");
     }
+}
+
+/// What a viewer is told of the run as a whole: the scenario when it subscribes (the run
+/// held for it), the summary when the run ends; on `--timeline wall` the stream's clock
+/// starts at the run's wall-clock start; `--pace` holds the in-process run to at most that
+/// many simulated seconds per wall second (a lower bound on its wall time, which no load
+/// can break).
+#[test]
+fn a_paced_live_run_serves_its_scenario_and_summary_on_the_wall_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let mut run = live_run(d, "live-info", &["--in-process", "--duration", "2", "--pace", "4", "--live-wait", "60", "--timeline", "wall"]);
+    let mut ws = connect(d, deadline);
+    let ids = channels_of(&mut ws, &["/run/scenario", "/run/summary", "/robot/1/state"], deadline);
+    subscribe(&mut ws, 1, ids[1]);
+    subscribe(&mut ws, 2, ids[2]);
+    subscribe(&mut ws, 3, ids[0]);
+    let (mut scenario, mut summary, mut first_state) = (None, None, None);
+    while summary.is_none() {
+        assert!(Instant::now() < deadline, "no summary came (scenario {scenario:?})");
+        let Message::Binary(data) = ws.read().expect("a message until the summary") else { continue };
+        let Ok(ServerMessage::MessageData(m)) = ServerMessage::parse_binary(&data) else { continue };
+        let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.subscription_id {
+            1 => summary = Some((json, m.log_time)),
+            2 => first_state = first_state.or(Some(m.log_time)),
+            _ => scenario = Some(json),
+        }
+    }
+    let scenario = scenario.expect("the scenario was served on subscribing");
+    assert_eq!(scenario["name"], "paper-section4");
+    assert!(scenario["toml"].as_str().unwrap().contains("[target.motion]"), "{scenario}");
+    let (summary, end) = summary.unwrap();
+    assert_eq!(summary["verdict"], "pass", "{summary}");
+    drop(ws);
+    let status = run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes");
+    assert!(status.success(), "{status:?}");
+    let file = enclose_tests::typed_summary(d);
+    let started = file.started_unix_ns.expect("started_unix_ns");
+    assert_eq!(summary["started_unix_ns"], started, "the summary served is summary.json's");
+    assert_eq!(first_state, Some(started), "the first frame is stamped at the run's start");
+    assert_eq!(end, started + 2_000_000_000, "the summary at the run's end");
+    assert!(file.wall_seconds >= 2.0 / 4.0, "2 simulated s at pace 4 take at least 0.5 s of wall time: {}", file.wall_seconds);
 }

@@ -227,3 +227,65 @@ fn the_recorded_discs_are_on_the_sensor_points_and_the_frames_on_the_axles() {
     assert_eq!(discs, 5 * n, "every robot disc of every frame");
     assert_eq!(transforms, 5 * n, "every robot frame of every frame");
 }
+
+/// `--record-interval` sets the recording's rate. `--timeline wall`: every message of the recording is stamped at the run's wall-clock
+/// start (summary.json's started_unix_ns) plus its simulated time, the default export of
+/// the same run at the simulated time alone; the layout written beside it plots only
+/// channels the recording has, and the one shipped in examples/ is the paper's.
+#[test]
+fn a_wall_clock_timeline_starts_at_the_run_and_the_layout_names_recorded_channels() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = Command::new(bin("enclose-launch"))
+        .args(["--in-process", "--duration", "1", "--mcap", "--timeline", "wall", "--record-interval", "0.125", "--run", &unique_run("mcap-wall"), "--out"])
+        .arg(d)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let started = enclose_tests::typed_summary(d).started_unix_ns.expect("the start is recorded");
+    let before = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+    assert!(started < before && before - started < 3_600_000_000_000, "started {started} is not within the hour before {before}");
+    let stamps = |bytes: &[u8]| -> Vec<(String, u64)> {
+        mcap::MessageStream::new(bytes).unwrap().map(|m| m.unwrap()).map(|m| (m.channel.topic.clone(), m.log_time)).collect()
+    };
+    let wall = stamps(&std::fs::read(d.join("run.mcap")).unwrap());
+    let export = Command::new(bin("enclose-monitor")).arg("--export-mcap").arg(d).output().unwrap();
+    assert!(export.status.success(), "{}", String::from_utf8_lossy(&export.stderr));
+    let simulated = stamps(&std::fs::read(d.join("run.mcap")).unwrap());
+    assert_eq!(wall.len(), simulated.len());
+    assert_eq!(wall.iter().filter(|(t, _)| t == "/scene").count(), 9, "--record-interval 0.125 over 1 s: 9 frames");
+    for ((topic, w), (topic2, s)) in wall.iter().zip(&simulated) {
+        assert_eq!(topic, topic2);
+        assert_eq!(*w, started + s, "{topic}: wall {w}, simulated {s}");
+    }
+    assert!(simulated.iter().all(|(_, s)| *s <= 1_000_000_000), "the simulated timeline covers the 1 s run");
+
+    let layout: serde_json::Value = serde_json::from_slice(&std::fs::read(d.join("foxglove-layout.json")).unwrap()).unwrap();
+    let topics: BTreeSet<String> = simulated.iter().map(|(t, _)| t.clone()).collect();
+    let mut named = 0;
+    for (id, config) in layout["configById"].as_object().unwrap() {
+        let paths = config["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().split_once('.').unwrap().0.to_string());
+        let scene = config["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
+        for topic in paths.chain(scene) {
+            assert!(topics.contains(&topic), "{id} names {topic}, which the recording does not have ({topics:?})");
+            named += 1;
+        }
+    }
+    assert!(named >= 16, "{named} channel references");
+    let shipped: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/foxglove-layout.json")).unwrap()).unwrap();
+    assert_eq!(
+        shipped, layout,
+        "examples/foxglove-layout.json is the paper run's layout: copy it from the run directory of `enclose-launch --in-process --duration 0.1 --mcap`"
+    );
+
+    // A summary without a start (a test harness's monitor) cannot give a wall timeline.
+    let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v.as_object_mut().unwrap().remove("started_unix_ns");
+    std::fs::write(d.join("summary.json"), serde_json::to_string(&v).unwrap()).unwrap();
+    let refused = Command::new(bin("enclose-monitor")).args(["--timeline", "wall", "--export-mcap"]).arg(d).output().unwrap();
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("started_unix_ns") && stderr.contains("--timeline wall"), "{stderr}");
+}

@@ -163,6 +163,8 @@ pub struct Config {
     pub clock: Clock,
     /// Link faults on the reading and command paths.
     pub link: Option<LinkSpec>,
+    /// Lockstep at most this many simulated seconds per wall second.
+    pub pace: Option<f64>,
 }
 
 /// How long a gated world waits for its launcher's plan or release.
@@ -180,6 +182,7 @@ fn options(c: &Config) -> RunOptions {
         timing: c.timing.then(|| (c.run_dir.clone(), Detail::Hops)),
         clock: c.clock,
         link: c.link,
+        pace: c.pace,
     }
 }
 

@@ -52,6 +52,9 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
         if gates.is_some() || options.snapshot.is_some() || state != LoopState::default() {
             anyhow::bail!("--clock realtime runs without gates, snapshots or a resume (they hold or rewind the world)");
         }
+        if options.pace.is_some() {
+            anyhow::bail!("--pace holds a lockstep run to a pace; --clock realtime keeps its own (its speed)");
+        }
         return crate::realtime::run(world, link, options, speed);
     }
     if options.link.is_some() && (options.snapshot.is_some() || state != LoopState::default()) {
@@ -87,6 +90,19 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
         lp.report_progress(world, step);
     }
     lp.finish(world, link)
+}
+
+/// `--pace`: waits until `due` wall seconds after `started` (the simulated time run so far
+/// over the pace), in slices short enough to notice a termination signal.
+fn hold_pace(due: f64, started: Instant) {
+    const SLICE: std::time::Duration = std::time::Duration::from_millis(20);
+    loop {
+        let ahead = due - started.elapsed().as_secs_f64();
+        if !(ahead > 0.0) || enclose_bus::termination_requested() {
+            return;
+        }
+        std::thread::sleep(SLICE.min(std::time::Duration::from_secs_f64(ahead)));
+    }
 }
 
 /// Holds the world at `step` for the launcher's gates there, if it is gated and there
@@ -404,6 +420,9 @@ impl<'a> Lockstep<'a> {
     /// Now and then (after step `step`), the status file rewritten and the progress line
     /// printed.
     fn report_progress(&mut self, world: &World, step: u64) {
+        if let Some(pace) = self.options.pace {
+            hold_pace((world.time() - self.first_step as f64 * self.dt) / pace, self.pacing.started);
+        }
         let p = &mut self.pacing;
         if let Some(path) = self.options.status_file.as_deref() {
             if step.is_multiple_of(64) && p.last_status.elapsed().as_millis() >= 50 {

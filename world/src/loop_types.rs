@@ -132,6 +132,9 @@ pub struct RunOptions {
     pub clock: Clock,
     /// Link faults on the reading and command paths (none: a perfect link).
     pub link: Option<LinkSpec>,
+    /// Lockstep held to at most this many simulated seconds per wall second (none: as
+    /// fast as the processes go), so that a viewer can watch; the run is the same.
+    pub pace: Option<f64>,
 }
 
 impl Default for RunOptions {
@@ -148,6 +151,7 @@ impl Default for RunOptions {
             timing: None,
             clock: Clock::Lockstep,
             link: None,
+            pace: None,
         }
     }
 }

@@ -96,6 +96,10 @@ struct Args {
     /// (simulated ms; seeded, the same run again in lockstep).
     #[arg(long, value_name = "SPEC", value_parser = enclose_truth::link::LinkSpec::parse)]
     link: Option<enclose_truth::link::LinkSpec>,
+    /// Lockstep: run at most X simulated seconds per wall second (1: real time), so that a
+    /// live viewer can watch; the run is the same, only slower.
+    #[arg(long, value_name = "X", value_parser = enclose_common::cli::pace)]
+    pace: Option<f64>,
     /// Hold the launcher's fault schedule at exact steps: read its plan of gates on stdin,
     /// answer on stdout (enclose-launch passes this; see enclose_world::gate).
     #[arg(long)]
@@ -130,6 +134,7 @@ impl Args {
             gated: self.gated,
             clock: self.clock,
             link: self.link,
+            pace: self.pace,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The run's Foxglove channels on one [`Context`], whatever sink (MCAP file, WebSocket
 //! server) the context feeds.
 
-use super::scene::{timestamp, SceneGeometry};
+use super::scene::{SceneGeometry, Timeline};
 use super::signals::{Placement, RobotState};
 use crate::checks::RobotMargins;
 use enclose_truth::scenario::Scenario;
@@ -20,6 +20,7 @@ pub struct RunChannels {
     geometry: SceneGeometry,
     /// Per robot, the bounds of `e_rho` that (6) allows: `(rho_lo - r_des, rho_hi - r_des)`.
     bounds: Vec<(f64, f64)>,
+    timeline: Timeline,
 }
 
 /// Topic of robot `i`'s state (1-based).
@@ -28,8 +29,8 @@ pub fn robot_topic(i: usize) -> String {
 }
 
 impl RunChannels {
-    /// The channels of a run of `scenario` on `ctx`.
-    pub fn new(ctx: &Arc<Context>, scenario: &Scenario) -> Self {
+    /// The channels of a run of `scenario` on `ctx`, stamped on `timeline`.
+    pub fn new(ctx: &Arc<Context>, scenario: &Scenario, timeline: Timeline) -> Self {
         let n = scenario.robot_count();
         let bounds = (1..=n)
             .map(|id| {
@@ -42,14 +43,26 @@ impl RunChannels {
             transforms: ctx.channel_builder("/tf").build(),
             robots: (1..=n).map(|i| ctx.channel_builder(robot_topic(i)).build()).collect(),
             events: ctx.channel_builder("/events").build(),
-            geometry: SceneGeometry::new(scenario),
+            geometry: SceneGeometry::new(scenario, timeline),
             bounds,
+            timeline,
         }
+    }
+
+    /// Stamps from here on with `timeline`.
+    pub fn set_timeline(&mut self, timeline: Timeline) {
+        self.timeline = timeline;
+        self.geometry.set_timeline(timeline);
+    }
+
+    /// How simulated time is stamped.
+    pub fn timeline(&self) -> Timeline {
+        self.timeline
     }
 
     /// Logs `frame` (with its margins, robot order): the scene and every robot's state.
     pub fn log_frame(&self, frame: &Frame, margins: &[RobotMargins]) {
-        let (t, stamp) = (frame.header.time, ns(frame.header.time));
+        let (t, stamp) = (frame.header.time, self.timeline.ns(frame.header.time));
         self.scene.log_with_time(&self.geometry.update(frame, margins), stamp);
         self.transforms.log_with_time(&self.geometry.transforms(frame), stamp);
         let at = Placement { offset: self.geometry.offset(), target: frame.header.target };
@@ -60,12 +73,7 @@ impl RunChannels {
 
     /// Logs an event at simulated time `t`.
     pub fn log_event(&self, t: f64, level: log::Level, message: String) {
-        let entry = Log { timestamp: Some(timestamp(t)), level: level as i32, message, name: "enclose".into(), ..Default::default() };
-        self.events.log_with_time(&entry, ns(t));
+        let entry = Log { timestamp: Some(self.timeline.timestamp(t)), level: level as i32, message, name: "enclose".into(), ..Default::default() };
+        self.events.log_with_time(&entry, self.timeline.ns(t));
     }
-}
-
-/// Simulated seconds as nanoseconds since the epoch.
-pub fn ns(t: f64) -> u64 {
-    (t.max(0.0) * 1e9).round() as u64
 }

@@ -3,9 +3,11 @@
 //! `summary.json`, plus metadata records `scenario` (the TOML) and `summary` (each field
 //! of `summary.json`). The rate is `record.bin`'s (every 0.05 s simulated by default):
 //! fine enough to scrub and plot, 500 times less than the steps the monitor checks (the
-//! summary keeps the counts of every step).
+//! summary keeps the counts of every step). A layout for the run ([`super::layout`]) is
+//! written beside it.
 
 use super::channels::{robot_topic, RunChannels};
+use super::scene::{Timeline, TimelineChoice};
 use crate::checks::{Checker, RobotMargins};
 use crate::record::{read_record, Entry, RecordError};
 use crate::summary::Summary;
@@ -29,6 +31,12 @@ pub enum McapError {
     Summary { path: PathBuf, detail: String },
     #[error("{path}: {source}")]
     Write { path: PathBuf, source: FoxgloveError },
+    #[error(
+        "{path}: no started_unix_ns (a run cut short before its summary, or older than this field): --timeline wall needs the wall-clock start of the run"
+    )]
+    NoStartTime { path: PathBuf },
+    #[error("{path}: {source}")]
+    Layout { path: PathBuf, source: std::io::Error },
 }
 
 /// What an export wrote.
@@ -40,19 +48,20 @@ pub struct Exported {
     pub messages: BTreeMap<String, u64>,
 }
 
-/// Writes `<run_dir>/run.mcap` from the run's record (and its summary, when there is one).
-/// It is written aside and renamed over an earlier export, so a reader never sees half a
-/// file; a failed export leaves nothing behind.
-pub fn export(run_dir: &Path) -> Result<Exported, McapError> {
+/// Writes `<run_dir>/run.mcap` from the run's record (and its summary, when there is one),
+/// its clock reading `timeline`, and the run's layout beside it. It is written aside and
+/// renamed over an earlier export, so a reader never sees half a file; a failed export
+/// leaves nothing behind.
+pub fn export(run_dir: &Path, timeline: TimelineChoice) -> Result<Exported, McapError> {
     let partial = run_dir.join(".run.mcap.partial");
-    let written = write(run_dir, &partial);
+    let written = write(run_dir, &partial, timeline);
     if written.is_err() {
         let _ = std::fs::remove_file(&partial);
     }
     written
 }
 
-fn write(run_dir: &Path, partial: &Path) -> Result<Exported, McapError> {
+fn write(run_dir: &Path, partial: &Path, choice: TimelineChoice) -> Result<Exported, McapError> {
     let record_path = run_dir.join("record.bin");
     let record = read_record(&record_path)?;
     let Some(Entry::Start { scenario_toml, step: dt, .. }) = record.entries.iter().find(|e| matches!(e, Entry::Start { .. })) else {
@@ -61,13 +70,21 @@ fn write(run_dir: &Path, partial: &Path) -> Result<Exported, McapError> {
     let scenario = Scenario::from_toml_str(scenario_toml, &record_path.display().to_string())
         .map_err(|e| McapError::Scenario { path: record_path.clone(), detail: e.to_string() })?;
     let summary = read_summary(run_dir)?;
+    let timeline = match choice {
+        TimelineChoice::Simulated => Timeline::SIMULATED,
+        TimelineChoice::Wall => match summary.as_ref().and_then(|s| s.started_unix_ns) {
+            Some(ns) => Timeline::starting_at(ns),
+            None => return Err(McapError::NoStartTime { path: run_dir.join("summary.json") }),
+        },
+    };
+    super::layout::write(run_dir, &scenario).map_err(|source| McapError::Layout { path: run_dir.join(super::layout::LAYOUT_FILE), source })?;
     let path = run_dir.join("run.mcap");
     let write_err = |source| McapError::Write { path: partial.to_path_buf(), source };
     let file = std::fs::File::create(partial).map_err(|e| write_err(FoxgloveError::IoError(e)))?;
 
     let ctx = Context::new();
     let writer = ctx.mcap_writer().create(std::io::BufWriter::new(file)).map_err(write_err)?;
-    let channels = RunChannels::new(&ctx, &scenario);
+    let channels = RunChannels::new(&ctx, &scenario, timeline);
     let n = scenario.robot_count();
     let mut messages = BTreeMap::new();
     let mut checker = Checker::new(&scenario);

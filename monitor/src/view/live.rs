@@ -2,9 +2,13 @@
 //! bound to 127.0.0.1 (Foxglove: "Open connection", `ws://127.0.0.1:PORT`). Frames go out
 //! at `record.bin`'s rate. A viewer never slows the run: each client has a bounded queue
 //! in the server (oldest messages dropped when it fills) and logging to no client costs
-//! next to nothing.
+//! next to nothing. Beside the recording's channels it serves the run's scenario and, at
+//! the end, its summary ([`super::run_info`]), and writes a layout for the run
+//! ([`super::layout`]) beside `live.addr`.
 
 use super::channels::RunChannels;
+use super::run_info::{ScenarioMessage, SummaryMessage, SCENARIO_TOPIC, SUMMARY_TOPIC};
+use super::scene::Timeline;
 use crate::checks::RobotMargins;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::Frame;
@@ -22,15 +26,20 @@ const HOST: &str = "127.0.0.1";
 /// 5-robot run (six messages a frame), 8.5 s of a real-time run at the record rate.
 const BACKLOG: usize = 1024;
 
-/// Notes that a viewer subscribed to some channel.
+/// Notes that a viewer subscribed to some channel, and that one subscribed to the
+/// scenario (served again then: a message goes only to those subscribed when it is sent).
 #[derive(Default)]
 struct Viewers {
     subscribed: std::sync::atomic::AtomicBool,
+    scenario_wanted: std::sync::atomic::AtomicBool,
 }
 
 impl foxglove::websocket::ServerListener for Viewers {
-    fn on_subscribe(&self, _client: foxglove::websocket::Client, _channel: foxglove::websocket::ChannelView) {
+    fn on_subscribe(&self, _client: foxglove::websocket::Client, channel: foxglove::websocket::ChannelView) {
         self.subscribed.store(true, std::sync::atomic::Ordering::Relaxed);
+        if channel.topic() == SCENARIO_TOPIC {
+            self.scenario_wanted.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
     }
 }
 
@@ -49,6 +58,9 @@ pub struct LiveView {
     /// The launcher's events (kills, restarts, deaths) as they are appended.
     chaos: ChaosTail,
     viewers: std::sync::Arc<Viewers>,
+    scenario_channel: foxglove::Channel<ScenarioMessage>,
+    scenario: ScenarioMessage,
+    summary_channel: foxglove::Channel<SummaryMessage>,
 }
 
 /// Follows the run directory's `chaos.jsonl`: the complete lines appended since the last
@@ -89,7 +101,9 @@ impl LiveView {
     pub fn start(scenario: &Scenario, port: u16, run_dir: &Path) -> Result<Self, LiveError> {
         let err = |detail: String| LiveError { port, detail };
         let ctx = Context::new();
-        let channels = RunChannels::new(&ctx, scenario);
+        let channels = RunChannels::new(&ctx, scenario, Timeline::SIMULATED);
+        let scenario_channel = ctx.channel_builder(SCENARIO_TOPIC).build();
+        let summary_channel = ctx.channel_builder(SUMMARY_TOPIC).build();
         let viewers = std::sync::Arc::new(Viewers::default());
         let serve = |port: u16| {
             foxglove::WebSocketServer::new()
@@ -112,8 +126,9 @@ impl LiveView {
         let port = server.port();
         let address = format!("ws://{HOST}:{port}");
         std::fs::write(run_dir.join(ADDRESS_FILE), format!("{address}\n")).map_err(|e| err(format!("{}: {e}", run_dir.join(ADDRESS_FILE).display())))?;
-        tracing::info!(%address, "live view: open this connection in Foxglove");
-        Ok(Self {
+        let layout = super::layout::write(run_dir, scenario).map_err(|e| err(format!("{}: {e}", run_dir.join(super::layout::LAYOUT_FILE).display())))?;
+        tracing::info!(%address, layout = %layout.display(), "live view: open this connection in Foxglove (and import the layout)");
+        let view = Self {
             _ctx: ctx,
             server: Some(server),
             channels,
@@ -122,7 +137,34 @@ impl LiveView {
             served_until: None,
             chaos: ChaosTail { path: run_dir.join("chaos.jsonl"), read: 0 },
             viewers,
-        })
+            scenario_channel,
+            scenario: ScenarioMessage { name: scenario.name.clone(), toml: scenario.to_toml() },
+            summary_channel,
+        };
+        view.scenario_channel.log_with_time(&view.scenario, 0u64);
+        Ok(view)
+    }
+
+    /// Stamps from here on with `timeline` (before the first frame).
+    pub fn set_timeline(&mut self, timeline: Timeline) {
+        self.channels.set_timeline(timeline);
+    }
+
+    /// Serves the scenario again if a viewer subscribed to it since it was last served.
+    fn serve_scenario_if_wanted(&self) {
+        if self.viewers.scenario_wanted.swap(false, std::sync::atomic::Ordering::Relaxed) {
+            let t = self.channels.timeline().ns(self.served_until.unwrap_or(0.0));
+            self.scenario_channel.log_with_time(&self.scenario, t);
+        }
+    }
+
+    /// Serves the run's summary (at the end of the run, simulated time `t`).
+    pub fn summary(&self, t: f64, summary: &crate::summary::Summary) {
+        self.serve_scenario_if_wanted();
+        match serde_json::to_value(summary) {
+            Ok(v) => self.summary_channel.log_with_time(&SummaryMessage(v), self.channels.timeline().ns(self.served_until.map_or(t, |s| s.max(t)))),
+            Err(e) => tracing::warn!(error = %e, "live view: the summary could not be served"),
+        }
     }
 
     /// Waits until a viewer subscribed to a channel, at most `limit` and no longer than
@@ -131,6 +173,7 @@ impl LiveView {
         let deadline = std::time::Instant::now() + limit;
         tracing::info!(limit_s = limit.as_secs_f64(), "live view: waiting for a viewer to subscribe");
         loop {
+            self.serve_scenario_if_wanted();
             if self.viewers.subscribed.load(std::sync::atomic::Ordering::Relaxed) {
                 tracing::info!("live view: a viewer subscribed; the run starts");
                 return true;
@@ -154,6 +197,7 @@ impl LiveView {
         if self.replayed(frame) {
             return;
         }
+        self.serve_scenario_if_wanted();
         for e in self.chaos.new_lines() {
             let field = |k: &str| e[k].as_str().unwrap_or("?").to_string();
             let level = if crate::summary::is_death(&e) { log::Level::Error } else { log::Level::Info };

@@ -6,11 +6,18 @@
 //! - `/scene` (`foxglove.SceneUpdate`, protobuf): robots, target, obstacles, ranges, links;
 //! - `/robot/<I>/state` (`enclose.RobotState`, JSON with a JSON schema): every signal of
 //!   robot I (errors, funnel bounds, margins of (6), (11), (14), (18), inputs, status);
+//! - `/tf` (`foxglove.FrameTransforms`): a frame per robot and the target;
 //! - `/events` (`foxglove.Log`): world restarts, outages, faults of the chaos schedule,
-//!   dropped messages.
+//!   dropped messages;
+//! - live only, `/run/scenario` and `/run/summary` ([`run_info`]).
+//!
+//! Each is stamped on a [`scene::Timeline`] (simulated time from the Unix epoch, or from
+//! the run's wall-clock start), and [`layout`] writes a Foxglove layout of them.
 
 pub mod channels;
 pub mod export;
+pub mod layout;
 pub mod live;
+pub mod run_info;
 pub mod scene;
 pub mod signals;

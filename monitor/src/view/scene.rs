@@ -32,10 +32,13 @@ pub struct SceneGeometry {
     target_radius: f64,
     /// `next[i]`: the robot (0-based) that robot i senses.
     next: Vec<usize>,
+    /// How simulated time is stamped.
+    timeline: Timeline,
 }
 
 impl SceneGeometry {
-    pub fn new(s: &Scenario) -> Self {
+    /// The geometry of a run of `s`, stamped on `timeline`.
+    pub fn new(s: &Scenario, timeline: Timeline) -> Self {
         let n = s.robot_count();
         let params: Vec<_> = (1..=n).map(|id| s.robot_params(id)).collect();
         Self {
@@ -46,7 +49,13 @@ impl SceneGeometry {
             proximity: s.safety.proximity_range,
             target_radius: s.target.radius,
             next: (1..=n).map(|id| s.next_neighbour(id) - 1).collect(),
+            timeline,
         }
+    }
+
+    /// Stamps from here on with `timeline`.
+    pub fn set_timeline(&mut self, timeline: Timeline) {
+        self.timeline = timeline;
     }
 
     /// The sensor offset `d` (m): how far ahead of the axle each disc is centred.
@@ -56,7 +65,7 @@ impl SceneGeometry {
 
     /// The scene of `frame` (its margins in `margins`, robot order).
     pub fn update(&self, frame: &Frame, margins: &[RobotMargins]) -> SceneUpdate {
-        let stamp = timestamp(frame.header.time);
+        let stamp = self.timeline.timestamp(frame.header.time);
         let target = Vec2::new(frame.header.target[0], frame.header.target[1]);
         let points: Vec<Vec2> = frame.robots.iter().map(|r| sensor_point(&Vec2::new(r.pose[0], r.pose[1]), r.pose[2], self.offset)).collect();
         let mut entities = Vec::with_capacity(frame.robots.len() + 3);
@@ -117,7 +126,7 @@ impl SceneGeometry {
     /// The frames of `frame`: `robot/<I>` at each axle along its heading, `target` at the
     /// target, children of [`FRAME_ID`].
     pub fn transforms(&self, frame: &Frame) -> FrameTransforms {
-        let stamp = timestamp(frame.header.time);
+        let stamp = self.timeline.timestamp(frame.header.time);
         let child = |id: String, at: Vec2, heading: f64| {
             let p = pose(at, heading);
             FrameTransform { timestamp: Some(stamp), parent_frame_id: FRAME_ID.into(), child_frame_id: id, translation: p.position, rotation: p.orientation }
@@ -136,10 +145,44 @@ pub fn robot_frame(i: usize) -> String {
 /// The target's frame (its centre).
 pub const TARGET_FRAME: &str = "target";
 
-/// Simulated time (s) as a timestamp since the epoch.
-pub fn timestamp(t: f64) -> Timestamp {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
-    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+/// `--timeline`: what a recording's or a live view's clock reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TimelineChoice {
+    /// Simulated time from the Unix epoch (1970-01-01 00:00:00 + t).
+    #[default]
+    Simulated,
+    /// Simulated time from the wall-clock instant the run's world started.
+    Wall,
+}
+
+/// Where the timeline of a recording or a live view starts: simulated time `t` is
+/// stamped `origin + t`, the origin being the Unix epoch (the default: the timeline reads
+/// 1970-01-01 00:00:00 + t) or the run's wall-clock start (`--timeline wall`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Timeline {
+    /// The origin, ns since the Unix epoch.
+    origin_ns: u64,
+}
+
+impl Timeline {
+    /// Simulated time from the Unix epoch.
+    pub const SIMULATED: Timeline = Timeline { origin_ns: 0 };
+
+    /// Simulated time from the wall-clock instant `unix_ns` (ns since the Unix epoch).
+    pub fn starting_at(unix_ns: u64) -> Self {
+        Timeline { origin_ns: unix_ns }
+    }
+
+    /// Simulated time `t` (s) as ns since the Unix epoch.
+    pub fn ns(&self, t: f64) -> u64 {
+        self.origin_ns.saturating_add((t.max(0.0) * 1e9).round() as u64)
+    }
+
+    /// Simulated time `t` (s) as a timestamp.
+    pub fn timestamp(&self, t: f64) -> Timestamp {
+        let ns = self.ns(t);
+        Timestamp::new((ns / 1_000_000_000).min(u32::MAX as u64) as u32, (ns % 1_000_000_000) as u32)
+    }
 }
 
 const fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
@@ -251,7 +294,7 @@ mod tests {
     #[test]
     fn a_violating_robot_is_red_and_a_link_is_drawn_only_within_sensing_range() {
         let s = enclose_truth::scenario::paper_section4();
-        let g = SceneGeometry::new(&s);
+        let g = SceneGeometry::new(&s, Timeline::SIMULATED);
         let range = s.robot_params(1).rho_max;
         // Robots 1..5 on a line: 1 and 2 close, 2 -> 3 beyond robot 2's range.
         let xs = [0.0, 1.0, 1.0 + 1.5 * range, 2.0 + 1.5 * range, 3.0 + 1.5 * range];
@@ -274,7 +317,7 @@ mod tests {
     #[test]
     fn a_robot_disc_is_drawn_on_its_sensor_point_and_its_frame_is_on_its_axle() {
         let s = enclose_truth::scenario::paper_section4();
-        let g = SceneGeometry::new(&s);
+        let g = SceneGeometry::new(&s, Timeline::SIMULATED);
         let (x, y, heading) = (1.0, -2.0, 0.7);
         let robots = (0..5).map(|i| RobotTruth { pose: [x + 10.0 * i as f64, y, heading], ..RobotTruth::default() }).collect();
         let frame = Frame { header: FrameHeader { robot_count: 5, time: 0.5, target: [4.0, 5.0], ..FrameHeader::default() }, robots };

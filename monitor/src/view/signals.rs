@@ -149,6 +149,11 @@ const SCHEMA: &str = r#"{
     "v", "omega", "status", "fallback", "safety_change"]
 }"#;
 
+/// The JSON schema of [`RobotState`], as bytes.
+pub fn schema_text() -> Vec<u8> {
+    SCHEMA.as_bytes().to_vec()
+}
+
 impl Encode for RobotState {
     type Error = serde_json::Error;
 
