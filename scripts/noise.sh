@@ -31,7 +31,6 @@ while [ $# -gt 0 ]; do
   esac
 done
 . "$repo/scripts/lib/prelude.sh" noise
-row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
 inproc() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 # law BASE LAW: BASE with the law, at a 1e-2 s period for the sampled one.
 law() {
@@ -56,7 +55,7 @@ levels=(
   "dropout 0.2|dropout = 0.2"
   "all three|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05"
 )
-python3 "$repo/scripts/lib/summary_row.py" --header
+row_header
 [ "$only" = motors ] || for base in $bases; do
   for l in paper sampled; do
     for level in "${levels[@]}"; do

@@ -18,10 +18,9 @@ while [ $# -gt 0 ]; do
   esac
 done
 . "$repo/scripts/lib/prelude.sh" rates
-row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
 inproc() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 
-python3 "$repo/scripts/lib/summary_row.py" --header
+row_header
 for base in paper ring-20; do
   # Section IV (the default) or the generated 20-robot ring of 60 s.
   scenario=(); [ "$base" = ring-20 ] && scenario=(-n 20 --duration 60)
@@ -48,7 +47,6 @@ start=$(date +%s.%N)
 "$repo/scripts/launch_swarm.sh" --set control_period=0.001 --out "$out/distributed" > "$out/distributed.log" 2>&1
 end=$(date +%s.%N)
 row "Section IV distributed, paper, 1e-3 s" "$out/distributed"
-fp() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["fingerprint"])' "$1/summary.json" 2>/dev/null; }
-echo "  distributed at 1e-3 s: $(awk "BEGIN{printf \"%.1f\", $end - $start}") s of wall time in all; fingerprint $(fp "$out/distributed")"
-echo "  in-process  at 1e-3 s: fingerprint $(fp "$out/paper-paper-0.001")"
+echo "  distributed at 1e-3 s: $(awk "BEGIN{printf \"%.1f\", $end - $start}") s of wall time in all; fingerprint $(fingerprint "$out/distributed")"
+echo "  in-process  at 1e-3 s: fingerprint $(fingerprint "$out/paper-paper-0.001")"
 echo "run directories: $out"

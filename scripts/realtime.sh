@@ -24,7 +24,6 @@ while [ $# -gt 0 ]; do
 done
 . "$repo/scripts/lib/prelude.sh" realtime
 law=(--control-period 0.01 --law sampled)
-row() { python3 "$repo/scripts/lib/summary_row.py" "$@"; }
 timing() {
   python3 - "$1" <<'PY'
 import json, sys
@@ -49,11 +48,11 @@ one() { # name, run args...
 }
 
 echo "== 1. real time, speed 4"
-row --header
+row_header
 one realtime "${law[@]}" --clock realtime,speed=4
 one realtime-link "${law[@]}" --clock realtime,speed=4 --link delay=5,jitter=2
 echo "== 2. lockstep over a faulty link"
-row --header
+row_header
 one lockstep-link "${law[@]}" --in-process --link delay=5,jitter=2
 one lockstep-link-again "${law[@]}" --in-process --link delay=5,jitter=2
 one lockstep-link-distributed "${law[@]}" --link delay=5,jitter=2

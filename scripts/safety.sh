@@ -38,9 +38,7 @@ ring_duration=60 chaos_duration=200 paper_duration=200 link_duration=30 rt_durat
 [ $quick = 1 ] && ring_duration=5 chaos_duration=30 paper_duration=20 link_duration=5 rt_duration=5 body_duration=16
 on() { case ",$only," in *",$1,"*) return 0 ;; *) return 1 ;; esac; }
 
-# row NAME DIR: one line of the table from DIR/summary.json.
-row() { python3 "$repo/scripts/lib/summary_row.py" "$1" "$2"; }
-python3 "$repo/scripts/lib/summary_row.py" --header
+row_header
 world() { "$bin/enclose-launch" --in-process "$@" > /dev/null 2>&1; }
 # refused NAME ARGS...: a setting validation must refuse (exit 2), and its reason.
 refused() {
@@ -64,8 +62,7 @@ if on paper; then
   row "Section IV, filter on" "$out/paper"
   world --scenario "$out/paper.toml" "${unfilter[@]}" --duration "$paper_duration" --out "$out/paper-off" --run safety-paper-off
   row "Section IV, filter off" "$out/paper-off"
-  fp() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["fingerprint"])' "$1/summary.json" 2>/dev/null; }
-  on_=$(fp "$out/paper") off_=$(fp "$out/paper-off")
+  on_=$(fingerprint "$out/paper") off_=$(fingerprint "$out/paper-off")
   if [ -n "$on_" ] && [ "$on_" = "$off_" ]; then echo "  fingerprint with the filter on and off: $on_ (equal)"; else echo "  fingerprints differ: on $on_, off $off_"; fi
 fi
 
@@ -144,18 +141,14 @@ if on chaos; then
 fi
 
 echo "run directories: $out"
-collided=$(python3 - "$out" $unfiltered <<'EOF'
-import json, glob, os, sys
-n = 0
-skip = set(sys.argv[2:])
-for p in glob.glob(sys.argv[1] + "/*/summary.json"):
-    if os.path.basename(os.path.dirname(p)) in skip:
-        continue
-    v = json.load(open(p))["violations"]
-    n += v["collision_robots"] + v["collision_obstacles"] + v.get("collision_target", 0) + v.get("collision_between_steps", 0)
-print(n)
-EOF
-)
+# Every contact of the runs with the filter on: columns 2-5 of their rows.
+collided=0
+for d in "$out"/*/; do
+  case " $unfiltered " in *" $(basename "$d") "*) continue ;; esac
+  [ -e "$d/summary.json" ] || continue
+  n=$("$bin/enclose-monitor" --row "$d" | awk -F'\t' '{print $2 + $3 + $4 + $5}')
+  collided=$((collided + n))
+done
 status=0
 [ "$collided" = 0 ] || { echo "safety.sh: $collided robot-steps (and robot-intervals between steps) of true collisions" >&2; status=1; }
 [ -e "$out/not-refused" ] && { echo "safety.sh: settings validation should refuse were run: $(tr '\n' ' ' < "$out/not-refused")" >&2; status=1; }

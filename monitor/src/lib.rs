@@ -17,6 +17,7 @@ pub mod margins_csv;
 pub mod outputs;
 pub mod plots;
 pub mod record;
+pub mod row;
 pub mod show;
 pub mod summary;
 pub mod summary_file;

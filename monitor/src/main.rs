@@ -17,10 +17,10 @@ use std::time::Duration;
 #[command(name = "enclose-monitor", version, allow_negative_numbers = true)]
 struct Args {
     /// Name of the run to monitor (the world's --run).
-    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header"])]
     run: Option<String>,
     /// Run directory to write into.
-    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header"])]
     run_dir: Option<PathBuf>,
     /// Print the one-screen summary of an existing run directory and exit
     /// (status 0 when its verdict is pass, 1 otherwise).
@@ -36,6 +36,21 @@ struct Args {
     /// exit.
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency"])]
     export_mcap: Option<PathBuf>,
+    /// Print one line of tab-separated columns for an existing run directory (contacts,
+    /// clearances, filter counts, the paper's constraints, verdict, wall time,
+    /// fingerprint: --row-header names them) and exit; the row is named after the
+    /// directory, or --row-name.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap"])]
+    row: Option<PathBuf>,
+    /// With --row: the name in its first column.
+    #[arg(long, value_name = "NAME", requires = "row")]
+    row_name: Option<String>,
+    /// Print the names of --row's columns and exit.
+    #[arg(long, conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap"])]
+    row_header: bool,
+    /// How --row and --row-header print: tsv (tab-separated) or aligned (padded columns).
+    #[arg(long, value_enum, default_value_t = enclose_monitor::row::RowFormat::Tsv)]
+    row_format: enclose_monitor::row::RowFormat,
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
@@ -83,6 +98,15 @@ fn main() -> ExitCode {
 fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(dir) = &args.latency {
         print!("{}", enclose_monitor::latency::report(dir)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if args.row_header {
+        println!("{}", enclose_monitor::row::header(args.row_format));
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(dir) = &args.row {
+        let name = args.row_name.clone().unwrap_or_else(|| dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned()));
+        println!("{}", enclose_monitor::row::row_of(&name, dir, args.row_format));
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.export_mcap {
