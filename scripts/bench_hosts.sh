@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Benchmark (docs/guide/hosts.md, "Cost"): the cost of a lockstep step with agents on another host. Makes
 # two network namespaces joined by a veth pair (hosts A and B, 10.231.0.1 and .2; needs
-# root and iproute2), runs the paper scenario with every agent on A, then with the
+# root and iproute2; the pair of tests/tests/hosts.rs, through enclose-two-hosts), runs the paper scenario with every agent on A, then with the
 # agents of --remote on B behind enclose-bridge (Zenoh over TCP on the veth), each at
 # two durations so that start-up cancels, and prints steps/s and the wall time a step;
 # then a real-time run of each (speed 2, sampled law, 0.01 s period, 8 s) and its
@@ -25,14 +25,12 @@ done
 [ "$(id -u)" = 0 ] || { echo "bench_hosts.sh: needs root (it makes network namespaces)" >&2; exit 2; }
 command -v ip > /dev/null || { echo "bench_hosts.sh: needs iproute2's ip" >&2; exit 2; }
 . "$repo/scripts/lib/prelude.sh" bench-hosts
-a="enc-bench-$$-a" b="enc-bench-$$-b"
+# The two hosts, made as the tests make them (enclose-two-hosts, from tests/src/netns.rs):
+# held until this script's end closes the coprocess's input; the trap covers a kill.
+coproc HOSTS { "$bin/enclose-two-hosts"; }
+read -r a b <&"${HOSTS[0]}" || { echo "bench_hosts.sh: making the namespaces failed" >&2; exit 1; }
 trap 'ip netns del "$a" 2> /dev/null; ip netns del "$b" 2> /dev/null' EXIT
 trap 'exit 130' INT TERM
-ip netns add "$a" && ip netns add "$b" &&
-  ip link add "eb$$a" netns "$a" type veth peer name "eb$$b" netns "$b" &&
-  ip -n "$a" addr add 10.231.0.1/30 dev "eb$$a" && ip -n "$b" addr add 10.231.0.2/30 dev "eb$$b" &&
-  ip -n "$a" link set "eb$$a" up && ip -n "$b" link set "eb$$b" up &&
-  ip -n "$a" link set lo up && ip -n "$b" link set lo up || { echo "bench_hosts.sh: making the namespaces failed" >&2; exit 1; }
 sed 's#0\.0\.0\.0#10.231.0.1#' "$repo/config/zenoh/world-host.json5" > "$out/zenoh-a.json5"
 sed 's#WORLD-HOST#10.231.0.1#' "$repo/config/zenoh/agent-host.json5" > "$out/zenoh-b.json5"
 robots=$(python3 -c "import sys; a, _, b = sys.argv[1].partition('-'); print(list(range(int(a), int(b or a) + 1)))" "$remote")
