@@ -40,33 +40,36 @@ pub(crate) struct Actuation<'a> {
     pub(crate) fallback: &'a dyn Fn(Option<(f64, f64, u64)>, u64) -> Applied,
 }
 
-/// Runs the exchange of world step `step` under link faults and decides what each robot
-/// gets over it. `Stop` on a termination signal.
-pub(crate) fn step(
-    world: &mut World,
-    link: &mut dyn Link,
-    io: &mut ControlIo<'_>,
-    f: &mut Faulted,
-    act: &mut Actuation<'_>,
-    step: u64,
-) -> anyhow::Result<Flow> {
-    let n = world.scenario().robot_count();
-    if world.scenario().is_control_step(step) {
-        world.sense_all(io.readings);
-        io.clock.lap(Hop::Sense);
-        f.lines.send_readings(io.readings, step);
+impl Faulted {
+    /// Runs the exchange of world step `step` under link faults and decides what each
+    /// robot gets over it. `Stop` on a termination signal.
+    pub(crate) fn step(&mut self, world: &mut World, link: &mut dyn Link, io: &mut ControlIo<'_>, act: &mut Actuation<'_>, step: u64) -> anyhow::Result<Flow> {
+        if world.scenario().is_control_step(step) {
+            world.sense_all(io.readings);
+            io.clock.lap(Hop::Sense);
+            self.lines.send_readings(io.readings, step);
+        }
+        self.due.clear();
+        self.lines.due_readings(step, &mut self.due);
+        self.missing.iter_mut().for_each(|m| *m = None);
+        if !self.due.is_empty() && self.exchange(link, io, act.ledger, step)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+        let watchdog = WATCHDOG_PERIODS * world.scenario().steps_per_control();
+        for i in 0..self.missing.len() {
+            self.decide(world, act, i, Moment { step, watchdog });
+        }
+        Ok(Flow::Continue)
     }
-    f.due.clear();
-    f.lines.due_readings(step, &mut f.due);
-    f.missing.iter_mut().for_each(|m| *m = None);
-    if !f.due.is_empty() && exchange(link, io, f, act.ledger, step, n)? == Flow::Stop {
-        return Ok(Flow::Stop);
-    }
-    let watchdog = WATCHDOG_PERIODS * world.scenario().steps_per_control();
-    for i in 0..n {
+
+    /// What robot `i` (0-based) gets over the step: the fallback if its agent did not
+    /// answer, the newest command that reached it unless that came late, or what it holds
+    /// until that expires or the watchdog runs out.
+    fn decide(&mut self, world: &World, act: &mut Actuation<'_>, i: usize, at: Moment) {
+        let Moment { step, watchdog } = at;
         let robot = (i + 1) as u32;
-        let arrived = f.lines.due_command(i, step);
-        if let Some(reason) = f.missing[i] {
+        let arrived = self.lines.due_command(i, step);
+        if let Some(reason) = self.missing[i] {
             act.ledger.stop(robot, step, reason);
             act.applied[i] = (act.fallback)(act.last_valid[i], step);
         } else if let Some(c) = arrived.filter(|c| {
@@ -81,7 +84,7 @@ pub(crate) fn step(
             let c = world.saturate(i + 1, c);
             act.last_valid[i] = Some((c.v, c.omega, step));
             act.applied[i] = Applied::Command(c);
-            f.last_fresh[i] = Some(step);
+            self.last_fresh[i] = Some(step);
         } else {
             match act.applied[i] {
                 // Before its first command a robot stands still: no fallback, as long as
@@ -96,7 +99,7 @@ pub(crate) fn step(
                     act.ledger.stop(robot, step, "expired");
                     act.applied[i] = (act.fallback)(act.last_valid[i], step);
                 }
-                Applied::Command(_) if f.last_fresh[i].is_some_and(|s| step - s > watchdog) => {
+                Applied::Command(_) if self.last_fresh[i].is_some_and(|s| step - s > watchdog) => {
                     act.ledger.stop(robot, step, "deadline");
                     act.applied[i] = (act.fallback)(act.last_valid[i], step);
                 }
@@ -108,50 +111,58 @@ pub(crate) fn step(
             }
         }
     }
-    Ok(Flow::Continue)
+
+    /// Delivers the readings due at `step`, collects their answers and puts the valid
+    /// ones on the command path; notes in `missing` each robot whose agent did not answer
+    /// (or answered with an invalid command).
+    fn exchange(&mut self, link: &mut dyn Link, io: &mut ControlIo<'_>, ledger: &mut Ledger, step: u64) -> anyhow::Result<Flow> {
+        let n = self.missing.len();
+        if link.send_readings(&self.due)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+        io.clock.lap(Hop::ReadingsOut);
+        io.expect.clear();
+        io.expect.resize(n, None);
+        for r in &self.due {
+            io.expect[r.robot as usize - 1] = Some(r.step);
+        }
+        io.commands.iter_mut().for_each(|c| *c = None);
+        io.extra.clear();
+        if link.collect_commands(step, io.expect, io.commands, io.extra)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+        io.clock.lap(Hop::RoundTrip);
+        for c in io.extra.iter() {
+            let kind = match (c.robot as usize).checked_sub(1).and_then(|i| io.expect.get(i)) {
+                Some(Some(k)) => c.refusal(c.robot, *k).unwrap_or("duplicate_command"),
+                Some(None) => "unexpected_command",
+                None => "unknown_robot",
+            };
+            ledger.drop_message(kind);
+        }
+        for i in 0..n {
+            let Some(k) = io.expect[i] else { continue };
+            match io.commands[i] {
+                Some(c) => match c.refusal((i + 1) as u32, k) {
+                    None => {
+                        self.lines.send_command(c, step);
+                    }
+                    Some(kind) => {
+                        ledger.drop_message(kind);
+                        self.missing[i] = Some(kind);
+                    }
+                },
+                None => self.missing[i] = Some(link.missing_reason(i + 1)),
+            }
+        }
+        Ok(Flow::Continue)
+    }
 }
 
-/// Delivers the readings due at `step`, collects their answers and puts the valid ones
-/// on the command path; notes in `f.missing` each robot whose agent did not answer (or
-/// answered with an invalid command).
-fn exchange(link: &mut dyn Link, io: &mut ControlIo<'_>, f: &mut Faulted, ledger: &mut Ledger, step: u64, n: usize) -> anyhow::Result<Flow> {
-    if link.send_readings(&f.due)? == Flow::Stop {
-        return Ok(Flow::Stop);
-    }
-    io.clock.lap(Hop::ReadingsOut);
-    io.expect.clear();
-    io.expect.resize(n, None);
-    for r in &f.due {
-        io.expect[r.robot as usize - 1] = Some(r.step);
-    }
-    io.commands.iter_mut().for_each(|c| *c = None);
-    io.extra.clear();
-    if link.collect_commands(step, io.expect, io.commands, io.extra)? == Flow::Stop {
-        return Ok(Flow::Stop);
-    }
-    io.clock.lap(Hop::RoundTrip);
-    for c in io.extra.iter() {
-        let kind = match (c.robot as usize).checked_sub(1).and_then(|i| io.expect.get(i)) {
-            Some(Some(k)) => c.refusal(c.robot, *k).unwrap_or("duplicate_command"),
-            Some(None) => "unexpected_command",
-            None => "unknown_robot",
-        };
-        ledger.drop_message(kind);
-    }
-    for i in 0..n {
-        let Some(k) = io.expect[i] else { continue };
-        match io.commands[i] {
-            Some(c) => match c.refusal((i + 1) as u32, k) {
-                None => {
-                    f.lines.send_command(c, step);
-                }
-                Some(kind) => {
-                    ledger.drop_message(kind);
-                    f.missing[i] = Some(kind);
-                }
-            },
-            None => f.missing[i] = Some(link.missing_reason(i + 1)),
-        }
-    }
-    Ok(Flow::Continue)
+/// The step being decided and the watchdog's bound (steps since a robot's last fresh
+/// command).
+#[derive(Debug, Clone, Copy)]
+struct Moment {
+    step: u64,
+    watchdog: u64,
 }

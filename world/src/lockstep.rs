@@ -8,7 +8,7 @@
 //! `Lockstep`, the loop's state beside the world.
 
 use crate::bookkeeping::{close_out, write_status, Ledger, Progress};
-use crate::faulted::{self, Actuation, Faulted};
+use crate::faulted::{Actuation, Faulted};
 use crate::gate::{settle, GateAction, Gatekeeper};
 use crate::hops::{Hop, StepClock};
 use crate::link_faults::LinkLines;
@@ -280,7 +280,7 @@ impl<'a> Lockstep<'a> {
     }
 
     /// Decides what each robot gets over `step`: under link faults, what reached it
-    /// ([`faulted::step`]); between control instants, what it holds
+    /// ([`Faulted::step`]); between control instants, what it holds
     /// ([`Lockstep::hold_between_instants`]); at a control instant, the answer to its
     /// reading ([`Lockstep::control_step`], then [`Lockstep::take_commands`]). `Stop` on a
     /// termination signal.
@@ -291,7 +291,7 @@ impl<'a> Lockstep<'a> {
             let b = &mut self.io;
             let mut io = ControlIo { readings: &mut b.readings, expect: &mut b.expect, commands: &mut b.commands, extra: &mut b.extra, clock: &mut self.clock };
             let mut act = Actuation { ledger: &mut self.ledger, applied: &mut self.applied, last_valid: &mut self.last_valid, fallback: &fallback };
-            return faulted::step(world, link, &mut io, f, &mut act, step);
+            return f.step(world, link, &mut io, &mut act, step);
         }
         if !(world.scenario().is_control_step(step) || step == self.first_step) {
             self.hold_between_instants(step);

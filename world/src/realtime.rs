@@ -325,110 +325,172 @@ impl Loop<'_> {
 }
 
 /// Runs the scenario against the wall clock at `speed` times real time, from the world's
-/// current step; returns the report (also handed to [`Link::finish`]).
+/// current step; returns the report (also handed to [`Link::finish`]). Each turn takes in
+/// the commands that arrived, runs the steps that are due, reports progress and sleeps
+/// until the next control instant.
 pub fn run(world: &mut World, link: &mut dyn Link, options: &RunOptions, speed: f64) -> anyhow::Result<RunReport> {
-    let s = world.scenario().clone();
-    let n = s.robot_count();
-    let last = s.step_count();
-    let first_step = world.step();
-    let started = Instant::now();
-    let per_step = s.step / speed;
-    let mut lp = Loop {
-        options,
-        schedule: Schedule::new(first_step, per_step),
-        robots: (0..n).map(|_| Actuator::new()).collect(),
-        // Until its first command a robot stands still: not a fallback.
-        applied: vec![Applied::Awaiting; n],
-        last_valid: vec![None; n],
-        ledger: Ledger::default(),
-        published: VecDeque::with_capacity(PUBLISHED_KEPT),
-        lateness: histogram(),
-        inbox: Vec::with_capacity(4 * n),
-        readings: Vec::with_capacity(n),
-        lines: options.link.map(|spec| LinkLines::new(spec, n, s.step)),
-        due: Vec::with_capacity(n),
-        period_steps: s.steps_per_control(),
-        dt: s.step,
-    };
-    let mut clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
-    let mut frame = world.frame(&lp.applied);
-    let (progress, mut last_print, mut last_status) = (Progress::new(), started, started);
-    let mut aborted = None;
-    'run: loop {
-        if lp.take_in(link, world)? == Flow::Stop {
+    let mut rt = Realtime::start(world, options, speed);
+    loop {
+        if rt.lp.take_in(link, world)? == Flow::Stop || rt.run_due_steps(world, link)? == Flow::Stop {
             break;
         }
-        // Through the control instant due next, if it is due (a late wake catches up one
-        // control period at a time, taking in commands in between).
-        let instant = lp.next_wake(world.step()).min(last);
-        let due = lp.schedule.due_by(Instant::now()).min(instant);
+        rt.report_progress(world);
+        rt.sleep_until_next(world);
+    }
+    rt.finish(world, link)
+}
+
+/// The real-time loop's state beside the world: the [`Loop`] of actuators, schedule and
+/// bookkeeping, and what the driver keeps (the step clock, the frame, progress).
+struct Realtime<'a> {
+    lp: Loop<'a>,
+    speed: f64,
+    first_step: u64,
+    last: u64,
+    started: Instant,
+    clock: StepClock,
+    frame: enclose_truth::world_to_monitor::Frame,
+    aborted: Option<String>,
+    progress: Progress,
+    last_print: Instant,
+    last_status: Instant,
+}
+
+impl<'a> Realtime<'a> {
+    fn start(world: &World, options: &'a RunOptions, speed: f64) -> Self {
+        let s = world.scenario();
+        let n = s.robot_count();
+        let first_step = world.step();
+        let started = Instant::now();
+        let lp = Loop {
+            options,
+            schedule: Schedule::new(first_step, s.step / speed),
+            robots: (0..n).map(|_| Actuator::new()).collect(),
+            // Until its first command a robot stands still: not a fallback.
+            applied: vec![Applied::Awaiting; n],
+            last_valid: vec![None; n],
+            ledger: Ledger::default(),
+            published: VecDeque::with_capacity(PUBLISHED_KEPT),
+            lateness: histogram(),
+            inbox: Vec::with_capacity(4 * n),
+            readings: Vec::with_capacity(n),
+            lines: options.link.map(|spec| LinkLines::new(spec, n, s.step)),
+            due: Vec::with_capacity(n),
+            period_steps: s.steps_per_control(),
+            dt: s.step,
+        };
+        let clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
+        let frame = world.frame(&lp.applied);
+        Realtime {
+            lp,
+            speed,
+            first_step,
+            last: s.step_count(),
+            started,
+            clock,
+            frame,
+            aborted: None,
+            progress: Progress::new(),
+            last_print: started,
+            last_status: started,
+        }
+    }
+
+    /// Runs the steps through the control instant due next, if it is due (a late wake
+    /// catches up one control period at a time, taking in commands in between). `Stop` when
+    /// the run ends: its last step, a stop from the link, or a wild state.
+    fn run_due_steps(&mut self, world: &mut World, link: &mut dyn Link) -> anyhow::Result<Flow> {
+        let instant = self.lp.next_wake(world.step()).min(self.last);
+        let due = self.lp.schedule.due_by(Instant::now()).min(instant);
         while world.step() <= due {
-            let step = world.step();
-            clock.start_step();
-            lp.actuate(world, step);
-            if s.is_control_step(step) && lp.control_instant(world, link, &mut clock, step)? == Flow::Stop {
-                break 'run;
-            }
-            if lp.deliver(link, step)? == Flow::Stop {
-                break 'run;
-            }
-            if let Some(why) = world.wild_inputs(&lp.applied) {
-                tracing::error!(step, "{why}: the run is stopped");
-                aborted = Some(why);
-            }
-            clock.lap(Hop::Checks);
-            world.frame_into(&lp.applied, &mut frame);
-            if link.send_frame(&frame)? == Flow::Stop || aborted.is_some() {
-                break 'run;
-            }
-            clock.lap(Hop::FrameOut);
-            if step >= last {
-                clock.end_step();
-                break 'run;
-            }
-            world.advance(&lp.applied);
-            clock.lap(Hop::Integrate);
-            clock.end_step();
-            if let Some(why) = world.wild_state() {
-                tracing::error!(step = world.step(), "{why}: the run is stopped");
-                aborted = Some(why);
-                break 'run;
+            if self.one_step(world, link)? == Flow::Stop {
+                return Ok(Flow::Stop);
             }
         }
-        if let Some(path) = options.status_file.as_deref() {
-            if last_status.elapsed() >= Duration::from_millis(50) {
-                last_status = Instant::now();
+        Ok(Flow::Continue)
+    }
+
+    /// One world step: actuation, the control instant when there is one, the link's
+    /// deliveries, the checks, the frame, the integration.
+    fn one_step(&mut self, world: &mut World, link: &mut dyn Link) -> anyhow::Result<Flow> {
+        let step = world.step();
+        let (lp, clock) = (&mut self.lp, &mut self.clock);
+        clock.start_step();
+        lp.actuate(world, step);
+        if world.scenario().is_control_step(step) && lp.control_instant(world, link, clock, step)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+        if lp.deliver(link, step)? == Flow::Stop {
+            return Ok(Flow::Stop);
+        }
+        if let Some(why) = world.wild_inputs(&lp.applied) {
+            tracing::error!(step, "{why}: the run is stopped");
+            self.aborted = Some(why);
+        }
+        clock.lap(Hop::Checks);
+        world.frame_into(&lp.applied, &mut self.frame);
+        if link.send_frame(&self.frame)? == Flow::Stop || self.aborted.is_some() {
+            return Ok(Flow::Stop);
+        }
+        clock.lap(Hop::FrameOut);
+        if step >= self.last {
+            clock.end_step();
+            return Ok(Flow::Stop);
+        }
+        world.advance(&lp.applied);
+        clock.lap(Hop::Integrate);
+        clock.end_step();
+        if let Some(why) = world.wild_state() {
+            tracing::error!(step = world.step(), "{why}: the run is stopped");
+            self.aborted = Some(why);
+            return Ok(Flow::Stop);
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// The status file about every 50 ms, the progress line about once a second.
+    fn report_progress(&mut self, world: &World) {
+        if let Some(path) = self.lp.options.status_file.as_deref() {
+            if self.last_status.elapsed() >= Duration::from_millis(50) {
+                self.last_status = Instant::now();
                 write_status(path, world, false);
             }
         }
-        if options.progress && last_print.elapsed() >= progress.every {
-            last_print = Instant::now();
-            progress.print(world, first_step, last, started);
+        if self.lp.options.progress && self.last_print.elapsed() >= self.progress.every {
+            self.last_print = Instant::now();
+            self.progress.print(world, self.first_step, self.last, self.started);
         }
-        // Sleep until the next control instant is due (in slices, to notice a signal).
-        let next = lp.next_wake(world.step()).min(last);
-        let wait = lp.schedule.due(next).saturating_duration_since(Instant::now());
+    }
+
+    /// Sleeps until the next control instant is due (in slices, to notice a signal).
+    fn sleep_until_next(&self, world: &World) {
+        let next = self.lp.next_wake(world.step()).min(self.last);
+        let wait = self.lp.schedule.due(next).saturating_duration_since(Instant::now());
         std::thread::sleep(wait.min(Duration::from_millis(50)));
     }
-    close_out(options, world, &mut clock, &progress, (first_step, last, started))?;
-    let timing = lp.timing(speed, s.hold());
-    let outages = lp.ledger.outages();
-    let report = RunReport {
-        steps: world.step(),
-        fingerprint: world.fingerprint(),
-        mode: options.mode.clone(),
-        wall_seconds: started.elapsed().as_secs_f64(),
-        fallback_steps: lp.ledger.fallback_steps,
-        outages,
-        dropped: lp.ledger.dropped.kinds(),
-        unmonitored_frames: link.unmonitored_frames(),
-        resumed_from: Vec::new(),
-        aborted,
-        timing: Some(timing),
-        link: lp.lines.as_ref().map(LinkLines::report),
-    };
-    link.finish(&report)?;
-    Ok(report)
+
+    /// The end of the run: closed out, its report made and handed to [`Link::finish`].
+    fn finish(mut self, world: &World, link: &mut dyn Link) -> anyhow::Result<RunReport> {
+        let options = self.lp.options;
+        close_out(options, world, &mut self.clock, &self.progress, (self.first_step, self.last, self.started))?;
+        let timing = self.lp.timing(self.speed, world.scenario().hold());
+        let report = RunReport {
+            steps: world.step(),
+            fingerprint: world.fingerprint(),
+            mode: options.mode.clone(),
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+            fallback_steps: self.lp.ledger.fallback_steps,
+            outages: self.lp.ledger.outages(),
+            dropped: self.lp.ledger.dropped.kinds(),
+            unmonitored_frames: link.unmonitored_frames(),
+            resumed_from: Vec::new(),
+            aborted: self.aborted,
+            timing: Some(timing),
+            link: self.lp.lines.as_ref().map(LinkLines::report),
+        };
+        link.finish(&report)?;
+        Ok(report)
+    }
 }
 
 #[cfg(test)]
