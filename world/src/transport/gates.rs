@@ -1,0 +1,102 @@
+//! The world's waits at the launcher's gates: for a killed process's ports to be cleaned
+//! up, for a restarted one to come back, each bounded and ended early when the launcher
+//! says the process will not come.
+
+use super::*;
+
+/// How long a gate waits for a killed process's ports to be cleaned up.
+pub(super) const CLEANUP_PATIENCE: Duration = Duration::from_secs(2);
+
+/// How a wait at a gate ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Awaited {
+    Done,
+    TimedOut,
+    /// The launcher said the process waited for exited: it will not come.
+    Gone,
+    /// A termination signal.
+    Stopped,
+}
+
+impl IpcLink {
+    /// Waits (bounded by `patience`, in 20 ms slices on the node) until `done` holds,
+    /// handing the briefs and announcement to new subscribers meanwhile, and no longer
+    /// once `gone()` says the process it is about exited.
+    pub(super) fn await_condition(
+        &self,
+        patience: Duration,
+        done: impl Fn(&Self) -> bool,
+        gone: &mut dyn FnMut() -> anyhow::Result<bool>,
+    ) -> anyhow::Result<Awaited> {
+        let deadline = Instant::now() + patience;
+        loop {
+            let _ = self.node.try_cleanup_dead_nodes();
+            self.hand_over_history()?;
+            if done(self) {
+                return Ok(Awaited::Done);
+            }
+            if gone()? {
+                return Ok(Awaited::Gone);
+            }
+            if Instant::now() >= deadline {
+                return Ok(Awaited::TimedOut);
+            }
+            if !bus::node_wait(&self.node, Duration::from_millis(20)) {
+                return Ok(Awaited::Stopped);
+            }
+        }
+    }
+
+    /// Files every message on the command topic of robot `index + 1` into `out` by the
+    /// robot it names: the first per robot, replaced by a valid answer to its reading;
+    /// the lockstep loop refuses (and counts) the slot if invalid and every message in
+    /// `extra`.
+    ///
+    /// A hung robot that sent anything is waited for again from now on.
+    pub(super) fn receive_commands(
+        &mut self,
+        index: usize,
+        step: u64,
+        expect: &[Option<u64>],
+        out: &mut [Option<Command>],
+        extra: &mut Vec<Command>,
+    ) -> anyhow::Result<()> {
+        let mut got = false;
+        while let Some(sample) = self.robots[index].commands.receive()? {
+            got = true;
+            let c = *sample.payload();
+            let slot = (c.robot as usize).checked_sub(1).filter(|&i| i < out.len());
+            let Some((slot, Some(answers))) = slot.map(|i| (&mut out[i], expect[i])) else {
+                extra.push(c);
+                continue;
+            };
+            match slot {
+                Some(kept) if kept.refusal(c.robot, answers).is_some() && c.refusal(c.robot, answers).is_none() => {
+                    extra.push(std::mem::replace(kept, c));
+                }
+                Some(_) => extra.push(c),
+                None => *slot = Some(c),
+            }
+        }
+        if got && self.hung[index] {
+            self.hung[index] = false;
+            tracing::info!(robot = index + 1, step, "the hung agent answers again: the world waits for it again");
+        }
+        Ok(())
+    }
+
+    /// Whether robot `index + 1` needs nothing more this step: no reading to answer, an
+    /// absent agent, or its command for the step (valid, while `patient`).
+    pub(super) fn satisfied(&self, index: usize, patient: bool, expect: &[Option<u64>], out: &[Option<Command>]) -> bool {
+        let Some(k) = expect[index] else { return true };
+        self.absent[index] || self.hung[index] || matches!(out[index], Some(c) if c.step == k && (!patient || c.refusal(index as u32 + 1, k).is_none()))
+    }
+
+    pub(super) fn subscribers_of_robot(&self, robot: usize) -> usize {
+        self.robots[robot - 1].sensor_service.dynamic_config().number_of_subscribers()
+    }
+
+    pub(super) fn monitor_subscribers(&self) -> usize {
+        self.frames_service.dynamic_config().number_of_subscribers()
+    }
+}
