@@ -28,7 +28,9 @@ command -v ip > /dev/null || { echo "bench_hosts.sh: needs iproute2's ip" >&2; e
 # The two hosts, made as the tests make them (enclose-two-hosts, from tests/src/netns.rs):
 # held until this script's end closes the coprocess's input; the trap covers a kill.
 coproc HOSTS { "$bin/enclose-two-hosts"; }
-read -r a b <&"${HOSTS[0]}" || { echo "bench_hosts.sh: making the namespaces failed" >&2; exit 1; }
+# (A copy of its output's descriptor: bash unsets HOSTS as soon as the coprocess exits.)
+exec {hosts_out}<&"${HOSTS[0]}"
+read -r a b <&"$hosts_out" || { echo "bench_hosts.sh: making the namespaces failed" >&2; exit 1; }
 trap 'ip netns del "$a" 2> /dev/null; ip netns del "$b" 2> /dev/null' EXIT
 trap 'exit 130' INT TERM
 sed 's#0\.0\.0\.0#10.231.0.1#' "$repo/config/zenoh/world-host.json5" > "$out/zenoh-a.json5"

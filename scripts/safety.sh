@@ -146,7 +146,9 @@ collided=0
 for d in "$out"/*/; do
   case " $unfiltered " in *" $(basename "$d") "*) continue ;; esac
   [ -e "$d/summary.json" ] || continue
-  n=$("$bin/enclose-monitor" --row "$d" | awk -F'\t' '{print $2 + $3 + $4 + $5}')
+  # A row that is not a whole row (an unreadable summary) is a failure, not 0 contacts.
+  n=$("$bin/enclose-monitor" --row "$d" | awk -F'\t' 'NF == 19 && $2 $3 $4 $5 ~ /^[0-9]+$/ {print $2 + $3 + $4 + $5}')
+  [ -n "$n" ] || { echo "safety.sh: $d: its summary cannot be read" >&2; n=1; }
   collided=$((collided + n))
 done
 status=0

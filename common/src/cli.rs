@@ -22,16 +22,16 @@ pub fn speed(s: &str) -> Result<f64, String> {
     }
 }
 
-/// An error and its causes in one line, each cause once: a cause whose text its error's
-/// message already holds (`{path}: {source}` messages) is not repeated, as `{:#}` would.
-/// A pace: simulated seconds per wall second, a finite number > 0 (at most 1e6).
+/// A pace: simulated seconds per wall second, a finite number in [1e-3, 1e6].
 pub fn pace(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 && x <= 1e6 => Ok(x),
-        _ => Err(format!("'{s}' is not a pace: simulated seconds per wall second, a finite number in (0, 1e6]")),
+        Ok(x) if x.is_finite() && (1e-3..=1e6).contains(&x) => Ok(x),
+        _ => Err(format!("'{s}' is not a pace: simulated seconds per wall second, a finite number in [0.001, 1e6]")),
     }
 }
 
+/// An error and its causes in one line, each cause once: a cause whose text its error's
+/// message already holds (`{path}: {source}` messages) is not repeated, as `{:#}` would.
 pub fn describe(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = e.to_string();
     let mut cause = e.source();

@@ -98,7 +98,7 @@ pub struct Args {
     /// slower. (--clock realtime,speed=X is the wall-clock run itself.)
     #[arg(long, value_name = "X", value_parser = enclose_common::cli::pace)]
     pub pace: Option<f64>,
-    /// What the clock of --mcap's recording and of --live reads: simulated (simulated
+    /// With --mcap or --live: what the clock of the recording and of the live view reads: simulated (simulated
     /// time from 1970-01-01 00:00:00, the default) or wall (simulated time from the
     /// instant the run's world started, as summary.json's started_unix_ns records it).
     #[arg(long, value_enum, default_value_t = enclose_monitor::view::scene::TimelineChoice::Simulated)]

@@ -87,6 +87,13 @@ impl Setup {
         if args.clock != Clock::Lockstep && args.in_process {
             return Err(bad(format!("--clock {} needs the distributed mode (agents on their own timers): drop --in-process", args.clock)));
         }
+        if let Some(x) = args.pace.filter(|x| scenario.step / x > 10.0) {
+            return Err(bad(format!(
+                "--pace {x}: one world step of {} s would take {:.0} s of wall time, longer than agents and monitor wait for the world; raise the pace",
+                scenario.step,
+                scenario.step / x
+            )));
+        }
         if args.clock != Clock::Lockstep && args.pace.is_some() {
             return Err(bad(format!("--pace holds a lockstep run to a pace; --clock {} keeps its own (its speed)", args.clock)));
         }
@@ -207,7 +214,16 @@ pub fn launch(args: Args) -> i32 {
 /// `--mcap`: writes run.mcap from what the monitor recorded (also after a failed or
 /// interrupted run: what was recorded is worth a look). A failed export fails the launch.
 fn export_mcap(setup: &Setup, status: i32) -> i32 {
-    match enclose_monitor::view::export::export(&setup.out, setup.args.timeline) {
+    let exported = match enclose_monitor::view::export::export(&setup.out, setup.args.timeline) {
+        // A run no monitor finished has no recorded start: its recording is still worth a
+        // look, on the simulated timeline.
+        Err(e @ enclose_monitor::view::export::McapError::NoStartTime { .. }) => {
+            eprintln!("enclose-launch: --timeline wall: {e}; recording on the simulated timeline instead");
+            enclose_monitor::view::export::export(&setup.out, enclose_monitor::view::scene::TimelineChoice::Simulated)
+        }
+        other => other,
+    };
+    match exported {
         Ok(e) => {
             let total: u64 = e.messages.values().sum();
             eprintln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);

@@ -40,7 +40,7 @@ struct Args {
     /// clearances, filter counts, the paper's constraints, verdict, wall time,
     /// fingerprint: --row-header names them) and exit; the row is named after the
     /// directory, or --row-name.
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap", "row_header"])]
     row: Option<PathBuf>,
     /// With --row: the name in its first column.
     #[arg(long, value_name = "NAME", requires = "row")]

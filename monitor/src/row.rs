@@ -51,7 +51,7 @@ fn width(k: usize) -> usize {
     match k {
         0 => 34,
         16 => 10,
-        _ => COLUMNS.get(k).or(LAST.get(k - COLUMNS.len())).map_or(8, |c| c.len().max(7)),
+        _ => COLUMNS.iter().chain(&LAST).nth(k).map_or(8, |c| c.len().max(7)),
     }
 }
 

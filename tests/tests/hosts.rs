@@ -264,11 +264,15 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
     };
     assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)), "no true collision");
     // A command whose certificate ran out before the next came (real time's jitter) is an
-    // outage too, of any robot, ended by the next command: no longer than the world's
-    // watchdog of 5 control periods. The faults' outages last seconds.
+    // outage too, of any robot, ended by the next command: about the world's watchdog of
+    // 5 control periods, longer when a loaded machine did not run an agent for a while
+    // (a local robot's 526 steps, 5.3 periods, in one suite run). The faults' outages last
+    // seconds (over 7 000 steps at 0.01 s): in real time an outage is a fault's when it is
+    // longer than 0.25 s of the run, 25 periods here, which no scheduling hiccup of this
+    // size reaches. (In lockstep no command comes late: the watchdog is the bound.)
     let period = clock.iter().position(|a| *a == "--control-period").map(|i| clock[i + 1].parse::<f64>().unwrap()).unwrap();
-    let watchdog = (5.0 * period / 1e-4).round() as u64; // the paper step, 1e-4 s
-    let of_a_fault = |f: &&serde_json::Value| f["outage_steps"].as_u64().unwrap() > watchdog;
+    let bound = if clock.contains(&"realtime") { (5.0 * period).max(0.25) } else { 5.0 * period };
+    let of_a_fault = |f: &&serde_json::Value| f["outage_steps"].as_u64().unwrap() as f64 * 1e-4 > bound; // the paper step, 1e-4 s
     let faults: Vec<&serde_json::Value> = s["faults"].as_array().expect("faults").iter().filter(of_a_fault).collect();
     for r in REMOTE {
         let outages: Vec<&&serde_json::Value> = faults.iter().filter(|f| f["robot"] == r).collect();

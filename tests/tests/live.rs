@@ -277,9 +277,12 @@ fn a_paced_live_run_serves_its_scenario_and_summary_on_the_wall_clock() {
     let mut run = live_run(d, "live-info", &["--in-process", "--duration", "2", "--pace", "4", "--live-wait", "60", "--timeline", "wall"]);
     let mut ws = connect(d, deadline);
     let ids = channels_of(&mut ws, &["/run/scenario", "/run/summary", "/robot/1/state"], deadline);
-    subscribe(&mut ws, 1, ids[1]);
-    subscribe(&mut ws, 2, ids[2]);
-    subscribe(&mut ws, 3, ids[0]);
+    // One message for all three: the first subscription releases the run, which must not
+    // start before the state channel is subscribed.
+    let all = serde_json::json!({ "op": "subscribe", "subscriptions": [
+        { "id": 1, "channelId": ids[1] }, { "id": 2, "channelId": ids[2] }, { "id": 3, "channelId": ids[0] }
+    ] });
+    ws.send(Message::text(all.to_string())).unwrap();
     let (mut scenario, mut summary, mut first_state) = (None, None, None);
     while summary.is_none() {
         assert!(Instant::now() < deadline, "no summary came (scenario {scenario:?})");

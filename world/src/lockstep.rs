@@ -92,14 +92,21 @@ fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state:
     lp.finish(world, link)
 }
 
-/// `--pace`: waits until `due` wall seconds after `started` (the simulated time run so far
-/// over the pace), in slices short enough to notice a termination signal.
-fn hold_pace(due: f64, started: Instant) {
+/// `--pace`: waits until simulated time `t` is due at `pace` simulated seconds per wall
+/// second from `anchor` (a wall instant and the simulated time then), in slices short
+/// enough to notice a termination signal; the anchor to go on from. A run more than a
+/// second behind (held at a gate, or a slow machine) is anchored afresh where it is, so
+/// that it goes on at the pace instead of racing to catch up.
+fn hold_pace(pace: f64, t: f64, anchor: Option<(Instant, f64)>) -> Option<(Instant, f64)> {
     const SLICE: std::time::Duration = std::time::Duration::from_millis(20);
+    let Some((since, from)) = anchor else { return Some((Instant::now(), t)) };
     loop {
-        let ahead = due - started.elapsed().as_secs_f64();
+        let ahead = (t - from) / pace - since.elapsed().as_secs_f64();
+        if ahead < -1.0 {
+            return Some((Instant::now(), t));
+        }
         if !(ahead > 0.0) || enclose_bus::termination_requested() {
-            return;
+            return anchor;
         }
         std::thread::sleep(SLICE.min(std::time::Duration::from_secs_f64(ahead)));
     }
@@ -156,6 +163,8 @@ struct Pacing {
     last_print: Instant,
     last_status: Instant,
     progress: Progress,
+    /// `--pace`: the wall instant and simulated time the pace is counted from.
+    anchor: Option<(Instant, f64)>,
 }
 
 /// What the lockstep loop keeps beside the world: set up by [`Lockstep::start`],
@@ -222,7 +231,7 @@ impl<'a> Lockstep<'a> {
             write_status(path, world, false);
         }
         let clock = options.timing.as_ref().map_or_else(StepClock::off, |(dir, detail)| StepClock::new(dir, *detail));
-        let pacing = Pacing { started, last_print, last_status, progress };
+        let pacing = Pacing { started, last_print, last_status, progress, anchor: Some((started, world.time())) };
         Self {
             options,
             first_step,
@@ -421,7 +430,7 @@ impl<'a> Lockstep<'a> {
     /// printed.
     fn report_progress(&mut self, world: &World, step: u64) {
         if let Some(pace) = self.options.pace {
-            hold_pace((world.time() - self.first_step as f64 * self.dt) / pace, self.pacing.started);
+            self.pacing.anchor = hold_pace(pace, world.time(), self.pacing.anchor);
         }
         let p = &mut self.pacing;
         if let Some(path) = self.options.status_file.as_deref() {

@@ -35,8 +35,6 @@ pub enum McapError {
         "{path}: no started_unix_ns (a run cut short before its summary, or older than this field): --timeline wall needs the wall-clock start of the run"
     )]
     NoStartTime { path: PathBuf },
-    #[error("{path}: {source}")]
-    Layout { path: PathBuf, source: std::io::Error },
 }
 
 /// What an export wrote.
@@ -77,7 +75,6 @@ fn write(run_dir: &Path, partial: &Path, choice: TimelineChoice) -> Result<Expor
             None => return Err(McapError::NoStartTime { path: run_dir.join("summary.json") }),
         },
     };
-    super::layout::write(run_dir, &scenario).map_err(|source| McapError::Layout { path: run_dir.join(super::layout::LAYOUT_FILE), source })?;
     let path = run_dir.join("run.mcap");
     let write_err = |source| McapError::Write { path: partial.to_path_buf(), source };
     let file = std::fs::File::create(partial).map_err(|e| write_err(FoxgloveError::IoError(e)))?;
@@ -120,6 +117,14 @@ fn write(run_dir: &Path, partial: &Path, choice: TimelineChoice) -> Result<Expor
     file.into_inner().map_err(|e| write_err(FoxgloveError::IoError(e.into_error())))?;
     std::fs::rename(partial, &path).map_err(|e| McapError::Write { path: path.clone(), source: FoxgloveError::IoError(e) })?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    // The layout is a convenience beside the recording: not writing it is said, not fatal.
+    if let Err(e) = super::layout::write(run_dir, &scenario) {
+        tracing::warn!(error = %e, "the Foxglove layout was not written beside run.mcap");
+        let _ = std::io::Write::write_all(
+            &mut std::io::stderr(),
+            format!("enclose-monitor: {}: {e}\n", run_dir.join(super::layout::LAYOUT_FILE).display()).as_bytes(),
+        );
+    }
     Ok(Exported { path, bytes, messages })
 }
 

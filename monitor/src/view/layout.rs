@@ -27,6 +27,7 @@ fn line(i: usize, field: &str) -> Value {
 fn plot(title: &str, paths: Vec<Value>) -> Value {
     json!({
         "title": title,
+        "foxglove.panelTitle": title,
         "paths": paths,
         "showXAxisLabels": true,
         "showYAxisLabels": true,
@@ -65,7 +66,7 @@ pub fn layout(scenario: &Scenario) -> Value {
             "Plot!distance": plot(&format!("e_rho (7) and the bounds of (6), m{which}"), distance),
             "Plot!angle": plot(&format!("e_alpha (12) and the funnel (14), rad{which}"), angle),
             "Plot!clearance": plot(&format!("clearances to the nearest disc, m{which}"), clearance),
-            "Plot!inputs": plot(&format!("applied v (m/s) and omega (rad/s){which}"), of(&["v", "omega"], &shown[..1])),
+            "Plot!inputs": plot(&format!("applied v (m/s) and omega (rad/s) of robot {first}"), of(&["v", "omega"], &[first])),
             "RosOut!events": { "topicToRender": "/events", "searchTerms": [], "minLogLevel": 1 },
         },
         "globalVariables": {},

@@ -61,6 +61,8 @@ pub struct LiveView {
     scenario_channel: foxglove::Channel<ScenarioMessage>,
     scenario: ScenarioMessage,
     summary_channel: foxglove::Channel<SummaryMessage>,
+    /// The latest simulated time stamped on any channel: nothing is stamped earlier.
+    stamped: std::cell::Cell<f64>,
 }
 
 /// Follows the run directory's `chaos.jsonl`: the complete lines appended since the last
@@ -140,8 +142,8 @@ impl LiveView {
             scenario_channel,
             scenario: ScenarioMessage { name: scenario.name.clone(), toml: scenario.to_toml() },
             summary_channel,
+            stamped: std::cell::Cell::new(0.0),
         };
-        view.scenario_channel.log_with_time(&view.scenario, 0u64);
         Ok(view)
     }
 
@@ -150,10 +152,19 @@ impl LiveView {
         self.channels.set_timeline(timeline);
     }
 
-    /// Serves the scenario again if a viewer subscribed to it since it was last served.
+    /// The simulated time to stamp a message meant for `t`: `t`, or the latest already
+    /// stamped when that is later (the stream's time never goes back).
+    fn stamp(&self, t: f64) -> f64 {
+        let s = self.stamped.get().max(t);
+        self.stamped.set(s);
+        s
+    }
+
+    /// Serves the scenario (to whoever subscribed since it was last served: a message
+    /// reaches only those subscribed when it is sent) if a viewer asked for it.
     fn serve_scenario_if_wanted(&self) {
         if self.viewers.scenario_wanted.swap(false, std::sync::atomic::Ordering::Relaxed) {
-            let t = self.channels.timeline().ns(self.served_until.unwrap_or(0.0));
+            let t = self.channels.timeline().ns(self.stamp(0.0));
             self.scenario_channel.log_with_time(&self.scenario, t);
         }
     }
@@ -162,7 +173,7 @@ impl LiveView {
     pub fn summary(&self, t: f64, summary: &crate::summary::Summary) {
         self.serve_scenario_if_wanted();
         match serde_json::to_value(summary) {
-            Ok(v) => self.summary_channel.log_with_time(&SummaryMessage(v), self.channels.timeline().ns(self.served_until.map_or(t, |s| s.max(t)))),
+            Ok(v) => self.summary_channel.log_with_time(&SummaryMessage(v), self.channels.timeline().ns(self.stamp(t))),
             Err(e) => tracing::warn!(error = %e, "live view: the summary could not be served"),
         }
     }
@@ -197,7 +208,6 @@ impl LiveView {
         if self.replayed(frame) {
             return;
         }
-        self.serve_scenario_if_wanted();
         for e in self.chaos.new_lines() {
             let field = |k: &str| e[k].as_str().unwrap_or("?").to_string();
             let level = if crate::summary::is_death(&e) { log::Level::Error } else { log::Level::Info };
@@ -205,7 +215,11 @@ impl LiveView {
             self.event(t, level, format!("{} {}: {}", field("event"), field("process"), field("detail")));
         }
         self.served_until = Some(frame.header.time);
+        // (Each channel's time never goes back; an event of the launcher's may be stamped
+        // a little later than this frame, on its own channel.)
+        self.stamp(frame.header.time);
         self.channels.log_frame(frame, margins);
+        self.serve_scenario_if_wanted();
     }
 
     /// Whether `frame` is no later than the last frame served.
@@ -224,7 +238,7 @@ impl LiveView {
             let now = r.fallback != 0;
             if self.fallback.get(i).is_some_and(|&was| was != now) {
                 let (level, what) = if now { (log::Level::Warning, "on the world's fallback") } else { (log::Level::Info, "commanded by its agent again") };
-                self.channels.log_event(frame.header.time, level, format!("robot {}: {what} (step {})", i + 1, frame.header.step));
+                self.channels.log_event(self.stamp(frame.header.time), level, format!("robot {}: {what} (step {})", i + 1, frame.header.step));
                 self.fallback[i] = now;
             }
         }
@@ -233,7 +247,7 @@ impl LiveView {
     /// Serves an event at simulated time `t`, or at the last frame served when that is
     /// later (the stream's time never goes back).
     pub fn event(&self, t: f64, level: log::Level, message: String) {
-        self.channels.log_event(self.served_until.map_or(t, |s| s.max(t)), level, message);
+        self.channels.log_event(self.stamp(self.served_until.map_or(t, |s| s.max(t))), level, message);
     }
 }
 

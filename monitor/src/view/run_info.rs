@@ -83,7 +83,14 @@ mod tests {
     fn the_schemas_are_json_and_name_what_the_messages_carry() {
         for (schema, message) in [
             (SCENARIO_SCHEMA, serde_json::to_value(ScenarioMessage { name: "n".into(), toml: "step = 1".into() }).unwrap()),
-            (SUMMARY_SCHEMA, serde_json::json!({ "verdict": "pass", "steps": 1, "frames_seen": 2 })),
+            (
+                SUMMARY_SCHEMA,
+                serde_json::to_value(
+                    crate::summary::SummaryBuilder::default()
+                        .build(&enclose_truth::scenario::paper_section4(), &enclose_truth::world_to_monitor::RunReport::default()),
+                )
+                .unwrap(),
+            ),
         ] {
             let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
             for r in schema["required"].as_array().unwrap() {
