@@ -14,6 +14,29 @@
 //! Each is stamped on a [`scene::Timeline`] (simulated time from the Unix epoch, or from
 //! the run's wall-clock start), and [`layout`] writes a Foxglove layout of them.
 
+/// Implements `foxglove::Encode` for `$ty` as a JSON message (serde) with the JSON schema
+/// `$schema` (a `&str`) under the name `$name`: how the channels of our own types go out.
+macro_rules! json_message {
+    ($ty:ty, $name:literal, $schema:expr) => {
+        impl foxglove::Encode for $ty {
+            type Error = serde_json::Error;
+
+            fn get_schema() -> Option<foxglove::Schema> {
+                Some(foxglove::Schema::new($name, "jsonschema", $schema.as_bytes()))
+            }
+
+            fn get_message_encoding() -> String {
+                "json".to_string()
+            }
+
+            fn encode(&self, buf: &mut impl foxglove::bytes::BufMut) -> Result<(), Self::Error> {
+                use foxglove::bytes::BufMut;
+                serde_json::to_writer((&mut *buf).writer(), self)
+            }
+        }
+    };
+}
+
 pub mod channels;
 pub mod export;
 pub mod layout;

@@ -1,10 +1,7 @@
 //! What a live viewer is told of the run as a whole, on two JSON channels: `/run/scenario`
-//! (the scenario's TOML, served when the view starts and again to each viewer that
-//! subscribes) and `/run/summary` (`summary.json` as the monitor writes it, served when
+//! (the scenario's TOML, served to each viewer when it subscribes) and `/run/summary` (`summary.json` as the monitor writes it, served when
 //! the run ends). A recording has both as metadata records instead.
 
-use foxglove::bytes::BufMut;
-use foxglove::{Encode, Schema};
 use serde::Serialize;
 
 /// `/run/scenario`'s topic.
@@ -43,37 +40,8 @@ const SUMMARY_SCHEMA: &str = r#"{
   "required": ["verdict", "steps", "frames_seen"]
 }"#;
 
-impl Encode for ScenarioMessage {
-    type Error = serde_json::Error;
-
-    fn get_schema() -> Option<Schema> {
-        Some(Schema::new("enclose.Scenario", "jsonschema", SCENARIO_SCHEMA.as_bytes()))
-    }
-
-    fn get_message_encoding() -> String {
-        "json".to_string()
-    }
-
-    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
-        serde_json::to_writer((&mut *buf).writer(), self)
-    }
-}
-
-impl Encode for SummaryMessage {
-    type Error = serde_json::Error;
-
-    fn get_schema() -> Option<Schema> {
-        Some(Schema::new("enclose.Summary", "jsonschema", SUMMARY_SCHEMA.as_bytes()))
-    }
-
-    fn get_message_encoding() -> String {
-        "json".to_string()
-    }
-
-    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
-        serde_json::to_writer((&mut *buf).writer(), self)
-    }
-}
+json_message!(ScenarioMessage, "enclose.Scenario", SCENARIO_SCHEMA);
+json_message!(SummaryMessage, "enclose.Summary", SUMMARY_SCHEMA);
 
 #[cfg(test)]
 mod tests {

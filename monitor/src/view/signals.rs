@@ -5,8 +5,6 @@ use crate::checks::RobotMargins;
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::Vec2;
 use enclose_truth::world_to_monitor::RobotTruth;
-use foxglove::bytes::BufMut;
-use foxglove::{Encode, Schema};
 use serde::Serialize;
 
 /// One robot at one recorded step. Margins: positive means satisfied.
@@ -154,21 +152,7 @@ pub fn schema_text() -> Vec<u8> {
     SCHEMA.as_bytes().to_vec()
 }
 
-impl Encode for RobotState {
-    type Error = serde_json::Error;
-
-    fn get_schema() -> Option<Schema> {
-        Some(Schema::new("enclose.RobotState", "jsonschema", SCHEMA.as_bytes()))
-    }
-
-    fn get_message_encoding() -> String {
-        "json".to_string()
-    }
-
-    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
-        serde_json::to_writer((&mut *buf).writer(), self)
-    }
-}
+json_message!(RobotState, "enclose.RobotState", SCHEMA);
 
 #[cfg(test)]
 mod tests {
