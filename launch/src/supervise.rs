@@ -187,11 +187,29 @@ impl<'a> Supervisor<'a> {
     }
 
     /// A process that died on its own: the event, and a line on stderr naming it and how
-    /// it ended (exit code or signal), at once.
+    /// it ended (exit code or signal), at once, with the last line it wrote to its stderr
+    /// file (its own account of why, as "Address already in use" of a bridge).
     fn death(&self, event: &'static str, p: Proc, detail: String) {
         use std::io::Write;
+        let said = self.stderr_name(p).and_then(|name| last_line(&self.setup.out.join("logs").join(format!("{name}.stderr"))));
+        let detail = match said {
+            Some(line) => format!("{detail}; it said: {line}"),
+            None => detail,
+        };
         let _ = writeln!(std::io::stderr(), "\nenclose-launch: {p} died: {detail}");
         self.event(event, p, None, detail);
+    }
+
+    /// The name of `p`'s stderr file in the run's logs/ (None: the world's stderr is the
+    /// launcher's own).
+    fn stderr_name(&self, p: Proc) -> Option<String> {
+        match p {
+            Proc::World => None,
+            Proc::Monitor => Some("monitor".into()),
+            Proc::Agent(i) => Some(format!("agent-{i}")),
+            Proc::Bridge(0) => Some("bridge-world".into()),
+            Proc::Bridge(k) => self.setup.hosts.as_ref().and_then(|h| h.hosts.get(k - 1)).map(|h| format!("bridge-{}", h.name)),
+        }
     }
 
     fn child(&mut self, p: Proc) -> &mut Child {
@@ -249,6 +267,7 @@ impl<'a> Supervisor<'a> {
     }
 
     fn stderr_file(&self, name: &str) -> Stdio {
+        debug_assert!(!name.is_empty());
         std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -277,7 +296,7 @@ impl<'a> Supervisor<'a> {
                 if let Some(t) = s.args.peers_world_timeout() {
                     cmd.args(["--world-timeout", &t.to_string()]);
                 }
-                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file("monitor"));
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&self.stderr_name(p).unwrap_or_default()));
                 self.monitor = Child::spawn(&mut cmd)?;
             }
             Proc::Agent(i) => {
@@ -291,7 +310,7 @@ impl<'a> Supervisor<'a> {
                     launch.args(["--world-timeout", &t.to_string()]);
                 }
                 let cmd = &mut launch.cmd;
-                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&format!("agent-{i}")));
+                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&self.stderr_name(p).unwrap_or_default()));
                 self.agents[i - 1] = Child::spawn(cmd)?;
             }
             Proc::Bridge(k) => {
@@ -299,18 +318,17 @@ impl<'a> Supervisor<'a> {
                 let host = k.checked_sub(1);
                 let mut launch = self.command_on(host, "enclose-bridge");
                 launch.args(["--run", &s.run]);
-                let log = match host.map(|h| &hosts.hosts[h]) {
+                match host.map(|h| &hosts.hosts[h]) {
                     None => {
                         launch.args(["--side", "world", "--robots", &crate::hosts::robot_list(&hosts.remote_robots())]);
                         launch.arg("--zenoh-config").arg(&hosts.world_zenoh);
-                        "bridge-world".to_string()
                     }
                     Some(h) => {
                         launch.args(["--side", "agents", "--host", &h.name, "--robots", &crate::hosts::robot_list(&h.robots)]);
                         launch.arg("--zenoh-config").arg(&h.zenoh);
-                        format!("bridge-{}", h.name)
                     }
-                };
+                }
+                let log = self.stderr_name(p).unwrap_or_default();
                 launch.arg("--run-dir").arg(self.run_dir_on(host));
                 if let Some(t) = s.args.peers_world_timeout() {
                     launch.args(["--world-timeout", &t.to_string()]);
@@ -593,9 +611,46 @@ impl<'a> Supervisor<'a> {
     }
 }
 
+/// The last non-empty line of the file at `path`, without terminal colours, at most 300
+/// characters (None: no such file, or nothing in it). Only its last 4 kB are read.
+fn last_line(path: &std::path::Path) -> Option<String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
+    let mut bytes = Vec::new();
+    f.read_to_end(&mut bytes).ok()?;
+    let text = String::from_utf8_lossy(&bytes);
+    let line = text.lines().rev().map(str::trim).find(|l| !l.is_empty())?;
+    let mut plain = String::with_capacity(line.len());
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // An escape sequence: ESC [ ... letter.
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            plain.push(c);
+        }
+    }
+    Some(plain.chars().take(300).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_last_line_of_a_stderr_file_comes_without_colours() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.stderr");
+        assert_eq!(last_line(&path), None);
+        std::fs::write(&path, "first\n\u{1b}[31mERROR\u{1b}[0m listener: Address already in use\n\n").unwrap();
+        assert_eq!(last_line(&path).as_deref(), Some("ERROR listener: Address already in use"));
+    }
     use GateAction::*;
 
     /// What the launcher does at one gate, by [`settle`] and [`decide`], the schedule's
