@@ -106,8 +106,19 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     if let Some(dir) = &args.row {
         let name = args.row_name.clone().unwrap_or_else(|| dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned()));
-        println!("{}", enclose_monitor::row::row_of(&name, dir, args.row_format));
-        return Ok(ExitCode::SUCCESS);
+        // A directory without a readable summary still gives its row (a table shows the
+        // hole), and the exit status says so.
+        return Ok(match enclose_monitor::row::row_of(&name, dir, args.row_format) {
+            Ok(row) => {
+                println!("{row}");
+                ExitCode::SUCCESS
+            }
+            Err(row) => {
+                println!("{row}");
+                let _ = writeln!(std::io::stderr(), "enclose-monitor: --row {}: no readable summary.json", dir.display());
+                ExitCode::from(2)
+            }
+        });
     }
     if let Some(dir) = &args.export_mcap {
         let e = enclose_monitor::view::export::export(dir, args.timeline)?;

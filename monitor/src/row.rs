@@ -108,12 +108,12 @@ pub fn row(name: &str, s: &Summary, format: RowFormat) -> String {
     render(&cells, format)
 }
 
-/// The row of the run in `dir` (named `name`), or a row saying why there is none: a run
-/// that wrote no summary is a row of the table too.
-pub fn row_of(name: &str, dir: &Path, format: RowFormat) -> String {
+/// The row of the run in `dir` (named `name`); or, as the error, a row saying why there
+/// is none (a run that wrote no summary is a row of the table too, and the caller fails).
+pub fn row_of(name: &str, dir: &Path, format: RowFormat) -> Result<String, String> {
     match crate::summary_file::read(dir) {
-        Ok(s) => row(name, &s, format),
-        Err(e) => render(&[name.replace(['\t', '\n'], " "), format!("no summary: {e}")], format),
+        Ok(s) => Ok(row(name, &s, format)),
+        Err(e) => Err(render(&[name.replace(['\t', '\n'], " "), format!("no summary: {e}")], format)),
     }
 }
 
@@ -138,7 +138,7 @@ mod tests {
         assert_eq!(aligned.split_whitespace().count(), names.len(), "{aligned}");
         assert_eq!(header(RowFormat::Aligned).split_whitespace().count(), names.len());
         let dir = tempfile::tempdir().unwrap();
-        let none = row_of("gone", dir.path(), RowFormat::Tsv);
+        let none = row_of("gone", dir.path(), RowFormat::Tsv).unwrap_err();
         assert!(none.starts_with("gone\tno summary: "), "{none}");
     }
 }
