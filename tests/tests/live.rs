@@ -189,7 +189,12 @@ fn a_restarted_monitor_serves_the_live_view_on_the_same_port() {
     channel_of(&mut again, "/scene", deadline);
     assert_eq!(std::fs::read_to_string(d.join("live.addr")).unwrap(), address, "the same address");
     // The steps no monitor saw are announced (live on /events, and in the monitor's log).
-    enclose_tests::swarm::wait_for_log(d, "monitor.jsonl", "no monitor checked or served steps");
+    // (Bounded by the test's deadline against a hang, not by how fast a busy machine is.)
+    let log = d.join("logs/monitor.jsonl");
+    while !std::fs::read_to_string(&log).is_ok_and(|t| t.contains("no monitor checked or served steps")) {
+        assert!(Instant::now() < deadline, "the restarted monitor did not announce the unchecked steps");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     drop(again);
     run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes");
 }
