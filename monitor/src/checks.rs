@@ -37,6 +37,11 @@ pub struct RobotMargins {
     pub clearance_obstacles: f64,
     /// `|p_si - p_0| - r_i - r_0` to the target's disc (m).
     pub clearance_target: f64,
+    /// The agent's estimate of the target's velocity (`Diagnostics::vhat`: the observer
+    /// (25), or the target track with noisy sensors) and its error against the target's
+    /// true velocity at the frame's time, `|vhat - v_0(t)|` (m/s).
+    pub vhat: [f64; 2],
+    pub vhat_error: f64,
 }
 
 impl RobotMargins {
@@ -63,8 +68,9 @@ pub struct Checker {
     closing_desired: f64,
     radii: Vec<f64>,
     r_max: f64,
-    /// `r_0` (m).
+    /// `r_0` (m) and the target's motion (for its true velocity).
     target_radius: f64,
+    target_motion: enclose_truth::motion::Motion,
     scratch_points: Vec<Vec2>,
     scratch_bearings: Vec<f64>,
     scratch_angles: Vec<f64>,
@@ -83,6 +89,7 @@ impl Checker {
             r_max: radii.iter().cloned().fold(0.0, f64::max),
             radii,
             target_radius: s.target.radius,
+            target_motion: s.target.motion,
             index: SweepIndex::default(),
             params,
             offset: s.sensor_offset,
@@ -118,6 +125,7 @@ impl Checker {
         self.scratch_angles.clear();
         self.scratch_angles.extend((0..n).map(|i| included_angle(bearings[i], bearings[(i + 1) % n], self.direction)));
         let angles = &self.scratch_angles;
+        let target_velocity = self.target_motion.velocity(t);
         let closing = closing_angle((0..n).filter(|&i| !self.params[i].leader).map(|i| angles[i]));
         for (i, p) in self.params.iter().enumerate() {
             let me = self.scratch_points[i];
@@ -140,6 +148,7 @@ impl Checker {
                 clearance_obstacles = clearance_obstacles.min((c - me).norm() - rc);
             }
             let clearance_robots = self.index.min_clearance(i, &self.scratch_points, &self.radii, self.r_max);
+            let vhat = frame.robots[i].diagnostics.vhat;
             out.push(RobotMargins {
                 robot: i + 1,
                 rho,
@@ -155,6 +164,8 @@ impl Checker {
                 clearance_robots,
                 clearance_obstacles,
                 clearance_target: rho - p.radius - self.target_radius,
+                vhat,
+                vhat_error: (Vec2::from(vhat) - target_velocity).norm(),
             });
         }
     }

@@ -119,6 +119,8 @@ mod tests {
             clearance_robots: 1.0,
             clearance_obstacles: 1.0,
             clearance_target: 1.0,
+            vhat: [0.0; 2],
+            vhat_error: 0.0,
         }
     }
 

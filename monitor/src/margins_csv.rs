@@ -8,7 +8,7 @@ use std::io::{BufWriter, Read};
 use std::path::Path;
 
 /// Column names of `margins.csv`, in order.
-pub const COLUMNS: [&str; 20] = [
+pub const COLUMNS: [&str; 23] = [
     "t",
     "robot",
     "x",
@@ -29,6 +29,9 @@ pub const COLUMNS: [&str; 20] = [
     "agent_status",
     "safety",
     "step",
+    "vhat_x",
+    "vhat_y",
+    "vhat_error",
 ];
 
 /// Writer of `margins.csv`.
@@ -91,6 +94,9 @@ impl MarginsCsv {
                 r.diagnostics.status.to_string(),
                 ((r.diagnostics.status & status::SAFETY_CHANGED != 0) as u8).to_string(),
                 frame.header.step.to_string(),
+                cell(m.vhat[0]),
+                cell(m.vhat[1]),
+                cell(m.vhat_error),
             ])?;
         }
         self.out.flush()

@@ -248,6 +248,15 @@ fn model_lines(s: &mut String, v: &Summary) {
             e.target_nis_mean, e.robot_steps
         );
     }
+    if let Some(e) = &v.target_velocity_error {
+        let _ = writeln!(
+            s,
+            "target velocity estimate: off the truth by {} m/s rms ({} after 10 s, at most {})",
+            fixed(e.rms, 4),
+            fixed(e.rms_after_10s, 4),
+            extreme(&e.max_after_10s, "m/s")
+        );
+    }
 }
 
 /// Outages from ground truth and the launcher's kills, restarts and deaths.
@@ -343,7 +352,10 @@ mod tests {
         let bounds = enclose_common::sensing::SensingBounds { position: 0.0849, position_per_range: 0.0, heading: 0.03, may_miss: true };
         s.sensing = Some(SensingReport { model, bounds });
         s.estimation = Some(Estimation { target_nis_mean: 2.125, robot_steps: 900 });
+        let max_after_10s = crate::summary::Extreme { value: 0.25, t: 12.5, robot: 3 };
+        s.target_velocity_error = Some(crate::summary::VelocityError { rms: 0.5, rms_after_10s: 0.0625, max_after_10s, robot_steps: 900 });
         let text = shown_from_file(&s);
+        assert!(text.contains("target velocity estimate: off the truth by 0.5000 m/s rms (0.0625 after 10 s, at most "), "{text}");
         assert!(text.contains("estimation: the target tracks' mean normalised innovation squared 2.12 over 900 robot-steps"), "{text}");
         assert!(
             text.contains(

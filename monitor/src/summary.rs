@@ -234,6 +234,10 @@ pub struct Summary {
     /// paper's law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimation: Option<Estimation>,
+    /// How far the agents' estimates of the target's velocity were from the truth
+    /// (absent when no robot-step was checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_velocity_error: Option<VelocityError>,
     /// "pass" when the whole duration ran, every step was checked, no constraint of the
     /// paper was violated, no two discs touched (robots, obstacles, the target; at a step or
     /// between two) and no fallback was used; "incomplete" when it stopped early
@@ -274,6 +278,51 @@ pub struct Estimation {
     /// Robot-steps over which it was taken (each measurement counts for the steps its
     /// command is held).
     pub robot_steps: u64,
+}
+
+/// The agents' estimates `vhat` of the target's velocity (`Diagnostics::vhat`: the
+/// observer (25), or the target track with noisy sensors) against the target's true
+/// velocity: `|vhat - v_0(t)|` (m/s) over every checked robot-step, and after the first
+/// 10 s (the observers' transient from their start at rest).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct VelocityError {
+    pub rms: f64,
+    /// NaN (null) when the run checked nothing after 10 s.
+    pub rms_after_10s: f64,
+    pub max_after_10s: Extreme,
+    pub robot_steps: u64,
+}
+
+/// Sums of squares of the velocity errors and their counts: all, and after 10 s.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+struct VelocityErrorSums {
+    all: (f64, u64),
+    late: (f64, u64),
+    max_late: Option<Extreme>,
+}
+
+impl VelocityErrorSums {
+    fn add(&mut self, error: f64, t: f64, robot: usize) {
+        if !error.is_finite() {
+            return;
+        }
+        self.all = (self.all.0 + error * error, self.all.1 + 1);
+        if t > 10.0 {
+            self.late = (self.late.0 + error * error, self.late.1 + 1);
+            let max = self.max_late.get_or_insert(Extreme::none(-1.0));
+            raise(max, error, t, robot);
+        }
+    }
+
+    fn finish(&self) -> Option<VelocityError> {
+        let rms = |(sum, count): (f64, u64)| if count > 0 { (sum / count as f64).sqrt() } else { f64::NAN };
+        (self.all.1 > 0).then(|| VelocityError {
+            rms: rms(self.all),
+            rms_after_10s: rms(self.late),
+            max_after_10s: self.max_late.unwrap_or(Extreme::none(f64::NAN)),
+            robot_steps: self.all.1,
+        })
+    }
 }
 
 /// The sensors of a run: the `[sensing]` table and the bounds it gives.
@@ -360,6 +409,8 @@ pub struct SummaryBuilder {
     between: BetweenStats,
     /// Sum of the target tracks' NIS and its robot-steps.
     nis: (f64, u64),
+    #[serde(default)]
+    velocity_errors: VelocityErrorSums,
 }
 
 fn lower(e: &mut Extreme, value: f64, t: f64, robot: usize) {
@@ -397,6 +448,7 @@ impl Default for SummaryBuilder {
             safety: Safety::default(),
             final_errors: FinalErrors::default(),
             nis: (0.0, 0),
+            velocity_errors: VelocityErrorSums::default(),
             frames: 0,
             last_step: 0,
             last_time: 0.0,
@@ -473,6 +525,7 @@ impl SummaryBuilder {
             self.fallbacks.agent_fallback_steps += (s & status::FALLBACK != 0) as u64;
             self.fallbacks.agent_outside_funnel_steps += (s & status::ANGLE_OUTSIDE_FUNNEL != 0) as u64;
             self.safety.add(s, r.diagnostics.safety_change, t, i);
+            self.velocity_errors.add(m.vhat_error, t, i);
             if s & status::TRACKED != 0 && r.diagnostics.track_nis.is_finite() {
                 self.nis = (self.nis.0 + r.diagnostics.track_nis, self.nis.1 + 1);
             }
@@ -603,6 +656,7 @@ impl SummaryBuilder {
             sensing: (!scenario.sensing.is_exact()).then(|| SensingReport { model: scenario.sensing.clone(), bounds: scenario.sensing.bounds() }),
             actuation: (!scenario.actuation.is_ideal()).then(|| scenario.actuation.clone()),
             estimation: (self.nis.1 > 0).then(|| Estimation { target_nis_mean: self.nis.0 / self.nis.1 as f64, robot_steps: self.nis.1 }),
+            target_velocity_error: self.velocity_errors.finish(),
             verdict: verdict.to_string(),
         }
     }

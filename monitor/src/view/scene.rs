@@ -288,6 +288,8 @@ mod tests {
             clearance_robots: clearance,
             clearance_obstacles: f64::INFINITY,
             clearance_target: 1.0,
+            vhat: [0.0; 2],
+            vhat_error: 0.0,
         }
     }
 

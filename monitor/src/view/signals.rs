@@ -51,6 +51,11 @@ pub struct RobotState {
     pub fallback: bool,
     /// What the safety filter changed in the command (0: nothing).
     pub safety_change: f64,
+    /// The agent's estimate of the target's velocity (m/s) and its distance to the true
+    /// velocity (null when the agent has none).
+    pub vhat_x: Option<f64>,
+    pub vhat_y: Option<f64>,
+    pub vhat_error: Option<f64>,
 }
 
 /// Where a frame puts things beside the robot's own truth: its sensor offset `d` (m) and
@@ -102,6 +107,9 @@ impl RobotState {
             status: truth.diagnostics.status,
             fallback: truth.fallback != 0,
             safety_change: truth.diagnostics.safety_change,
+            vhat_x: finite(m.vhat[0]),
+            vhat_y: finite(m.vhat[1]),
+            vhat_error: finite(m.vhat_error),
         }
     }
 }
@@ -140,11 +148,14 @@ const SCHEMA: &str = r#"{
     "omega": {"type": "number", "description": "applied omega, rad/s"},
     "status": {"type": "integer", "description": "the agent's status bits"},
     "fallback": {"type": "boolean", "description": "the world applied its fallback"},
-    "safety_change": {"type": "number", "description": "what the safety filter changed"}
+    "safety_change": {"type": "number", "description": "what the safety filter changed"},
+    "vhat_x": {"type": ["number", "null"], "description": "the agent's estimate of the target's velocity, x, m/s"},
+    "vhat_y": {"type": ["number", "null"], "description": "the agent's estimate of the target's velocity, y, m/s"},
+    "vhat_error": {"type": ["number", "null"], "description": "|vhat - v_0|, the estimate's distance to the target's true velocity, m/s"}
   },
   "required": ["t", "step", "x", "y", "theta", "sensor_x", "sensor_y", "target_x", "target_y", "alpha", "rho", "e_rho", "e_rho_lo", "e_rho_hi",
     "e_alpha", "funnel_lo", "funnel_hi", "margin_6", "margin_11", "margin_14", "margin_18", "clearance_robots", "clearance_obstacles", "violated",
-    "v", "omega", "status", "fallback", "safety_change"]
+    "v", "omega", "status", "fallback", "safety_change", "vhat_x", "vhat_y", "vhat_error"]
 }"#;
 
 /// The JSON schema of [`RobotState`], as bytes.
@@ -176,6 +187,8 @@ mod tests {
             clearance_robots: -0.01,
             clearance_obstacles: f64::INFINITY,
             clearance_target: 1.0,
+            vhat: [0.0; 2],
+            vhat_error: 0.0,
         };
         let truth = RobotTruth { pose: [1.0, 2.0, std::f64::consts::FRAC_PI_2], ..RobotTruth::default() };
         let s = RobotState::new(1.0, 10, &m, &truth, (-0.5, 0.5), &Placement { offset: 0.2, target: [3.0, 4.0] });
