@@ -122,8 +122,14 @@ impl Controller {
             }
             None => vhat,
         };
-        let sensed: Vec<(f64, Vec2)> = reading.sensed_obstacles().iter().map(|o| (o.radius, Vec2::from(o.offset) - to_target)).collect();
-        let obstacle_rates = self.memory.obstacle_rates(t, sensed).into_iter().map(|(_, _, rate)| rate).collect();
+        let obstacle_rates = match &self.tracks {
+            // The tracks' rates, in the order of the obstacles of the reading they cleaned.
+            Some(tracks) => tracks.obstacle_rates(),
+            None => {
+                let sensed = reading.sensed_obstacles().iter().map(|o| (o.radius, Vec2::from(o.offset) - to_target)).collect();
+                self.memory.obstacle_rates(t, sensed).into_iter().map(|(_, _, rate)| rate).collect()
+            }
+        };
         Some(Estimates { vhat, neighbour_rate, obstacle_rates })
     }
 

@@ -1,12 +1,13 @@
 //! Estimates fit for noisy sensors (a run with `[sensing]`): constant-velocity Kalman
-//! filters of the target and of the next neighbour, from local sensing only. Each point
+//! filters of the target, of the next neighbour and of each obstacle (told apart by their
+//! radii and by where their tracks predict them), from local sensing only. Each point
 //! is tracked in the agent's own frame (its dead-reckoned sensor point plus the sensed
 //! vector), so the filter sees the point's own motion, not the robot's.
 //!
 //! The measurement's spread comes from the declared bounds (a 3-sigma truncation: a third
 //! of each component's bound, and the compass's, which turns a vector of length `r` by up
 //! to `r` times its bound); the motion model is a white acceleration of standard
-//! deviation [`TARGET_ACCEL`] or [`NEIGHBOUR_ACCEL`]. A point the sensor misses (dropout,
+//! deviation [`TARGET_ACCEL`], [`NEIGHBOUR_ACCEL`] or [`OBSTACLE_ACCEL`]. A point the sensor misses (dropout,
 //! field of view) is predicted on for up to [`COAST`] s, its uncertainty growing, and is
 //! then given up. With exact sensing none of this runs.
 
@@ -19,10 +20,23 @@ use nalgebra::{Matrix2, Vector2};
 pub(super) const TARGET_ACCEL: f64 = 1.0;
 /// ... and of the next neighbour's, a robot that steers (m/s^2).
 pub(super) const NEIGHBOUR_ACCEL: f64 = 5.0;
+/// ... and of an obstacle's (m/s^2).
+pub(super) const OBSTACLE_ACCEL: f64 = 1.0;
 /// Longest a missed point is predicted on (s).
 pub(super) const COAST: f64 = 0.5;
 /// Velocity spread (m/s) a track starts with.
 const INITIAL_SPEED_SPREAD: f64 = 5.0;
+/// Largest tracking index `lambda = sigma_a dt^2 / sigma_m` a track runs at: a
+/// measurement's spread is taken as at least `sigma_a dt^2 / lambda`. As `lambda` grows
+/// (near-exact sensors: a dropout alone, or noise of microns) the steady-state gains of
+/// the constant-velocity filter tend to those of an alpha-beta filter with `alpha = 1`,
+/// `beta = 2`, on the edge of stability (`4 - 2 alpha - beta = 0`; Kalata, "The tracking
+/// index", IEEE Trans. AES 20(2), 1984): its velocity then rings at every departure from
+/// the model instead of settling. At `lambda = 1`, `alpha = 0.75` and `beta = 0.5`.
+///
+/// where: `sigma_a` the planned acceleration's spread (m/s^2), `dt` the time between
+/// readings (s), `sigma_m` the measurement's spread per component (m).
+const MAX_TRACKING_INDEX: f64 = 1.0;
 
 /// One point's position and velocity in the agent's frame, with one covariance shared by
 /// both axes (the errors are isotropic): `cov` over (position, velocity) of an axis.
@@ -34,11 +48,14 @@ pub(super) struct Track {
     /// Time of the estimate (s) and of the last measurement.
     time: f64,
     measured: f64,
+    /// The least measurement variance (m^2) after the last prediction
+    /// ([`MAX_TRACKING_INDEX`]).
+    floor: f64,
 }
 
 impl Track {
     fn start(time: f64, z: Vec2, var_m: f64) -> Self {
-        Track { p: z, v: Vec2::zeros(), cov: Matrix2::new(var_m, 0.0, 0.0, INITIAL_SPEED_SPREAD.powi(2)), time, measured: time }
+        Track { p: z, v: Vec2::zeros(), cov: Matrix2::new(var_m, 0.0, 0.0, INITIAL_SPEED_SPREAD.powi(2)), time, measured: time, floor: 0.0 }
     }
 
     /// Carried forward to `time` under a white acceleration of spread `accel` (m/s^2).
@@ -52,13 +69,15 @@ impl Track {
         self.cov = f * self.cov * f.transpose() + q;
         self.p += self.v * dt;
         self.time = time;
+        self.floor = (accel * dt * dt / MAX_TRACKING_INDEX).powi(2);
     }
 
-    /// The measurement `z` of the position with per-component variance `var_m`; returns
+    /// The measurement `z` of the position with per-component variance `var_m` (at least
+    /// the floor of [`MAX_TRACKING_INDEX`]); returns
     /// the normalised innovation squared (about 2 on average for a filter whose model
     /// fits).
     fn update(&mut self, z: Vec2, var_m: f64) -> f64 {
-        let s = self.cov[(0, 0)] + var_m;
+        let s = self.cov[(0, 0)] + var_m.max(self.floor);
         let gain = Vector2::new(self.cov[(0, 0)], self.cov[(1, 0)]) / s;
         let innovation = z - self.p;
         self.p += gain[0] * innovation;
@@ -77,27 +96,25 @@ impl Track {
     }
 }
 
-/// An obstacle as last sensed, in the agent's frame: where (m), how fast it went between
-/// its last two sightings (m/s), its radius (m) and when (s).
+/// An obstacle's track, and its radius (m): the sensor gives radii exactly, and only an
+/// obstacle of the same radius can be the same one.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Sighting {
-    p: Vec2,
-    v: Vec2,
+struct ObstacleTrack {
+    track: Track,
     radius: f64,
-    time: f64,
 }
 
-/// Farthest (m) an obstacle may seem to move between two readings and still be the same.
+/// Farthest (m) an obstacle may seem from where its track predicts it and still be the same.
 const SAME_OBSTACLE: f64 = 1.0;
 
-/// The target's and the next neighbour's tracks, the obstacles last sensed, and how well
-/// the target's track fits.
+/// The target's, the next neighbour's and the obstacles' tracks, and how well the
+/// target's track fits.
 #[derive(Debug, Clone)]
 pub(super) struct Tracks {
     bounds: SensingBounds,
     pub target: Option<Track>,
     pub neighbour: Option<Track>,
-    obstacles: Vec<Sighting>,
+    obstacles: Vec<ObstacleTrack>,
     /// Sum and count of the target's normalised innovations squared.
     nis: (f64, u64),
 }
@@ -159,49 +176,60 @@ impl Tracks {
         (out, nis)
     }
 
-    /// The obstacles of `out` as sensed, plus each one sensed within the last [`COAST`] s
-    /// that the sensor missed now (same radius, none sensed within [`SAME_OBSTACLE`] of
-    /// where it would be), carried on at its last velocity.
+    /// The obstacles of `out` replaced by their tracks' estimates: each sensed obstacle
+    /// updates the track of the same radius predicted nearest to it (within
+    /// [`SAME_OBSTACLE`]) or starts one; a track the sensor missed is predicted on for up
+    /// to [`COAST`] s and stays in the reading. Sensed ones come first, in the reading's
+    /// order.
     fn keep_obstacles(&mut self, out: &mut SensorReading, position: Vec2) {
         let t = out.time;
-        let now: Vec<Sighting> = out
-            .sensed_obstacles()
-            .iter()
-            .map(|o| {
-                let p = position + Vec2::from(o.offset);
-                let before = self.nearest(o.radius, p, t);
-                let v = before.filter(|b| t > b.time).map_or(Vec2::zeros(), |b| (p - b.p) / (t - b.time));
-                Sighting { p, v, radius: o.radius, time: t }
-            })
-            .collect();
-        let missed: Vec<Sighting> = self
-            .obstacles
-            .iter()
-            .filter(|b| t - b.time <= COAST && !now.iter().any(|n| n.radius == b.radius && (n.p - (b.p + b.v * (t - b.time))).norm() < SAME_OBSTACLE))
-            .copied()
-            .collect();
-        let mut count = out.obstacle_count as usize;
-        for m in &missed {
-            if count < out.obstacles.len() {
-                out.obstacles[count] =
-                    enclose_common::msg::world_to_agent::SensedDisc { offset: (m.p + m.v * (t - m.time) - position).into(), radius: m.radius };
-                count += 1;
-            }
+        let mut before = std::mem::take(&mut self.obstacles);
+        for b in &mut before {
+            b.track.predict(t, OBSTACLE_ACCEL);
+        }
+        let mut taken = vec![false; before.len()];
+        let mut now = Vec::with_capacity(before.len().max(out.sensed_obstacles().len()));
+        for o in out.sensed_obstacles() {
+            let c = Vec2::from(o.offset);
+            let (z, var) = (position + c, self.variance(c.norm()));
+            let nearest = before
+                .iter()
+                .enumerate()
+                .filter(|(k, b)| !taken[*k] && b.radius == o.radius)
+                .map(|(k, b)| (k, (b.track.p - z).norm()))
+                .filter(|(_, d)| *d < SAME_OBSTACLE)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            now.push(match nearest {
+                Some((k, _)) => {
+                    taken[k] = true;
+                    let mut b = before[k];
+                    b.track.update(z, var);
+                    b
+                }
+                None => ObstacleTrack { track: Track::start(t, z, var), radius: o.radius },
+            });
+        }
+        now.extend(before.into_iter().zip(taken).filter(|(b, taken)| !taken && t - b.track.measured <= COAST).map(|(b, _)| b));
+        let mut count = 0;
+        for (slot, b) in out.obstacles.iter_mut().zip(&now) {
+            *slot = enclose_common::msg::world_to_agent::SensedDisc { offset: (b.track.p - position).into(), radius: b.radius };
+            count += 1;
         }
         out.obstacle_count = count as u8;
         self.obstacles = now;
-        self.obstacles.extend(missed);
     }
 
-    /// The remembered obstacle of radius `radius` nearest `p` where it would be at `t`.
-    fn nearest(&self, radius: f64, p: Vec2, t: f64) -> Option<Sighting> {
-        self.obstacles
-            .iter()
-            .filter(|b| b.radius == radius)
-            .map(|b| (b, (b.p + b.v * (t - b.time) - p).norm()))
-            .filter(|(_, d)| *d < SAME_OBSTACLE)
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(b, _)| *b)
+    /// The rate (m/s) of each tracked obstacle's distance to the target, `rho_0c`, in the
+    /// order of the obstacles of the reading [`Tracks::clean`] gave: `(p_ob - p_0) . (v_ob
+    /// - v_0) / |p_ob - p_0|` from the tracks (0 before the target is tracked).
+    pub fn obstacle_rates(&self) -> Vec<f64> {
+        let rate = |b: &ObstacleTrack| {
+            let t = self.target?;
+            let r = b.track.p - t.p;
+            let norm = r.norm();
+            (norm > 1e-9).then(|| r.dot(&(b.track.v - t.v)) / norm)
+        };
+        self.obstacles.iter().map(|b| rate(b).unwrap_or(0.0)).collect()
     }
 
     /// The target's velocity (m/s), once tracked.
@@ -267,6 +295,77 @@ mod tests {
         assert_eq!(count, 2999);
         // Uniform noise of half-width 3 sigma has variance 3 sigma^2: the NIS runs above 2.
         assert!(nis > 1.0 && nis < 8.0, "{nis}");
+    }
+
+    /// Two obstacles (told apart by radius) and the target at constant velocities,
+    /// through 2 cm of noise with misses: the obstacles' distance rates to the target come
+    /// out of the tracks within a few cm/s (a difference of two readings 0.01 s apart
+    /// errs by up to 17 m/s), and a missed obstacle stays in the reading where it went.
+    #[test]
+    fn obstacles_are_tracked_through_noise_and_misses() {
+        let bounds = SensingBounds { position: std::f64::consts::SQRT_2 * 0.06, may_miss: true, ..Default::default() };
+        let mut tracks = Tracks::new(bounds).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let target = |t: f64| Vec2::new(5.0, 5.0) + Vec2::new(0.2, 0.0) * t;
+        let obstacles = [(3.0, Vec2::new(20.0, 12.0), Vec2::new(0.0, -0.6)), (2.0, Vec2::new(-8.0, 0.0), Vec2::new(0.3, 0.1))];
+        let (mut worst, mut squares, mut count_rates) = (0.0f64, 0.0, 0);
+        for k in 0..3000u64 {
+            let t = k as f64 * 0.01;
+            let mut noise = || Vec2::new(0.06 * (2.0 * rng.random::<f64>() - 1.0), 0.06 * (2.0 * rng.random::<f64>() - 1.0));
+            let mut r = SensorReading::empty(1, k, t, 0.0);
+            r.target = (target(t) + noise()).into();
+            r.target_visible = 1;
+            // The first obstacle is missed at one reading in ten, and for 0.2 s at t = 20 s.
+            let missed = k % 10 == 3 || (2000..2020).contains(&k);
+            let mut count = 0;
+            for (i, &(radius, p0, v)) in obstacles.iter().enumerate() {
+                if i == 0 && missed {
+                    continue;
+                }
+                r.obstacles[count] = enclose_common::msg::world_to_agent::SensedDisc { offset: (p0 + v * t + noise()).into(), radius };
+                count += 1;
+            }
+            r.obstacle_count = count as u8;
+            let (out, _) = tracks.clean(&r, Vec2::zeros());
+            assert_eq!(out.obstacle_count, 2, "a missed obstacle stays in the reading (step {k})");
+            if k > 500 {
+                let rates = tracks.obstacle_rates();
+                for (o, rate) in out.sensed_obstacles().iter().zip(rates) {
+                    let &(_, p0, v) = obstacles.iter().find(|(radius, _, _)| *radius == o.radius).unwrap();
+                    let (rel, dv) = (p0 + v * t - target(t), v - Vec2::new(0.2, 0.0));
+                    let truth = rel.dot(&dv) / rel.norm();
+                    worst = worst.max((rate - truth).abs());
+                    squares += (rate - truth).powi(2);
+                    count_rates += 1;
+                    // Where it is: within the noise of where it went, missed or not.
+                    assert!((Vec2::from(o.offset) - (p0 + v * t)).norm() < 0.06, "step {k}: {o:?}");
+                }
+            }
+        }
+        let rms = (squares / count_rates as f64).sqrt();
+        assert!(worst < 0.3 && rms < 0.1, "rate errors: worst {worst} m/s, rms {rms} m/s");
+    }
+
+    /// Near-exact sensors (a dropout alone declares no noise): a target whose velocity
+    /// steps from 0.2 to 1 m/s is followed and the track's velocity settles within 0.5 s
+    /// (without the tracking index's floor the filter's gains tend to alpha = 1, beta = 2
+    /// and its velocity error rings on undamped).
+    #[test]
+    fn a_track_of_near_exact_readings_settles_after_a_change_of_motion() {
+        let mut tracks = Tracks::new(SensingBounds { may_miss: true, ..Default::default() }).unwrap();
+        let position = |t: f64| if t < 1.0 { Vec2::new(0.2 * t, 3.0) } else { Vec2::new(0.2 + (t - 1.0), 3.0) };
+        let mut worst_late = 0.0f64;
+        for k in 0..300u64 {
+            let t = k as f64 * 0.01;
+            let mut r = SensorReading::empty(1, k, t, 0.0);
+            r.target = position(t).into();
+            r.target_visible = 1;
+            tracks.clean(&r, Vec2::zeros());
+            if t > 1.5 {
+                worst_late = worst_late.max((tracks.target_velocity().unwrap() - Vec2::new(1.0, 0.0)).norm());
+            }
+        }
+        assert!(worst_late < 0.01, "velocity still off by {worst_late} m/s 0.5 s after the change");
     }
 
     #[test]
