@@ -17,10 +17,10 @@ use std::time::Duration;
 #[command(name = "enclose-monitor", version, allow_negative_numbers = true)]
 struct Args {
     /// Name of the run to monitor (the world's --run).
-    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header", "sweep_plot"])]
     run: Option<String>,
     /// Run directory to write into.
-    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header"])]
+    #[arg(long, required_unless_present_any = ["show", "latency", "export_mcap", "row", "row_header", "sweep_plot"])]
     run_dir: Option<PathBuf>,
     /// Print the one-screen summary of an existing run directory and exit
     /// (status 0 when its verdict is pass, 1 otherwise).
@@ -51,6 +51,17 @@ struct Args {
     /// How --row and --row-header print: tsv (tab-separated) or aligned (padded columns).
     #[arg(long, value_enum, default_value_t = enclose_monitor::row::RowFormat::Tsv)]
     row_format: enclose_monitor::row::RowFormat,
+    /// Draw the figure of a sweep into FILE (SVG, and a PNG beside it) and exit: for the
+    /// runs given by --sweep-run, in order, the robot-steps in violation of each of the
+    /// paper's constraints and the contacts, against the runs' labels.
+    #[arg(long, value_name = "FILE", requires = "sweep_run", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap", "row", "row_header"])]
+    sweep_plot: Option<PathBuf>,
+    /// With --sweep-plot: one run of the sweep, its setting's label and its directory.
+    #[arg(long, value_name = "LABEL=RUN_DIR", value_parser = enclose_monitor::plots::sweep::parse_run, requires = "sweep_plot")]
+    sweep_run: Vec<(String, PathBuf)>,
+    /// With --sweep-plot: the figure's title.
+    #[arg(long, value_name = "TITLE", default_value = "sweep", requires = "sweep_plot")]
+    sweep_title: String,
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]
     connect_timeout: f64,
@@ -119,6 +130,13 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 ExitCode::from(2)
             }
         });
+    }
+    if let Some(file) = &args.sweep_plot {
+        let sweep = enclose_monitor::plots::sweep::Sweep::read(&args.sweep_title, &args.sweep_run)?;
+        for f in enclose_monitor::plots::render_sweep(file, &sweep)? {
+            println!("{}", f.display());
+        }
+        return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.export_mcap {
         let e = enclose_monitor::view::export::export(dir, args.timeline)?;

@@ -10,6 +10,7 @@ mod fig2;
 mod fig34;
 mod latency;
 mod series;
+mod sweep;
 
 use super::PlotData;
 use anyhow::{anyhow, Context};
@@ -42,6 +43,29 @@ pub fn render_all(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
         files.extend(write::<latency::Latency>(dir, data)?);
     }
     Ok(files)
+}
+
+/// Writes the figure of `data` as `file` (SVG) and beside it as PNG (the same name,
+/// extension `png`); returns the files written.
+pub fn render_sweep(file: &Path, data: &crate::plots::sweep::Sweep) -> anyhow::Result<Vec<PathBuf>> {
+    register_font()?;
+    const SIZE: (u32, u32) = (1100, 650);
+    let png = file.with_extension("png");
+    sweep_on(SVGBackend::new(file, SIZE), data).with_context(|| format!("writing {}", file.display()))?;
+    sweep_on(BitMapBackend::new(&png, SIZE), data).with_context(|| format!("writing {}", png.display()))?;
+    Ok(vec![file.to_path_buf(), png])
+}
+
+fn sweep_on<DB>(backend: DB, data: &crate::plots::sweep::Sweep) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let root = backend.into_drawing_area();
+    root.fill(&WHITE)?;
+    sweep::draw(&root, data)?;
+    root.present()?;
+    Ok(())
 }
 
 /// Registers the embedded font as plotters' `sans-serif` (once per process).
@@ -123,6 +147,28 @@ mod tests {
         if let Ok(keep) = std::env::var("ENCLOSE_KEEP_PLOTS") {
             render_all(Path::new(&keep), &synthetic()).unwrap();
         }
+    }
+
+    /// A sweep's figure names every setting, marks the runs that passed, and draws a
+    /// line per constraint and for the contacts, whatever the counts (none at all, or
+    /// tens of millions).
+    #[test]
+    fn a_sweep_is_drawn_with_every_setting_and_series() {
+        use crate::plots::sweep::{Sweep, SweepCounts, SweepPoint};
+        let counts = |k: u64| SweepCounts { distance_6: 0, angle_11: k, closing_angle_10: k / 10, funnel_14: 3 * k, obstacle_18: 7, contacts: k % 2 };
+        let points =
+            [0, 1, 40_000_000, 12].iter().enumerate().map(|(i, &k)| SweepPoint { label: format!("level {i}"), counts: counts(k), pass: k == 0 }).collect();
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("sweep.svg");
+        let files = render_sweep(&file, &Sweep { title: "a sweep".into(), points }).unwrap();
+        assert_eq!(files, vec![file.clone(), dir.path().join("sweep.png")]);
+        let svg = std::fs::read_to_string(&file).unwrap();
+        for text in ["a sweep", "level 0 (pass)", "level 1", "level 2", "level 3", "(14) funnel", "(18) obstacle", "contacts", "robot-steps + 1"] {
+            assert!(svg.contains(text), "sweep.svg lacks {text:?}");
+        }
+        assert!(!svg.contains("level 1 (pass)"), "only passing runs are marked");
+        assert!(svg.matches("<polyline").count() >= 6, "a line per series");
+        assert!(std::fs::metadata(dir.path().join("sweep.png")).unwrap().len() > 1000);
     }
 
     #[test]
