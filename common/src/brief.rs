@@ -61,6 +61,11 @@ pub struct SafetySpec {
     /// were sensed; the world holds every robot's sensor point to it (a motor limit) and
     /// validation refuses a target or obstacle faster than it.
     pub speed_bound: f64,
+    /// `W <= V` (m/s), when given: the fastest the target and any obstacle moves. A disc
+    /// the robot's obstacle or target sensor reports where its proximity sensor has it is
+    /// planned against at `W` instead of `V` (robots, and any disc not so reported, stay
+    /// at `V`); validation refuses a target or obstacle faster than it.
+    pub obstacle_speed_bound: Option<f64>,
     /// The largest age (s) of a reading at the moment its command starts that the filter
     /// is built for: an agent whose reading would be older brakes and says so.
     pub max_age: f64,
@@ -68,7 +73,7 @@ pub struct SafetySpec {
 
 impl Default for SafetySpec {
     fn default() -> Self {
-        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0, speed_bound: 20.0, max_age: 0.015 }
+        Self { enabled: true, proximity_range: 1.0, distance: 0.05, rate: 1.0, speed_bound: 20.0, obstacle_speed_bound: None, max_age: 0.015 }
     }
 }
 

@@ -18,7 +18,7 @@
 //! wide, a grid turn rate lies in the band and the search finds a command: it brakes only
 //! when every escape is narrower than a cell (`2 Omega / TURNS`).
 
-use super::filter::{Corner, FilterParams, Sight};
+use super::filter::{Corner, FilterParams, Sight, Stray};
 use super::qp::{nearest_feasible_in_disc, HalfPlane};
 use crate::Vec2;
 
@@ -47,6 +47,8 @@ struct Convex {
     kappa: f64,
     bound: f64,
     strays: bool,
+    /// The bound (m/s) of the disc it keeps clear of: it comes on while the brake takes.
+    stop_speed: f64,
 }
 
 /// The sensor point's velocity `u = H(theta) [v, omega]` (2), from the heading's sine
@@ -62,8 +64,8 @@ struct AtTurn<'a> {
     d: f64,
     omega: f64,
     constraints: &'a [Convex],
-    /// How far the path under `(v, omega)` may stray (m), None with ideal motors.
-    stray: Option<&'a dyn Fn(f64) -> f64>,
+    /// How far the path under `(v, omega)` may stray, None with ideal motors.
+    stray: Option<&'a dyn Fn(f64) -> Stray>,
 }
 
 impl AtTurn<'_> {
@@ -74,7 +76,7 @@ impl AtTurn<'_> {
             Some(n) => k.tau * n.dot(&u) + k.kappa * u.norm(),
         };
         match self.stray {
-            Some(stray) if k.strays => arc + stray(v),
+            Some(stray) if k.strays => arc + stray(v).against(k.stop_speed),
             _ => arc,
         }
     }
@@ -192,18 +194,18 @@ pub fn search(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), accept: 
         // No offset and no limit: a full turn over the hold is plenty.
         (None, false) => std::f64::consts::TAU / p.hold,
     };
-    let corners: Vec<(Vec2, Corner)> = sight
+    let corners: Vec<(Vec2, Corner, f64)> = sight
         .discs
         .iter()
         .flat_map(|disc| {
             let n = disc.offset / disc.offset.norm();
-            p.corners(&sight.window, p.gap(disc)).into_iter().flatten().map(move |c| (n, c))
+            p.corners(&sight.window, p.gap(disc), disc.speed_bound).into_iter().flatten().map(move |c| (n, c, disc.speed_bound))
         })
         .collect();
     // Every command advances along `n` by at least `tau n . u` (the curvature term is not
     // negative): when no `u` within the speed bound meets those half-planes alone, no
     // command meets the constraints, and the search is spared.
-    let relaxed: Vec<HalfPlane> = corners.iter().filter_map(|(n, c)| HalfPlane::new(*n, c.budget / c.tau)).collect();
+    let relaxed: Vec<HalfPlane> = corners.iter().filter_map(|(n, c, _)| HalfPlane::new(*n, c.budget / c.tau)).collect();
     nearest_feasible_in_disc(Vec2::zeros(), &relaxed, top)?;
     let mut constraints: Vec<Convex> = Vec::with_capacity(corners.len() + 3);
     let straying = !p.motors.is_ideal();
@@ -216,20 +218,20 @@ pub fn search(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), accept: 
             return;
         }
         constraints.clear();
-        constraints.push(Convex { normal: None, tau: 1.0, kappa: 0.0, bound: top, strays: false });
+        constraints.push(Convex { normal: None, tau: 1.0, kappa: 0.0, bound: top, strays: false, stop_speed: 0.0 });
         if straying {
             // The horizon: what lies beyond the range, coming at V.
             let gap = sight.horizon - p.distance;
-            for c in p.corners(&sight.window, gap).into_iter().flatten() {
-                constraints.push(Convex { normal: None, tau: c.tau, kappa: 0.0, bound: c.budget, strays: true });
+            for c in p.corners(&sight.window, gap, p.speed_bound).into_iter().flatten() {
+                constraints.push(Convex { normal: None, tau: c.tau, kappa: 0.0, bound: c.budget, strays: true, stop_speed: p.speed_bound });
             }
         }
-        for (n, c) in &corners {
+        for &(n, c, stop_speed) in &corners {
             let kappa = c.tau * (0.5 * omega.abs() * c.tau + beta);
-            constraints.push(Convex { normal: Some(*n), tau: c.tau, kappa, bound: c.budget, strays: true });
+            constraints.push(Convex { normal: Some(n), tau: c.tau, kappa, bound: c.budget, strays: true, stop_speed });
         }
         let stray = |v: f64| p.stray(&sight.window, v, omega);
-        let at = AtTurn { sc, d, omega, constraints: &constraints, stray: straying.then_some(&stray as &dyn Fn(f64) -> f64) };
+        let at = AtTurn { sc, d, omega, constraints: &constraints, stray: straying.then_some(&stray as &dyn Fn(f64) -> Stray) };
         let Some((lo, hi)) = at.interval(v_top) else { return };
         for v in [vn.clamp(lo, hi), 0.5 * (lo + hi)] {
             let change = ((v - vn).powi(2) + (d * (omega - wn)).powi(2)).sqrt();

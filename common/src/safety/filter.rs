@@ -17,9 +17,12 @@
 //!
 //! `n . Delta(tau) <= tau n . u + tau |u| (|omega| tau / 2 + beta)`   (A)
 //!
-//! **The reachable sets.** Every other disc (robot, obstacle or target: the sensor gives
-//! no identities) moves at most at the speed bound `V`, so at `t_s + s` it lies within
-//! `V s` of where it was sensed. Against a disc at centre offset `c_j`, radius `r_j`, gap
+//! **The reachable sets.** Every other disc (robot, obstacle or target: the proximity
+//! sensor gives no identities) moves at most at the speed bound `V`, so at `t_s + s` it
+//! lies within `V s` of where it was sensed; a disc the robot's obstacle or target sensor
+//! reports in the same reading, where the proximity sensor has it, is the target or an
+//! obstacle and moves at most at `W <= V` (`[safety] obstacle_speed_bound`; robots and
+//! anything not so reported stay at `V`). Below, `V` is that disc's bound `V_j`. Against a disc at centre offset `c_j`, radius `r_j`, gap
 //! `g_j = |c_j| - r_i - r_j - delta` beyond the safety distance `delta`, the robot keeps,
 //! for every start `a` and every `tau` up to the expiry,
 //!
@@ -78,6 +81,8 @@ pub struct FilterParams {
     pub max_turn_rate: Option<f64>,
     /// `V` (m/s): the fastest any disc moves, this robot's sensor point included.
     pub speed_bound: f64,
+    /// `W <= V` (m/s): the fastest the target and any obstacle moves ([`Neighbour`]).
+    pub obstacle_speed_bound: f64,
     /// The robot's motors as declared (ideal: the command is the motion, at once).
     pub motors: Motors,
 }
@@ -110,6 +115,9 @@ pub struct Neighbour {
     pub offset: Vec2,
     /// The disc's radius (m).
     pub radius: f64,
+    /// `V_j` (m/s): the fastest it may move: `V`, or `W` when the robot's obstacle or
+    /// target sensor reports it in the same reading (in (B), `V_j` stands for `V`).
+    pub speed_bound: f64,
 }
 
 /// What the robot senses now, for the filter.
@@ -165,6 +173,22 @@ pub fn advance_bound(tau: f64, u: &Vec2, omega: f64, beta: f64, normal: &Vec2) -
     tau * normal.dot(u) + curvature(tau, u.norm(), omega, beta)
 }
 
+/// What real motors add to a gap (B) keeps ([`excursion`]): how far (m) the true path may
+/// stray from the command's arc over the window and coast after it, and how long (s) the
+/// brake may take, while a disc keeps coming at its bound.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct Stray {
+    pub path: f64,
+    pub stop: f64,
+}
+
+impl Stray {
+    /// The room (m) it takes against a disc no faster than `bound` (m/s).
+    pub fn against(&self, bound: f64) -> f64 {
+        self.path + bound * self.stop
+    }
+}
+
 /// The curvature term `tau |u| (|omega| tau / 2 + beta)` of (A) (m), `speed = |u|`.
 fn curvature(tau: f64, speed: f64, omega: f64, beta: f64) -> f64 {
     tau * speed * (0.5 * omega.abs() * tau + beta)
@@ -180,20 +204,20 @@ impl FilterParams {
         self.max_speed.is_none_or(|m| v.abs() <= m) && self.max_turn_rate.is_none_or(|m| omega.abs() <= m)
     }
 
-    /// The corners of (B) that depend on `u` for a gap `gap` (m): `(0, T)` and, when the
-    /// start may be late, `(A, H)`.
-    pub(super) fn corners(&self, w: &Window, gap: f64) -> [Option<Corner>; 2] {
+    /// The corners of (B) that depend on `u` for a gap `gap` (m) to a disc no faster than
+    /// `bound` (m/s): `(0, T)` and, when the start may be late, `(A, H)`.
+    pub(super) fn corners(&self, w: &Window, gap: f64, bound: f64) -> [Option<Corner>; 2] {
         let total = w.age + self.hold;
-        let room = self.rate * gap.max(0.0) - self.speed_bound * total;
+        let room = self.rate * gap.max(0.0) - bound * total;
         let early = Corner { tau: total, budget: room };
         let late = (w.age > 0.0).then_some(Corner { tau: self.hold, budget: room - w.inflight_speed * w.age });
         [Some(early), late]
     }
 
-    /// Whether what is in flight may already close a gap `gap` before the command starts:
-    /// the corner `(A, 0)` of (B).
-    fn overrun(&self, w: &Window, gap: f64) -> bool {
-        w.age > 0.0 && w.inflight_speed * w.age + self.speed_bound * w.age > self.rate * gap.max(0.0)
+    /// Whether what is in flight may already close a gap `gap` to a disc no faster than
+    /// `bound` before the command starts: the corner `(A, 0)` of (B).
+    pub(super) fn overrun(&self, w: &Window, gap: f64, bound: f64) -> bool {
+        w.age > 0.0 && w.inflight_speed * w.age + bound * w.age > self.rate * gap.max(0.0)
     }
 
     /// Largest `|u|` (m/s) the horizon and the speed bound allow.
@@ -202,22 +226,23 @@ impl FilterParams {
     }
 
     /// Largest `|u|` (m/s) the horizon and the speed bound allow to a robot whose path
-    /// may stray `stray` m from its command's arc.
+    /// may stray `stray` m from its command's arc (against what is unseen: at `V`).
     pub(super) fn top_speed_straying(&self, sight: &Sight<'_>, stray: f64) -> f64 {
         let gap = sight.horizon - self.distance;
-        let by_horizon = self.corners(&sight.window, gap).into_iter().flatten().map(|c| (c.budget - stray) / c.tau).fold(f64::INFINITY, f64::min);
+        let by_horizon =
+            self.corners(&sight.window, gap, self.speed_bound).into_iter().flatten().map(|c| (c.budget - stray) / c.tau).fold(f64::INFINITY, f64::min);
         by_horizon.min(self.speed_bound)
     }
 
     /// How far (m) the true path under `(v, omega)` may stray from the command's arc over
-    /// the window and coast after it, plus how far any disc may come at `V` while the
-    /// brake takes ([`excursion`]); 0 with ideal motors.
-    pub(super) fn stray(&self, w: &Window, v: f64, omega: f64) -> f64 {
+    /// the window and coast after it, and how long the brake may take
+    /// ([`excursion`]); nothing with ideal motors.
+    pub(super) fn stray(&self, w: &Window, v: f64, omega: f64) -> Stray {
         if self.motors.is_ideal() {
-            return 0.0;
+            return Stray::default();
         }
         let e = excursion(&self.motors, self.offset, &w.start, (v, omega), w.age + self.hold, self.speed_bound);
-        e.stray + self.speed_bound * e.stop
+        Stray { path: e.stray, stop: e.stop }
     }
 
     /// Whether `u` (with the `omega` it means) keeps (B) against every disc and the
@@ -225,15 +250,19 @@ impl FilterParams {
     fn keeps_clear(&self, sight: &Sight<'_>, u: &Vec2, omega: f64) -> bool {
         let beta = sight.window.inflight_turn;
         let stray = if self.motors.is_ideal() {
-            0.0
+            Stray::default()
         } else {
             let v = u.dot(&Vec2::new(sight.heading.cos(), sight.heading.sin()));
             self.stray(&sight.window, v, omega)
         };
-        u.norm() <= self.top_speed_straying(sight, stray)
+        u.norm() <= self.top_speed_straying(sight, stray.against(self.speed_bound))
             && sight.discs.iter().all(|d| {
                 let n = d.offset / d.offset.norm();
-                self.corners(&sight.window, self.gap(d)).into_iter().flatten().all(|c| advance_bound(c.tau, u, omega, beta, &n) + stray <= c.budget)
+                let room = stray.against(d.speed_bound);
+                self.corners(&sight.window, self.gap(d), d.speed_bound)
+                    .into_iter()
+                    .flatten()
+                    .all(|c| advance_bound(c.tau, u, omega, beta, &n) + room <= c.budget)
             })
     }
 
@@ -253,8 +282,8 @@ impl FilterParams {
         }
         for d in sight.discs {
             let n = d.offset / d.offset.norm();
-            for c in self.corners(&sight.window, self.gap(d)).into_iter().flatten() {
-                out.extend(HalfPlane::new(n, (c.budget - allow.at(c.tau) - allow.stray) / c.tau));
+            for c in self.corners(&sight.window, self.gap(d), d.speed_bound).into_iter().flatten() {
+                out.extend(HalfPlane::new(n, (c.budget - allow.at(c.tau) - allow.stray.against(d.speed_bound)) / c.tau));
             }
         }
     }
@@ -262,12 +291,12 @@ impl FilterParams {
 
 /// The allowance for the curvature term of (A) in the linear constraints: `tau (turning
 /// tau / 2 + misalignment)` (m), with `turning ~ |u| |omega|` and `misalignment ~ |u|
-/// beta` of the candidate, and for the motors' straying (m).
+/// beta` of the candidate, and for the motors' straying.
 #[derive(Debug, Clone, Copy, Default)]
 struct Allowance {
     turning: f64,
     misalignment: f64,
-    stray: f64,
+    stray: Stray,
 }
 
 impl Allowance {
@@ -275,13 +304,13 @@ impl Allowance {
         tau * (0.5 * self.turning * tau + self.misalignment)
     }
 
-    /// Raised to cover the candidate `u`, `omega` (straying `stray` m) with room to spare.
-    fn raised(self, u: &Vec2, omega: f64, beta: f64, stray: f64) -> Self {
+    /// Raised to cover the candidate `u`, `omega` (straying by `stray`) with room to spare.
+    fn raised(self, u: &Vec2, omega: f64, beta: f64, stray: Stray) -> Self {
         let speed = u.norm();
         Allowance {
             turning: self.turning.max(1.25 * speed * omega.abs()) + 1e-15,
             misalignment: self.misalignment.max(1.25 * speed * beta) + 1e-15,
-            stray: self.stray.max(1.25 * stray),
+            stray: Stray { path: self.stray.path.max(1.25 * stray.path), stop: self.stray.stop.max(1.25 * stray.stop) },
         }
     }
 }
@@ -306,8 +335,8 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     let w = &sight.window;
     // On top of another disc's centre there is no direction to leave by; and when what is
     // in flight may already close a gap (or the horizon), no command is certified.
-    let blind = sight.discs.iter().any(|d| !(d.offset.norm() > 1e-9) || p.overrun(w, p.gap(d)));
-    if blind || p.overrun(w, sight.horizon - p.distance) || !(top > 0.0) {
+    let blind = sight.discs.iter().any(|d| !(d.offset.norm() > 1e-9) || p.overrun(w, p.gap(d), d.speed_bound));
+    if blind || p.overrun(w, sight.horizon - p.distance, p.speed_bound) || !(top > 0.0) {
         return brake;
     }
     // A command the input limits alone make safe is only limited.
@@ -326,7 +355,8 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     let mut last = None;
     for _ in 0..ATTEMPTS {
         p.planes(sight, &allow, scratch);
-        let top = if allow.stray > 0.0 { p.top_speed_straying(sight, allow.stray) } else { top };
+        let unseen = allow.stray.against(p.speed_bound);
+        let top = if unseen > 0.0 { p.top_speed_straying(sight, unseen) } else { top };
         let Some(u) = nearest_feasible_in_disc(u_nom, scratch, top) else { break };
         let (v, o) = p.clamp(inverse_input_map(heading, p.offset, &u));
         if let Some(done) = accept(v, o) {
@@ -388,7 +418,7 @@ impl FilterParams {
         }
         for d in sight.discs {
             let n = d.offset / d.offset.norm();
-            for c in self.corners(&sight.window, self.gap(d)).into_iter().flatten() {
+            for c in self.corners(&sight.window, self.gap(d), d.speed_bound).into_iter().flatten() {
                 let b = c.budget;
                 if b < 0.0 {
                     return None;
@@ -426,6 +456,7 @@ impl FilterParams {
             max_speed: None,
             max_turn_rate: None,
             speed_bound,
+            obstacle_speed_bound: speed_bound,
             motors: Motors::default(),
         }
     }

@@ -8,8 +8,14 @@ fn params(hold: f64) -> FilterParams {
     FilterParams::for_tests(hold, 2.0)
 }
 
+/// A disc that may move at the speed bound of [`params`], 2 m/s.
 fn still(x: f64, y: f64, radius: f64) -> Neighbour {
-    Neighbour { offset: Vec2::new(x, y), radius }
+    Neighbour { offset: Vec2::new(x, y), radius, speed_bound: 2.0 }
+}
+
+/// A disc that may move at `p`'s speed bound.
+fn still_at(p: &FilterParams, x: f64, y: f64, radius: f64) -> Neighbour {
+    Neighbour { speed_bound: p.speed_bound, ..still(x, y, radius) }
 }
 
 fn run_in(p: &FilterParams, heading: f64, nominal: (f64, f64), discs: &[Neighbour], window: Window) -> Filtered {
@@ -144,7 +150,7 @@ fn a_sharp_turn_that_swings_the_sensor_point_towards_a_disc_is_caught() {
     // for 0.05 s: the sensor point's velocity is sideways at the start, yet it swings
     // 0.28 m towards the disc.
     let p = FilterParams { speed_bound: 0.5, ..params(0.05) };
-    let disc = still(1.3, 0.0, 0.5);
+    let disc = still_at(&p, 1.3, 0.0, 0.5);
     let gap = |s: Vec2| (disc.offset - s).norm() - 1.05;
     let swing = (0..=200).map(|i| gap(arc(&p, std::f64::consts::PI, 0.0, 40.0, 0.05 * i as f64 / 200.0).0)).fold(f64::INFINITY, f64::min);
     assert!(swing < 0.0, "unfiltered, the turn would cross the safety distance: {swing}");
@@ -159,6 +165,8 @@ fn a_sharp_turn_that_swings_the_sensor_point_towards_a_disc_is_caught() {
 struct Mover {
     c: Vec2,
     r: f64,
+    /// Its speed bound (m/s): the filter is told it.
+    bound: f64,
     w1: Vec2,
     w2: Vec2,
     switch: f64,
@@ -177,7 +185,8 @@ fn velocity(speed: f64, angle: f64) -> Vec2 {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
-    /// Random discs moving anywhere within the speed bound (changing velocity once), a
+    /// Random discs moving anywhere within their speed bounds (V, or a smaller one of
+    /// their own as the target's and the obstacles' are; changing velocity once), a
     /// random reading age, a command in flight within its bound, a random start up to the
     /// age: unless the filter brakes, no gap loses more than `gamma` of itself at any
     /// time until the command expires.
@@ -193,7 +202,7 @@ proptest! {
         bound in 0.2f64..3.0,
         inflight in (0.0f64..1.0, -1.0f64..1.0),
         limits in proptest::option::of((0.5f64..5.0, 1.0f64..20.0)),
-        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..1.0, 0.1f64..2.0, (0.0f64..1.0, -3.2f64..3.2), (0.0f64..1.0, -3.2f64..3.2), 0.0f64..1.0), 1..5),
+        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..1.0, 0.1f64..2.0, (0.0f64..1.0, -3.2f64..3.2), (0.0f64..1.0, -3.2f64..3.2), 0.0f64..1.0, prop_oneof![Just(1.0), 0.05f64..1.0]), 1..5),
     ) {
         let hold = 10f64.powf(hold_exp);
         let p = FilterParams { hold, rate, speed_bound: bound, max_speed: limits.map(|l| l.0), max_turn_rate: limits.map(|l| l.1), ..params(hold) };
@@ -206,12 +215,13 @@ proptest! {
         let window = Window { age, inflight_speed: s_max, inflight_turn: (w0.abs() * age).min(2.0), start: VelocityBox::STILL };
         let movers: Vec<Mover> = raw
             .iter()
-            .map(|&(b, gap, r, (s1, a1), (s2, a2), switch)| {
+            .map(|&(b, gap, r, (s1, a1), (s2, a2), switch, share)| {
                 let n = Vec2::new(b.cos(), b.sin());
-                Mover { c: n * (p.radius + r + p.distance + gap), r, w1: velocity(s1 * bound, a1), w2: velocity(s2 * bound, a2), switch: switch * total }
+                let own = share * bound;
+                Mover { c: n * (p.radius + r + p.distance + gap), r, bound: own, w1: velocity(s1 * own, a1), w2: velocity(s2 * own, a2), switch: switch * total }
             })
             .collect();
-        let seen: Vec<Neighbour> = movers.iter().map(|m| Neighbour { offset: m.c, radius: m.r }).collect();
+        let seen: Vec<Neighbour> = movers.iter().map(|m| Neighbour { offset: m.c, radius: m.r, speed_bound: m.bound }).collect();
         let out = run_in(&p, heading, (v, omega), &seen, window);
         prop_assert!(out.v.is_finite() && out.omega.is_finite());
         if let Some((vm, wm)) = limits {
@@ -256,8 +266,8 @@ proptest! {
         let (i1, i2) = (inflight(f1), inflight(f2));
         let window = |w0: f64| Window { age, inflight_speed: bound, inflight_turn: (w0.abs() * age).min(2.0), start: VelocityBox::STILL };
         let c = Vec2::new(bearing.cos(), bearing.sin()) * (1.0 + p.distance + gap);
-        let a = run_in(&p, h1, (v1, w1), &[still(c.x, c.y, 0.5)], window(i1.1));
-        let b = run_in(&p, h2, (v2, w2), &[still(-c.x, -c.y, 0.5)], window(i2.1));
+        let a = run_in(&p, h1, (v1, w1), &[still_at(&p, c.x, c.y, 0.5)], window(i1.1));
+        let b = run_in(&p, h2, (v2, w2), &[still_at(&p, -c.x, -c.y, 0.5)], window(i2.1));
         // Each certified command alone keeps the pair apart; only two brakes at once leave
         // what is in flight unchecked.
         let both_braked = a.action == Action::Braked && b.action == Action::Braked;
@@ -292,7 +302,7 @@ fn a_sharp_nominal_turn_against_a_closing_disc_ahead_finds_the_retreat() {
     // first solve's curvature allowance diverges, yet backing off at 0.1..0.2 m/s keeps
     // the gap.
     let p = FilterParams { speed_bound: 0.2, ..params(0.1) };
-    let disc = still(1.06, 0.0, 0.5);
+    let disc = still_at(&p, 1.06, 0.0, 0.5);
     let out = run(&p, 0.0, (0.0, 20.0), &[disc]);
     assert!(matches!(out.action, Action::Avoided | Action::Searched), "{out:?}");
     assert!(worst_gap_ahead(&p, 0.0, &disc, &out) >= -1e-12, "{out:?}");
@@ -319,7 +329,7 @@ fn the_speed_disc_is_exact_not_an_inscribed_polygon() {
 /// the horizon, and nothing in flight that already closes a gap.
 fn admissible(p: &FilterParams, sight: &Sight<'_>, v: f64, omega: f64) -> bool {
     let w = &sight.window;
-    let overrun = sight.discs.iter().any(|d| p.overrun(w, p.gap(d))) || p.overrun(w, sight.horizon - p.distance);
+    let overrun = sight.discs.iter().any(|d| p.overrun(w, p.gap(d), d.speed_bound)) || p.overrun(w, sight.horizon - p.distance, p.speed_bound);
     !overrun && p.within_limits(v, omega) && p.keeps_clear(sight, &input_map(sight.heading, p.offset, v, omega), omega)
 }
 
@@ -347,7 +357,7 @@ proptest! {
         let window = Window { age: age_share * hold, inflight_speed: 0.5 * bound, inflight_turn: 0.3 * age_share, start: VelocityBox::STILL };
         let discs: Vec<Neighbour> = raw.iter().map(|&(b, gap, r)| {
             let n = Vec2::new(b.cos(), b.sin());
-            Neighbour { offset: n * (p.radius + r + p.distance + gap), radius: r }
+            Neighbour { offset: n * (p.radius + r + p.distance + gap), radius: r, speed_bound: p.speed_bound }
         }).collect();
         let sight = Sight { heading, discs: &discs, horizon: p.range, window };
         let out = filter(&p, &sight, (v, omega), &mut Vec::new());
@@ -382,7 +392,7 @@ fn when_the_first_solve_finds_nothing_the_search_does() {
     // may close 0.038 m of it over the hold), the law turning hard at 28.8 rad/s. The
     // half-planes with a curvature allowance find nothing; a gentler turn escapes.
     let p = FilterParams { speed_bound: 2.1762988062225603, rate: 0.8972855356408236, ..params(0.017534864490566494) };
-    let disc = still(0.23577170757854038, -0.6910864352004548, 0.1484152682330956);
+    let disc = still_at(&p, 0.23577170757854038, -0.6910864352004548, 0.1484152682330956);
     let heading = 1.5390133889942268;
     let out = run(&p, heading, (1.3816307306376627, 28.808879453903202), &[disc]);
     assert_eq!(out.action, Action::Searched, "{out:?}");

@@ -32,6 +32,7 @@ impl FilterParams {
             max_speed: p.max_speed,
             max_turn_rate: p.max_turn_rate,
             speed_bound: s.speed_bound,
+            obstacle_speed_bound: s.obstacle_speed_bound.unwrap_or(s.speed_bound).min(s.speed_bound),
             motors: brief.motors,
         }
     }
@@ -52,6 +53,20 @@ pub struct Certificate {
 pub struct Horizon {
     pub age: f64,
     pub extra: f64,
+}
+
+/// Whether the proximity disc at `offset` (m) of radius `radius` (m) is one the obstacle
+/// sensor (same radius) or the target sensor reports in the same `reading`, where the
+/// proximity sensor has it within both sensors' errors (`tol`): then it is that body.
+/// Another body there would lie within `2 tol` of it, which discs that do not overlap
+/// cannot when their radii add up to more (for the target, whose radius the robot is
+/// not told, the proximity disc's own radius must be more): only then is it taken.
+fn is_target_or_obstacle(reading: &SensorReading, blur: &SensingBounds, offset: Vec2, radius: f64) -> bool {
+    let r = offset.norm();
+    let tol = |other: Vec2| blur.position_error(r) + blur.position_error(other.norm()) + 1e-9 * (1.0 + r);
+    let at = |other: Vec2, radii: f64| (other - offset).norm() <= tol(other) && radii > 2.0 * tol(other);
+    reading.sensed_obstacles().iter().any(|o| o.radius == radius && at(Vec2::from(o.offset), 2.0 * radius))
+        || reading.target_vector().is_some_and(|t| at(t, radius))
 }
 
 /// A command sent and the step it expires at: what may still be in force.
@@ -159,7 +174,11 @@ impl SafetyLayer {
         let Horizon { age, extra } = when;
         self.neighbours.clear();
         let blur = self.blur;
-        let seen = |offset: Vec2, radius: f64| Neighbour { offset, radius: radius + blur.position_error(offset.norm()) };
+        let (v, w) = (self.params.speed_bound, self.params.obstacle_speed_bound);
+        let seen = |offset: Vec2, radius: f64| {
+            let speed_bound = if w < v && is_target_or_obstacle(reading, &blur, offset, radius) { w } else { v };
+            Neighbour { offset, radius: radius + blur.position_error(offset.norm()), speed_bound }
+        };
         self.neighbours.extend(reading.proximity_discs().iter().map(|d| seen(Vec2::from(d.offset), d.radius)));
         // With more discs in range than the reading holds, the nearest are given: nothing
         // unseen lies nearer than the farthest of them.
@@ -228,6 +247,30 @@ mod tests {
         // 0.025 m of room less V H = 0.02 m the disc may close: 0.5 m/s over the hold.
         assert_eq!(out.action, Action::Avoided);
         assert!((out.v - 0.5).abs() < 1e-6, "{out:?}");
+    }
+
+    /// A proximity disc is taken for the target or an obstacle (and planned against at
+    /// their bound) only where the obstacle sensor (same radius) or the target sensor has
+    /// it in the same reading, within both sensors' errors; never a disc the obstacle
+    /// sensor missed, one of another radius, one farther off than the errors allow, nor
+    /// one too small to tell from another body there.
+    #[test]
+    fn only_a_disc_the_obstacle_or_target_sensor_reports_there_is_slow() {
+        let blur = SensingBounds { position: 0.02, ..Default::default() };
+        let mut r = SensorReading::empty(1, 10, 0.1, 0.0);
+        r.obstacles[0] = SensedDisc { offset: [3.0, 0.0], radius: 2.0 };
+        r.obstacle_count = 1;
+        r.target = [0.0, 4.0];
+        r.target_visible = 1;
+        let known = |r: &SensorReading, x: f64, y: f64, radius: f64| is_target_or_obstacle(r, &blur, Vec2::new(x, y), radius);
+        assert!(known(&r, 3.03, 0.0, 2.0), "within 2 x 0.02 of the obstacle");
+        assert!(!known(&r, 3.05, 0.0, 2.0), "farther than both errors");
+        assert!(!known(&r, 3.0, 0.0, 0.5), "another radius: a robot");
+        assert!(known(&r, 0.0, 4.03, 1.0), "the target");
+        assert!(!known(&r, 0.0, 4.03, 0.07), "too small to tell from another disc within 2 x 0.04 of it");
+        r.target_visible = 0;
+        r.obstacle_count = 0;
+        assert!(!known(&r, 3.0, 0.0, 2.0) && !known(&r, 0.0, 4.0, 1.0), "the sensors missed them: unknown, at V");
     }
 
     proptest! {

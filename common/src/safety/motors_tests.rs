@@ -52,7 +52,8 @@ proptest! {
 
     /// Motors within their declared model (any lag, acceleration limits and scale error up
     /// to the bound; the true velocity anywhere the odometry allows), discs coming straight
-    /// at the robot at V until it has stopped, on a fresh reading (lockstep) or a stale
+    /// at the robot until it has stopped, at V or, for the obstacles (which the obstacle
+    /// sensor reports too), at their bound W, on a fresh reading (lockstep) or a stale
     /// one (the new command starts anywhere up to `A` s after the reading, the motors
     /// heading for the command in flight until then, and runs to its expiry at `A + H`):
     /// unless the filter brakes, every true clearance stays above the safety distance over
@@ -67,23 +68,28 @@ proptest! {
         v in -2.0f64..2.0, omega in -10.0f64..10.0,
         hold_exp in -2.5f64..-1.3,
         age_share in prop_oneof![Just(0.0), 0.0f64..2.0], start_share in 0.0f64..1.0,
-        bound in 1.0f64..3.0,
-        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..1.0, 0.1f64..1.0), 1..4),
+        bound in 1.0f64..3.0, obstacle_share in 0.05f64..1.0,
+        raw in proptest::collection::vec((-3.2f64..3.2, 0.0f64..1.0, 0.1f64..1.0, any::<bool>()), 1..4),
     ) {
         let hold = 10f64.powf(hold_exp);
         let motors = Motors { lag, max_accel: a, max_angular_accel: alpha, scale_error: eps };
-        let p = FilterParams { range: 2.0, ..params(hold, bound, motors) };
+        let slow = obstacle_share * bound;
+        let p = FilterParams { range: 2.0, obstacle_speed_bound: slow, ..params(hold, bound, motors) };
         let mut layer = SafetyLayer::new(p, 100);
         layer.sent(0, Certificate { start_by: 1, valid_until: 1_000_000 }, inflight.0, inflight.1);
         let age = age_share * hold;
         let mut reading = SensorReading::empty(1, 500, 50.0, heading);
         reading.odometry = [odometry.0, odometry.1];
         let mut discs = Vec::new();
-        for (j, &(b, gap, r)) in raw.iter().enumerate() {
+        for (j, &(b, gap, r, obstacle)) in raw.iter().enumerate() {
             let n = Vec2::new(b.cos(), b.sin());
             let c = n * (p.radius + r + p.distance + gap);
             reading.proximity[j] = SensedDisc { offset: c.into(), radius: r };
-            discs.push((c, r, -n * bound));
+            if obstacle {
+                reading.obstacles[reading.obstacle_count as usize] = SensedDisc { offset: c.into(), radius: r };
+                reading.obstacle_count += 1;
+            }
+            discs.push((c, r, -n * if obstacle { slow } else { bound }));
         }
         reading.proximity_count = raw.len() as u8;
         let out = layer.apply(&reading, Horizon { age, extra: 0.0 }, (v, omega));

@@ -84,6 +84,18 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     // A body faster than the bound the filter plans against.
     let v = broken(|s| s.safety.speed_bound = 0.01);
     assert!(names(&v, "target.motion", "faster than safety.speed_bound = 0.01"), "{v:?}");
+    // The target's and the obstacles' own bound: every one of them within it, and it
+    // within the bound of every disc.
+    let v = broken(|s| s.safety.obstacle_speed_bound = Some(0.5));
+    assert!(names(&v, "obstacles[0].motion", "faster than safety.obstacle_speed_bound = 0.5"), "{v:?}");
+    assert!(!names(&v, "target.motion", "obstacle_speed_bound"), "the target (0.28 m/s) is within it: {v:?}");
+    let v = broken(|s| s.safety.obstacle_speed_bound = Some(25.0));
+    assert!(names(&v, "safety.obstacle_speed_bound", "above safety.speed_bound = 20"), "{v:?}");
+    let v = broken(|s| s.safety.obstacle_speed_bound = Some(-1.0));
+    assert!(names(&v, "safety.obstacle_speed_bound", "the speed bound of the target and the obstacles"), "{v:?}");
+    let mut ok = paper_section4();
+    ok.safety.obstacle_speed_bound = Some(0.7);
+    assert!(ok.validate().is_ok(), "Section IV's bodies go at most 0.6 m/s");
     // A robot slower than the target, which would carry it along.
     let v = broken(|s| s.robots[3].max_speed = Some(0.1));
     assert!(names(&v, "robots[3].max_speed", "below the top speed 0.2828 m/s of target"), "{v:?}");

@@ -84,7 +84,22 @@ fn check_reach(c: &mut Checker, s: &Scenario) {
                 format!("top speed {top:.4} m/s"),
                 format!("is faster than safety.speed_bound = {bound} m/s: the safety filter plans against discs no faster than that and could not keep clear of this one (raise speed_bound, which also caps every robot, or slow the motion)"),
             );
+        } else if let Some(w) = k.obstacle_speed_bound.filter(|&w| top > w) {
+            c.fail(
+                field,
+                format!("top speed {top:.4} m/s"),
+                format!("is faster than safety.obstacle_speed_bound = {w} m/s: the safety filter plans against the target and the obstacles no faster than that and could not keep clear of this one (raise the bound, or leave it out to plan at speed_bound)"),
+            );
         }
+    }
+    if let Some(w) = k.obstacle_speed_bound.filter(|&w| w > bound) {
+        c.fail(
+            "safety.obstacle_speed_bound",
+            w,
+            format!(
+                "is above safety.speed_bound = {bound} m/s, the bound of every disc: the target and the obstacles are discs too (lower it, or leave it out)"
+            ),
+        );
     }
     let window = k.max_age + s.hold();
     let reach = bound * window;

@@ -130,6 +130,9 @@ pub(super) fn check_limits(c: &mut Checker, s: &Scenario) {
     c.within("safety.distance", s.safety.distance, SAFETY_DISTANCE, "the safety distance");
     c.within("safety.rate", s.safety.rate, SAFETY_RATE, "the barrier rate gamma");
     c.within("safety.speed_bound", s.safety.speed_bound, SPEED_BOUND, "the speed bound of every disc");
+    if let Some(w) = s.safety.obstacle_speed_bound {
+        c.within("safety.obstacle_speed_bound", w, SPEED_BOUND, "the speed bound of the target and the obstacles");
+    }
     c.within("safety.max_age", s.safety.max_age, MAX_AGE, "the largest reading age planned for");
     for (i, r) in s.robots.iter().enumerate() {
         c.within(&format!("robots[{i}].pose[0]"), r.pose[0], POSITION, "a position");
