@@ -79,11 +79,14 @@ title() { case "$1" in paper) echo "Section IV" ;; *) echo "20-robot ring" ;; es
     plot "$out/sweep-$base-$l.svg" "$(title "$base"), $l law: sensor noise" "${runs[@]}"
   done
 done
+# LABEL|SENSING|ACTUATION|W: W is [safety] obstacle_speed_bound (none: the obstacles and
+# the target are planned against at V like every disc).
 motors=(
-  "lag 0.05 s||lag = 0.05"
-  "2 m/s^2||max_accel = 2.0"
-  "lag + 2 m/s^2||lag = 0.05\nmax_accel = 2.0"
-  "lag + 2 m/s^2 + all three|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05|lag = 0.05\nmax_accel = 2.0"
+  "lag 0.05 s, obstacles at V||lag = 0.05|"
+  "lag 0.05 s||lag = 0.05|0.7"
+  "2 m/s^2||max_accel = 2.0|0.7"
+  "lag + 2 m/s^2||lag = 0.05\nmax_accel = 2.0|0.7"
+  "lag + 2 m/s^2 + all three|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05|lag = 0.05\nmax_accel = 2.0|0.7"
 )
 # The funnel's limit (14) at "all three" of the sensor errors, sampled law: the narrowest
 # funnel a robot keeps under that noise, as a share of the room the hard bounds (13)
@@ -117,15 +120,16 @@ done
   [ "$base" = ring-20 ] && range=2.0
   runs=()
   for level in "${motors[@]}"; do
-    IFS='|' read -r label sensing actuation <<< "$level"
+    IFS='|' read -r label sensing actuation slow <<< "$level"
     name="$base-motors-${label//[ .+:,^\/]/_}"
     {
-      law "$out/$base.toml" sampled | sed "s/^proximity_range = .*/proximity_range = $range/"
+      law "$out/$base.toml" sampled | sed -e "s/^proximity_range = .*/proximity_range = $range/" \
+        -e "${slow:+/^\[safety\]\$/a obstacle_speed_bound = $slow}"
       [ -n "$sensing" ] && printf '\n[sensing]\n%b\nseed = 1\n' "$sensing"
       printf '\n[actuation]\n%b\nseed = 1\n' "$actuation"
     } > "$out/$name.toml"
     inproc --scenario "$out/$name.toml" "${duration[@]}" --speed-bound 5 --out "$out/$name" --run "noise-$name"
-    row "$base, sampled V 5 range $range, $label" "$out/$name"
+    row "$base, sampled V 5${slow:+ W $slow} range $range, $label" "$out/$name"
     runs+=("$label=$out/$name")
   done
   plot "$out/sweep-$base-motors.svg" "$(title "$base"), sampled law, V 5 m/s, range $range m: motors" "${runs[@]}"

@@ -9,7 +9,6 @@ use enclose_common::clock::Clock;
 use enclose_common::drops::DropCounts;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_common::timing::Hops;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -294,17 +293,7 @@ fn answer(
     let mut diagnostics = out.diagnostics;
     let computed = Instant::now();
     diagnostics.compute_ns = computed.duration_since(started).as_nanos() as u64;
-    ports.commands.send_copy(Command {
-        version: PROTOCOL_VERSION,
-        robot: robot as u32,
-        step: reading.step,
-        sent_ns: enclose_common::logging::wall_ns(),
-        v: out.v,
-        omega: out.omega,
-        start_by: out.certificate.start_by,
-        valid_until: out.certificate.valid_until,
-        diagnostics,
-    })?;
+    ports.commands.send_copy(Command { diagnostics, ..out.command(robot as u32, reading.step, enclose_common::logging::wall_ns()) })?;
     ports.ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
     if let Some(h) = hops.as_mut() {
         h.record(COMPUTE, diagnostics.compute_ns);

@@ -7,7 +7,6 @@ use crate::monitor_thread::MonitorThread;
 use enclose_agent::Controller;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
-use enclose_common::msg::PROTOCOL_VERSION;
 use enclose_monitor::summary::Summary;
 use enclose_monitor::Monitor;
 use enclose_truth::scenario::Scenario;
@@ -43,17 +42,7 @@ impl Link for InProcessLink {
         self.answers.clear();
         for reading in readings {
             let o = self.agents[reading.robot as usize - 1].step(reading);
-            self.answers.push(Command {
-                version: PROTOCOL_VERSION,
-                robot: reading.robot,
-                step: reading.step,
-                sent_ns: 0,
-                v: o.v,
-                omega: o.omega,
-                start_by: o.certificate.start_by,
-                valid_until: o.certificate.valid_until,
-                diagnostics: o.diagnostics,
-            });
+            self.answers.push(o.command(reading.robot, reading.step, 0));
         }
         Ok(Flow::Continue)
     }

@@ -21,6 +21,8 @@ fn stamped_commands() -> Vec<Option<Command>> {
                 start_by: u64::MAX - 1,
                 valid_until: u64::MAX,
                 diagnostics: Default::default(),
+                brake: 0,
+                reserved: 0,
             })
         })
         .collect()

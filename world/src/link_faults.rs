@@ -222,6 +222,8 @@ mod tests {
             start_by: u64::MAX - 1,
             valid_until: u64::MAX,
             diagnostics: Default::default(),
+            brake: 0,
+            reserved: 0,
         };
         assert_eq!(lines.send_command(command(0, 1.0), 0), Some(10));
         assert_eq!(lines.send_command(command(5, 2.0), 5), Some(15));

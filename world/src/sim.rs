@@ -362,13 +362,19 @@ impl World {
     /// Robot `id`'s true velocity over this step under `applied`: the inputs themselves
     /// with ideal motors; else its motors' response to them as its wheels turn them
     /// (scaled, then within its limits), from its velocity over the last step; a stop for
-    /// want of a valid command is the drivers' hard brake (at the acceleration limits,
-    /// without the lag), which the agents' safety filters plan for.
+    /// want of a valid command, and a command that asks to brake (`Command::brake`), is
+    /// the drivers' hard brake (at the acceleration limits, without the lag), which the
+    /// agents' safety filters plan for.
     fn actual(&self, id: usize, applied: &Applied) -> (f64, f64) {
         let (v, omega) = applied.inputs();
+        let hard = match applied {
+            Applied::Stop => true,
+            Applied::Command(c) => c.brake != 0,
+            _ => false,
+        };
         match &self.drives {
             None => (v, omega),
-            Some(d) if matches!(applied, Applied::Stop) => d.brake(self.velocities[id - 1], self.scenario.step),
+            Some(d) if hard => d.brake(self.velocities[id - 1], self.scenario.step),
             Some(d) => {
                 let k = d.scale(id);
                 d.respond(self.velocities[id - 1], self.limit(id, (k * v, k * omega)), self.scenario.step)
@@ -594,6 +600,8 @@ mod tests {
             start_by: u64::MAX - 1,
             valid_until: u64::MAX,
             diagnostics: Default::default(),
+            brake: 0,
+            reserved: 0,
         };
         let go = vec![Applied::Command(c); 5];
         let k = w.drives.as_ref().unwrap().scale(1);
@@ -622,6 +630,22 @@ mod tests {
             w.advance(&stop);
         }
         assert_eq!(w.velocities[0], (0.0, 0.0), "stopped after {steps} steps from {v} m/s");
+        // A command that asks to brake (the safety filter certified none) is the same hard
+        // brake; a command of 0 follows the lag and is still rolling then.
+        for _ in 0..500 {
+            w.advance(&go);
+        }
+        let mut plain = World::restore(s.clone(), w.state()).unwrap();
+        let v = w.velocities[0].0;
+        let steps = (v / 2.0 / s.step).ceil() as usize;
+        let halt = vec![Applied::Command(Command { v: 0.0, omega: 0.0, brake: 1, ..c }); 5];
+        let zero = vec![Applied::Command(Command { v: 0.0, omega: 0.0, ..c }); 5];
+        for _ in 0..steps {
+            w.advance(&halt);
+            plain.advance(&zero);
+        }
+        assert_eq!(w.velocities[0], (0.0, 0.0), "braked in {steps} steps from {v} m/s");
+        assert!(plain.velocities[0].0 > 0.1 * v, "a plain 0 through the lag: {:?}", plain.velocities[0]);
         // Ideal motors: the command is the motion, and odometry reads it exactly.
         let mut ideal = World::new(paper_section4());
         ideal.advance(&go);

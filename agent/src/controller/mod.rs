@@ -6,7 +6,7 @@ use enclose_common::math::geometry::{bearing, included_angle, inverse_input_map,
 use enclose_common::math::observer::VelocityObserver;
 use enclose_common::math::potential::PotentialValue;
 use enclose_common::math::{BarrierBounds, Direction, PrecisionFunnel};
-use enclose_common::msg::agent_to_world::{status, Diagnostics};
+use enclose_common::msg::agent_to_world::{status, Command, Diagnostics};
 use enclose_common::msg::world_to_agent::SensorReading;
 mod certify;
 mod odometry;
@@ -48,7 +48,30 @@ pub struct Output {
     pub omega: f64,
     /// The steps the command may start by and expires at.
     pub certificate: Certificate,
+    /// Whether the robot is to brake as hard as its motors can (`Command::brake`): the
+    /// safety layer certified no command.
+    pub brake: bool,
     pub diagnostics: Diagnostics,
+}
+
+impl Output {
+    /// The command robot `robot` sends answering the reading of step `step`, stamped
+    /// `sent_ns` (wall ns; 0: not stamped).
+    pub fn command(&self, robot: u32, step: u64, sent_ns: u64) -> Command {
+        Command {
+            version: enclose_common::msg::PROTOCOL_VERSION,
+            robot,
+            step,
+            sent_ns,
+            v: self.v,
+            omega: self.omega,
+            start_by: self.certificate.start_by,
+            valid_until: self.certificate.valid_until,
+            brake: self.brake as u32,
+            reserved: 0,
+            diagnostics: self.diagnostics,
+        }
+    }
 }
 
 /// Per-robot controller state.
@@ -145,7 +168,8 @@ impl Controller {
         let plan = self.ages.plan(reading, now);
         let (v, omega) = self.protect(reading, &plan, nominal, &mut d);
         self.odometry.record(position, reading.heading, reading.time, effect, v, omega);
-        Output { v, omega, certificate: plan.certificate, diagnostics: d }
+        let brake = d.status & status::SAFETY_BRAKED != 0;
+        Output { v, omega, certificate: plan.certificate, brake, diagnostics: d }
     }
 
     /// `reading` (the sensor point dead-reckoned at `position`) carried forward to `to`.

@@ -99,6 +99,11 @@ pub struct Command {
     /// The world step at which the command expires: without a newer one by then, the
     /// world brakes the robot (a motor driver's command timeout).
     pub valid_until: u64,
+    /// 1: brake as hard as the motors can (the driver's hard brake, as at an expiry: at
+    /// the acceleration limits, without the lag), `v` and `omega` being 0; what the safety
+    /// filter asks when it certifies no command. 0: follow `(v, omega)`.
+    pub brake: u32,
+    pub reserved: u32,
     pub diagnostics: Diagnostics,
 }
 

@@ -12,9 +12,10 @@ pub mod codec;
 pub mod world_to_agent;
 
 /// Version of the message layouts below (and of the services they travel on: 5 gives
-/// each robot its own command service, 8 puts the target's disc in the proximity reading);
+/// each robot its own command service, 8 puts the target's disc in the proximity reading,
+/// 9 tells the brief the obstacles' speed bound and lets a command ask for the hard brake);
 /// a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 8;
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;

@@ -164,6 +164,8 @@ fn main() -> anyhow::Result<()> {
                 start_by: r.step,
                 valid_until: r.step + 1,
                 diagnostics: Diagnostics::default(),
+                brake: 0,
+                reserved: 0,
             };
             for bad in [
                 Command { version: PROTOCOL_VERSION + 1, ..good },

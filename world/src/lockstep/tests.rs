@@ -32,6 +32,8 @@ impl Link for Scripted {
                 start_by: u64::MAX - 1,
                 valid_until: u64::MAX,
                 diagnostics: Default::default(),
+                brake: 0,
+                reserved: 0,
             });
         }
         if let Some(c) = out[1].as_mut() {
@@ -183,6 +185,8 @@ impl Link for Counting {
                 start_by: u64::MAX - 1,
                 valid_until: u64::MAX,
                 diagnostics: Default::default(),
+                brake: 0,
+                reserved: 0,
             });
         }
         Ok(Flow::Continue)
@@ -245,6 +249,8 @@ impl Link for Echo {
                 start_by: u64::MAX - 1,
                 valid_until: u64::MAX,
                 diagnostics: Default::default(),
+                brake: 0,
+                reserved: 0,
             });
         }
         Ok(Flow::Continue)
@@ -409,6 +415,8 @@ impl Link for Stateless {
                 start_by: u64::MAX - 1,
                 valid_until: u64::MAX,
                 diagnostics: Default::default(),
+                brake: 0,
+                reserved: 0,
             };
             *slot = Some(c);
             if robot == 2 && step == 5 {
