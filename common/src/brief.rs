@@ -175,6 +175,10 @@ impl RobotBrief {
             seed: 0,
         };
         out.extend(declared.problems().into_iter().map(|(field, rule)| format!("motors.{field}: {rule}")));
+        let (v, w) = (self.safety.speed_bound, self.safety.obstacle_speed_bound);
+        if let Some(w) = w.filter(|w| !(*w > 0.0 && *w <= v)) {
+            out.push(format!("safety.obstacle_speed_bound = {w} must be > 0 and at most safety.speed_bound = {v}"));
+        }
         if self.period_steps == 0 {
             out.push("period_steps = 0: readings would never follow each other".into());
         }

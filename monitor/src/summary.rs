@@ -670,6 +670,22 @@ mod tests {
     use enclose_truth::scenario::paper_section4;
     use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
 
+    /// The velocity errors: robot-steps without an estimate (NaN: the world's fallback)
+    /// are left out, the rms is over the rest, and only those after 10 s count for the
+    /// late figures.
+    #[test]
+    fn velocity_errors_leave_out_steps_without_an_estimate() {
+        let mut e = VelocityErrorSums::default();
+        assert_eq!(e.finish(), None, "nothing checked: no block");
+        e.add(3.0, 1.0, 1);
+        e.add(f64::NAN, 11.0, 2);
+        e.add(4.0, 12.0, 3);
+        let v = e.finish().unwrap();
+        assert_eq!(v.robot_steps, 2);
+        assert!((v.rms - 12.5f64.sqrt()).abs() < 1e-12 && v.rms_after_10s == 4.0, "{v:?}");
+        assert_eq!(v.max_after_10s, Extreme { value: 4.0, t: 12.0, robot: 3 });
+    }
+
     /// A one-step run of the paper's scenario with the robots at `poses`.
     fn one_step(poses: &[[f64; 3]]) -> Summary {
         let mut s = paper_section4();

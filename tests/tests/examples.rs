@@ -52,7 +52,7 @@ fn the_mirror_example_runs_as_section4s_mirror_image() {
     let (original, mirror) = (margins(a.path()), margins(b.path()));
     assert_eq!(original.len(), mirror.len());
     assert!(original.len() > 1_000, "{} rows", original.len());
-    let negated = ["y", "theta", "omega"];
+    let negated = ["y", "theta", "omega", "vhat_y"];
     for (key, row) in &original {
         let m = &mirror[key];
         for (column, &x) in row {

@@ -43,9 +43,10 @@ pub enum Applied {
 }
 
 impl Applied {
-    /// The inputs applied over the step.
+    /// The inputs applied over the step (none for a command that asks to brake).
     pub fn inputs(&self) -> (f64, f64) {
         match *self {
+            Applied::Command(c) if c.brake != 0 => (0.0, 0.0),
             Applied::Command(c) => (c.v, c.omega),
             Applied::Stop | Applied::Awaiting => (0.0, 0.0),
             Applied::Hold { v, omega } => (v, omega),
@@ -410,11 +411,13 @@ impl World {
         out.robots.clear();
         out.robots.extend(self.poses.iter().zip(applied).enumerate().map(|(i, (p, a))| {
             let (v, omega) = self.actual(i + 1, a);
+            // Without a command of its own in force no agent estimated anything: no vhat.
+            let none = Diagnostics { vhat: [f64::NAN; 2], ..Diagnostics::default() };
             let (fallback, diagnostics) = match a {
                 Applied::Command(c) => (0, c.diagnostics),
-                Applied::Awaiting => (0, Diagnostics::default()),
-                Applied::Stop => (FALLBACK_STOP, Diagnostics::default()),
-                Applied::Hold { .. } => (FALLBACK_HOLD, Diagnostics::default()),
+                Applied::Awaiting => (0, none),
+                Applied::Stop => (FALLBACK_STOP, none),
+                Applied::Hold { .. } => (FALLBACK_HOLD, none),
             };
             RobotTruth { pose: [p.x, p.y, p.theta], v, omega, fallback, reserved: 0, diagnostics }
         }));

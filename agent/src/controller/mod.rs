@@ -407,6 +407,15 @@ mod tests {
         b.params.rho_max = 1.0;
         let p = b.problems(3);
         assert!(p.iter().any(|x| x.contains("k1")) && p.iter().any(|x| x.contains("(8)")), "{p:?}");
+        // The obstacles' bound must be a speed no faster than every disc's.
+        for w in [-1.0, 0.0, f64::NAN, 25.0] {
+            let mut b = paper(1);
+            b.safety.obstacle_speed_bound = Some(w);
+            assert!(b.problems(1).iter().any(|x| x.contains("obstacle_speed_bound")), "{w}");
+        }
+        let mut b = paper(1);
+        b.safety.obstacle_speed_bound = Some(0.7);
+        assert_eq!(b.problems(1), Vec::<String>::new());
     }
 
     /// A reading of robot `id` placed at `rho` from the target at bearing `phi`, with its

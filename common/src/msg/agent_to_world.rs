@@ -100,8 +100,9 @@ pub struct Command {
     /// world brakes the robot (a motor driver's command timeout).
     pub valid_until: u64,
     /// 1: brake as hard as the motors can (the driver's hard brake, as at an expiry: at
-    /// the acceleration limits, without the lag), `v` and `omega` being 0; what the safety
-    /// filter asks when it certifies no command. 0: follow `(v, omega)`.
+    /// the acceleration limits, without the lag; `v` and `omega` are then ignored): what
+    /// the safety filter asks when it certifies no command. 0: follow `(v, omega)`. Any
+    /// other value is refused.
     pub brake: u32,
     pub reserved: u32,
     pub diagnostics: Diagnostics,
@@ -138,6 +139,8 @@ impl Command {
             Some("stale_step")
         } else if !(self.step <= self.start_by && self.start_by < self.valid_until) {
             Some("bad_certificate")
+        } else if self.brake > 1 {
+            Some("bad_brake")
         } else {
             None
         }

@@ -1,5 +1,7 @@
 //! The safety layer every agent runs after the paper's law: from its proximity sensor
-//! only (which reports every disc near it, the target's included), the smallest change of the command that keeps its disc
+//! (which reports every disc near it, the target's included; the obstacle and target
+//! sensors only tell which of those discs are the slower target and obstacles), the
+//! smallest change of the command that keeps its disc
 //! clear of every other disc wherever that disc may have gone since it was sensed, over
 //! the whole time the command may be in force ([`filter`]). Each command states that
 //! time ([`Certificate`]): the world refuses it later than its latest start and brakes
@@ -230,9 +232,10 @@ mod tests {
 
     /// The layer keeps clear of what the proximity sensor reports, the target's disc
     /// among them; the target sensor (which may miss it: dropout, field of view) is not a
-    /// second source, so a target sensed but not in proximity range asks for nothing.
+    /// second source of discs, so a target sensed but not in proximity range asks for
+    /// nothing.
     #[test]
-    fn the_target_is_a_proximity_disc_and_the_target_sensor_is_not_consulted() {
+    fn the_target_is_a_proximity_disc_and_the_target_sensor_adds_no_disc() {
         let mut layer = SafetyLayer::new(params(0.01, 2.0), 100).with_sensing(SensingBounds { may_miss: true, ..Default::default() });
         // The target's disc (radius 1 m) 0.025 m beyond the safety distance, straight ahead.
         let mut near = SensorReading::empty(1, 100, 1.0, 0.0);
