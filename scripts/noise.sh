@@ -130,7 +130,7 @@ done
     } > "$out/$name.toml"
     inproc --scenario "$out/$name.toml" "${duration[@]}" --speed-bound 5 --out "$out/$name" --run "noise-$name"
     row "$base, sampled V 5${slow:+ W $slow} range $range, $label" "$out/$name"
-    runs+=("$label=$out/$name")
+    runs+=("$label${slow:+, W $slow}=$out/$name")
   done
   plot "$out/sweep-$base-motors.svg" "$(title "$base"), sampled law, V 5 m/s, range $range m: motors" "${runs[@]}"
 done

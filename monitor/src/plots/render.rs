@@ -51,21 +51,9 @@ pub fn render_sweep(file: &Path, data: &crate::plots::sweep::Sweep) -> anyhow::R
     register_font()?;
     const SIZE: (u32, u32) = (1100, 650);
     let png = file.with_extension("png");
-    sweep_on(SVGBackend::new(file, SIZE), data).with_context(|| format!("writing {}", file.display()))?;
-    sweep_on(BitMapBackend::new(&png, SIZE), data).with_context(|| format!("writing {}", png.display()))?;
+    present(SVGBackend::new(file, SIZE), |root| sweep::draw(root, data)).with_context(|| format!("writing {}", file.display()))?;
+    present(BitMapBackend::new(&png, SIZE), |root| sweep::draw(root, data)).with_context(|| format!("writing {}", png.display()))?;
     Ok(vec![file.to_path_buf(), png])
-}
-
-fn sweep_on<DB>(backend: DB, data: &crate::plots::sweep::Sweep) -> anyhow::Result<()>
-where
-    DB: DrawingBackend,
-    DB::ErrorType: 'static,
-{
-    let root = backend.into_drawing_area();
-    root.fill(&WHITE)?;
-    sweep::draw(&root, data)?;
-    root.present()?;
-    Ok(())
 }
 
 /// Registers the embedded font as plotters' `sans-serif` (once per process).
@@ -89,9 +77,18 @@ where
     DB: DrawingBackend,
     DB::ErrorType: 'static,
 {
+    present(backend, |root| F::draw(root, data))
+}
+
+/// Draws with `draw` on a white page of `backend` and writes it out.
+fn present<DB>(backend: DB, draw: impl FnOnce(&DrawingArea<DB, Shift>) -> anyhow::Result<()>) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
     let root = backend.into_drawing_area();
     root.fill(&WHITE)?;
-    F::draw(&root, data)?;
+    draw(&root)?;
     root.present()?;
     Ok(())
 }

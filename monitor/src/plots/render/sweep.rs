@@ -19,8 +19,8 @@ where
     // (A segmented range `0..k` has a segment for each of 0..=k.)
     let last = (n - 1).max(1);
     let most = sweep.points.iter().flat_map(|p| p.counts.series().map(|(_, c)| c)).max().unwrap_or(0);
-    // Up to the next power of ten above the largest count (+1), at least 10.
-    let top = 10f64.powf(((most as f64 + 1.0).log10() + 0.05).ceil().max(1.0));
+    // Up to the power of ten above the largest count (+1), and two more for the legend.
+    let top = 10f64.powf(((most as f64 + 1.0).log10() + 0.05).ceil().max(1.0) + 2.0);
     let mut chart = ChartBuilder::on(&area)
         .margin(20)
         .x_label_area_size(70)
@@ -36,7 +36,7 @@ where
             SegmentValue::CenterOf(i) => labels.get(*i as usize).cloned().unwrap_or_default(),
             _ => String::new(),
         })
-        .y_label_formatter(&|y| format!("{y:.0e}").replace("e0", "").replace("1e1", "10"))
+        .y_label_formatter(&|y| if *y < 1e3 { format!("{y:.0}") } else { format!("{y:.0e}") })
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 15))
         .light_line_style(RGBColor(240, 240, 240))
