@@ -2,6 +2,7 @@
 
 use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orbit_obstacle_distance, sensor_point};
 use enclose_common::math::PrecisionFunnel;
+use enclose_common::msg::agent_to_world::status;
 use enclose_common::spatial::SweepIndex;
 use enclose_common::Vec2;
 use enclose_truth::scenario::{RobotParams, Scenario};
@@ -148,7 +149,9 @@ impl Checker {
                 clearance_obstacles = clearance_obstacles.min((c - me).norm() - rc);
             }
             let clearance_robots = self.index.min_clearance(i, &self.scratch_points, &self.radii, self.r_max);
-            let vhat = frame.robots[i].diagnostics.vhat;
+            // A step without a command of the agent's in force has no estimate.
+            let d = &frame.robots[i].diagnostics;
+            let vhat = if d.status & status::NO_COMMAND != 0 { [f64::NAN; 2] } else { d.vhat };
             out.push(RobotMargins {
                 robot: i + 1,
                 rho,

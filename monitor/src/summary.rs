@@ -686,6 +686,23 @@ mod tests {
         assert_eq!(v.max_after_10s, Extreme { value: 4.0, t: 12.0, robot: 3 });
     }
 
+    /// The checker reads the agents' estimates, but not from a frame in which no command
+    /// of the agent's was in force (the world's fallback): that one has none.
+    #[test]
+    fn a_step_without_a_command_has_no_estimate() {
+        let s = paper_section4();
+        let header = FrameHeader { version: PROTOCOL_VERSION, robot_count: 5, target: [5.0, 5.0], ..FrameHeader::default() };
+        let mut robots = vec![RobotTruth::default(); 5];
+        robots[0].diagnostics.vhat = [0.2, 0.0];
+        robots[1].diagnostics.status = status::NO_COMMAND;
+        let (mut checker, mut margins) = (Checker::new(&s), Vec::new());
+        checker.check(&Frame { header, robots }, &mut margins);
+        // The target's velocity at t = 0: (0.2, 0.2 cos 0 ...) of its sinusoidal motion.
+        let truth = s.target.motion.velocity(0.0);
+        assert!((margins[0].vhat_error - (enclose_common::Vec2::new(0.2, 0.0) - truth).norm()).abs() < 1e-15);
+        assert!(margins[1].vhat_error.is_nan() && margins[1].vhat[0].is_nan(), "{:?}", margins[1]);
+    }
+
     /// A one-step run of the paper's scenario with the robots at `poses`.
     fn one_step(poses: &[[f64; 3]]) -> Summary {
         let mut s = paper_section4();

@@ -5,7 +5,7 @@ use crate::motors::Drives;
 use crate::noise::{Noise, NoiseState};
 use enclose_common::kinematics::{unicycle_step, Pose};
 use enclose_common::math::geometry::sensor_point;
-use enclose_common::msg::agent_to_world::{Command, Diagnostics};
+use enclose_common::msg::agent_to_world::{status, Command, Diagnostics};
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
 use enclose_common::msg::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use enclose_common::spatial::SweepIndex;
@@ -411,8 +411,8 @@ impl World {
         out.robots.clear();
         out.robots.extend(self.poses.iter().zip(applied).enumerate().map(|(i, (p, a))| {
             let (v, omega) = self.actual(i + 1, a);
-            // Without a command of its own in force no agent estimated anything: no vhat.
-            let none = Diagnostics { vhat: [f64::NAN; 2], ..Diagnostics::default() };
+            // Without a command of its own in force no agent estimated anything.
+            let none = Diagnostics { status: status::NO_COMMAND, ..Diagnostics::default() };
             let (fallback, diagnostics) = match a {
                 Applied::Command(c) => (0, c.diagnostics),
                 Applied::Awaiting => (0, none),

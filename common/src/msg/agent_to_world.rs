@@ -44,6 +44,10 @@ pub mod status {
     /// The target's track took a measurement this step (`Diagnostics::track_nis` holds
     /// its normalised innovation squared).
     pub const TRACKED: u32 = 1 << 14;
+    /// Set by the world, not an agent, in a frame's diagnostics: no command of the
+    /// agent's was in force at this step (it awaited its first, or the world applied its
+    /// fallback), so the rest of the diagnostics say nothing (no estimate `vhat`).
+    pub const NO_COMMAND: u32 = 1 << 15;
     /// Any bit by which the safety filter changed the command.
     pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED | SAFETY_STALE;
 }

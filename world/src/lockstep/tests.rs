@@ -468,9 +468,7 @@ fn a_run_resumed_from_its_snapshot_ends_as_the_uninterrupted_one() {
     assert!(resumed.frames.iter().all(|f| f.header.incarnation == 1), "frames of a resumed world say so");
     let mut again = resumed.frames.clone();
     again.iter_mut().for_each(|f| f.header.incarnation = 0);
-    // Compared as printed (every f64 to its last bit): a frame under a fallback carries no
-    // estimate (NaN), which `==` would never find equal to itself.
-    assert_eq!(format!("{:?}", &again[..]), format!("{:?}", &whole.frames[8..]), "the same frames from step 8 on (hold inputs included)");
+    assert_eq!(again[..], whole.frames[8..], "the same frames from step 8 on (hold inputs included)");
 }
 
 #[test]
