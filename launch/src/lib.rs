@@ -81,6 +81,9 @@ impl Setup {
             set: args.set.clone(),
         };
         let scenario = load_scenario(&choice).map_err(|e| bad(e.to_string()))?;
+        for advice in scenario.advisories() {
+            let _ = std::io::Write::write_all(&mut std::io::stderr(), format!("enclose-launch: note: {advice}\n").as_bytes());
+        }
         if !args.in_process {
             check_fits_ipc(&scenario).map_err(|e| bad(e.to_string()))?;
         }

@@ -206,6 +206,23 @@ impl Scenario {
         validate::validate(self)
     }
 
+    /// What a valid scenario may still not give: settings under which the safety layer
+    /// keeps each command's window clear but cannot promise a way out after it, said
+    /// before the run (the launcher prints them).
+    pub fn advisories(&self) -> Vec<String> {
+        let a = &self.actuation;
+        let limited = a.max_accel.is_some() || a.max_angular_accel.is_some();
+        let fastest = std::iter::once(&self.target.motion).chain(self.obstacles.iter().map(|o| &o.motion)).map(|m| m.top_speed()).fold(0.0, f64::max);
+        let mut out = Vec::new();
+        if self.safety.enabled && limited && self.safety.obstacle_speed_bound.is_none() && fastest > 0.0 {
+            out.push(format!(
+                "[actuation] limits the robots' acceleration and safety.obstacle_speed_bound is not given: the filter plans the target and the obstacles (the fastest goes {fastest:.3} m/s) at safety.speed_bound = {} m/s, and a robot that needs time to get going may find no certified command and be hit while braking; give obstacle_speed_bound (at least {fastest:.3})",
+                self.safety.speed_bound
+            ));
+        }
+        out
+    }
+
     /// Number of robots `n`.
     pub fn robot_count(&self) -> usize {
         self.robots.len()

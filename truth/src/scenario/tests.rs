@@ -96,6 +96,14 @@ fn feasibility_rules_name_the_robots_and_the_rule() {
     let mut ok = paper_section4();
     ok.safety.obstacle_speed_bound = Some(0.7);
     assert!(ok.validate().is_ok(), "Section IV's bodies go at most 0.6 m/s");
+    // Acceleration-limited robots without it are told so before the run.
+    let mut limited = paper_section4();
+    assert!(limited.advisories().is_empty(), "ideal motors");
+    limited.actuation.max_accel = Some(2.0);
+    let said = limited.advisories();
+    assert!(said.len() == 1 && said[0].contains("obstacle_speed_bound") && said[0].contains("0.600 m/s"), "{said:?}");
+    limited.safety.obstacle_speed_bound = Some(0.7);
+    assert!(limited.advisories().is_empty());
     // A robot slower than the target, which would carry it along.
     let v = broken(|s| s.robots[3].max_speed = Some(0.1));
     assert!(names(&v, "robots[3].max_speed", "below the top speed 0.2828 m/s of target"), "{v:?}");
