@@ -15,7 +15,7 @@
 #
 #   scripts/noise.sh [--quick] [--only sensing|funnel|motors] [--out DIR]
 #
-# --quick: Section IV only, 30 s (a few minutes). In full about 30 minutes on 2 cores,
+# --quick: Section IV only, 30 s (a few minutes). In full about 20 minutes on 2 cores,
 # most of it the ring with the paper's law under 5 cm of noise (over a million brakes).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
