@@ -132,7 +132,15 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         });
     }
     if let Some(file) = &args.sweep_plot {
-        let sweep = enclose_monitor::plots::sweep::Sweep::read(&args.sweep_title, &args.sweep_run)?;
+        // A run directory without a readable summary is the caller's bad input (as for
+        // --row), not the machine's fault.
+        let sweep = match enclose_monitor::plots::sweep::Sweep::read(&args.sweep_title, &args.sweep_run) {
+            Ok(sweep) => sweep,
+            Err(e) => {
+                let _ = writeln!(std::io::stderr(), "enclose-monitor: --sweep-run: {e}");
+                return Ok(ExitCode::from(2));
+            }
+        };
         for f in enclose_monitor::plots::render_sweep(file, &sweep)? {
             println!("{}", f.display());
         }

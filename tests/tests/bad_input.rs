@@ -101,6 +101,8 @@ fn infeasible_scenarios_and_a_bad_safety_table() {
     expect(&edit("proximity_range = 1.0", "proximity_range = -1.0"), &["safety.proximity_range", "[0.001, 100] m"]);
     expect(&edit("radius = 0.5", "radius = 0.5\nmax_speed = -1.0"), &["robots[0].max_speed", "> 0"]);
     expect(&edit("enabled = true", "enabled = true\nmargin = 0.1"), &["unknown field", "margin"]);
+    // Obstacle 1 goes 0.6 m/s: a bound of 0.5 for the obstacles is refused, naming it.
+    expect(&edit("enabled = true", "enabled = true\nobstacle_speed_bound = 0.5"), &["obstacles[0].motion", "faster than safety.obstacle_speed_bound = 0.5"]);
 }
 
 #[test]
@@ -156,6 +158,16 @@ fn missing_file_and_bad_arguments() {
         assert_eq!(out.status.code(), Some(2), "{binary} {flag}: {err}");
         let name = flag.split('=').next().unwrap();
         assert!(err.contains(name) && err.contains("finite, not negative") && !err.contains("panicked"), "{err}");
+    }
+    // A sweep of a run directory without a summary, or of an argument without a label.
+    let dir = tempfile::tempdir().unwrap();
+    let figure = dir.path().join("sweep.svg");
+    let missing = format!("exact={}", dir.path().join("no-run").display());
+    for (run, said) in [(missing.as_str(), "no-run/summary.json"), ("no-label", "is not LABEL=RUN_DIR")] {
+        let out = run_bounded(Command::new(bin("enclose-monitor")).arg("--sweep-plot").arg(&figure).args(["--sweep-run", run]), Duration::from_secs(20));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{run}: {err}");
+        assert!(err.contains(said) && !figure.exists(), "{run}: {err}");
     }
 }
 
