@@ -43,7 +43,7 @@ struct Args {
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap", "row_header"])]
     row: Option<PathBuf>,
     /// With --row: the name in its first column.
-    #[arg(long, value_name = "NAME", requires = "row")]
+    #[arg(long, value_name = "NAME", requires = "row", allow_hyphen_values = true)]
     row_name: Option<String>,
     /// Print the names of --row's columns and exit.
     #[arg(long, conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap"])]
@@ -57,10 +57,10 @@ struct Args {
     #[arg(long, value_name = "FILE", requires = "sweep_run", conflicts_with_all = ["run", "run_dir", "show", "latency", "export_mcap", "row", "row_header"])]
     sweep_plot: Option<PathBuf>,
     /// With --sweep-plot: one run of the sweep, its setting's label and its directory.
-    #[arg(long, value_name = "LABEL=RUN_DIR", value_parser = enclose_monitor::plots::sweep::parse_run, requires = "sweep_plot")]
+    #[arg(long, value_name = "LABEL=RUN_DIR", value_parser = enclose_monitor::plots::sweep::parse_run, requires = "sweep_plot", allow_hyphen_values = true)]
     sweep_run: Vec<(String, PathBuf)>,
     /// With --sweep-plot: the figure's title.
-    #[arg(long, value_name = "TITLE", default_value = "sweep", requires = "sweep_plot")]
+    #[arg(long, value_name = "TITLE", default_value = "sweep", requires = "sweep_plot", allow_hyphen_values = true)]
     sweep_title: String,
     /// Seconds to look for the run before giving up.
     #[arg(long, default_value_t = 30.0, value_parser = enclose_common::cli::seconds)]

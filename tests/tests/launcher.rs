@@ -179,3 +179,20 @@ fn outages(v: &serde_json::Value) -> Vec<(u64, u64, u64)> {
     let steps = |f: &serde_json::Value| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap());
     v["faults"].as_array().unwrap().iter().map(steps).collect()
 }
+
+#[test]
+fn a_table_row_may_be_named_like_a_flag() {
+    // The figure scripts name rows after the command lines they ran ("-n 20, 60 s").
+    let dir = tempfile::tempdir().unwrap();
+    let run = enclose_tests::run_bounded(
+        Command::new(enclose_tests::bin("enclose-launch")).args(["--in-process", "--duration", "0.2", "--out"]).arg(dir.path()),
+        Duration::from_secs(60),
+    );
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let row = enclose_tests::run_bounded(
+        Command::new(enclose_tests::bin("enclose-monitor")).arg("--row").arg(dir.path()).args(["--row-name", "-n 20, 60 s"]),
+        Duration::from_secs(20),
+    );
+    let stdout = String::from_utf8_lossy(&row.stdout);
+    assert!(row.status.success() && stdout.starts_with("-n 20, 60 s\t"), "{stdout}{}", String::from_utf8_lossy(&row.stderr));
+}
