@@ -118,7 +118,7 @@ impl Controller {
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
-            tracks: (g_law == Law::Sampled).then(|| track::Tracks::new(brief.sensing)).flatten(),
+            tracks: (g_law == Law::Sampled).then(|| track::Tracks::new(brief.sensing, track::Gate::of(brief))).flatten(),
         }
     }
 

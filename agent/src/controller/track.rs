@@ -102,16 +102,38 @@ impl Track {
 struct ObstacleTrack {
     track: Track,
     radius: f64,
+    /// Where it was last sensed, in the agent's frame (m), the vector's length then (m),
+    /// and the sensor point then (m): what the association's gate measures from.
+    last: Vec2,
+    last_range: f64,
+    last_position: Vec2,
 }
 
-/// Farthest (m) an obstacle may seem from where its track predicts it and still be the same.
-const SAME_OBSTACLE: f64 = 1.0;
+/// What bounds how far a body can have gone between two readings: the association's gate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct Gate {
+    /// The declared bound on an obstacle's speed (m/s): `obstacle_speed_bound`, or the
+    /// swarm-wide `speed_bound` without it.
+    pub obstacle_speed: f64,
+    /// The odometry's largest relative error: the dead-reckoned sensor point, in whose
+    /// frame the tracks live, is off by up to this share of how far it moved.
+    pub odometry_error: f64,
+}
+
+impl Gate {
+    /// The gate of the robot `brief` describes.
+    pub fn of(brief: &enclose_common::brief::RobotBrief) -> Self {
+        let s = &brief.safety;
+        Gate { obstacle_speed: s.obstacle_speed_bound.unwrap_or(s.speed_bound).min(s.speed_bound), odometry_error: brief.motors.scale_error }
+    }
+}
 
 /// The target's, the next neighbour's and the obstacles' tracks, and how well the
 /// target's track fits.
 #[derive(Debug, Clone)]
 pub(super) struct Tracks {
     bounds: SensingBounds,
+    gate: Gate,
     pub target: Option<Track>,
     pub neighbour: Option<Track>,
     obstacles: Vec<ObstacleTrack>,
@@ -120,10 +142,28 @@ pub(super) struct Tracks {
 }
 
 impl Tracks {
-    /// The tracks of a robot whose sensors err within `bounds`; None with exact sensing.
-    pub fn new(bounds: SensingBounds) -> Option<Self> {
+    /// The tracks of a robot whose sensors err within `bounds`, among obstacles bounded
+    /// as `gate` says; None with exact sensing.
+    pub fn new(bounds: SensingBounds, gate: Gate) -> Option<Self> {
         let noisy = bounds.position > 0.0 || bounds.position_per_range > 0.0 || bounds.heading > 0.0 || bounds.may_miss;
-        noisy.then_some(Tracks { bounds, target: None, neighbour: None, obstacles: Vec::new(), nis: (0.0, 0) })
+        noisy.then_some(Tracks { bounds, gate, target: None, neighbour: None, obstacles: Vec::new(), nis: (0.0, 0) })
+    }
+
+    /// The largest error (m) of a vector of length `r` sensed now relative to one sensed
+    /// earlier: the position error and the compass's turn of it.
+    fn sensed_error(&self, r: f64) -> f64 {
+        self.bounds.position_error(r) + r * self.bounds.heading
+    }
+
+    /// Whether an obstacle sensed at `z` (m, agent's frame; the vector `range` m long,
+    /// the sensor point at `position`) at `time` can be the one of track `b`: no farther
+    /// from where `b` was last sensed than its speed bound allows since, plus both
+    /// readings' errors and the dead reckoning's drift in between.
+    fn within_gate(&self, b: &ObstacleTrack, time: f64, z: Vec2, range: f64, position: Vec2) -> bool {
+        let elapsed = (time - b.track.measured).max(0.0);
+        let drift = self.gate.odometry_error * (position - b.last_position).norm();
+        let reach = self.gate.obstacle_speed * elapsed + self.sensed_error(b.last_range) + self.sensed_error(range) + drift;
+        (z - b.last).norm() <= reach * (1.0 + 1e-9) + 1e-9
     }
 
     /// Per-component variance of a sensed vector of length `r` (m^2).
@@ -177,10 +217,11 @@ impl Tracks {
     }
 
     /// The obstacles of `out` replaced by their tracks' estimates: each sensed obstacle
-    /// updates the track of the same radius predicted nearest to it (within
-    /// [`SAME_OBSTACLE`]) or starts one; a track the sensor missed is predicted on for up
-    /// to [`COAST`] s and stays in the reading. Sensed ones come first, in the reading's
-    /// order.
+    /// updates the track of the same radius predicted nearest to it among those it can be
+    /// ([`Tracks::within_gate`]: the gate grows with the speed bound, not with the disc's
+    /// size, so a small fast obstacle keeps its track), or starts one; a track the sensor
+    /// missed is predicted on for up to [`COAST`] s and stays in the reading. Sensed ones
+    /// come first, in the reading's order.
     fn keep_obstacles(&mut self, out: &mut SensorReading, position: Vec2) {
         let t = out.time;
         let mut before = std::mem::take(&mut self.obstacles);
@@ -191,22 +232,22 @@ impl Tracks {
         let mut now = Vec::with_capacity(before.len().max(out.sensed_obstacles().len()));
         for o in out.sensed_obstacles() {
             let c = Vec2::from(o.offset);
-            let (z, var) = (position + c, self.variance(c.norm()));
+            let (z, var, range) = (position + c, self.variance(c.norm()), c.norm());
             let nearest = before
                 .iter()
                 .enumerate()
-                .filter(|(k, b)| !taken[*k] && b.radius == o.radius)
+                .filter(|(k, b)| !taken[*k] && b.radius == o.radius && self.within_gate(b, t, z, range, position))
                 .map(|(k, b)| (k, (b.track.p - z).norm()))
-                .filter(|(_, d)| *d < SAME_OBSTACLE)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
+            let last = |track: Track| ObstacleTrack { track, radius: o.radius, last: z, last_range: range, last_position: position };
             now.push(match nearest {
                 Some((k, _)) => {
                     taken[k] = true;
-                    let mut b = before[k];
-                    b.track.update(z, var);
-                    b
+                    let mut track = before[k].track;
+                    track.update(z, var);
+                    last(track)
                 }
-                None => ObstacleTrack { track: Track::start(t, z, var), radius: o.radius },
+                None => last(Track::start(t, z, var)),
             });
         }
         now.extend(before.into_iter().zip(taken).filter(|(b, taken)| !taken && t - b.track.measured <= COAST).map(|(b, _)| b));
@@ -260,6 +301,9 @@ mod tests {
     use rand::rngs::ChaCha8Rng;
     use rand::{RngExt, SeedableRng};
 
+    /// Obstacles no faster than 5 m/s, exact odometry.
+    const GATE: Gate = Gate { obstacle_speed: 5.0, odometry_error: 0.0 };
+
     /// A target at constant velocity seen through truncated noise of 2 cm per component
     /// at a 0.01 s period: the track's velocity is unbiased and far better than the
     /// difference of two readings (whose spread is 2.8 m/s), and its innovations are
@@ -267,7 +311,7 @@ mod tests {
     #[test]
     fn a_constant_velocity_target_is_tracked_within_its_noise() {
         let bounds = SensingBounds { position: std::f64::consts::SQRT_2 * 0.06, ..Default::default() };
-        let mut tracks = Tracks::new(bounds).unwrap();
+        let mut tracks = Tracks::new(bounds, GATE).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut noise = || {
             // Uniform within +-3 sigma of a 2 cm sigma: no worse than the truncated Gaussian.
@@ -304,7 +348,7 @@ mod tests {
     #[test]
     fn obstacles_are_tracked_through_noise_and_misses() {
         let bounds = SensingBounds { position: std::f64::consts::SQRT_2 * 0.06, may_miss: true, ..Default::default() };
-        let mut tracks = Tracks::new(bounds).unwrap();
+        let mut tracks = Tracks::new(bounds, GATE).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let target = |t: f64| Vec2::new(5.0, 5.0) + Vec2::new(0.2, 0.0) * t;
         let obstacles = [(3.0, Vec2::new(20.0, 12.0), Vec2::new(0.0, -0.6)), (2.0, Vec2::new(-8.0, 0.0), Vec2::new(0.3, 0.1))];
@@ -346,13 +390,45 @@ mod tests {
         assert!(worst < 0.3 && rms < 0.1, "rate errors: worst {worst} m/s, rms {rms} m/s");
     }
 
+    /// A small obstacle (0.1 m) at 4 m/s read every 0.5 s moves 2 m, twenty radii, between
+    /// readings: the gate of the 5 m/s speed bound keeps it one track, whose velocity
+    /// comes out of the readings. Another of the same radius that appears 3 m off, beyond
+    /// what the bound allows in one reading, is not taken for it.
+    #[test]
+    fn a_small_fast_obstacle_keeps_its_track_and_a_far_one_of_its_size_is_another() {
+        let mut tracks = Tracks::new(SensingBounds { position: 0.01, may_miss: true, ..Default::default() }, GATE).unwrap();
+        let (p0, v) = (Vec2::new(-10.0, 2.0), Vec2::new(4.0, 0.0));
+        let disc = |at: Vec2| enclose_common::msg::world_to_agent::SensedDisc { offset: at.into(), radius: 0.1 };
+        let mut out = SensorReading::empty(1, 0, 0.0, 0.0);
+        for k in 0..8u64 {
+            let t = 0.5 * k as f64;
+            let mut r = SensorReading::empty(1, k, t, 0.0);
+            r.obstacles[0] = disc(p0 + v * t);
+            r.obstacle_count = 1;
+            out = tracks.clean(&r, Vec2::zeros()).0;
+            assert_eq!(tracks.obstacles.len(), 1, "step {k}: one track, not one per reading");
+        }
+        assert!((tracks.obstacles[0].track.v - v).norm() < 0.05, "{:?}", tracks.obstacles[0].track.v);
+        assert_eq!(out.obstacle_count, 1);
+        // The next reading 0.5 s on: the obstacle where it went, and one 3 m from there.
+        let mut r = SensorReading::empty(1, 8, 4.0, 0.0);
+        r.obstacles[0] = disc(p0 + v * 4.0 + Vec2::new(0.0, 3.0));
+        r.obstacles[1] = disc(p0 + v * 4.0);
+        r.obstacle_count = 2;
+        tracks.clean(&r, Vec2::zeros());
+        assert_eq!(tracks.obstacles.len(), 2);
+        let far = &tracks.obstacles[0];
+        assert_eq!(far.track.v, Vec2::zeros(), "the far one starts its own track: {far:?}");
+        assert!((tracks.obstacles[1].track.v - v).norm() < 0.05, "the track went on with the near one");
+    }
+
     /// Near-exact sensors (a dropout alone declares no noise): a target whose velocity
     /// steps from 0.2 to 1 m/s is followed and the track's velocity settles within 0.5 s
     /// (without the tracking index's floor the filter's gains tend to alpha = 1, beta = 2
     /// and its velocity error rings on undamped).
     #[test]
     fn a_track_of_near_exact_readings_settles_after_a_change_of_motion() {
-        let mut tracks = Tracks::new(SensingBounds { may_miss: true, ..Default::default() }).unwrap();
+        let mut tracks = Tracks::new(SensingBounds { may_miss: true, ..Default::default() }, GATE).unwrap();
         let position = |t: f64| if t < 1.0 { Vec2::new(0.2 * t, 3.0) } else { Vec2::new(0.2 + (t - 1.0), 3.0) };
         let mut worst_late = 0.0f64;
         for k in 0..300u64 {
@@ -370,7 +446,7 @@ mod tests {
 
     #[test]
     fn a_missed_target_is_predicted_on_then_given_up() {
-        let mut tracks = Tracks::new(SensingBounds { position: 0.01, may_miss: true, ..Default::default() }).unwrap();
+        let mut tracks = Tracks::new(SensingBounds { position: 0.01, may_miss: true, ..Default::default() }, GATE).unwrap();
         for k in 0..100u64 {
             let t = k as f64 * 0.01;
             let mut r = SensorReading::empty(1, k, t, 0.0);
@@ -389,6 +465,6 @@ mod tests {
         let gone = SensorReading::empty(1, 200, 2.0, 0.0);
         assert_eq!(tracks.clean(&gone, Vec2::zeros()).0.target_visible, 0);
         assert!(tracks.target.is_none());
-        assert!(Tracks::new(SensingBounds::default()).is_none(), "exact sensing tracks nothing");
+        assert!(Tracks::new(SensingBounds::default(), GATE).is_none(), "exact sensing tracks nothing");
     }
 }
