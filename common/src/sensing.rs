@@ -17,7 +17,9 @@
 //!
 //! The target, neighbour and obstacle sensors see only within `field_of_view` about the
 //! heading, and each item they report is missing with probability `dropout`. The
-//! proximity sensor (the safety layer's) is omnidirectional and not subject to dropout.
+//! proximity sensor (the safety layer's) is omnidirectional; each disc it reports is
+//! missing with its own probability `proximity_dropout` (a range sensor and a camera miss
+//! differently), which the safety layer plans for ([`SensingBounds::missed_readings`]).
 //!
 //! Every draw comes from a ChaCha8 generator keyed by `seed`, the robot and the step, so
 //! a run is reproducible and a distributed run draws what an in-process one does.
@@ -63,6 +65,9 @@ pub struct SensingSpec {
     /// Field of view of the target, neighbour and obstacle sensor (rad), centred on the
     /// heading, in (0, 2 pi].
     pub field_of_view: f64,
+    /// Probability that one disc of the proximity sensor is missing from a reading, in
+    /// [0, 1).
+    pub proximity_dropout: f64,
     /// Seed of every draw.
     pub seed: u64,
 }
@@ -85,6 +90,7 @@ impl Default for SensingSpec {
             heading_precision: 0.0,
             dropout: 0.0,
             field_of_view: std::f64::consts::TAU,
+            proximity_dropout: 0.0,
             seed: 0,
         }
     }
@@ -102,7 +108,13 @@ pub struct SensingBounds {
     /// Whether the target, neighbour or obstacle sensor may miss an item within its range
     /// (dropout, or a field of view narrower than a full turn).
     pub may_miss: bool,
+    /// Probability that the proximity sensor misses one disc in a reading.
+    pub proximity_miss: f64,
 }
+
+/// The chance (per disc and reading) the safety layer accepts that a disc in proximity
+/// range was missed by every one of the last [`SensingBounds::missed_readings`] readings.
+pub const MISS_CONFIDENCE: f64 = 1e-9;
 
 impl SensingBounds {
     /// The largest error (m) of a vector sensed with length `sensed` (m): from `|e| <= a
@@ -113,6 +125,24 @@ impl SensingBounds {
             return 0.0;
         }
         (self.position + self.position_per_range * sensed) / (1.0 - self.position_per_range)
+    }
+
+    /// `K`: how many readings in a row may miss a disc in proximity range, the smallest
+    /// with `p^K <= MISS_CONFIDENCE` (1 when the sensor misses nothing). A disc seen by
+    /// one of the last `K` readings is remembered; one seen by none of them was outside
+    /// the range at one of them (or missed `K` times in a row, which the layer does not
+    /// plan for).
+    ///
+    /// where `p` is `proximity_miss`.
+    pub fn missed_readings(&self) -> usize {
+        let p = self.proximity_miss;
+        if !(p > 0.0) {
+            return 1;
+        }
+        if !(p < 1.0) {
+            return usize::MAX;
+        }
+        (MISS_CONFIDENCE.ln() / p.ln()).ceil().max(1.0) as usize
     }
 }
 
@@ -142,6 +172,7 @@ impl SensingSpec {
             position_per_range: std::f64::consts::SQRT_2 * t * self.position_noise_per_range,
             heading,
             may_miss: self.dropout > 0.0 || self.field_of_view < std::f64::consts::TAU,
+            proximity_miss: self.proximity_dropout,
         }
     }
 
@@ -180,6 +211,12 @@ impl SensingSpec {
         }
         if !(0.0..1.0).contains(&self.dropout) {
             out.push(("dropout", format!("{} must lie in [0, 1): the probability that an item is missing", self.dropout)));
+        }
+        if !(0.0..1.0).contains(&self.proximity_dropout) {
+            out.push((
+                "proximity_dropout",
+                format!("{} must lie in [0, 1): the probability that a disc of the proximity sensor is missing", self.proximity_dropout),
+            ));
         }
         if !(self.field_of_view > 0.0 && self.field_of_view <= std::f64::consts::TAU) {
             out.push(("field_of_view", format!("{} rad must lie in (0, 2 pi]", self.field_of_view)));
@@ -229,8 +266,27 @@ mod tests {
 
     #[test]
     fn bad_values_are_named() {
-        let s = SensingSpec { position_noise: -0.1, dropout: 1.0, field_of_view: 0.0, heading_dynamic_bias_correlation_time: 0.0, ..Default::default() };
+        let s = SensingSpec {
+            position_noise: -0.1,
+            dropout: 1.0,
+            proximity_dropout: -0.1,
+            field_of_view: 0.0,
+            heading_dynamic_bias_correlation_time: 0.0,
+            ..Default::default()
+        };
         let named: Vec<&str> = s.problems().iter().map(|p| p.0).collect();
-        assert_eq!(named, ["position_noise", "heading_dynamic_bias_correlation_time", "dropout", "field_of_view"]);
+        assert_eq!(named, ["position_noise", "heading_dynamic_bias_correlation_time", "dropout", "proximity_dropout", "field_of_view"]);
+    }
+
+    #[test]
+    fn the_readings_a_disc_may_be_missed_by_make_the_miss_unlikely_enough() {
+        let k = |p: f64| SensingBounds { proximity_miss: p, ..Default::default() }.missed_readings();
+        assert_eq!(k(0.0), 1, "a sensor that misses nothing: the reading itself");
+        for p in [1e-12, 0.01, 0.05, 0.2, 0.5, 0.9] {
+            let n = k(p);
+            assert!(p.powi(n as i32) <= MISS_CONFIDENCE * (1.0 + 1e-12), "p = {p}: {n}");
+            assert!(n == 1 || p.powi(n as i32 - 1) > MISS_CONFIDENCE, "p = {p}: {n} is not the smallest");
+        }
+        assert_eq!((k(0.05), k(0.2)), (7, 13));
     }
 }

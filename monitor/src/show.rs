@@ -240,6 +240,14 @@ fn model_lines(s: &mut String, v: &Summary) {
             "sensing: vectors off by at most {:.4} m + {:.4} of their length, compass by {:.4} rad; dropout {}, field of view {:.3} rad (seed {})",
             b.position, b.position_per_range, b.heading, m.dropout, m.field_of_view, m.seed
         );
+        if m.proximity_dropout > 0.0 {
+            let _ = writeln!(
+                s,
+                "  proximity sensor: each disc missing with probability {}; the safety layer remembers a disc over {} readings",
+                m.proximity_dropout,
+                b.missed_readings()
+            );
+        }
     }
     if let Some(e) = &v.estimation {
         let _ = writeln!(
@@ -349,7 +357,7 @@ mod tests {
         let mut s = base();
         let mut model = enclose_common::sensing::SensingSpec { dropout: 0.05, seed: 3, ..Default::default() };
         model.field_of_view = std::f64::consts::TAU;
-        let bounds = enclose_common::sensing::SensingBounds { position: 0.0849, position_per_range: 0.0, heading: 0.03, may_miss: true };
+        let bounds = enclose_common::sensing::SensingBounds { position: 0.0849, position_per_range: 0.0, heading: 0.03, may_miss: true, proximity_miss: 0.0 };
         s.sensing = Some(SensingReport { model, bounds });
         s.estimation = Some(Estimation { target_nis_mean: 2.125, robot_steps: 900 });
         let max_after_10s = crate::summary::Extreme { value: 0.25, t: 12.5, robot: 3 };

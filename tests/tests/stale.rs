@@ -96,6 +96,24 @@ fn a_ring_with_real_motors_on_a_late_lossy_link_keeps_every_disc_apart() {
     assert!(v.safety.brake_steps < 20 * 60_000 / 10, "the robots move, mostly on certified commands: {:?}", v.safety);
 }
 
+/// A proximity sensor that misses 5% of the discs (each robot plans for a disc missed up
+/// to 6 readings in a row), on a delayed link: no contact. Until a robot has 7 readings
+/// it cannot know that nothing it missed is next to it, and brakes.
+#[test]
+fn a_ring_whose_proximity_sensors_miss_discs_keeps_every_disc_apart() {
+    let mut s = sampled(ring_scenario(20), 0.05, 3.0, 0.06);
+    s.duration = 6.0;
+    s.safety.proximity_range = 3.0;
+    s.sensing.proximity_dropout = 0.05;
+    s.sensing.seed = 4;
+    let v = run(&s, Some(link("delay=10,jitter=3")));
+    assert_no_contact(&v, "proximity dropout");
+    assert_eq!(v.steps, 60_000, "the whole run");
+    assert_eq!(v.sensing.as_ref().map(|x| x.model.proximity_dropout), Some(0.05));
+    // Six readings of 500 steps each for 20 robots, at least, braked at the start.
+    assert!(v.safety.brake_steps >= 20 * 6 * 500, "{:?}", v.safety);
+}
+
 #[test]
 fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() {
     let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
@@ -169,4 +187,11 @@ fn settings_no_filter_of_this_kind_can_keep_safe_are_refused() {
     coarse.safety.speed_bound = 12.0;
     let v = coarse.validate().unwrap_err();
     assert!(v.iter().any(|x| x.field == "safety.speed_bound" && x.rule.contains("could not see it coming")), "{v:?}");
+    // A proximity sensor that misses a fifth of the discs: one may be missed by 12
+    // readings in a row, over which it and the robot close 3.6 m, more than the range.
+    let mut missing = sampled(ring_scenario(20), 0.05, 3.0, 0.06);
+    missing.safety.proximity_range = 3.0;
+    missing.sensing.proximity_dropout = 0.2;
+    let v = missing.validate().unwrap_err();
+    assert!(v.iter().any(|x| x.field == "sensing.proximity_dropout" && x.rule.contains("12 readings in a row")), "{v:?}");
 }

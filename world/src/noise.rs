@@ -186,10 +186,18 @@ impl Noise {
             }
         }
         r.obstacle_count = kept as u8;
+        // (No draw for the proximity dropout unless there is one: runs without it read what
+        // they read before it existed.)
+        let mut kept = 0;
         for k in 0..r.proximity_count as usize {
+            let dropped = s.proximity_dropout > 0.0 && rng.random::<f64>() < s.proximity_dropout;
             let value = sensed(Vec2::from(r.proximity[k].offset), &mut rng);
-            r.proximity[k].offset = value.into();
+            if !dropped {
+                r.proximity[kept] = SensedDisc { offset: value.into(), radius: r.proximity[k].radius };
+                kept += 1;
+            }
         }
+        r.proximity_count = kept as u8;
     }
 }
 
@@ -305,5 +313,29 @@ mod tests {
         // about 70% of the time; the neighbour at 104 degrees never.
         assert!((seen_target as f64 / 2000.0 - 0.7).abs() < 0.05, "{seen_target}");
         assert_eq!(seen_neighbour, 0);
+    }
+
+    #[test]
+    fn the_proximity_dropout_hides_proximity_discs_and_nothing_else() {
+        let s = SensingSpec { proximity_dropout: 0.25, seed: 5, ..Default::default() };
+        let noise = Noise::new(&s, 1).unwrap();
+        let mut seen = 0;
+        for step in 0..4000u64 {
+            let mut r = reading();
+            r.step = step;
+            r.proximity[1] = SensedDisc { offset: [-1.0, 0.2], radius: 0.3 };
+            r.proximity_count = 2;
+            let full = r;
+            noise.apply(1, 0.3, &mut r);
+            assert!(r.target_visible == 1 && r.neighbour_visible == 1 && r.obstacle_count == 1, "step {step}: {r:?}");
+            // The kept ones in order, where they are (but for rounding: turned to the
+            // robot's frame and back).
+            let kept: Vec<_> = r.proximity_discs().to_vec();
+            let mut rest = full.proximity_discs().iter();
+            let same = |a: &SensedDisc, b: &SensedDisc| a.radius == b.radius && (Vec2::from(a.offset) - Vec2::from(b.offset)).norm() < 1e-12;
+            assert!(kept.iter().all(|k| rest.any(|d| same(d, k))), "step {step}: {kept:?}");
+            seen += kept.len();
+        }
+        assert!((seen as f64 / 8000.0 - 0.75).abs() < 0.02, "{seen} of 8000 discs seen");
     }
 }

@@ -323,7 +323,8 @@ pub fn filter(p: &FilterParams, sight: &Sight<'_>, nominal: (f64, f64), scratch:
     // The range check: with no disc in range only the speed bound and the horizon bind,
     // and `|u|^2 = v^2 + d^2 omega^2` needs no trigonometry (H is a rotation times diag(1, d)).
     let top = p.top_speed(sight);
-    if sight.discs.is_empty() && p.motors.is_ideal() && v * v + (p.offset * omega).powi(2) <= top * top && p.within_limits(v, omega) {
+    // (A horizon nearer than the safety distance leaves no speed at all: `top` < 0.)
+    if sight.discs.is_empty() && p.motors.is_ideal() && top > 0.0 && v * v + (p.offset * omega).powi(2) <= top * top && p.within_limits(v, omega) {
         return Filtered { v, omega, action: Action::Kept, change: 0.0 };
     }
     let u_nom = input_map(heading, p.offset, v, omega);

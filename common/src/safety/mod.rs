@@ -9,6 +9,7 @@
 
 pub mod escape;
 pub mod filter;
+pub mod memory;
 pub mod qp;
 
 pub use filter::{Action, FilterParams, Filtered, Neighbour, Sight, Window};
@@ -103,18 +104,34 @@ pub struct SafetyLayer {
     /// The largest errors of the sensed vectors: each disc may lie that much nearer than
     /// sensed, so the filter sees it that much larger.
     blur: SensingBounds,
+    /// The discs a proximity sensor that may miss some has seen (None: it misses none).
+    memory: Option<memory::ProximityMemory>,
+    /// The raw radii of this reading's discs, in order (scratch for the memory).
+    radii: Vec<f64>,
 }
 
 impl SafetyLayer {
     /// The layer of a robot whose commands stay in force at most `longest` world steps.
     pub fn new(params: FilterParams, longest: u64) -> Self {
-        Self { params, sent: Default::default(), longest, known_from: None, neighbours: Vec::new(), planes: Vec::new(), blur: SensingBounds::default() }
+        Self {
+            params,
+            sent: Default::default(),
+            longest,
+            known_from: None,
+            neighbours: Vec::new(),
+            planes: Vec::new(),
+            blur: SensingBounds::default(),
+            memory: None,
+            radii: Vec::new(),
+        }
     }
 
     /// The same layer for sensors whose vectors are off by at most `blur` (a compass
-    /// error turns the whole reading and keeps its distances: it needs nothing).
+    /// error turns the whole reading and keeps its distances: it needs nothing), and
+    /// whose proximity sensor misses discs as `blur` says ([`memory`]).
     pub fn with_sensing(self, blur: SensingBounds) -> Self {
-        Self { blur, ..self }
+        let memory = memory::ProximityMemory::new(&blur, self.params.speed_bound);
+        Self { blur, memory, ..self }
     }
 
     pub fn params(&self) -> &FilterParams {
@@ -193,6 +210,16 @@ impl SafetyLayer {
             reading.proximity_discs().iter().map(gap).fold(0.0, f64::max)
         } else {
             self.params.range
+        };
+        // A sensor that may miss discs: the ones it saw lately and cannot have seen again,
+        // and less room for the ones it never saw.
+        let horizon = match self.memory.as_mut() {
+            Some(memory) => {
+                self.radii.clear();
+                self.radii.extend(reading.proximity_discs().iter().map(|d| d.radius));
+                horizon - memory.update(reading.time, &mut self.neighbours, &self.radii)
+            }
+            None => horizon,
         };
         let sight = Sight { heading: reading.heading, discs: &self.neighbours, horizon, window: self.window(reading, age) };
         let mut params = self.params;
@@ -295,7 +322,7 @@ mod tests {
         ) {
             let hold = 10f64.powf(hold_exp);
             let params = params(hold, bound);
-            let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2, may_miss: false };
+            let bounds = SensingBounds { position: blur, position_per_range: per_range, heading: 0.2, may_miss: false, proximity_miss: 0.0 };
             let mut layer = SafetyLayer::new(params, 100).with_sensing(bounds);
             let mut reading = SensorReading::empty(1, 500, 50.0, heading + compass_error);
             let mut truth = Vec::new();
@@ -326,6 +353,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A proximity sensor that misses a disc now and then (5%: K = 7). The layer brakes
+    /// until it has 7 readings (something it never saw may be next to it); a disc seen
+    /// and then missed is still kept clear of, grown by both speeds since; after 7
+    /// readings without it, it is forgotten. Without the memory the command straight at
+    /// the missed disc, 0.085 m off, would pass unchanged and, with the disc coming at V,
+    /// end the hold inside the safety distance.
+    #[test]
+    fn a_disc_the_proximity_sensor_missed_is_still_kept_clear_of() {
+        let params = params(0.01, 1.0);
+        let blur = SensingBounds { proximity_miss: 0.05, ..Default::default() };
+        let mut layer = SafetyLayer::new(params, 100).with_sensing(blur);
+        let mut forgetful = SafetyLayer::new(params, 100);
+        let reading = |k: u64, seen: bool| {
+            let mut r = SensorReading::empty(1, 100 * k, 0.01 * k as f64, 0.0);
+            if seen {
+                r.proximity[0] = SensedDisc { offset: [0.5 + 0.3 + 0.085, 0.0], radius: 0.3 };
+                r.proximity_count = 1;
+            }
+            r
+        };
+        for k in 0..6 {
+            assert_eq!(layer.apply(&reading(k, true), Horizon::default(), (1.0, 0.0)).action, Action::Braked, "reading {k}");
+        }
+        assert_eq!(layer.apply(&reading(6, true), Horizon::default(), (1.0, 0.0)).action, Action::Kept);
+        let missed = reading(7, false);
+        assert_eq!(forgetful.apply(&missed, Horizon::default(), (1.0, 0.0)).action, Action::Kept, "what a layer without memory does");
+        let out = layer.apply(&missed, Horizon::default(), (1.0, 0.0));
+        assert_eq!(out.action, Action::Avoided);
+        // The gap 0.085 m less the safety distance, the disc's growth since it was seen at
+        // (1 + 1) m/s x 0.01 s and what it may close over the hold at 1 m/s: 0.005 m.
+        assert!(out.v * 0.01 <= 0.085 - 0.05 - 0.02 - 0.01 + 1e-9 && out.v > 0.4, "{out:?}");
+        for k in 8..13 {
+            assert_ne!(layer.apply(&reading(k, false), Horizon::default(), (1.0, 0.0)).action, Action::Kept, "reading {k}: still remembered");
+        }
+        assert_eq!(layer.apply(&reading(13, false), Horizon::default(), (1.0, 0.0)).action, Action::Kept, "forgotten");
     }
 
     /// A layer that has just started (a restarted agent, or the run's first reading)

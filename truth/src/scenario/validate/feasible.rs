@@ -116,6 +116,21 @@ fn check_reach(c: &mut Checker, s: &Scenario) {
         );
         return;
     }
+    // A proximity sensor that may miss discs: one no reading of the last K saw may be
+    // nearer than the range by what both discs cover over K - 1 holds.
+    let bounds = s.sensing.bounds();
+    let unseen = 2.0 * bound * (bounds.missed_readings() - 1) as f64 * s.hold();
+    if bounds.proximity_miss > 0.0 && !(reach + unseen < room) {
+        c.fail(
+            "sensing.proximity_dropout",
+            s.sensing.proximity_dropout,
+            format!(
+                "a disc may be missed by {} readings in a row (the chance of more is below 1e-9), over which it and the robot close up to {unseen:.4} m at safety.speed_bound = {bound} m/s; with the {reach:.4} m a command's window needs, that is not less than rate * (proximity_range - distance) = {room:.4} m: the proximity sensor could not be relied on (lengthen safety.proximity_range, shorten the hold, or lower the bound)",
+                bounds.missed_readings() - 1
+            ),
+        );
+        return;
+    }
     if !(reach < room) {
         c.fail(
             "safety.speed_bound",
