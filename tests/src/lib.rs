@@ -133,6 +133,19 @@ pub fn typed_summary(dir: &Path) -> enclose_monitor::summary::Summary {
     enclose_monitor::summary_file::read(dir).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Runs `s` (which validation must accept) in one process, lockstep, under `link` if
+/// given, and returns the monitor's summary: a whole run without IPC.
+pub fn in_process_summary(s: &enclose_truth::scenario::Scenario, link: Option<enclose_truth::link::LinkSpec>) -> enclose_monitor::summary::Summary {
+    use enclose_world::lockstep::{self, RunOptions};
+    s.validate().expect("a setting validation accepts");
+    let dir = tempfile::tempdir().unwrap();
+    let monitor = enclose_monitor::Monitor::create(dir.path(), s, enclose_monitor::OutputRates::default(), "in-process").unwrap();
+    let mut l = enclose_launch::inprocess::InProcessLink::new(s, monitor).unwrap();
+    let options = RunOptions { mode: "in-process".into(), link, ..RunOptions::default() };
+    lockstep::run(&mut enclose_world::World::new(s.clone()), &mut l, &options).unwrap();
+    l.summary().expect("summary").clone()
+}
+
 /// Reads `summary.json` of a run directory as JSON (for the fields of other processes,
 /// such as `chaos_events`, and for checks of the file's form).
 pub fn summary(dir: &Path) -> serde_json::Value {

@@ -4,25 +4,12 @@
 //! full-length versions are rows of `scripts/safety.sh`.
 
 use enclose_common::brief::Law;
-use enclose_launch::inprocess::InProcessLink;
 use enclose_monitor::summary::Summary;
-use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::link::LinkSpec;
 use enclose_truth::motion::Motion;
 use enclose_truth::scenario::{paper_section4, ring_scenario, Obstacle, Scenario};
-use enclose_world::lockstep::{self, RunOptions};
-use enclose_world::World;
 
-/// Runs `s` in-process, under `link` if given, and returns the summary.
-fn run(s: &Scenario, link: Option<LinkSpec>) -> Summary {
-    s.validate().expect("a setting validation accepts");
-    let dir = tempfile::tempdir().unwrap();
-    let monitor = Monitor::create(dir.path(), s, OutputRates::default(), "stale").unwrap();
-    let mut l = InProcessLink::new(s, monitor).unwrap();
-    let options = RunOptions { mode: "in-process".into(), link, ..RunOptions::default() };
-    lockstep::run(&mut World::new(s.clone()), &mut l, &options).unwrap();
-    l.summary().expect("summary").clone()
-}
+use enclose_tests::in_process_summary as run;
 
 /// The sampled-data law at control period `cp` (s), other discs bounded by `bound` (m/s)
 /// and readings up to `max_age` (s) old planned for.

@@ -92,8 +92,8 @@ pub struct Controller {
     ages: AgePlanner,
     /// What the sampled-data law remembers from the last reading.
     memory: sampled::Memory,
-    /// Kalman tracks of the target and the next neighbour for the sampled-data law, when
-    /// the sensors are noisy (None: exact sensing, or the paper's law as printed).
+    /// Kalman tracks of the target, the next neighbour and the obstacles, when the sensors
+    /// are noisy (None: exact sensing): both laws plan from them.
     tracks: Option<track::Tracks>,
 }
 
@@ -102,7 +102,6 @@ impl Controller {
     /// [`RobotBrief::problems`]).
     pub fn new(brief: &RobotBrief) -> Self {
         let g = brief.gains.clone();
-        let g_law = g.law;
         let dt = brief.step / brief.period_steps.max(1) as f64;
         let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock);
         Self {
@@ -118,7 +117,7 @@ impl Controller {
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
-            tracks: (g_law == Law::Sampled).then(|| track::Tracks::new(brief.sensing, track::Gate::of(brief))).flatten(),
+            tracks: track::Tracks::new(brief.sensing, track::Gate::of(brief)),
         }
     }
 
@@ -144,27 +143,25 @@ impl Controller {
     /// velocity smoothed (see `sampled::Memory::smoothed`); the paper's law, for
     /// reproduction, answers the reading as it is. In lockstep on a perfect link the
     /// effect is at the reading's time: no prediction, and the result is bit for bit what
-    /// it was.
+    /// it was. With noisy sensors both laws plan from the tracks, not the raw vectors.
     pub fn step_at(&mut self, reading: &SensorReading, now: f64) -> Output {
         let position = self.odometry.position_at(reading.time, self.offset);
         let effect = (now + (reading.sent_time - reading.time)).max(reading.time);
+        let cleaned = self.tracks.as_mut().map(|t| t.clean(reading, position));
+        let tracked = cleaned.as_ref().map_or(reading, |c| &c.0);
         let (nominal, mut d) = match self.gains.law {
-            Law::Paper => self.law(reading, position),
+            Law::Paper => self.law(tracked, position),
             Law::Sampled => {
-                // With noisy sensors the law plans from the tracks, not the raw vectors.
-                let cleaned = self.tracks.as_mut().map(|t| t.clean(reading, position));
-                let reading = cleaned.as_ref().map_or(reading, |c| &c.0);
-                let est = self.estimate(reading, position, effect > reading.time);
-                let ahead = (effect > reading.time).then(|| self.ahead(reading, position, effect, est.as_ref()));
-                let sensed = ahead.as_ref().map_or(reading, |(r, _)| r);
-                let (command, mut d) = self.sampled(sensed, est.as_ref());
-                if let Some(nis) = cleaned.and_then(|c| c.1) {
-                    d.track_nis = nis;
-                    d.status |= status::TRACKED;
-                }
-                (command, d)
+                let est = self.estimate(tracked, position, effect > reading.time);
+                let ahead = (effect > reading.time).then(|| self.ahead(tracked, position, effect, est.as_ref()));
+                let sensed = ahead.as_ref().map_or(tracked, |(r, _)| r);
+                self.sampled(sensed, est.as_ref())
             }
         };
+        if let Some(nis) = cleaned.and_then(|c| c.1) {
+            d.track_nis = nis;
+            d.status |= status::TRACKED;
+        }
         let plan = self.ages.plan(reading, now);
         let (v, omega) = self.protect(reading, &plan, nominal, &mut d);
         self.odometry.record(position, reading.heading, reading.time, effect, v, omega);
@@ -233,6 +230,10 @@ impl Controller {
         let phibar = tangent(&phi, self.direction);
         let target_estimate = position + to_target;
         let vhat = self.observer.advance(t, target_estimate);
+        // Noisy sensors: the target track's velocity. The observer (25) differences
+        // successive positions with the gain Gamma K = 4800 1/s, which turns millimetres of
+        // noise into metres per second.
+        let vhat = self.tracks.as_ref().and_then(|tracks| tracks.target_velocity()).unwrap_or(vhat);
 
         let (u1, drive) = self.radial(reading, &to_target, rho, &mut d);
         // Outwards the room is to rho_hi and to the obstacle; inwards to rho_lo.
