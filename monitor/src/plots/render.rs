@@ -52,7 +52,7 @@ pub fn render_sweep(file: &Path, data: &crate::plots::sweep::Sweep) -> anyhow::R
     const SIZE: (u32, u32) = (1100, 650);
     let png = file.with_extension("png");
     present(SVGBackend::new(file, SIZE), |root| sweep::draw(root, data)).with_context(|| format!("writing {}", file.display()))?;
-    present(BitMapBackend::new(&png, SIZE), |root| sweep::draw(root, data)).with_context(|| format!("writing {}", png.display()))?;
+    present_png(&png, SIZE, |root| sweep::draw(root, data)).with_context(|| format!("writing {}", png.display()))?;
     Ok(vec![file.to_path_buf(), png])
 }
 
@@ -67,17 +67,9 @@ fn register_font() -> anyhow::Result<()> {
 fn write<F: Figure>(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
     let svg = dir.join(format!("{}.svg", F::NAME));
     let png = dir.join(format!("{}.png", F::NAME));
-    draw_on::<F, _>(SVGBackend::new(&svg, F::SIZE), data).with_context(|| format!("writing {}", svg.display()))?;
-    draw_on::<F, _>(BitMapBackend::new(&png, F::SIZE), data).with_context(|| format!("writing {}", png.display()))?;
+    present(SVGBackend::new(&svg, F::SIZE), |root| F::draw(root, data)).with_context(|| format!("writing {}", svg.display()))?;
+    present_png(&png, F::SIZE, |root| F::draw(root, data)).with_context(|| format!("writing {}", png.display()))?;
     Ok(vec![svg, png])
-}
-
-fn draw_on<F: Figure, DB>(backend: DB, data: &PlotData) -> anyhow::Result<()>
-where
-    DB: DrawingBackend,
-    DB::ErrorType: 'static,
-{
-    present(backend, |root| F::draw(root, data))
 }
 
 /// Draws with `draw` on a white page of `backend` and writes it out.
@@ -90,6 +82,29 @@ where
     root.fill(&WHITE)?;
     draw(&root)?;
     root.present()?;
+    Ok(())
+}
+
+/// Draws with `draw` on a white page of `size` pixels and writes it to `path` as PNG,
+/// every row with the `Paeth` filter and fast compression. The encoder plotters used
+/// (through the image crate) tried all five filters on every row, most of the cost of a
+/// run's figures: measured on the paper run for 5 s in-process, this takes 2% fewer
+/// instructions for the whole run, for files about a fifth larger (`Up` or `Sub` with fast
+/// compression give files three to four times larger; `Up` with the default compression
+/// a third the size, for 30% more instructions).
+fn present_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    present(BitMapBackend::with_buffer(&mut pixels, size), draw)?;
+    let file = std::fs::File::create(path)?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_filter(png::FilterType::Paeth);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::NonAdaptive);
+    encoder.set_compression(png::Compression::Fast);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(&pixels)?;
+    writer.finish()?;
     Ok(())
 }
 
@@ -133,10 +148,22 @@ mod tests {
         for file in &files {
             assert!(std::fs::metadata(file).unwrap().len() > 1000, "{} is empty", file.display());
         }
-        for (name, title) in [("fig2-trajectories", "Fig. 2"), ("fig3-errors", "Fig. 3"), ("fig4-inputs", "Fig. 4")] {
+        let figures = [
+            ("fig2-trajectories", "Fig. 2", fig2::Trajectories::SIZE),
+            ("fig3-errors", "Fig. 3", fig34::Errors::SIZE),
+            ("fig4-inputs", "Fig. 4", fig34::Inputs::SIZE),
+        ];
+        for (name, title, size) in figures {
             let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
             assert!(svg.contains(title), "{name}.svg lacks its title");
             assert!(svg.contains("robot 3"), "{name}.svg lacks its legend");
+            // The PNG decodes to the figure's size, and is not a blank page.
+            let decoder = png::Decoder::new(std::fs::File::open(out.join(format!("{name}.png"))).unwrap());
+            let mut reader = decoder.read_info().unwrap();
+            let mut pixels = vec![0; reader.output_buffer_size()];
+            let frame = reader.next_frame(&mut pixels).unwrap();
+            assert_eq!((frame.width, frame.height), size, "{name}");
+            assert!(pixels[..frame.buffer_size()].iter().any(|&b| b < 128), "{name}.png has nothing drawn on it");
         }
         let empty = render_all(&dir.path().join("empty"), &PlotData::default()).unwrap();
         assert_eq!(empty.len(), 6, "a run without samples still gets (empty) figures");
