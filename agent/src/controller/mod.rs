@@ -16,7 +16,7 @@ mod track;
 
 use certify::{AgePlanner, Plan};
 
-use odometry::Odometry;
+use odometry::{Odometry, Reckoned};
 
 use enclose_common::brief::{Gains, Law, RobotBrief, RobotParams};
 use enclose_common::safety::{Action, Certificate, FilterParams, SafetyLayer};
@@ -112,7 +112,7 @@ impl Controller {
             step: brief.step,
             observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
             gains: g,
-            odometry: Odometry::default(),
+            odometry: Odometry::new(brief.motors, dt),
             funnel_reseeds: 0,
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
             ages,
@@ -164,14 +164,16 @@ impl Controller {
         }
         let plan = self.ages.plan(reading, now);
         let (v, omega) = self.protect(reading, &plan, nominal, &mut d);
-        self.odometry.record(position, reading.heading, reading.time, effect, v, omega);
         let brake = d.status & status::SAFETY_BRAKED != 0;
+        let state = (reading.odometry[0], reading.odometry[1]);
+        self.odometry.record(Reckoned { position, heading: reading.heading, time: reading.time, state }, effect, (v, omega), brake);
         Output { v, omega, certificate: plan.certificate, brake, diagnostics: d }
     }
 
     /// `reading` (the sensor point dead-reckoned at `position`) carried forward to `to`.
     fn ahead(&self, reading: &SensorReading, position: Vec2, to: f64, est: Option<&sampled::Estimates>) -> (SensorReading, Vec2) {
-        let (moved, turned) = self.odometry.motion(reading.time, reading.heading, to, self.offset);
+        let state = (reading.odometry[0], reading.odometry[1]);
+        let (moved, turned) = self.odometry.motion(reading.time, reading.heading, state, to, self.offset);
         let lead = predict::Lead {
             lead: to - reading.time,
             moved,
