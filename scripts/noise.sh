@@ -15,8 +15,9 @@
 #
 #   scripts/noise.sh [--quick] [--only sensing|funnel|motors] [--out DIR]
 #
-# --quick: Section IV only, 30 s (a few minutes). In full about 20 minutes on 2 cores,
-# most of it the ring with the paper's law under 5 cm of noise (over a million brakes).
+# --quick: Section IV only, 30 s (a few minutes). In full about 10 minutes on 2 cores
+# after the build (9 on this machine), most of it the acceleration-limited rows (the
+# filter's search) and the paper's law at its 1e-4 s step.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 out="" quick=0 only=
@@ -28,7 +29,7 @@ while [ $# -gt 0 ]; do
       case "$only" in sensing|funnel|motors) ;; *) echo "noise.sh: --only takes sensing, funnel or motors, not '$only'" >&2; exit 2 ;; esac
       shift 2 ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
-    -h|--help) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "noise.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
