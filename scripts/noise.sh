@@ -4,7 +4,8 @@
 # and the sampled-data law at a 1e-2 s control period, over a grid of `[sensing]` levels:
 # position noise (m, sd per component), compass noise (rad), dropout, each alone and the
 # three together ("all three": 0.02 m, 0.01 rad, 0.05); then real motors (`[actuation]`:
-# a 50 ms lag, a 2 m/s^2 acceleration limit, both, both with the three sensor errors) for
+# a 50 ms lag, a 2 m/s^2 acceleration limit, both, both with the three sensor errors, the
+# lag with a proximity sensor that misses 5% of the discs) for
 # the sampled-data law, with V = 5 m/s and a proximity range of 3 m (Section IV) or 2 m
 # (the ring; its densest reading must fit): a robot that needs time to stop must see
 # that far; and between them the funnel's limit (14) under all three sensor errors, as a
@@ -29,7 +30,7 @@ while [ $# -gt 0 ]; do
       case "$only" in sensing|funnel|motors) ;; *) echo "noise.sh: --only takes sensing, funnel or motors, not '$only'" >&2; exit 2 ;; esac
       shift 2 ;;
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
-    -h|--help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "noise.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -88,6 +89,7 @@ motors=(
   "2 m/s^2||max_accel = 2.0|0.7"
   "lag + 2 m/s^2||lag = 0.05\nmax_accel = 2.0|0.7"
   "lag + 2 m/s^2 + all three|position_noise = 0.02\nheading_noise = 0.01\ndropout = 0.05|lag = 0.05\nmax_accel = 2.0|0.7"
+  "lag 0.05 s + proximity dropout 0.05|proximity_dropout = 0.05|lag = 0.05|0.7"
 )
 # The funnel's limit (14) at "all three" of the sensor errors, sampled law: the narrowest
 # funnel a robot keeps under that noise, as a share of the room the hard bounds (13)
