@@ -175,6 +175,10 @@ impl RobotBrief {
             seed: 0,
         };
         out.extend(declared.problems().into_iter().map(|(field, rule)| format!("motors.{field}: {rule}")));
+        let miss = self.sensing.proximity_miss;
+        if !(0.0..1.0).contains(&miss) {
+            out.push(format!("sensing.proximity_miss = {miss} must lie in [0, 1): the probability that the proximity sensor misses a disc"));
+        }
         let (v, w) = (self.safety.speed_bound, self.safety.obstacle_speed_bound);
         if let Some(w) = w.filter(|w| !(*w > 0.0 && *w <= v)) {
             out.push(format!("safety.obstacle_speed_bound = {w} must be > 0 and at most safety.speed_bound = {v}"));

@@ -41,6 +41,16 @@ fn guard(u: f64, room_up: f64, room_down: f64, dt: f64) -> f64 {
     u.clamp(-down, up)
 }
 
+/// The limits the world holds this robot's commands to (`World::limit`).
+fn input_limits(brief: &RobotBrief) -> enclose_common::kinematics::InputLimits {
+    enclose_common::kinematics::InputLimits {
+        max_speed: brief.params.max_speed,
+        max_turn_rate: brief.params.max_turn_rate,
+        cap: brief.safety.enabled.then_some(brief.safety.speed_bound),
+        offset: brief.sensor_offset,
+    }
+}
+
 /// The command of one step and what the agent reports about it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
@@ -112,7 +122,7 @@ impl Controller {
             step: brief.step,
             observer: VelocityObserver::new(g.observer_gamma, g.observer_k, Vec2::zeros()),
             gains: g,
-            odometry: Odometry::new(brief.motors, dt),
+            odometry: Odometry::new(brief.motors, dt, input_limits(brief)),
             funnel_reseeds: 0,
             safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
             ages,
@@ -419,6 +429,12 @@ mod tests {
         let mut b = paper(1);
         b.safety.obstacle_speed_bound = Some(0.7);
         assert_eq!(b.problems(1), Vec::<String>::new());
+        // A proximity sensor that misses every disc (or NaN of them) is no sensor.
+        for p in [1.0, 2.0, -0.1, f64::NAN] {
+            let mut b = paper(1);
+            b.sensing.proximity_miss = p;
+            assert!(b.problems(1).iter().any(|x| x.contains("proximity_miss")), "{p}");
+        }
     }
 
     /// A reading of robot `id` placed at `rho` from the target at bearing `phi`, with its

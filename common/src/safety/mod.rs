@@ -217,7 +217,7 @@ impl SafetyLayer {
             Some(memory) => {
                 self.radii.clear();
                 self.radii.extend(reading.proximity_discs().iter().map(|d| d.radius));
-                horizon - memory.update(reading.time, &mut self.neighbours, &self.radii)
+                memory.update(reading.time, horizon, &mut self.neighbours, &self.radii)
             }
             None => horizon,
         };
