@@ -53,6 +53,39 @@ pub fn sensor_point_change(theta: f64, v: f64, omega: f64, dt: f64, offset: f64)
     position_change(theta, v, omega, dt) + offset * Vec2::new(end.cos() - theta.cos(), end.sin() - theta.sin())
 }
 
+/// A robot's input limits as the world applies them to every command: `v` and `omega`
+/// clamped to `max_speed` (m/s) and `max_turn_rate` (rad/s), then both scaled down
+/// together until the sensor point's speed `sqrt(v^2 + (d omega)^2)` is at most `cap`
+/// (m/s; the safety layer's `V`, when it is on).
+///
+/// where `d = offset` is the sensor offset (m).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct InputLimits {
+    pub max_speed: Option<f64>,
+    pub max_turn_rate: Option<f64>,
+    pub cap: Option<f64>,
+    pub offset: f64,
+}
+
+impl InputLimits {
+    /// `(v, omega)` within the limits.
+    pub fn apply(&self, (mut v, mut omega): (f64, f64)) -> (f64, f64) {
+        if let Some(m) = self.max_speed {
+            v = v.clamp(-m, m);
+        }
+        if let Some(m) = self.max_turn_rate {
+            omega = omega.clamp(-m, m);
+        }
+        let squared = v * v + (self.offset * omega).powi(2);
+        if let Some(cap) = self.cap.filter(|cap| squared > cap * cap) {
+            let scale = cap / squared.sqrt();
+            v *= scale;
+            omega *= scale;
+        }
+        (v, omega)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -92,7 +92,8 @@ impl ScenarioChoice {
 /// duration and the other overrides applied, then every `--set`, and validated again.
 pub fn load_scenario(choice: &ScenarioChoice) -> Result<Scenario, ScenarioError> {
     let (mut s, origin) = match (&choice.file, choice.robots) {
-        (Some(path), _) => (Scenario::load(path)?, path.display().to_string()),
+        // (Validated below, as overridden: a file may need its overrides to be valid.)
+        (Some(path), _) => (Scenario::read(path)?, path.display().to_string()),
         (None, Some(n)) => (ring_scenario(n), format!("generated ring scenario for -n {n}")),
         (None, None) => (paper_section4(), "built-in Section IV scenario".to_string()),
     };
@@ -324,5 +325,23 @@ mod tests {
         assert!(e.contains("Section IV scenario with --set step=-1") && e.contains("field `step`"), "{e}");
         let e = load_scenario(&ScenarioChoice { set: set(&["robots.6.radius=1"]), ..ScenarioChoice::default() }).unwrap_err().to_string();
         assert!(e.starts_with("--set robots.6.radius=1: `robots` has 5 items"), "{e}");
+    }
+
+    /// A file that only its overrides make valid (a speed bound too high for its
+    /// proximity sensor, lowered by --speed-bound) is taken; the same file alone is refused,
+    /// naming the file and the field.
+    #[test]
+    fn a_file_is_validated_as_overridden() {
+        let mut s = paper_section4();
+        s.safety.speed_bound = 50.0;
+        s.step = 0.01;
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("fast.toml");
+        std::fs::write(&file, s.to_toml()).unwrap();
+        let alone = ScenarioChoice { file: Some(file.clone()), ..ScenarioChoice::default() };
+        let e = load_scenario(&alone).unwrap_err().to_string();
+        assert!(e.contains("fast.toml") && e.contains("safety.speed_bound"), "{e}");
+        let lowered = load_scenario(&ScenarioChoice { speed_bound: Some(5.0), ..alone }).unwrap();
+        assert_eq!(lowered.safety.speed_bound, 5.0);
     }
 }

@@ -3,7 +3,7 @@
 use crate::fingerprint::Fingerprint;
 use crate::motors::Drives;
 use crate::noise::{Noise, NoiseState};
-use enclose_common::kinematics::{unicycle_step, Pose};
+use enclose_common::kinematics::{unicycle_step, InputLimits, Pose};
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::msg::agent_to_world::{status, Command, Diagnostics};
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
@@ -342,22 +342,16 @@ impl World {
     }
 
     /// Inputs `(v, omega)` within robot `id`'s limits, as [`World::saturate`] says.
-    fn limit(&self, id: usize, (mut v, mut omega): (f64, f64)) -> (f64, f64) {
+    fn limit(&self, id: usize, inputs: (f64, f64)) -> (f64, f64) {
         let r = &self.scenario.robots[id - 1];
-        if let Some(m) = r.max_speed {
-            v = v.clamp(-m, m);
-        }
-        if let Some(m) = r.max_turn_rate {
-            omega = omega.clamp(-m, m);
-        }
         let safety = &self.scenario.safety;
-        let squared = v * v + (self.scenario.sensor_offset * omega).powi(2);
-        if safety.enabled && squared > safety.speed_bound * safety.speed_bound {
-            let scale = safety.speed_bound / squared.sqrt();
-            v *= scale;
-            omega *= scale;
-        }
-        (v, omega)
+        let limits = InputLimits {
+            max_speed: r.max_speed,
+            max_turn_rate: r.max_turn_rate,
+            cap: safety.enabled.then_some(safety.speed_bound),
+            offset: self.scenario.sensor_offset,
+        };
+        limits.apply(inputs)
     }
 
     /// Robot `id`'s true velocity over this step under `applied`: the inputs themselves

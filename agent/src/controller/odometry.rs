@@ -6,7 +6,7 @@
 //! step does ([`enclose_common::math::motors::respond`]), one world step at a time.
 
 use enclose_common::actuation::Motors;
-use enclose_common::kinematics::sensor_point_change;
+use enclose_common::kinematics::{sensor_point_change, InputLimits};
 use enclose_common::math::motors::{brake, respond};
 use enclose_common::Vec2;
 use std::collections::VecDeque;
@@ -24,11 +24,13 @@ struct Sent {
     brake: bool,
 }
 
-/// Real motors, as declared, and the world's step (s) over which they respond.
+/// Real motors, as declared, the world's step (s) over which they respond, and the input
+/// limits the world holds every command to first.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Drive {
     motors: Motors,
     step: f64,
+    limits: InputLimits,
 }
 
 /// The agent's estimate of its own motion.
@@ -45,9 +47,10 @@ pub(super) struct Odometry {
 }
 
 impl Odometry {
-    /// The odometry of a robot whose motors are `motors`, in a world of steps of `step` s.
-    pub(super) fn new(motors: Motors, step: f64) -> Self {
-        let drive = (!motors.is_ideal() && step > 0.0).then_some(Drive { motors, step });
+    /// The odometry of a robot whose motors are `motors` and whose commands the world
+    /// holds to `limits`, in a world of steps of `step` s.
+    pub(super) fn new(motors: Motors, step: f64, limits: InputLimits) -> Self {
+        let drive = (!motors.is_ideal() && step > 0.0).then_some(Drive { motors, step, limits });
         Odometry { drive, ..Default::default() }
     }
 
@@ -95,11 +98,12 @@ impl Odometry {
     fn motion_through_motors(&self, drive: &Drive, from: f64, heading: f64, state: (f64, f64), to: f64, offset: f64) -> (Vec2, f64) {
         let (mut t, mut x) = (from, state);
         let (mut moved, mut h) = (Vec2::zeros(), heading);
-        // (The last step may be a part of one when `to` is off the world's grid.)
+        // (The last step may be a part of one when `to` is off the world's grid; a command
+        // taking effect on a step counts from it, whatever the rounding of the sum of steps.)
         while to - t > 1e-9 * drive.step {
             let dt = drive.step.min(to - t);
-            let c = self.command_at(t);
-            x = if c.brake { brake(&drive.motors, x, dt) } else { respond(&drive.motors, x, (c.v, c.omega), dt) };
+            let c = self.command_at(t + 1e-6 * drive.step);
+            x = if c.brake { brake(&drive.motors, x, dt) } else { respond(&drive.motors, x, drive.limits.apply((c.v, c.omega)), dt) };
             moved += sensor_point_change(h, x.0, x.1, dt, offset);
             h += x.1 * dt;
             t += dt;
@@ -147,7 +151,7 @@ mod tests {
     fn commands_count_from_when_they_took_effect() {
         let d = 0.3;
         let start = Pose { x: 1.0, y: 2.0, theta: 0.5 };
-        let mut odo = Odometry::new(Motors::default(), 1e-4);
+        let mut odo = Odometry::new(Motors::default(), 1e-4, InputLimits::default());
         // Reading at t = 0 (robot at rest), its command (1.0, 0.4) in effect from 0.03;
         // reading at 0.1, command (0.5, -1.0) in effect from 0.17; next reading at 0.2.
         odo.record(Reckoned { position: truth_sensor_point(&start, d), heading: start.theta, time: 0.0, state: (0.0, 0.0) }, 0.03, (1.0, 0.4), false);
@@ -164,13 +168,14 @@ mod tests {
     fn a_command_taking_effect_at_its_reading_is_the_one_segment_update() {
         // Lockstep: the update is exactly what it always was (bit for bit).
         let (d, p0, h0) = (0.2, Vec2::new(3.0, -1.0), 1.1);
-        let mut odo = Odometry::new(Motors::default(), 1e-4);
+        let mut odo = Odometry::new(Motors::default(), 1e-4, InputLimits::default());
         odo.record(Reckoned { position: p0, heading: h0, time: 0.5, state: (0.0, 0.0) }, 0.5, (0.7, 0.3), false);
         assert_eq!(odo.position_at(0.5001, d), p0 + sensor_point_change(h0, 0.7, 0.3, 0.5001 - 0.5, d));
     }
 
     /// Real motors (a 50 ms lag, 2 m/s^2): the robot starts at 0.4 m/s measured, is sent
-    /// (1.5, 0.8) in effect at once, then a brake 0.05 s later. Dead reckoning through the
+    /// (1.5, 0.8) in effect at once (which the world holds to its 1.2 m/s), then a brake
+    /// 0.05 s later. Dead reckoning through the
     /// motor model lands where the world's step puts the robot (the velocity follows the
     /// command one world step at a time, the pose on each step's arc); reckoning the
     /// commands as the motion misses by centimetres.
@@ -179,14 +184,15 @@ mod tests {
         let (d, dt) = (0.2, 1e-4);
         let motors = Motors { lag: 0.05, max_accel: Some(2.0), max_angular_accel: None, scale_error: 0.0 };
         let start = Pose { x: 1.0, y: -1.0, theta: 0.3 };
-        let mut odo = Odometry::new(motors, dt);
-        let mut ideal = Odometry::new(Motors::default(), dt);
+        let limits = InputLimits { max_speed: Some(1.2), max_turn_rate: None, cap: Some(5.0), offset: d };
+        let mut odo = Odometry::new(motors, dt, limits);
+        let mut ideal = Odometry::new(Motors::default(), dt, InputLimits::default());
         let at = |p: Vec2, time: f64, state| Reckoned { position: p, heading: 0.3, time, state };
         odo.record(at(truth_sensor_point(&start, d), 0.0, (0.4, 0.0)), 0.0, (1.5, 0.8), false);
         ideal.record(at(truth_sensor_point(&start, d), 0.0, (0.4, 0.0)), 0.0, (1.5, 0.8), false);
         let (mut pose, mut x) = (start, (0.4, 0.0));
         for k in 0..1000 {
-            x = if k < 500 { respond(&motors, x, (1.5, 0.8), dt) } else { brake(&motors, x, dt) };
+            x = if k < 500 { respond(&motors, x, limits.apply((1.5, 0.8)), dt) } else { brake(&motors, x, dt) };
             pose = unicycle_step(&pose, x.0, x.1, dt);
             if k == 499 {
                 let est = odo.position_at(0.05, d);
@@ -204,7 +210,7 @@ mod tests {
     fn a_latency_longer_than_the_period_keeps_the_commands_in_flight() {
         let d = 0.1;
         let start = Pose { x: 0.0, y: 0.0, theta: 0.0 };
-        let mut odo = Odometry::new(Motors::default(), 1e-4);
+        let mut odo = Odometry::new(Motors::default(), 1e-4, InputLimits::default());
         odo.record(Reckoned { position: truth_sensor_point(&start, d), heading: 0.0, time: 0.0, state: (0.0, 0.0) }, 0.15, (1.0, 0.0), false);
         // At 0.1 the first command is not in effect yet: nothing moved.
         let est = odo.position_at(0.1, d);

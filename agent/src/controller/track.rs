@@ -116,7 +116,8 @@ pub(super) struct Gate {
     /// swarm-wide `speed_bound` without it.
     pub obstacle_speed: f64,
     /// The odometry's largest relative error: the dead-reckoned sensor point, in whose
-    /// frame the tracks live, is off by up to this share of how far it moved.
+    /// frame the tracks live, is off by up to this share of how far it moved (the wheels'
+    /// scale error, and the compass's error turning each stretch).
     pub odometry_error: f64,
 }
 
@@ -124,7 +125,10 @@ impl Gate {
     /// The gate of the robot `brief` describes.
     pub fn of(brief: &enclose_common::brief::RobotBrief) -> Self {
         let s = &brief.safety;
-        Gate { obstacle_speed: s.obstacle_speed_bound.unwrap_or(s.speed_bound).min(s.speed_bound), odometry_error: brief.motors.scale_error }
+        Gate {
+            obstacle_speed: s.obstacle_speed_bound.unwrap_or(s.speed_bound).min(s.speed_bound),
+            odometry_error: brief.motors.scale_error + brief.sensing.heading,
+        }
     }
 }
 

@@ -185,15 +185,29 @@ impl RobotSpec {
 impl Scenario {
     /// Parses and validates a scenario; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse { path: origin.to_string(), message: e.to_string() })?;
+        let scenario = Self::parse(text, origin)?;
         scenario.validate().map_err(|violations| ScenarioError::Invalid { path: origin.to_string(), violations })?;
         Ok(scenario)
     }
 
+    /// Parses a scenario without validating it: for a caller that changes it (command-line
+    /// overrides) and validates what it will run.
+    pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Parse { path: origin.to_string(), message: e.to_string() })
+    }
+
     /// Reads, parses and validates a scenario file (at most [`MAX_FILE_BYTES`]).
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let scenario = Self::read(path)?;
+        scenario.validate().map_err(|violations| ScenarioError::Invalid { path: path.display().to_string(), violations })?;
+        Ok(scenario)
+    }
+
+    /// Reads and parses a scenario file (at most [`MAX_FILE_BYTES`]) without validating it
+    /// (see [`Scenario::parse`]).
+    pub fn read(path: &Path) -> Result<Scenario, ScenarioError> {
         let text = read_text_file(path, MAX_FILE_BYTES).map_err(|message| ScenarioError::Io { path: path.display().to_string(), message })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        Self::parse(&text, &path.display().to_string())
     }
 
     /// The scenario as TOML, ready to edit.
