@@ -31,14 +31,28 @@ fn link(spec: &str) -> LinkSpec {
     LinkSpec::parse(spec).unwrap()
 }
 
+/// The 20-robot ring for 6 s, sampled law at 0.05 s, discs bounded by `bound` (m/s),
+/// readings up to 0.06 s old planned for.
+fn short_ring(bound: f64) -> Scenario {
+    let mut s = sampled(ring_scenario(20), 0.05, bound, 0.06);
+    s.duration = 6.0;
+    s
+}
+
+/// `s` run to its end on a link `spec`: no contact of any kind, and every step taken.
+fn run_clear(s: &Scenario, spec: &str, what: &str) -> Summary {
+    let v = run(s, Some(link(spec)));
+    assert_no_contact(&v, what);
+    assert_eq!(v.steps, (s.duration / s.step).round() as u64, "{what}: the whole run");
+    v
+}
+
 #[test]
 fn a_ring_on_a_delayed_jittered_and_lossy_link_keeps_every_disc_apart() {
     for (spec, bound, max_age) in [("delay=10,jitter=3", 5.0, 0.06), ("loss=0.2", 5.0, 0.06), ("delay=50,jitter=30", 4.0, 0.17)] {
         let mut s = sampled(ring_scenario(20), 0.05, bound, max_age);
         s.duration = 6.0;
-        let v = run(&s, Some(link(spec)));
-        assert_no_contact(&v, spec);
-        assert_eq!(v.steps, 60_000, "{spec}: the whole run");
+        run_clear(&s, spec, spec);
     }
 }
 
@@ -48,16 +62,13 @@ fn a_ring_on_a_delayed_jittered_and_lossy_link_keeps_every_disc_apart() {
 /// the summary says which sensors ran.
 #[test]
 fn a_ring_with_noisy_sensors_on_a_delayed_link_keeps_every_disc_apart() {
-    let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
-    s.duration = 6.0;
+    let mut s = short_ring(5.0);
     s.sensing.position_noise = 0.02;
     s.sensing.heading_noise = 0.01;
     s.sensing.dropout = 0.05;
     s.sensing.field_of_view = 3.0;
     s.sensing.seed = 2;
-    let v = run(&s, Some(link("delay=10,jitter=3")));
-    assert_no_contact(&v, "noisy and late");
-    assert_eq!(v.steps, 60_000, "the whole run");
+    let v = run_clear(&s, "delay=10,jitter=3", "noisy and late");
     assert_eq!(v.sensing.as_ref().map(|x| x.model.dropout), Some(0.05));
     assert!(v.estimation.is_some_and(|e| e.robot_steps > 0), "the target tracks ran: {:?}", v.estimation);
 }
@@ -67,17 +78,14 @@ fn a_ring_with_noisy_sensors_on_a_delayed_link_keeps_every_disc_apart() {
 /// limits): no contact, and the summary names the motors.
 #[test]
 fn a_ring_with_real_motors_on_a_late_lossy_link_keeps_every_disc_apart() {
-    let mut s = sampled(ring_scenario(20), 0.05, 3.0, 0.06);
-    s.duration = 6.0;
+    let mut s = short_ring(3.0);
     s.safety.proximity_range = 2.0;
     s.actuation.lag = 0.05;
     s.actuation.max_accel = Some(2.0);
     s.actuation.max_angular_accel = Some(10.0);
     s.actuation.odometry_scale_error = 0.02;
     s.actuation.seed = 3;
-    let v = run(&s, Some(link("delay=10,jitter=3,loss=0.05")));
-    assert_no_contact(&v, "real motors");
-    assert_eq!(v.steps, 60_000, "the whole run");
+    let v = run_clear(&s, "delay=10,jitter=3,loss=0.05", "real motors");
     assert!(v.fallbacks.outages.iter().any(|o| o.reason == "expired"), "a lost command expired and the world braked");
     assert_eq!(v.actuation.as_ref().map(|a| a.max_accel), Some(Some(2.0)));
     assert!(v.safety.brake_steps < 20 * 60_000 / 10, "the robots move, mostly on certified commands: {:?}", v.safety);
@@ -88,14 +96,11 @@ fn a_ring_with_real_motors_on_a_late_lossy_link_keeps_every_disc_apart() {
 /// it cannot know that nothing it missed is next to it, and brakes.
 #[test]
 fn a_ring_whose_proximity_sensors_miss_discs_keeps_every_disc_apart() {
-    let mut s = sampled(ring_scenario(20), 0.05, 3.0, 0.06);
-    s.duration = 6.0;
+    let mut s = short_ring(3.0);
     s.safety.proximity_range = 3.0;
     s.sensing.proximity_dropout = 0.05;
     s.sensing.seed = 4;
-    let v = run(&s, Some(link("delay=10,jitter=3")));
-    assert_no_contact(&v, "proximity dropout");
-    assert_eq!(v.steps, 60_000, "the whole run");
+    let v = run_clear(&s, "delay=10,jitter=3", "proximity dropout");
     assert_eq!(v.sensing.as_ref().map(|x| x.model.proximity_dropout), Some(0.05));
     // Six readings of 500 steps each for 20 robots, at least, braked at the start.
     assert!(v.safety.brake_steps >= 20 * 6 * 500, "{:?}", v.safety);
