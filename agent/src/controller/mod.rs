@@ -105,6 +105,8 @@ pub struct Controller {
     /// Kalman tracks of the target, the next neighbour and the obstacles, when the sensors
     /// are noisy (None: exact sensing): both laws plan from them.
     tracks: Option<track::Tracks>,
+    /// How the sampled-data law paces itself for motors with acceleration limits.
+    pace: Option<enclose_common::math::sampled::Pace>,
 }
 
 impl Controller {
@@ -128,6 +130,7 @@ impl Controller {
             ages,
             memory: sampled::Memory::default(),
             tracks: track::Tracks::new(brief.sensing, track::Gate::of(brief)),
+            pace: sampled::pace(&brief.motors, brief.sensor_offset, brief.step),
         }
     }
 

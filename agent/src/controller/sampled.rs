@@ -1,14 +1,34 @@
 //! The sampled-data law of `enclose_common::math::sampled`, run from what the robot senses.
 
 use super::{status, Controller, Diagnostics};
+use enclose_common::actuation::Motors;
 use enclose_common::math::geometry::{bearing, included_angle, wrap_to_pi};
-use enclose_common::math::sampled::{decay, displacement, hold_inputs, next_angle_error, next_radius, tangential_speed, RadialLimits};
+use enclose_common::math::sampled::{decay, displacement, hold_inputs, next_angle_error, next_radius, settled_radius, tangential_speed, Pace, RadialLimits};
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::Vec2;
 
 /// Largest rate (rad/s) at which the law asks the included-angle error to change: a robot
 /// that (re)joins far outside the funnel is brought back at this pace, not in one hold.
 const ANGLE_RATE_CAP: f64 = 2.0;
+
+/// Share of the sensor point's acceleration each of the law's two channels (the distance
+/// to the target, the arc to the next neighbour) may plan to brake with; the rest is left
+/// for the target's and the neighbour's own changes of speed, which the law follows.
+const CHANNEL_SHARE: f64 = 0.5;
+
+/// How the sampled-data law paces its channels for motors with acceleration limits
+/// (None: the motors can take any speed within a hold, and the law plans as printed).
+/// The sensor point's acceleration is at most `max_accel` along the heading and `d
+/// max_angular_accel` across it: the smaller of the two declared is what each channel
+/// gets a share of ([`CHANNEL_SHARE`]); a command is felt after the lag and the hold.
+pub(super) fn pace(motors: &Motors, offset: f64, hold: f64) -> Option<Pace> {
+    let across = motors.max_angular_accel.map(|alpha| offset * alpha);
+    let accel = match (motors.max_accel, across) {
+        (Some(a), Some(b)) => a.min(b),
+        (a, b) => a.or(b)?,
+    };
+    Some(Pace { accel: CHANNEL_SHARE * accel, delay: motors.lag + hold })
+}
 
 /// What the law keeps from the previous reading, for the rates it estimates.
 #[derive(Debug, Clone, Default)]
@@ -153,19 +173,26 @@ impl Controller {
         if !(rho > p.rho_min && rho < p.rho_max) {
             d.status |= status::DISTANCE_OUTSIDE;
         }
+        // Each obstacle's orbit limit `rho_0c - r_c` now and at the next instant.
         let mut limits = Vec::with_capacity(reading.sensed_obstacles().len());
         for (o, rate) in reading.sensed_obstacles().iter().zip(est.obstacle_rates.iter().chain(std::iter::repeat(&0.0))) {
             let (r_ob, rho_0c) = (o.radius, (Vec2::from(o.offset) - to_target).norm());
             let r_c = p.radius + r_ob;
             let margin = rho_0c - rho - r_c;
             d.obstacle_margin = d.obstacle_margin.min(margin);
-            limits.push(rho_0c + rate * hold - r_c);
+            limits.push((rho_0c - r_c, rho_0c + rate * hold - r_c));
         }
         if d.obstacle_margin <= 0.0 {
             d.status |= status::OBSTACLE_INSIDE;
         }
         let radial = RadialLimits { rho_min: p.rho_min, rho_max: p.rho_max, desired: p.desired_radius };
-        let rho_next = next_radius(rho, decay(self.gains.k1, hold), radial, limits);
+        let mut rho_next = next_radius(rho, decay(self.gains.k1, hold), radial, limits.iter().map(|l| l.1));
+        if let Some(pace) = self.pace {
+            // Close on where the distance settles no faster than the motors stop there.
+            let rest = settled_radius(radial, limits.iter().map(|l| l.0));
+            let rest_rate = (settled_radius(radial, limits.iter().map(|l| l.1)) - rest) / hold;
+            rho_next = rho + pace.paced(rho, rho_next - rho, rest, rest_rate, hold);
+        }
         let s = self.direction.sign();
         let turn =
             if p.leader { self.gains.encircling_rate * hold } else { self.sampled_turn(reading, &to_target, (rho, rho_next), est.neighbour_rate, t, &mut d) };
@@ -194,8 +221,12 @@ impl Controller {
             d.status |= status::ANGLE_OUTSIDE_HARD;
         }
         let target = next_angle_error(e, decay(self.gains.k2 + 1.0, hold), self.funnel.bounds(t + hold));
-        let e_next = e + (target - e).clamp(-ANGLE_RATE_CAP * hold, ANGLE_RATE_CAP * hold);
+        let mut e_next = e + (target - e).clamp(-ANGLE_RATE_CAP * hold, ANGLE_RATE_CAP * hold);
         let rho_mid = 0.5 * (rho + rho_next);
+        if let Some(pace) = self.pace {
+            // The arc to the desired angle closed no faster than the motors stop on it.
+            e_next = e + pace.paced(rho_mid * e, rho_mid * (e_next - e), 0.0, 0.0, hold) / rho_mid;
+        }
         tangential_speed(rho_mid, omega_next, e, e_next, hold) * hold / rho_mid
     }
 }
@@ -203,6 +234,17 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_law_paces_itself_by_the_tighter_of_the_declared_acceleration_limits() {
+        let m = |a, alpha| Motors { lag: 0.05, max_accel: a, max_angular_accel: alpha, scale_error: 0.0 };
+        assert_eq!(pace(&m(None, None), 0.2, 0.01), None, "a lag alone: the law plans as printed");
+        let p = pace(&m(Some(2.0), None), 0.2, 0.01).expect("paced");
+        assert!(p.accel == CHANNEL_SHARE * 2.0 && (p.delay - 0.06).abs() < 1e-15, "the lag and the hold: {p:?}");
+        // 10 rad/s^2 at 0.2 m is 2 m/s^2 across the heading; 5 is 1.
+        assert_eq!(pace(&m(Some(2.0), Some(5.0)), 0.2, 0.01).map(|p| p.accel), Some(CHANNEL_SHARE * 1.0));
+        assert_eq!(pace(&m(None, Some(10.0)), 0.2, 0.01).map(|p| p.accel), Some(CHANNEL_SHARE * 2.0));
+    }
 
     #[test]
     fn the_smoothed_target_velocity_follows_a_step_with_its_time_constant_and_ignores_a_spike() {

@@ -90,6 +90,66 @@ pub fn next_radius(rho: f64, a: f64, limits: RadialLimits, orbit_limits: impl In
     }
 }
 
+/// Where the distance to the target settles (m) while the obstacles' orbit limits stay as
+/// they are: the desired radius below every `orbit_limits` entry by [`OBSTACLE_KEEP`] of
+/// its band above `rho_lo`, or, when that leaves nothing above `rho_lo`, the middle of what
+/// is left: the radius [`next_radius`] converges to.
+pub fn settled_radius(limits: RadialLimits, orbit_limits: impl IntoIterator<Item = f64>) -> f64 {
+    let RadialLimits { rho_min, desired, .. } = limits;
+    let (mut ceiling, mut tightest) = (desired, f64::INFINITY);
+    for limit in orbit_limits {
+        ceiling = ceiling.min(limit - OBSTACLE_KEEP * (limit - rho_min).max(0.0));
+        tightest = tightest.min(limit);
+    }
+    if ceiling > rho_min {
+        ceiling
+    } else {
+        0.5 * (rho_min + tightest.max(rho_min))
+    }
+}
+
+/// What motors with acceleration limits let one hold's plan ask of a channel (the
+/// distance to the target, or the arc to the next neighbour): a plan that closes on the
+/// point it settles at no faster than the motors can stop it there, so that a robot far
+/// from its place does not arrive at a speed it cannot shed (the one-hold decay of the
+/// law asks for `k1 e` and, with `e` of metres, for more speed than a hold of braking
+/// removes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pace {
+    /// The deceleration the channel may count on (m/s^2).
+    pub accel: f64,
+    /// How long (s) a change of command takes to be felt: the motors' lag and the hold.
+    pub delay: f64,
+}
+
+impl Pace {
+    /// The fastest closing speed (m/s) on a point `room` m away from which the channel
+    /// still stops on it: `delay` s at that speed, then braking at `accel`,
+    /// `s delay + s^2 / (2 a) = room`, so `s = a (sqrt(delay^2 + 2 room / a) - delay)`
+    /// (0 for no room).
+    ///
+    /// where `a = accel` (m/s^2), `room` (m), `delay` (s).
+    pub fn stopping_speed(&self, room: f64) -> f64 {
+        if room <= 0.0 {
+            return 0.0;
+        }
+        let (a, d) = (self.accel, self.delay);
+        // The same root, without the cancellation of `sqrt(d^2 + x) - d` for small x.
+        2.0 * room / (d + (d * d + 2.0 * room / a).sqrt())
+    }
+
+    /// The step (m) over a hold of `hold` s that a channel at `now` (m) may take towards
+    /// the point `rest` (m) it settles at, which itself moves at `rest_rate` (m/s): the
+    /// planned `step` (m) with its speed relative to the rest point held to
+    /// [`Pace::stopping_speed`] of the room to it, and, once past it, no faster away than it.
+    pub fn paced(&self, now: f64, step: f64, rest: f64, rest_rate: f64, hold: f64) -> f64 {
+        let u = step / hold;
+        let low = rest_rate - self.stopping_speed(now - rest);
+        let high = rest_rate + self.stopping_speed(rest - now);
+        u.clamp(low, high) * hold
+    }
+}
+
 /// The tangential speed (m/s, along `phibar`) that brings the included-angle error from
 /// `e` to `e_next` over `hold` s while the next neighbour turns about the target at
 /// `omega_next` (rad/s, in the encircling sense): `u_t = rho_mid (Omega_next + (e_next -
@@ -175,6 +235,52 @@ mod tests {
         let u = tangential_speed(rho, omega, e, e_next, t);
         // alpha' = u / rho - Omega (29) over the hold.
         assert!(((u / rho - omega) * t - (e_next - e)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_settled_radius_is_the_desired_one_below_every_obstacle() {
+        let l = RadialLimits { rho_min: 1.5, rho_max: 30.0, desired: 5.0 };
+        assert_eq!(settled_radius(l, []), 5.0);
+        assert!((settled_radius(l, [2.5, 9.0]) - 2.4).abs() < 1e-12, "below 2.5 by a tenth of 1 m");
+        assert!((settled_radius(l, [1.4]) - 1.5).abs() < 1e-12, "no room above rho_lo: the middle of nothing");
+        // What next_radius converges to from anywhere in the band.
+        for start in [1.6, 2.0, 2.3, 4.0] {
+            let mut r = start;
+            for _ in 0..200 {
+                r = next_radius(r, 0.9, l, [2.5]);
+            }
+            assert!((r - settled_radius(l, [2.5])).abs() < 1e-6, "{start}: {r}");
+        }
+    }
+
+    /// Braking at `accel` from the stopping speed after `delay` s ends exactly on the point.
+    #[test]
+    fn the_stopping_speed_stops_on_the_point() {
+        let pace = Pace { accel: 2.0, delay: 0.06 };
+        for room in [1e-6, 0.01, 0.3, 3.0, 40.0] {
+            let s = pace.stopping_speed(room);
+            let travelled = s * pace.delay + s * s / (2.0 * pace.accel);
+            assert!((travelled - room).abs() <= 1e-12 * (1.0 + room), "{room}: {travelled}");
+        }
+        assert_eq!(pace.stopping_speed(0.0), 0.0);
+        assert_eq!(pace.stopping_speed(-1.0), 0.0);
+        // Without a delay: sqrt(2 a room).
+        assert!((Pace { accel: 2.0, delay: 0.0 }.stopping_speed(4.0) - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_paced_step_closes_no_faster_than_the_motors_stop_and_leaves_a_small_one_alone() {
+        let (pace, hold) = (Pace { accel: 2.0, delay: 0.06 }, 0.01);
+        // 3 m out, the decay asks for 15 m/s inwards: held to the stopping speed.
+        let step = pace.paced(8.0, -0.15, 5.0, 0.0, hold);
+        assert!((step + pace.stopping_speed(3.0) * hold).abs() < 1e-15, "{step}");
+        // Near the point the decay is slower than the curve: unchanged.
+        assert_eq!(pace.paced(5.01, -0.0005, 5.0, 0.0, hold), -0.0005);
+        // Past the point it may not run away from it faster than the point moves.
+        assert_eq!(pace.paced(4.0, -0.02, 5.0, -0.5, hold), -0.5 * hold);
+        // A rest point that moves in (an obstacle squeezing the orbit) is followed at its rate plus the curve.
+        let step = pace.paced(5.0, -0.2, 4.0, -0.3, hold);
+        assert!((step - (-0.3 - pace.stopping_speed(1.0)) * hold).abs() < 1e-15, "{step}");
     }
 
     proptest! {
