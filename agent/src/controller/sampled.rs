@@ -18,11 +18,12 @@ const CHANNEL_SHARE: f64 = 0.5;
 
 /// How the sampled-data law paces its channels for motors with acceleration limits
 /// (None: the motors can take any speed within a hold, and the law plans as printed).
-/// The sensor point's acceleration is at most `max_accel` along the heading and `d
-/// max_angular_accel` across it: the smaller of the two declared is what each channel
-/// gets a share of ([`CHANNEL_SHARE`]); a command is felt after the lag and the hold.
+/// The sensor point's acceleration is, up to the terms of the turn itself (`v omega`,
+/// `d omega^2`), `dv/dt` along the heading and `|d| d omega/dt` across it: the smaller of
+/// the declared `max_accel` and `|d| max_angular_accel` is what each channel gets a share
+/// of ([`CHANNEL_SHARE`]); a command is planned as felt after the lag and the hold.
 pub(super) fn pace(motors: &Motors, offset: f64, hold: f64) -> Option<Pace> {
-    let across = motors.max_angular_accel.map(|alpha| offset * alpha);
+    let across = motors.max_angular_accel.map(|alpha| offset.abs() * alpha);
     let accel = match (motors.max_accel, across) {
         (Some(a), Some(b)) => a.min(b),
         (a, b) => a.or(b)?,
@@ -244,6 +245,7 @@ mod tests {
         // 10 rad/s^2 at 0.2 m is 2 m/s^2 across the heading; 5 is 1.
         assert_eq!(pace(&m(Some(2.0), Some(5.0)), 0.2, 0.01).map(|p| p.accel), Some(CHANNEL_SHARE * 1.0));
         assert_eq!(pace(&m(None, Some(10.0)), 0.2, 0.01).map(|p| p.accel), Some(CHANNEL_SHARE * 2.0));
+        assert_eq!(pace(&m(None, Some(10.0)), -0.2, 0.01).map(|p| p.accel), Some(CHANNEL_SHARE * 2.0), "a sensor behind the axle");
     }
 
     #[test]

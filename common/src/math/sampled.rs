@@ -91,21 +91,14 @@ pub fn next_radius(rho: f64, a: f64, limits: RadialLimits, orbit_limits: impl In
 }
 
 /// Where the distance to the target settles (m) while the obstacles' orbit limits stay as
-/// they are: the desired radius below every `orbit_limits` entry by [`OBSTACLE_KEEP`] of
-/// its band above `rho_lo`, or, when that leaves nothing above `rho_lo`, the middle of what
-/// is left: the radius [`next_radius`] converges to.
+/// they are: the desired radius, below every `orbit_limits` entry by [`OBSTACLE_KEEP`] of
+/// its band above `rho_lo`, and never below `rho_lo` (an obstacle whose limit leaves
+/// nothing above it: there [`next_radius`]'s middle of what is left is `rho_lo` itself).
+/// The radius [`next_radius`] converges to.
 pub fn settled_radius(limits: RadialLimits, orbit_limits: impl IntoIterator<Item = f64>) -> f64 {
     let RadialLimits { rho_min, desired, .. } = limits;
-    let (mut ceiling, mut tightest) = (desired, f64::INFINITY);
-    for limit in orbit_limits {
-        ceiling = ceiling.min(limit - OBSTACLE_KEEP * (limit - rho_min).max(0.0));
-        tightest = tightest.min(limit);
-    }
-    if ceiling > rho_min {
-        ceiling
-    } else {
-        0.5 * (rho_min + tightest.max(rho_min))
-    }
+    let ceiling = orbit_limits.into_iter().fold(desired, |c, limit| c.min(limit - OBSTACLE_KEEP * (limit - rho_min).max(0.0)));
+    ceiling.max(rho_min)
 }
 
 /// What motors with acceleration limits let one hold's plan ask of a channel (the
@@ -118,7 +111,9 @@ pub fn settled_radius(limits: RadialLimits, orbit_limits: impl IntoIterator<Item
 pub struct Pace {
     /// The deceleration the channel may count on (m/s^2).
     pub accel: f64,
-    /// How long (s) a change of command takes to be felt: the motors' lag and the hold.
+    /// How long (s) the channel may run on at its speed before braking takes hold: the
+    /// motors' lag (taken as a dead time, which overstates how far a first-order lag
+    /// carries on) and the hold.
     pub delay: f64,
 }
 
@@ -130,7 +125,8 @@ impl Pace {
     ///
     /// where `a = accel` (m/s^2), `room` (m), `delay` (s).
     pub fn stopping_speed(&self, room: f64) -> f64 {
-        if room <= 0.0 {
+        // (No room, or none known: NaN.)
+        if !(room > 0.0) {
             return 0.0;
         }
         let (a, d) = (self.accel, self.delay);
@@ -141,7 +137,8 @@ impl Pace {
     /// The step (m) over a hold of `hold` s that a channel at `now` (m) may take towards
     /// the point `rest` (m) it settles at, which itself moves at `rest_rate` (m/s): the
     /// planned `step` (m) with its speed relative to the rest point held to
-    /// [`Pace::stopping_speed`] of the room to it, and, once past it, no faster away than it.
+    /// [`Pace::stopping_speed`] of the room to it, and never away from the rest point
+    /// faster than the point moves (on it: the point's own speed, whatever the plan).
     pub fn paced(&self, now: f64, step: f64, rest: f64, rest_rate: f64, hold: f64) -> f64 {
         let u = step / hold;
         let low = rest_rate - self.stopping_speed(now - rest);
@@ -242,14 +239,17 @@ mod tests {
         let l = RadialLimits { rho_min: 1.5, rho_max: 30.0, desired: 5.0 };
         assert_eq!(settled_radius(l, []), 5.0);
         assert!((settled_radius(l, [2.5, 9.0]) - 2.4).abs() < 1e-12, "below 2.5 by a tenth of 1 m");
-        assert!((settled_radius(l, [1.4]) - 1.5).abs() < 1e-12, "no room above rho_lo: the middle of nothing");
-        // What next_radius converges to from anywhere in the band.
-        for start in [1.6, 2.0, 2.3, 4.0] {
-            let mut r = start;
-            for _ in 0..200 {
-                r = next_radius(r, 0.9, l, [2.5]);
+        assert!((settled_radius(l, [1.4]) - 1.5).abs() < 1e-12, "no room above rho_lo: rho_lo");
+        // What next_radius converges to from anywhere in the band, in each of its branches.
+        for limits in [vec![], vec![2.5], vec![2.5, 9.0], vec![1.4]] {
+            for start in [1.6, 2.0, 2.3, 4.0, 12.0] {
+                let mut r = start;
+                for _ in 0..400 {
+                    r = next_radius(r, 0.9, l, limits.iter().copied());
+                }
+                let settled = settled_radius(l, limits.iter().copied());
+                assert!((r - settled).abs() < 1e-6, "{limits:?} from {start}: {r} vs {settled}");
             }
-            assert!((r - settled_radius(l, [2.5])).abs() < 1e-6, "{start}: {r}");
         }
     }
 
@@ -275,9 +275,15 @@ mod tests {
         let step = pace.paced(8.0, -0.15, 5.0, 0.0, hold);
         assert!((step + pace.stopping_speed(3.0) * hold).abs() < 1e-15, "{step}");
         // Near the point the decay is slower than the curve: unchanged.
-        assert_eq!(pace.paced(5.01, -0.0005, 5.0, 0.0, hold), -0.0005);
+        assert!((pace.paced(5.01, -0.0005, 5.0, 0.0, hold) + 0.0005).abs() < 1e-18);
         // Past the point it may not run away from it faster than the point moves.
-        assert_eq!(pace.paced(4.0, -0.02, 5.0, -0.5, hold), -0.5 * hold);
+        assert!((pace.paced(4.0, -0.02, 5.0, -0.5, hold) + 0.5 * hold).abs() < 1e-18);
+        assert!((pace.paced(6.0, 0.02, 5.0, 0.0, hold)).abs() < 1e-18, "above it: not farther up");
+        // Never across the rest point in one hold, however far it is.
+        for room in [1e-4, 0.01, 1.0, 100.0] {
+            assert!(pace.paced(5.0 + room, -1e9, 5.0, 0.0, hold) > -room, "{room}");
+        }
+        assert_eq!(pace.stopping_speed(f64::NAN), 0.0, "an unknown room is none");
         // A rest point that moves in (an obstacle squeezing the orbit) is followed at its rate plus the curve.
         let step = pace.paced(5.0, -0.2, 4.0, -0.3, hold);
         assert!((step - (-0.3 - pace.stopping_speed(1.0)) * hold).abs() < 1e-15, "{step}");
