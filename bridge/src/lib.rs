@@ -16,6 +16,7 @@
 
 pub mod agent_side;
 pub mod presence;
+pub mod secure;
 pub mod wire;
 pub mod world_side;
 
@@ -44,13 +45,20 @@ pub struct Options {
     /// On a host of agents: how long to go on without a word from the world's host
     /// before giving up (exit non-zero).
     pub world_silence: Duration,
+    /// On the world's host: each host of agents and its robots, when known (a heartbeat
+    /// naming another host's robots is then dropped).
+    pub peers: Vec<secure::Peer>,
 }
 
 /// Opens a Zenoh session from the configuration file `path` (JSON5, Zenoh's own format:
-/// mode, listen and connect endpoints, scouting).
-pub fn open_session(path: &Path) -> anyhow::Result<zenoh::Session> {
+/// mode, listen and connect endpoints, scouting), over QUIC with mutual TLS and the run's
+/// credentials and access control when `secure` gives them ([`secure`]).
+pub fn open_session(path: &Path, secure: Option<(&secure::Credentials, &secure::Acl<'_>)>) -> anyhow::Result<zenoh::Session> {
     use zenoh::Wait;
-    let config = zenoh::Config::from_file(path).map_err(zenoh_error).with_context(|| format!("Zenoh configuration {}", path.display()))?;
+    let mut config = zenoh::Config::from_file(path).map_err(zenoh_error).with_context(|| format!("Zenoh configuration {}", path.display()))?;
+    if let Some((credentials, acl)) = secure {
+        secure::secure(&mut config, path, credentials, acl)?;
+    }
     zenoh::open(config).wait().map_err(zenoh_error).with_context(|| format!("opening a Zenoh session with {}", path.display()))
 }
 

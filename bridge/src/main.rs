@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use clap::{Parser, ValueEnum};
+use enclose_bridge::secure::{self, Acl, Credentials, Peer};
 use enclose_bridge::{Options, Side};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,6 +39,18 @@ struct Args {
     /// Run directory, for the log file logs/bridge-<host>.jsonl.
     #[arg(long, default_value = ".")]
     run_dir: PathBuf,
+    /// This host's credentials: a directory with the run's certificate authority ca.pem
+    /// and this host's NAME.pem and NAME.key (NAME: world, or the --host), as
+    /// `enclose-launch --make-credentials` makes them. Every endpoint then runs over mutual
+    /// TLS over QUIC (tcp/ endpoints become quic/), and each host may publish only its own
+    /// robots' commands and its heartbeat.
+    /// Without it the links are neither authenticated nor encrypted.
+    #[arg(long, value_name = "DIR")]
+    credentials: Option<PathBuf>,
+    /// On the world's host, with --credentials: a host of agents and its robots, as
+    /// NAME=4,5 (one --peer per host).
+    #[arg(long, value_name = "NAME=LIST")]
+    peer: Vec<String>,
 }
 
 /// `--side`: which host this is.
@@ -69,14 +82,14 @@ fn robot_list(s: &str) -> Result<Vec<usize>, String> {
 fn main() -> ExitCode {
     let args = Args::parse();
     // Bad input: exit 2, as every binary of the project.
-    let (robots, side) = match settings(&args) {
-        Ok(x) => x,
+    let (robots, side, peers) = match settings(&args).and_then(|(r, s)| Ok((peers(&args, &r, &s)?, r, s))) {
+        Ok((p, r, s)) => (r, s, p),
         Err(e) => {
             eprintln!("enclose-bridge: error: {e}");
             return ExitCode::from(2);
         }
     };
-    match run(&args, robots, side) {
+    match run(&args, robots, side, peers) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
@@ -84,6 +97,13 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `--peer NAME=LIST`.
+fn peer(s: &str) -> Result<Peer, String> {
+    let (name, list) = s.split_once('=').ok_or_else(|| format!("--peer {s:?}: give a host of agents and its robots, as b=4,5"))?;
+    enclose_bus::check_domain(name).map_err(|_| format!("--peer {s:?}: a host's name is 1-32 characters of [A-Za-z0-9_-]"))?;
+    Ok(Peer { name: name.to_string(), robots: robot_list(list).map_err(|e| format!("--peer {s:?}: {e}"))? })
 }
 
 /// The robots and the side the flags name, or what is wrong with them.
@@ -101,10 +121,34 @@ fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
         }
         (SideFlag::Agents, None) => return Err("--side agents needs --host NAME".into()),
     };
+    match (&side, args.peer.is_empty(), args.credentials.is_some()) {
+        (Side::Agents { .. }, false, _) => return Err("--peer names the hosts of agents for the world's host: drop it with --side agents".into()),
+        (Side::World, true, true) => return Err("--credentials on the world's host needs a --peer NAME=LIST for every host of agents".into()),
+        _ => {}
+    }
     Ok((robots, side))
 }
 
-fn run(args: &Args, robots: Vec<usize>, side: Side) -> anyhow::Result<()> {
+/// The hosts of agents this bridge talks to: on the world's host its --peer entries (each
+/// robot carried by one of them), on a host of agents itself.
+fn peers(args: &Args, robots: &[usize], side: &Side) -> Result<Vec<Peer>, String> {
+    let peers = match side {
+        Side::World => args.peer.iter().map(|p| peer(p)).collect::<Result<Vec<_>, _>>()?,
+        Side::Agents { host } => vec![Peer { name: host.clone(), robots: robots.to_vec() }],
+    };
+    if let (Side::World, false) = (side, peers.is_empty()) {
+        let named: Vec<usize> = peers.iter().flat_map(|p| p.robots.iter().copied()).collect();
+        if let Some(r) = robots.iter().find(|r| named.iter().filter(|n| n == r).count() != 1) {
+            return Err(format!("--peer: robot {r} of --robots must be on exactly one host"));
+        }
+        if let Some(r) = named.iter().find(|n| !robots.contains(n)) {
+            return Err(format!("--peer: robot {r} is not one of --robots"));
+        }
+    }
+    Ok(peers)
+}
+
+fn run(args: &Args, robots: Vec<usize>, side: Side, peers: Vec<Peer>) -> anyhow::Result<()> {
     enclose_bus::ipc_domain()?;
     let log_name = match &side {
         Side::World => "bridge-world".to_string(),
@@ -113,8 +157,20 @@ fn run(args: &Args, robots: Vec<usize>, side: Side) -> anyhow::Result<()> {
     let _guard = enclose_common::logging::init(&args.run_dir, &log_name).with_context(|| format!("creating the log file in {}", args.run_dir.display()))?;
     enclose_bus::quiet_iceoryx_logs();
     enclose_bus::install_signal_handling();
-    let session = enclose_bridge::open_session(&args.zenoh_config)?;
-    let options = Options { run: args.run.clone(), side, robots, world_silence: std::time::Duration::from_secs_f64(args.world_timeout) };
+    let credentials = args.credentials.as_ref().map(|dir| Credentials {
+        dir: dir.clone(),
+        name: match &side {
+            Side::World => secure::WORLD.to_string(),
+            Side::Agents { host } => host.clone(),
+        },
+    });
+    let acl = Acl { run: &args.run, hosts: &peers, world: side == Side::World };
+    if credentials.is_none() {
+        tracing::warn!("no --credentials: the links to the other hosts are neither authenticated nor encrypted");
+    }
+    let session = enclose_bridge::open_session(&args.zenoh_config, credentials.as_ref().map(|c| (c, &acl)))?;
+    let peers = if side == Side::World { peers } else { Vec::new() };
+    let options = Options { run: args.run.clone(), side, robots, world_silence: std::time::Duration::from_secs_f64(args.world_timeout), peers };
     let result = enclose_bridge::run(&options, &session);
     tracing::info!("bridge stopped");
     result
