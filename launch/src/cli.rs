@@ -110,6 +110,11 @@ pub struct Args {
     /// docs/guide/hosts.md, "Agents on other computers").
     #[arg(long, value_name = "FILE", value_parser = existing_hosts_file)]
     pub hosts: Option<PathBuf>,
+    /// With --hosts FILE: make the TLS credentials of FILE's hosts in DIR (an authority
+    /// and a certificate and key per host) and exit; copy each host's to it and name them
+    /// in FILE (docs/guide/hosts.md). Without credentials in FILE every run makes its own.
+    #[arg(long, value_name = "DIR")]
+    pub make_credentials: Option<PathBuf>,
     /// The run name that isolates its iceoryx2 services (default: unique per launch).
     #[arg(long, value_name = "NAME")]
     pub run: Option<String>,

@@ -15,7 +15,17 @@
 //! # bins = "/opt/enclose/bin"          # where the binaries are there, as given (default: as here)
 //! # run_dir = "/var/log/enclose"       # its logs there, as given (default: this run's directory)
 //! # ipc_domain = "b"                   # a host simulated on this machine: its own iceoryx2 files
+//! # credentials = "/etc/enclose/creds" # its ca.pem, b.pem, b.key there (see below)
 //! ```
+//!
+//! The links between hosts run over QUIC with mutual TLS and access control (`enclose_bridge::
+//! secure`). Without `credentials` the launcher makes a set per run in the run directory
+//! (`credentials/`), which every bridge reads at that path: right for hosts simulated on
+//! this machine or in its network namespaces. Real hosts get theirs once, from
+//! `enclose-launch --make-credentials DIR --hosts FILE`, copied to each host, and named
+//! here: `[world] credentials` (a directory here with ca.pem, world.pem, world.key) and
+//! each host's (a directory there with ca.pem, NAME.pem, NAME.key). Either every host
+//! names its credentials or none does.
 //!
 //! With ssh, `-tt` gives the remote program a terminal, so that when the launcher kills
 //! the local ssh (a kill of the chaos schedule, the end of the run) the remote program
@@ -37,6 +47,7 @@ struct File {
 #[serde(deny_unknown_fields)]
 struct WorldHostFile {
     zenoh: PathBuf,
+    credentials: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -50,6 +61,7 @@ struct HostFile {
     bins: Option<PathBuf>,
     run_dir: Option<PathBuf>,
     ipc_domain: Option<String>,
+    credentials: Option<PathBuf>,
 }
 
 /// A host of agents.
@@ -63,6 +75,8 @@ pub struct Host {
     pub bins: Option<PathBuf>,
     pub run_dir: Option<PathBuf>,
     pub ipc_domain: Option<String>,
+    /// Its credentials, a directory there (None: the run's own, see the module's doc).
+    pub credentials: Option<PathBuf>,
 }
 
 /// Where a run's processes go.
@@ -70,6 +84,8 @@ pub struct Host {
 pub struct Hosts {
     /// The Zenoh configuration of this host's bridge.
     pub world_zenoh: PathBuf,
+    /// This host's credentials, a directory here (None: the run's own).
+    pub world_credentials: Option<PathBuf>,
     pub hosts: Vec<Host>,
 }
 
@@ -77,9 +93,7 @@ impl Hosts {
     /// Reads and checks `path` for a scenario of `robots` robots; the error names the file,
     /// the field and what is wrong.
     pub fn load(path: &Path, robots: usize) -> Result<Hosts, String> {
-        let text =
-            enclose_truth::scenario::read_text_file(path, enclose_truth::scenario::MAX_FILE_BYTES).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
-        let file: File = toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+        let file = read(path)?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."));
         let base = base.as_path();
         let here = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
@@ -99,7 +113,7 @@ impl Hosts {
         let mut hosts = Vec::new();
         for h in file.hosts {
             let at = format!("host {:?}", h.name);
-            enclose_bus::check_domain(&h.name).map_err(|_| bad(format!("host name {:?}: use 1-32 characters of [A-Za-z0-9_-]", h.name)))?;
+            check_name(&h.name).map_err(bad)?;
             if hosts.iter().any(|o: &Host| o.name == h.name) {
                 return Err(bad(format!("{at} is named twice")));
             }
@@ -129,11 +143,57 @@ impl Hosts {
                 return Err(bad(format!("{at}: exec starts with an empty program")));
             }
             let zenoh = existing(&format!("{at}: zenoh"), here(&h.zenoh))?;
+            if h.credentials.is_some() != file.world.credentials.is_some() {
+                return Err(bad(format!(
+                    "{at}: credentials {}given while [world] credentials {}: either every host names its credentials (made together by enclose-launch --make-credentials) or none does (the launcher then makes them per run)",
+                    if h.credentials.is_some() { "" } else { "not " },
+                    if file.world.credentials.is_some() { "is" } else { "is not" }
+                )));
+            }
             let mut robots = h.robots;
             robots.sort_unstable();
-            hosts.push(Host { name: h.name, robots, exec: h.exec, zenoh, bins: h.bins, run_dir: h.run_dir, ipc_domain: h.ipc_domain });
+            // A host's credentials are read there: a relative path is from its bridge's
+            // working directory, as given.
+            hosts.push(Host {
+                name: h.name,
+                robots,
+                exec: h.exec,
+                zenoh,
+                bins: h.bins,
+                run_dir: h.run_dir,
+                ipc_domain: h.ipc_domain,
+                credentials: h.credentials,
+            });
         }
-        Ok(Hosts { world_zenoh, hosts })
+        let world_credentials = match file.world.credentials {
+            Some(c) => {
+                let dir = here(&c);
+                if !dir.join("ca.pem").is_file() {
+                    return Err(bad(format!("[world] credentials = {:?}: no ca.pem there (make a set with enclose-launch --make-credentials)", dir.display())));
+                }
+                Some(dir)
+            }
+            None => None,
+        };
+        Ok(Hosts { world_zenoh, world_credentials, hosts })
+    }
+
+    /// The names of the hosts of agents of the file `path`, checked (for
+    /// `--make-credentials`).
+    pub fn names(path: &Path) -> Result<Vec<String>, String> {
+        let file = read(path)?;
+        let mut names: Vec<String> = Vec::new();
+        for h in file.hosts {
+            check_name(&h.name).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+            if names.contains(&h.name) {
+                return Err(format!("--hosts {}: host {:?} is named twice", path.display(), h.name));
+            }
+            names.push(h.name);
+        }
+        if names.is_empty() {
+            return Err(format!("--hosts {}: no [[host]]: there is nobody to make credentials for", path.display()));
+        }
+        Ok(names)
     }
 
     /// The host robot `robot`'s agent runs on (None: here).
@@ -147,6 +207,22 @@ impl Hosts {
         r.sort_unstable();
         r
     }
+}
+
+fn read(path: &Path) -> Result<File, String> {
+    let text =
+        enclose_truth::scenario::read_text_file(path, enclose_truth::scenario::MAX_FILE_BYTES).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))
+}
+
+/// A host's name: also the common name of its certificate, where `world` is the world's
+/// host's.
+fn check_name(name: &str) -> Result<(), String> {
+    enclose_bus::check_domain(name).map_err(|_| format!("host name {name:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
+    if name == crate::credentials::WORLD {
+        return Err(format!("host name {name:?} is the world's host's (its certificate's name): name the host otherwise"));
+    }
+    Ok(())
 }
 
 /// Whether a command prefix goes through a remote shell (ssh), which joins the
@@ -215,6 +291,16 @@ mod tests {
             (GOOD.replacen("zenoh = \"z.json5\"", "zenoh = \"missing.json5\"", 1), "world.zenoh = "),
             (GOOD.replace("robots =", "robot ="), "unknown field `robot`"),
             ("[world]\nzenoh = \"z.json5\"\n".to_string(), "no [[host]]"),
+            (GOOD.replace("name = \"b\"", "name = \"world\""), "is the world's host's"),
+            (GOOD.replace("zenoh = \"z.json5\"\n[[host]]", "zenoh = \"z.json5\"\ncredentials = \"c\"\n[[host]]"), "either every host names its credentials"),
+            (format!("{GOOD}credentials = \"/etc/c\"\n"), "credentials given while [world] credentials is not"),
+            (
+                format!(
+                    "{}credentials = \"/etc/c\"\n",
+                    GOOD.replace("zenoh = \"z.json5\"\n[[host]]", "zenoh = \"z.json5\"\ncredentials = \"nowhere\"\n[[host]]")
+                ),
+                "no ca.pem there",
+            ),
         ];
         for (text, want) in cases {
             let e = load(&text, 5).unwrap_err();

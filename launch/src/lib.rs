@@ -7,6 +7,7 @@
 pub mod chaos;
 pub mod children;
 pub mod cli;
+pub mod credentials;
 pub mod events;
 pub mod hosts;
 pub mod inprocess;
@@ -121,7 +122,7 @@ impl Setup {
                 return Err(bad(format!("--chaos target=agent-{i}: the scenario has {n} robots (agent-1 to agent-{n})")));
             }
         }
-        let hosts = match &args.hosts {
+        let mut hosts = match &args.hosts {
             Some(_) if args.in_process => return Err(bad("--hosts needs the distributed mode (not --in-process)".into())),
             Some(path) => Some(hosts::Hosts::load(path, n).map_err(bad)?),
             None => None,
@@ -140,6 +141,16 @@ impl Setup {
         // ... and its timing would be merged into this one's.
         let _ = std::fs::remove_dir_all(out.join("timing"));
         std::fs::write(out.join("scenario.toml"), scenario.to_toml()).with_context(|| format!("writing {}/scenario.toml", out.display()))?;
+        if let Some(h) = hosts.as_mut().filter(|h| h.world_credentials.is_none()) {
+            // The run's own credentials, read by every bridge at this path.
+            let dir = out.join("credentials");
+            let names: Vec<&str> = h.hosts.iter().map(|x| x.name.as_str()).collect();
+            credentials::make(&dir, &names).with_context(|| "making the run's credentials for the links between hosts".to_string())?;
+            h.world_credentials = Some(dir.clone());
+            for x in &mut h.hosts {
+                x.credentials = Some(dir.clone());
+            }
+        }
         let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random(), hosts })
     }
@@ -190,6 +201,9 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
 
 /// Runs the launch the command line asks for; the process's exit status.
 pub fn launch(args: Args) -> i32 {
+    if let Some(dir) = &args.make_credentials {
+        return make_credentials(dir, args.hosts.as_deref());
+    }
     let setup = match Setup::new(args) {
         Ok(s) => s,
         Err(e) => {
@@ -212,6 +226,37 @@ pub fn launch(args: Args) -> i32 {
     enclose_bus::remove_leftovers(&setup.run);
     let status = if setup.args.mcap { export_mcap(&setup, status) } else { status };
     finish(&setup, status)
+}
+
+/// `--make-credentials DIR --hosts FILE`: a set of credentials for the hosts of FILE.
+fn make_credentials(dir: &Path, hosts: Option<&Path>) -> i32 {
+    let Some(hosts) = hosts else {
+        eprintln!("enclose-launch: --make-credentials needs --hosts FILE: the hosts to make credentials for");
+        return BAD_INPUT;
+    };
+    let names = match hosts::Hosts::names(hosts) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("enclose-launch: {e}");
+            return BAD_INPUT;
+        }
+    };
+    let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    match credentials::make(dir, &refs) {
+        Ok(()) => {
+            eprintln!(
+                "credentials in {}: ca.pem, and world.pem and world.key for this host; for each host NAME of {} ({}), copy ca.pem, NAME.pem and NAME.key to a directory there and name it as the host's credentials",
+                dir.display(),
+                hosts.display(),
+                names.join(", ")
+            );
+            0
+        }
+        Err(e) => {
+            eprintln!("enclose-launch: --make-credentials: {e}");
+            1
+        }
+    }
 }
 
 /// `--mcap`: writes run.mcap from what the monitor recorded (also after a failed or

@@ -322,10 +322,19 @@ impl<'a> Supervisor<'a> {
                     None => {
                         launch.args(["--side", "world", "--robots", &crate::hosts::robot_list(&hosts.remote_robots())]);
                         launch.arg("--zenoh-config").arg(&hosts.world_zenoh);
+                        if let Some(c) = &hosts.world_credentials {
+                            launch.arg("--credentials").arg(c);
+                            for h in &hosts.hosts {
+                                launch.arg("--peer").arg(format!("{}={}", h.name, crate::hosts::robot_list(&h.robots)));
+                            }
+                        }
                     }
                     Some(h) => {
                         launch.args(["--side", "agents", "--host", &h.name, "--robots", &crate::hosts::robot_list(&h.robots)]);
                         launch.arg("--zenoh-config").arg(&h.zenoh);
+                        if let Some(c) = &h.credentials {
+                            launch.arg("--credentials").arg(c);
+                        }
                     }
                 }
                 let log = self.stderr_name(p).unwrap_or_default();
