@@ -334,6 +334,36 @@ fn bad_hosts_input_is_refused_naming_what_is_wrong() {
     );
     let out = bridge(&["--side", "agents", "--robots", "4", "--zenoh-config", "/nonexistent/zenoh.json5"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--side agents needs --host NAME"));
+    // Credentials: the world's bridge must know each host's robots, the files must be
+    // there, and only endpoints it can authenticate are taken.
+    let zenoh = dir.path().join("z.json5");
+    let out = bridge(&["--side", "world", "--robots", "3-5", "--credentials", "/nonexistent", "--zenoh-config", zenoh.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("needs a --peer NAME=LIST"), "{}", String::from_utf8_lossy(&out.stderr));
+    let secured = |credentials: &Path, zenoh: &Path| {
+        bridge(&[
+            "--side",
+            "world",
+            "--robots",
+            "3-5",
+            "--peer",
+            "b=3-5",
+            "--credentials",
+            credentials.to_str().unwrap(),
+            "--zenoh-config",
+            zenoh.to_str().unwrap(),
+        ])
+    };
+    let out = secured(Path::new("/nonexistent"), &zenoh);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("/nonexistent/ca.pem does not exist"), "{err}");
+    let credentials = dir.path().join("credentials");
+    let made = run_bounded(Command::new(bin("enclose-launch")).arg("--make-credentials").arg(&credentials).arg("--hosts").arg(&hosts), Duration::from_secs(30));
+    assert_eq!(made.status.code(), Some(0), "{}", String::from_utf8_lossy(&made.stderr));
+    let udp = dir.path().join("udp.json5");
+    std::fs::write(&udp, "{ mode: \"peer\", listen: { endpoints: [\"udp/0.0.0.0:7447\"] } }").unwrap();
+    let out = secured(&credentials, &udp);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("udp.json5") && err.contains("\"udp/0.0.0.0:7447\": only tcp/"), "{err}");
 }
 
 #[test]
@@ -384,5 +414,73 @@ fn the_run_s_end_reaches_a_host_whose_agents_are_all_gone() {
     let host_bridge = std::fs::read_to_string(out_dir.join("logs/bridge-b.jsonl")).unwrap();
     assert_eq!(host_bridge.matches("the run ended: told the agent").count(), REMOTE.len(), "each robot's end reached the host");
     assert!(host_bridge.contains("the run has ended and its agents here are gone"), "the host's bridge ended on its own");
+    no_files_left(&run);
+}
+
+/// An intruder on the other host: a bridge for host b (robots 3 to 5) in an iceoryx2
+/// domain of its own, whose Zenoh configuration `zenoh` is host b's and whose
+/// credentials are `credentials` (None: none), with its log in `log_dir`.
+fn intruder(hosts: &TwoHosts, run: &str, zenoh: &Path, credentials: Option<&Path>, log_dir: &Path) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", &hosts.b]).arg(bin("enclose-bridge"));
+    c.args(["--run", run, "--side", "agents", "--host", "b", "--robots", "3-5", "--world-timeout", "3", "--zenoh-config"]).arg(zenoh);
+    if let Some(dir) = credentials {
+        c.arg("--credentials").arg(dir);
+    }
+    c.arg("--run-dir").arg(log_dir).env(enclose_bus::IPC_DOMAIN_VAR, "intruder").stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+/// The links between hosts run over QUIC with mutual TLS and the run's own credentials: a peer
+/// that reaches the world's port without them, over plain TCP or over QUIC (here a bridge
+/// that would say host b's agents are all gone, as a forged heartbeat did before), hears
+/// nothing, changes nothing and gives up on a silent world; one with another run's
+/// credentials likewise. The run
+/// is the one-host run, bit for bit, and no remote robot ever waited.
+#[test]
+fn a_peer_without_the_run_s_credentials_hears_nothing_and_changes_nothing() {
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    // Long enough for both intruders to try while it runs.
+    let args = ["--duration", "10"];
+    let (one, split) = (dir.path().join("one-host"), dir.path().join("split"));
+    let (run_one, run) = (unique_run("tls-one"), unique_run("tls-split"));
+    let out = run_bounded(&mut launcher_on(&hosts, &one, &run_one, &args), Duration::from_secs(120));
+    assert_eq!(out.status.code(), Some(0), "one host: {}", String::from_utf8_lossy(&out.stderr));
+    let mut cmd = launcher_on(&hosts, &split, &run, &args);
+    let err = std::fs::File::create(dir.path().join("launcher.err")).unwrap();
+    cmd.arg("--hosts").arg(&file).stdout(Stdio::null()).stderr(err);
+    let mut launcher = Guarded::spawn(&mut cmd);
+    let bridge_log = split.join("logs/bridge-world.jsonl");
+    wait_for("the remote agents joined", Duration::from_secs(60), || count(&bridge_log, "remote agent alive: standing in for it") >= REMOTE.len());
+    assert!(split.join("credentials/ca.pem").is_file() && split.join("credentials/b.key").is_file(), "the run made its credentials");
+    // Another run's credentials: a certificate of host b, of an authority this run does not know.
+    let other = dir.path().join("other-credentials");
+    let made = run_bounded(Command::new(bin("enclose-launch")).arg("--make-credentials").arg(&other).arg("--hosts").arg(&file), Duration::from_secs(30));
+    assert_eq!(made.status.code(), Some(0), "{}", String::from_utf8_lossy(&made.stderr));
+    // Host b's Zenoh configuration as it is (plain TCP: the world no longer listens
+    // there) and as the run's hosts use it, over QUIC.
+    let plain = dir.path().join("zenoh-b.json5");
+    let quic = dir.path().join("zenoh-b-quic.json5");
+    std::fs::write(&quic, std::fs::read_to_string(&plain).unwrap().replace("tcp/", "quic/")).unwrap();
+    let intruders =
+        [("plain TCP, no credentials", &plain, None), ("QUIC, no credentials", &quic, None), ("QUIC, another run's credentials", &quic, Some(other.as_path()))];
+    for (i, (what, zenoh, credentials)) in intruders.into_iter().enumerate() {
+        let logs = dir.path().join(format!("intruder-{i}"));
+        let out = run_bounded(&mut intruder(&hosts, &run, zenoh, credentials, &logs), Duration::from_secs(60));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("nothing from the world's host"), "{what}: it hears nothing and gives up: {err}");
+        let log = std::fs::read_to_string(logs.join("logs/bridge-b.jsonl")).unwrap_or_default();
+        assert!(!log.contains("brief published"), "{what}: no brief reached it");
+    }
+    let said = || std::fs::read_to_string(dir.path().join("launcher.err")).unwrap_or_default().lines().rev().take(20).collect::<Vec<_>>().join("\n");
+    let status = launcher.wait_for(Duration::from_secs(120)).unwrap_or_else(|| panic!("the run ends on its own: {}\n{}", story(&split), said()));
+    assert_eq!(status.code(), Some(0), "{}\n{}", story(&split), said());
+    let (a, b) = (summary(&one), summary(&split));
+    assert_eq!(a["fingerprint"], b["fingerprint"], "the same run, bit for bit: {}", story(&split));
+    assert_eq!(b["fallbacks"]["world_stop_steps"], 0, "no remote robot ever waited out: {}", story(&split));
+    assert_eq!(count(&bridge_log, "host of agents lost"), 0, "{}", story(&split));
     no_files_left(&run);
 }
