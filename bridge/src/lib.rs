@@ -21,7 +21,7 @@ pub mod wire;
 pub mod world_side;
 
 use anyhow::Context;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -101,8 +101,32 @@ pub(crate) struct Dropped {
     counts: std::collections::BTreeMap<&'static str, u64>,
 }
 
+/// Every message this bridge process dropped, by kind, whichever thread dropped it.
+static TALLY: std::sync::Mutex<std::collections::BTreeMap<String, u64>> = std::sync::Mutex::new(std::collections::BTreeMap::new());
+
+fn tally(kind: &str) {
+    let mut t = TALLY.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    *t.entry(kind.to_string()).or_insert(0) += 1;
+}
+
+/// The messages this bridge process has dropped so far, by kind: the messages from the
+/// other side it refused (undecodable, of another version or robot, a heartbeat naming
+/// another host's robots...) and
+/// `queue_full`, what did not fit a stuck link's queue. (What Zenoh's access control
+/// refuses never reaches the bridge.)
+pub fn dropped_messages() -> std::collections::BTreeMap<String, u64> {
+    TALLY.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+}
+
+/// The file in the run directory `run_dir` where the bridge whose log is `name`
+/// (`bridge-world`, `bridge-HOST`) leaves what it dropped, as JSON (kind: count).
+pub fn dropped_file(run_dir: &Path, name: &str) -> PathBuf {
+    run_dir.join("dropped").join(format!("{name}.json"))
+}
+
 impl Dropped {
     pub(crate) fn add(&mut self, kind: &'static str, detail: impl std::fmt::Display) {
+        tally(kind);
         let n = self.counts.entry(kind).or_insert(0);
         if *n == 0 {
             tracing::warn!(kind, "dropping a message from the other side (logged once a kind): {detail}");
@@ -180,6 +204,7 @@ impl Outbox {
                     tracing::warn!(to = %self.to, bound = OUTBOX_BOUND, "the link is stuck: dropping what does not fit its queue (logged once)");
                 }
                 self.dropped += 1;
+                tally("queue_full");
                 false
             }
         }

@@ -173,5 +173,17 @@ fn run(args: &Args, robots: Vec<usize>, side: Side, peers: Vec<Peer>) -> anyhow:
     let options = Options { run: args.run.clone(), side, robots, world_silence: std::time::Duration::from_secs_f64(args.world_timeout), peers };
     let result = enclose_bridge::run(&options, &session);
     tracing::info!("bridge stopped");
+    leave_dropped(&enclose_bridge::dropped_file(&args.run_dir, &log_name));
     result
+}
+
+/// Leaves what this bridge dropped over the run in `path`, for the launcher's summary
+/// (its log has the first message of each kind); an error is logged, not fatal.
+fn leave_dropped(path: &std::path::Path) {
+    let text = serde_json::to_string_pretty(&enclose_bridge::dropped_messages()).expect("a map of counts serializes");
+    let written = path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|()| enclose_common::files::write_atomically(path, text + "\n"));
+    if let Err(e) = written {
+        tracing::error!("{}: {e}", path.display());
+        eprintln!("enclose-bridge: what it dropped could not be written to {}: {e}", path.display());
+    }
 }

@@ -8,6 +8,7 @@ pub mod chaos;
 pub mod children;
 pub mod cli;
 pub mod credentials;
+pub mod dropped;
 pub mod events;
 pub mod hosts;
 pub mod inprocess;
@@ -138,8 +139,9 @@ impl Setup {
         for stale in ["status", "chaos.jsonl", "world-snapshot.bin", "monitor-state.bin", "summary.json", enclose_monitor::view::live::ADDRESS_FILE] {
             let _ = std::fs::remove_file(out.join(stale));
         }
-        // ... and its timing would be merged into this one's.
+        // ... and its timing and bridges' counts would be merged into this one's.
         let _ = std::fs::remove_dir_all(out.join("timing"));
+        let _ = std::fs::remove_dir_all(out.join("dropped"));
         std::fs::write(out.join("scenario.toml"), scenario.to_toml()).with_context(|| format!("writing {}/scenario.toml", out.display()))?;
         if let Some(h) = hosts.as_mut().filter(|h| h.world_credentials.is_none()) {
             // The run's own credentials, read by every bridge at this path.
@@ -340,6 +342,7 @@ fn distributed(setup: &Setup) -> i32 {
 fn finish(setup: &Setup, status: i32) -> i32 {
     eprintln!();
     println!("run directory: {}", setup.out.display());
+    bridges_dropped(setup);
     match enclose_monitor::show::summary_text(&setup.out) {
         Ok((text, pass)) => {
             print!("{text}");
@@ -365,6 +368,7 @@ fn finish(setup: &Setup, status: i32) -> i32 {
             match enclose_monitor::write_unchecked_summary(&setup.out, &setup.scenario, &why) {
                 Ok(()) => {
                     eprintln!("the monitor wrote no summary.json ({e}); written one that says no step was checked; see {}/logs/", setup.out.display());
+                    bridges_dropped(setup);
                     if let Ok((text, _)) = enclose_monitor::show::summary_text(&setup.out) {
                         print!("{text}");
                     }
@@ -377,5 +381,15 @@ fn finish(setup: &Setup, status: i32) -> i32 {
                 status
             }
         }
+    }
+}
+
+/// Adds what the bridges of a `--hosts` run dropped to its summary, if it has one yet.
+fn bridges_dropped(setup: &Setup) {
+    if setup.hosts.is_none() || !setup.out.join("summary.json").is_file() {
+        return;
+    }
+    if let Err(e) = dropped::add_to_summary(&setup.out) {
+        eprintln!("enclose-launch: the bridges' dropped messages are not in summary.json: {e:#}");
     }
 }
