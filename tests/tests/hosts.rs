@@ -484,3 +484,48 @@ fn a_peer_without_the_run_s_credentials_hears_nothing_and_changes_nothing() {
     assert_eq!(count(&bridge_log, "host of agents lost"), 0, "{}", story(&split));
     no_files_left(&run);
 }
+
+/// What a bridge drops is in summary.json, under its name: a hostile program on host b
+/// answers robot 3's first 20 readings with bad commands; host b's bridge carries them as
+/// bytes, the world's bridge drops the 20 naming robot 999 on robot 3's key, and the world
+/// drops the rest (another version, a past step, not finite).
+#[test]
+fn what_a_bridge_drops_is_counted_in_the_summary() {
+    let _one = one_at_a_time();
+    let hosts = two_hosts();
+    let dir = tempfile::tempdir().unwrap();
+    let file = hosts_file(dir.path(), &hosts);
+    let out_dir = dir.path().join("run");
+    let run = unique_run("hosts-drops");
+    let mut cmd = launcher_on(&hosts, &out_dir, &run, &["--duration", "5"]);
+    let err = std::fs::File::create(dir.path().join("launcher.err")).unwrap();
+    cmd.arg("--hosts").arg(&file).stdout(Stdio::null()).stderr(err);
+    let mut launcher = Guarded::spawn(&mut cmd);
+    wait_for("the remote agents joined", Duration::from_secs(60), || {
+        count(&out_dir.join("logs/bridge-world.jsonl"), "remote agent alive: standing in for it") >= REMOTE.len()
+    });
+    let mut inject = Command::new("ip");
+    inject.args(["netns", "exec", &hosts.b]).arg(bin("enclose-inject")).args([
+        "--commands-only",
+        "--robot",
+        "3",
+        "--count",
+        "20",
+        "--timeout",
+        "120",
+        "--run",
+        &run,
+    ]);
+    inject.arg("--run-dir").arg(&out_dir).env(enclose_bus::IPC_DOMAIN_VAR, "b");
+    let out = run_bounded(&mut inject, Duration::from_secs(150));
+    assert!(out.status.success(), "injector: {}", String::from_utf8_lossy(&out.stderr));
+    let said = || std::fs::read_to_string(dir.path().join("launcher.err")).unwrap_or_default();
+    let status = launcher.wait_for(Duration::from_secs(120)).unwrap_or_else(|| panic!("the run ends on its own: {}", said()));
+    assert!(matches!(status.code(), Some(0 | 1)), "{status:?}: {}", said());
+    let s = summary(&out_dir);
+    let dropped = &s["dropped_messages"];
+    assert_eq!(dropped["bridge-world/command_naming_another_robot"], 20, "{dropped}");
+    assert!(dropped["wrong_version"].as_u64().unwrap_or(0) >= 20 && dropped["non_finite_command"].as_u64().unwrap_or(0) >= 40, "{dropped}");
+    assert!(out_dir.join("dropped/bridge-b.json").is_file(), "host b's bridge left its counts too");
+    no_files_left(&run);
+}

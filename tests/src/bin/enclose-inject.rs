@@ -19,7 +19,9 @@
 //!    memory).
 //!
 //! With `--garbage-only` there is no world: it offers only undecodable payloads on
-//! robot I's brief topic and the monitor's announcement topic.
+//! robot I's brief topic and the monitor's announcement topic. With `--commands-only` it
+//! sends only the bad commands of 2, without the run's truth key: a hostile program on a
+//! host of agents, where there is no monitor and no truth.
 //! Every wait is bounded by `--timeout`.
 
 use anyhow::{bail, Context};
@@ -60,6 +62,9 @@ struct Args {
     /// payloads on it (every 10 ms, to late joiners too) until `--timeout`.
     #[arg(long)]
     garbage_only: bool,
+    /// Only the bad commands (no brief, no announcement, no frame, no fake reading).
+    #[arg(long, conflicts_with = "garbage_only")]
+    commands_only: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -67,9 +72,13 @@ fn main() -> anyhow::Result<()> {
     ipc::quiet_iceoryx_logs();
     let node = ipc::node(&args.run, "injector")?;
     let names = Names::new(&args.run);
-    let truth = TruthNames::new(&args.run, &TruthKey::from_env()?);
     let limit = Duration::from_secs_f64(args.timeout);
     let deadline = Instant::now() + limit;
+    if args.commands_only {
+        wait_for_step(&args.run_dir, args.after_step, deadline)?;
+        return bad_commands(&args, &node, &names, deadline);
+    }
+    let truth = TruthNames::new(&args.run, &TruthKey::from_env()?);
     let topics = [names.brief(args.robot), truth.announcement()];
 
     if args.garbage_only {
@@ -154,26 +163,7 @@ fn main() -> anyhow::Result<()> {
                     f.write_from_slice(robots).send()?;
                 }
             }
-            let good = Command {
-                version: PROTOCOL_VERSION,
-                robot: args.robot as u32,
-                step: r.step,
-                sent_ns: 0,
-                v: 0.1,
-                omega: 0.0,
-                start_by: r.step,
-                valid_until: r.step + 1,
-                diagnostics: Diagnostics::default(),
-                brake: 0,
-                reserved: 0,
-            };
-            for bad in [
-                Command { version: PROTOCOL_VERSION + 1, ..good },
-                Command { step: r.step.wrapping_sub(1), ..good },
-                Command { v: f64::NAN, ..good },
-                Command { omega: f64::INFINITY, ..good },
-                Command { robot: 999, ..good },
-            ] {
+            for bad in bad_commands_for(args.robot, r.step) {
                 commands.send_copy(bad)?;
             }
             ready.notify_with_custom_event_id(EventId::new(enclose_bus::event::DATA))?;
@@ -182,13 +172,70 @@ fn main() -> anyhow::Result<()> {
     }
     // A sample lives in its publisher's memory: stay until the run has finished, so the
     // monitor reads the frame before it goes.
-    while status(&args.run_dir).is_none_or(|(_, state)| state != "finished") {
+    until_finished(&args.run_dir, deadline)
+}
+
+fn until_finished(run_dir: &Path, deadline: Instant) -> anyhow::Result<()> {
+    while status(run_dir).is_none_or(|(_, state)| state != "finished") {
         if Instant::now() >= deadline {
-            bail!("the run did not finish within {limit:?}");
+            bail!("the run did not finish in time");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(())
+}
+
+/// For a reading of `robot` at `step`: a command of the wrong protocol version, one for
+/// the previous step, one with v = NaN, one with omega = inf and one for robot 999.
+fn bad_commands_for(robot: usize, step: u64) -> [Command; 5] {
+    let good = Command {
+        version: PROTOCOL_VERSION,
+        robot: robot as u32,
+        step,
+        sent_ns: 0,
+        v: 0.1,
+        omega: 0.0,
+        start_by: step,
+        valid_until: step + 1,
+        diagnostics: Diagnostics::default(),
+        brake: 0,
+        reserved: 0,
+    };
+    [
+        Command { version: PROTOCOL_VERSION + 1, ..good },
+        Command { step: step.wrapping_sub(1), ..good },
+        Command { v: f64::NAN, ..good },
+        Command { omega: f64::INFINITY, ..good },
+        Command { robot: 999, ..good },
+    ]
+}
+
+/// `--commands-only`: the bad commands for each of robot I's first `--count` readings,
+/// then it stays until the run has finished.
+fn bad_commands(args: &Args, node: &Node<iceoryx2::service::ipc::Service>, names: &Names, deadline: Instant) -> anyhow::Result<()> {
+    let sensor = node.service_builder(&names.sensor(args.robot)).publish_subscribe::<SensorReading>().open()?.subscriber_builder().create()?;
+    let wake = ipc::event_listener(node, &names.robot_wake(args.robot), Reach::Open)?;
+    let commands = node.service_builder(&names.commands(args.robot)).publish_subscribe::<Command>().open()?.publisher_builder().create()?;
+    let ready = ipc::event_notifier(node, &names.commands_ready(), Reach::Open)?;
+    let mut answered = 0;
+    while answered < args.count {
+        if Instant::now() >= deadline {
+            bail!("only {answered} of {} readings of robot {} in time", args.count, args.robot);
+        }
+        ipc::timed_wait(&wake, Duration::from_millis(100), |_| {})?;
+        while let Some(s) = sensor.receive()? {
+            if answered == args.count {
+                break;
+            }
+            for bad in bad_commands_for(args.robot, s.payload().step) {
+                commands.send_copy(bad)?;
+            }
+            ready.notify_with_custom_event_id(EventId::new(enclose_bus::event::DATA))?;
+            answered += 1;
+        }
+    }
+    std::fs::write(args.run_dir.join("inject.done"), format!("{answered}\n"))?;
+    until_finished(&args.run_dir, deadline)
 }
 
 /// The world's status file: (step, "running" | "finished").
