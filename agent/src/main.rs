@@ -41,14 +41,14 @@ fn main() -> ExitCode {
     let args = Args::parse();
     // Bad input: exit 2, as every binary of the project.
     if let Err(e) = check(&args) {
-        eprintln!("enclose-agent (robot {}): error: {e}", args.robot);
+        enclose_common::errln!("enclose-agent (robot {}): error: {e}", args.robot);
         return ExitCode::from(2);
     }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-agent (robot {}): error: {}", args.robot, enclose_common::cli::describe(e.as_ref()));
+            enclose_common::errln!("enclose-agent (robot {}): error: {}", args.robot, enclose_common::cli::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

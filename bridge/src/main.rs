@@ -85,7 +85,7 @@ fn main() -> ExitCode {
     let (robots, side, peers) = match settings(&args).and_then(|(r, s)| Ok((peers(&args, &r, &s)?, r, s))) {
         Ok((p, r, s)) => (r, s, p),
         Err(e) => {
-            eprintln!("enclose-bridge: error: {e}");
+            enclose_common::errln!("enclose-bridge: error: {e}");
             return ExitCode::from(2);
         }
     };
@@ -93,7 +93,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-bridge: error: {}", enclose_common::cli::describe(e.as_ref()));
+            enclose_common::errln!("enclose-bridge: error: {}", enclose_common::cli::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }
@@ -184,6 +184,6 @@ fn leave_dropped(path: &std::path::Path) {
     let written = path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|()| enclose_common::files::write_atomically(path, text + "\n"));
     if let Err(e) = written {
         tracing::error!("{}: {e}", path.display());
-        eprintln!("enclose-bridge: what it dropped could not be written to {}: {e}", path.display());
+        enclose_common::errln!("enclose-bridge: what it dropped could not be written to {}: {e}", path.display());
     }
 }

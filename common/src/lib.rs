@@ -21,6 +21,7 @@ pub mod logging;
 pub mod math;
 pub mod msg;
 pub mod safety;
+pub mod say;
 pub mod sensing;
 pub mod spatial;
 pub mod timing;

@@ -209,18 +209,18 @@ pub fn launch(args: Args) -> i32 {
     let setup = match Setup::new(args) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("enclose-launch: {e:#}");
+            enclose_common::errln!("enclose-launch: {e:#}");
             return if e.downcast_ref::<BadInput>().is_some() { BAD_INPUT } else { 1 };
         }
     };
     if let Err(e) = pin(&setup.args.cpus) {
-        eprintln!("enclose-launch: {e:#}");
+        enclose_common::errln!("enclose-launch: {e:#}");
         return BAD_INPUT;
     }
     let _guard = match enclose_common::logging::init(&setup.out, if setup.args.in_process { "in-process" } else { "launch" }) {
         Ok(g) => g,
         Err(e) => {
-            eprintln!("enclose-launch: creating the log file in {}: {e}", setup.out.display());
+            enclose_common::errln!("enclose-launch: creating the log file in {}: {e}", setup.out.display());
             return 1;
         }
     };
@@ -233,20 +233,20 @@ pub fn launch(args: Args) -> i32 {
 /// `--make-credentials DIR --hosts FILE`: a set of credentials for the hosts of FILE.
 fn make_credentials(dir: &Path, hosts: Option<&Path>) -> i32 {
     let Some(hosts) = hosts else {
-        eprintln!("enclose-launch: --make-credentials needs --hosts FILE: the hosts to make credentials for");
+        enclose_common::errln!("enclose-launch: --make-credentials needs --hosts FILE: the hosts to make credentials for");
         return BAD_INPUT;
     };
     let names = match hosts::Hosts::names(hosts) {
         Ok(n) => n,
         Err(e) => {
-            eprintln!("enclose-launch: {e}");
+            enclose_common::errln!("enclose-launch: {e}");
             return BAD_INPUT;
         }
     };
     let refs: Vec<&str> = names.iter().map(String::as_str).collect();
     match credentials::make(dir, &refs) {
         Ok(()) => {
-            eprintln!(
+            enclose_common::errln!(
                 "credentials in {}: ca.pem, and world.pem and world.key for this host; for each host NAME of {} ({}), copy ca.pem, NAME.pem and NAME.key to a directory there and name it as the host's credentials",
                 dir.display(),
                 hosts.display(),
@@ -255,7 +255,7 @@ fn make_credentials(dir: &Path, hosts: Option<&Path>) -> i32 {
             0
         }
         Err(e) => {
-            eprintln!("enclose-launch: --make-credentials: {e}");
+            enclose_common::errln!("enclose-launch: --make-credentials: {e}");
             1
         }
     }
@@ -268,7 +268,7 @@ fn export_mcap(setup: &Setup, status: i32) -> i32 {
         // A run no monitor finished has no recorded start: its recording is still worth a
         // look, on the simulated timeline.
         Err(e @ enclose_monitor::view::export::McapError::NoStartTime { .. }) => {
-            eprintln!("enclose-launch: --timeline wall: {e}; recording on the simulated timeline instead");
+            enclose_common::errln!("enclose-launch: --timeline wall: {e}; recording on the simulated timeline instead");
             enclose_monitor::view::export::export(&setup.out, enclose_monitor::view::scene::TimelineChoice::Simulated)
         }
         other => other,
@@ -276,11 +276,11 @@ fn export_mcap(setup: &Setup, status: i32) -> i32 {
     match exported {
         Ok(e) => {
             let total: u64 = e.messages.values().sum();
-            eprintln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);
+            enclose_common::errln!("recording: {} ({total} messages on {} channels, {:.1} MB)", e.path.display(), e.messages.len(), e.bytes as f64 / 1e6);
             status
         }
         Err(e) => {
-            eprintln!("enclose-launch: --mcap: {e}");
+            enclose_common::errln!("enclose-launch: --mcap: {e}");
             if status == 0 {
                 1
             } else {
@@ -293,7 +293,7 @@ fn export_mcap(setup: &Setup, status: i32) -> i32 {
 fn in_process(setup: &Setup) -> i32 {
     run_in_process(setup).unwrap_or_else(|e| {
         tracing::error!("{e:#}");
-        eprintln!("enclose-launch: error: {}", enclose_common::cli::describe(e.as_ref()));
+        enclose_common::errln!("enclose-launch: error: {}", enclose_common::cli::describe(e.as_ref()));
         1
     })
 }
@@ -302,14 +302,14 @@ fn distributed(setup: &Setup) -> i32 {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
-            eprintln!("enclose-launch: installing the signal handler: {e}");
+            enclose_common::errln!("enclose-launch: installing the signal handler: {e}");
             return 1;
         }
     }
     let mut sup = match Supervisor::new(setup, stop.clone()) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("enclose-launch: {}: {e}", setup.out.display());
+            enclose_common::errln!("enclose-launch: {}: {e}", setup.out.display());
             return 1;
         }
     };
@@ -325,12 +325,12 @@ fn distributed(setup: &Setup) -> i32 {
             }
         }
         Ok(Ended::Interrupted) => {
-            eprintln!("\nenclose-launch: interrupted, stopping every process (the world first)");
+            enclose_common::errln!("\nenclose-launch: interrupted, stopping every process (the world first)");
             sup.interrupt();
             INTERRUPTED
         }
         Err(e) => {
-            eprintln!("enclose-launch: starting a process: {e}");
+            enclose_common::errln!("enclose-launch: starting a process: {e}");
             sup.interrupt();
             1
         }
@@ -340,12 +340,13 @@ fn distributed(setup: &Setup) -> i32 {
 /// Prints the run directory and its summary; the exit status (a run that ran cleanly
 /// exits with its verdict: 0 pass, 1 otherwise).
 fn finish(setup: &Setup, status: i32) -> i32 {
-    eprintln!();
-    println!("run directory: {}", setup.out.display());
+    enclose_common::errln!();
+    // Stdout only repeats summary.json: a stdout that cannot take it changes nothing.
+    let _ = enclose_common::outln!("run directory: {}", setup.out.display());
     bridges_dropped(setup);
     match enclose_monitor::show::summary_text(&setup.out) {
         Ok((text, pass)) => {
-            print!("{text}");
+            let _ = enclose_common::out!("{text}");
             let outputs_lost = !enclose_monitor::show::output_errors(&setup.out).is_empty();
             if status != 0 {
                 status
@@ -367,13 +368,18 @@ fn finish(setup: &Setup, status: i32) -> i32 {
             };
             match enclose_monitor::write_unchecked_summary(&setup.out, &setup.scenario, &why) {
                 Ok(()) => {
-                    eprintln!("the monitor wrote no summary.json ({e}); written one that says no step was checked; see {}/logs/", setup.out.display());
+                    enclose_common::errln!(
+                        "the monitor wrote no summary.json ({e}); written one that says no step was checked; see {}/logs/",
+                        setup.out.display()
+                    );
                     bridges_dropped(setup);
                     if let Ok((text, _)) = enclose_monitor::show::summary_text(&setup.out) {
-                        print!("{text}");
+                        let _ = enclose_common::out!("{text}");
                     }
                 }
-                Err(w) => eprintln!("no summary.json was written (status {status}): {e}; and none could be: {w}; see {}/logs/", setup.out.display()),
+                Err(w) => {
+                    enclose_common::errln!("no summary.json was written (status {status}): {e}; and none could be: {w}; see {}/logs/", setup.out.display())
+                }
             }
             if status == 0 {
                 1
@@ -390,6 +396,6 @@ fn bridges_dropped(setup: &Setup) {
         return;
     }
     if let Err(e) = dropped::add_to_summary(&setup.out) {
-        eprintln!("enclose-launch: the bridges' dropped messages are not in summary.json: {e:#}");
+        enclose_common::errln!("enclose-launch: the bridges' dropped messages are not in summary.json: {e:#}");
     }
 }

@@ -190,13 +190,12 @@ impl<'a> Supervisor<'a> {
     /// it ended (exit code or signal), at once, with the last line it wrote to its stderr
     /// file (its own account of why, as "Address already in use" of a bridge).
     fn death(&self, event: &'static str, p: Proc, detail: String) {
-        use std::io::Write;
         let said = self.stderr_name(p).and_then(|name| last_line(&self.setup.out.join("logs").join(format!("{name}.stderr"))));
         let detail = match said {
             Some(line) => format!("{detail}; it said: {line}"),
             None => detail,
         };
-        let _ = writeln!(std::io::stderr(), "\nenclose-launch: {p} died: {detail}");
+        enclose_common::errln!("\nenclose-launch: {p} died: {detail}");
         self.event(event, p, None, detail);
     }
 
@@ -563,7 +562,7 @@ impl<'a> Supervisor<'a> {
                     passed_on = true;
                 }
                 if Instant::now() >= deadline {
-                    eprintln!("enclose-launch: the monitor did not finish within {} s", MONITOR_FINISH.as_secs());
+                    enclose_common::errln!("enclose-launch: the monitor did not finish within {} s", MONITOR_FINISH.as_secs());
                     break None;
                 }
             };

@@ -477,7 +477,7 @@ impl Monitor {
             Ok(Err(e)) => return Err(MonitorError::Plot(format!("{e:#}"))),
             Err(why) => {
                 tracing::warn!(why, "plots not rendered");
-                eprintln!("enclose: {}: not rendered ({why}); summary.json, margins.csv and record.bin are complete", plots.display());
+                enclose_common::errln!("enclose: {}: not rendered ({why}); summary.json, margins.csv and record.bin are complete", plots.display());
             }
         }
         Ok(summary)

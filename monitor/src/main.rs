@@ -6,7 +6,6 @@ use enclose_bus as ipc;
 use enclose_monitor::transport::{self, MonitorEnding, MonitorTimeouts};
 use enclose_monitor::view::scene::TimelineChoice;
 use enclose_monitor::OutputRates;
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -97,7 +96,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             tracing::error!("{e:#}");
-            let _ = writeln!(std::io::stderr(), "enclose-monitor: error: {}", enclose_common::cli::describe(e.as_ref()));
+            enclose_common::errln!("enclose-monitor: error: {}", enclose_common::cli::describe(e.as_ref()));
             // A file that cannot be written (a full disk) is the machine's fault.
             let io =
                 e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some() || matches!(c.downcast_ref(), Some(enclose_monitor::MonitorError::Io { .. })));
@@ -108,11 +107,11 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(dir) = &args.latency {
-        print!("{}", enclose_monitor::latency::report(dir)?);
+        enclose_common::out!("{}", enclose_monitor::latency::report(dir)?).context("writing to stdout")?;
         return Ok(ExitCode::SUCCESS);
     }
     if args.row_header {
-        println!("{}", enclose_monitor::row::header(args.row_format));
+        enclose_common::outln!("{}", enclose_monitor::row::header(args.row_format)).context("writing to stdout")?;
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.row {
@@ -121,12 +120,12 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         // hole), and the exit status says so.
         return Ok(match enclose_monitor::row::row_of(&name, dir, args.row_format) {
             Ok(row) => {
-                println!("{row}");
+                enclose_common::outln!("{row}").context("writing to stdout")?;
                 ExitCode::SUCCESS
             }
             Err(row) => {
-                println!("{row}");
-                let _ = writeln!(std::io::stderr(), "enclose-monitor: --row {}: no readable summary.json", dir.display());
+                enclose_common::outln!("{row}").context("writing to stdout")?;
+                enclose_common::errln!("enclose-monitor: --row {}: no readable summary.json", dir.display());
                 ExitCode::from(2)
             }
         });
@@ -137,24 +136,24 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         let sweep = match enclose_monitor::plots::sweep::Sweep::read(&args.sweep_title, &args.sweep_run) {
             Ok(sweep) => sweep,
             Err(e) => {
-                let _ = writeln!(std::io::stderr(), "enclose-monitor: --sweep-run: {e}");
+                enclose_common::errln!("enclose-monitor: --sweep-run: {e}");
                 return Ok(ExitCode::from(2));
             }
         };
         for f in enclose_monitor::plots::render_sweep(file, &sweep)? {
-            println!("{}", f.display());
+            enclose_common::outln!("{}", f.display()).context("writing to stdout")?;
         }
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.export_mcap {
         let e = enclose_monitor::view::export::export(dir, args.timeline)?;
         let total: u64 = e.messages.values().sum();
-        println!("{}: {total} messages on {} channels, {} bytes", e.path.display(), e.messages.len(), e.bytes);
+        enclose_common::outln!("{}: {total} messages on {} channels, {} bytes", e.path.display(), e.messages.len(), e.bytes).context("writing to stdout")?;
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(dir) = &args.show {
         let (text, pass) = enclose_monitor::show::summary_text(dir)?;
-        print!("{text}");
+        enclose_common::out!("{text}").context("writing to stdout")?;
         return Ok(if pass { ExitCode::SUCCESS } else { ExitCode::from(1) });
     }
     let (Some(run), Some(run_dir)) = (&args.run, &args.run_dir) else { unreachable!("clap requires both") };
@@ -181,7 +180,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     match transport::run(&node, run, &key, run_dir, rates, timeouts)? {
         None => Ok(ExitCode::SUCCESS),
         Some(MonitorEnding::Complete(s)) if !s.output_errors.is_empty() => {
-            let _ = writeln!(std::io::stderr(), "enclose-monitor: summary written, but not every output: {}", s.output_errors.join("; "));
+            enclose_common::errln!("enclose-monitor: summary written, but not every output: {}", s.output_errors.join("; "));
             Ok(ExitCode::from(4))
         }
         Some(MonitorEnding::Complete(s)) => {
@@ -189,7 +188,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Some(MonitorEnding::Incomplete(_, why)) => {
-            let _ = writeln!(std::io::stderr(), "enclose-monitor: run record incomplete: {why}");
+            enclose_common::errln!("enclose-monitor: run record incomplete: {why}");
             Ok(ExitCode::from(3))
         }
     }

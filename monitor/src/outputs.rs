@@ -3,7 +3,6 @@
 //! frame, so that `summary.json`, over every step, still comes out; a small reserve of
 //! disk space taken at the start is given back just before the summary is written.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Bytes kept in reserve for `summary.json` (a summary with its 100 contacts and every
@@ -35,8 +34,8 @@ impl OutputFaults {
         }
         let line = format!("{}: {error}", dir.join(output).display());
         tracing::error!(output, %error, "an output cannot be written: the monitor goes on checking without it");
-        // (stderr may be a file on the same full disk: eprintln! would panic.)
-        let _ = writeln!(std::io::stderr(), "enclose-monitor: {line}: not written from here on; every frame is still checked");
+        // (stderr may be a file on the same full disk: the line may be lost.)
+        enclose_common::errln!("enclose-monitor: {line}: not written from here on; every frame is still checked");
         self.failed.push(output);
         self.errors.push(line);
     }

@@ -255,3 +255,45 @@ fn launcher_set_overrides_the_scenario_the_run_records() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["scenario"], "set by --set", "{summary}");
 }
+
+/// Runs `bin args` with its stderr (or its stdout, `on_stdout`) on /dev/full, where every
+/// write fails with "no space left on device", as a `logs/*.stderr` on a full disk.
+fn status_with_a_full(stream_is_stdout: bool, name: &str, args: &[&str]) -> Option<i32> {
+    use std::process::Stdio;
+    let full = || Stdio::from(std::fs::OpenOptions::new().write(true).open("/dev/full").expect("/dev/full"));
+    let mut cmd = Command::new(bin(name));
+    cmd.args(args).stdin(Stdio::null());
+    if stream_is_stdout {
+        cmd.stdout(full()).stderr(Stdio::null());
+    } else {
+        cmd.stdout(Stdio::null()).stderr(full());
+    }
+    let mut child = enclose_tests::Guarded::spawn(&mut cmd);
+    child.wait_for(Duration::from_secs(30)).expect("it ends").code()
+}
+
+/// A stream that cannot be written loses what was said on it, not the exit status: bad
+/// input exits as it does with a working stderr (2; a panic in `eprintln!` made it 101),
+/// and a program whose stdout is its product (a scenario, a table) says it could not
+/// write it and exits 4, the machine's fault.
+#[test]
+fn a_stream_that_cannot_be_written_changes_no_exit_status_but_its_own() {
+    let nowhere = "/nonexistent/scenario.toml";
+    let cases: [(&str, &[&str]); 5] = [
+        ("enclose-world", &["--scenario", nowhere]),
+        ("enclose-launch", &["--scenario", nowhere]),
+        ("enclose-agent", &["--robot", "1", "--run", "not a run name"]),
+        ("enclose-bridge", &["--side", "agents", "--robots", "4", "--zenoh-config", nowhere]),
+        ("enclose-monitor", &["--show", "/nonexistent/run"]),
+    ];
+    for (name, args) in cases {
+        let heard = run_bounded(Command::new(bin(name)).args(args), Duration::from_secs(30));
+        assert!(!heard.status.success() && !heard.stderr.is_empty(), "{name} {args:?}: it fails and says why");
+        assert_eq!(status_with_a_full(false, name, args), heard.status.code(), "{name} {args:?} with stderr on /dev/full");
+    }
+    for (name, args) in [("enclose-world", &["--print-default-scenario"][..]), ("enclose-monitor", &["--row-header"])] {
+        let heard = run_bounded(Command::new(bin(name)).args(args), Duration::from_secs(30));
+        assert_eq!(heard.status.code(), Some(0), "{name} {args:?}");
+        assert_eq!(status_with_a_full(true, name, args), Some(4), "{name} {args:?} with stdout on /dev/full");
+    }
+}

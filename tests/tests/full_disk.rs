@@ -23,7 +23,7 @@ impl SmallDisk {
         std::fs::create_dir(&at).unwrap();
         let ok = Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&at).status().is_ok_and(|s| s.success());
         if !ok {
-            eprintln!("full_disk: cannot mount a tmpfs here (not root?): not tried");
+            enclose_common::errln!("full_disk: cannot mount a tmpfs here (not root?): not tried");
             return None;
         }
         Some(Self { at, _dir: dir })

@@ -53,7 +53,7 @@ fn random_bytes_in_the_shared_memory_end_the_run_with_a_summary_naming_the_dead_
         let line = format!("enclose-launch: {} died: {}", d["process"].as_str().unwrap(), d["detail"].as_str().unwrap());
         assert!(said.contains(&line), "{line:?} not on stderr:\n{said}");
     }
-    eprintln!("exit {status:?}, verdict {}, deaths {deaths:?}", s["verdict"]);
+    enclose_common::errln!("exit {status:?}, verdict {}, deaths {deaths:?}", s["verdict"]);
     if status.success() {
         assert_eq!(s["verdict"], "pass", "exit 0 only with a pass");
         assert!(deaths.is_empty(), "{deaths:?}");

@@ -9,7 +9,6 @@ use enclose_common::drops::DropCounts;
 use enclose_truth::world_to_monitor::Outage;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::time::Instant;
 
 /// Bookkeeping of fallbacks and dropped messages.
@@ -111,7 +110,7 @@ pub(crate) fn close_out(
     if options.progress {
         progress.print(world, first, last, started);
         if progress.terminal {
-            eprintln!();
+            enclose_common::errln!();
         }
     }
     if let Some(path) = options.status_file.as_deref() {
@@ -123,7 +122,7 @@ pub(crate) fn close_out(
         Ok(None) => {}
         Err(e) => {
             tracing::error!("the timing of every step is lost: {e:#}");
-            let _ = writeln!(std::io::stderr(), "enclose-world: the timing of every step is lost: {}", enclose_common::cli::describe(e.as_ref()));
+            enclose_common::errln!("enclose-world: the timing of every step is lost: {}", enclose_common::cli::describe(e.as_ref()));
         }
     }
     Ok(())
@@ -158,9 +157,9 @@ impl Progress {
         let left = (last - world.step().min(last)) as f64 / rate.max(1e-9);
         let text = format!("  t = {:8.2} / {:.2} s   {:7.0} steps/s   ~{:4.0} s left ", world.time(), last as f64 * world.scenario().step, rate, left);
         if self.terminal {
-            eprint!("\r{text}");
+            enclose_common::err!("\r{text}");
         } else {
-            eprintln!("{}", text.trim_end());
+            enclose_common::errln!("{}", text.trim_end());
         }
     }
 }

@@ -139,33 +139,43 @@ impl Args {
     }
 }
 
+/// The status of a run that printed a scenario: a stdout that could not take it is the
+/// machine's fault (4), as a full disk.
+fn printed(written: std::io::Result<()>) -> ExitCode {
+    match written {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            enclose_common::errln!("enclose-world: writing the scenario to stdout: {e}");
+            ExitCode::from(4)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let args = Args::parse();
     if args.print_default_scenario {
-        print!("{}", paper_section4().to_toml());
-        return ExitCode::SUCCESS;
+        return printed(enclose_common::out!("{}", paper_section4().to_toml()));
     }
     let config = args.config();
     let scenario = match app::load_scenario(&config.scenario) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("enclose-world: {e}");
+            enclose_common::errln!("enclose-world: {e}");
             return ExitCode::from(2);
         }
     };
     if args.print_scenario {
-        print!("{}", scenario.to_toml());
-        return ExitCode::SUCCESS;
+        return printed(enclose_common::out!("{}", scenario.to_toml()));
     }
     // The scenario must fit the distributed mode this process runs.
     if let Err(e) = app::check_fits_ipc(&scenario) {
-        eprintln!("enclose-world: {e}");
+        enclose_common::errln!("enclose-world: {e}");
         return ExitCode::from(2);
     }
     let key = match TruthKey::from_env() {
         Ok(k) => k,
         Err(e) => {
-            eprintln!("enclose-world: {e}");
+            enclose_common::errln!("enclose-world: {e}");
             return ExitCode::from(2);
         }
     };
@@ -173,7 +183,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            eprintln!("enclose-world: error: {}", enclose_common::cli::describe(e.as_ref()));
+            enclose_common::errln!("enclose-world: error: {}", enclose_common::cli::describe(e.as_ref()));
             ExitCode::from(exit_status(&e))
         }
     }

@@ -12,11 +12,11 @@ fn main() -> ExitCode {
     let hosts = match enclose_tests::netns::TwoHosts::create(0) {
         Ok(h) => h,
         Err(e) => {
-            let _ = writeln!(std::io::stderr(), "enclose-two-hosts: making the namespaces: {e} (needs root and iproute2)");
+            enclose_common::errln!("enclose-two-hosts: making the namespaces: {e} (needs root and iproute2)");
             return ExitCode::from(2);
         }
     };
-    println!("{} {}", hosts.a, hosts.b);
+    enclose_common::outln!("{} {}", hosts.a, hosts.b).expect("writing to stdout");
     let _ = std::io::stdout().flush();
     // Until the other end goes away: EOF, or an error reading.
     let mut line = String::new();
