@@ -118,10 +118,11 @@ pub fn dropped_messages() -> std::collections::BTreeMap<String, u64> {
     TALLY.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
 }
 
-/// The file in the run directory `run_dir` where the bridge whose log is `name`
-/// (`bridge-world`, `bridge-HOST`) leaves what it dropped, as JSON (kind: count).
+/// The file in the run directory `run_dir` where this process, the bridge whose log is
+/// `name` (`bridge-world`, `bridge-HOST`), leaves what it dropped, as JSON (kind: count):
+/// `dropped/NAME.PID.json`, so that a restarted bridge adds its own file.
 pub fn dropped_file(run_dir: &Path, name: &str) -> PathBuf {
-    run_dir.join("dropped").join(format!("{name}.json"))
+    run_dir.join("dropped").join(format!("{name}.{}.json", std::process::id()))
 }
 
 impl Dropped {

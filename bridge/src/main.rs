@@ -102,7 +102,7 @@ fn main() -> ExitCode {
 /// `--peer NAME=LIST`.
 fn peer(s: &str) -> Result<Peer, String> {
     let (name, list) = s.split_once('=').ok_or_else(|| format!("--peer {s:?}: give a host of agents and its robots, as b=4,5"))?;
-    enclose_bus::check_domain(name).map_err(|_| format!("--peer {s:?}: a host's name is 1-32 characters of [A-Za-z0-9_-]"))?;
+    enclose_bus::check_host_name(name).map_err(|e| format!("--peer {s:?}: {e}"))?;
     Ok(Peer { name: name.to_string(), robots: robot_list(list).map_err(|e| format!("--peer {s:?}: {e}"))? })
 }
 
@@ -116,7 +116,7 @@ fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
         (SideFlag::World, None) => Side::World,
         (SideFlag::World, Some(_)) => return Err("--host names a host of agents: drop it with --side world".into()),
         (SideFlag::Agents, Some(h)) => {
-            enclose_bus::check_domain(h).map_err(|_| format!("--host {h:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
+            enclose_bus::check_host_name(h).map_err(|e| format!("--host: {e}"))?;
             Side::Agents { host: h.clone() }
         }
         (SideFlag::Agents, None) => return Err("--side agents needs --host NAME".into()),
@@ -136,6 +136,9 @@ fn peers(args: &Args, robots: &[usize], side: &Side) -> Result<Vec<Peer>, String
         Side::World => args.peer.iter().map(|p| peer(p)).collect::<Result<Vec<_>, _>>()?,
         Side::Agents { host } => vec![Peer { name: host.clone(), robots: robots.to_vec() }],
     };
+    if let Some(twice) = peers.iter().enumerate().find_map(|(i, p)| peers[..i].iter().any(|q| q.name == p.name).then_some(&p.name)) {
+        return Err(format!("--peer: host {twice:?} is given twice"));
+    }
     if let (Side::World, false) = (side, peers.is_empty()) {
         let named: Vec<usize> = peers.iter().flat_map(|p| p.robots.iter().copied()).collect();
         if let Some(r) = robots.iter().find(|r| named.iter().filter(|n| n == r).count() != 1) {

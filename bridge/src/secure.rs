@@ -48,7 +48,7 @@ pub struct Credentials {
 }
 
 /// The common name of the world's host's certificate.
-pub const WORLD: &str = "world";
+pub const WORLD: &str = enclose_bus::WORLD_HOST;
 
 impl Credentials {
     /// The run's certificate authority.
@@ -162,6 +162,9 @@ fn over_quic(endpoints: &serde_json::Value) -> Result<serde_json::Value, String>
         Value::Array(list) => list
             .iter()
             .map(|e| match e.as_str() {
+                // Settings in an endpoint (after `#`) override the credentials' (Zenoh
+                // reads `#enable_mtls=false` or its own authority there).
+                Some(s) if s.contains('#') => Err(format!("endpoint {s:?}: settings after '#' would override the run's credentials; give the address alone")),
                 Some(s) if s.starts_with("quic/") => Ok(Value::String(s.to_string())),
                 Some(s) if s.starts_with("tcp/") => Ok(Value::String(format!("quic/{}", &s[4..]))),
                 Some(s) => Err(format!("endpoint {s:?}: only tcp/ (made quic/ with the run's credentials) or quic/ endpoints can be authenticated")),
@@ -183,13 +186,17 @@ mod tests {
 
     #[test]
     fn tcp_endpoints_become_quic_and_others_are_refused() {
-        let v = serde_json::json!(["tcp/0.0.0.0:7447", "quic/10.0.0.1:7447#iface=eth0"]);
-        assert_eq!(over_quic(&v).unwrap(), serde_json::json!(["quic/0.0.0.0:7447", "quic/10.0.0.1:7447#iface=eth0"]));
+        let v = serde_json::json!(["tcp/0.0.0.0:7447", "quic/10.0.0.1:7447"]);
+        assert_eq!(over_quic(&v).unwrap(), serde_json::json!(["quic/0.0.0.0:7447", "quic/10.0.0.1:7447"]));
         let per_mode = serde_json::json!({ "peer": ["tcp/127.0.0.1:7447"], "router": [] });
         assert_eq!(over_quic(&per_mode).unwrap(), serde_json::json!({ "peer": ["quic/127.0.0.1:7447"], "router": [] }));
         for other in ["udp/0.0.0.0:7447", "tls/0.0.0.0:7447"] {
             let e = over_quic(&serde_json::json!([other])).unwrap_err();
             assert!(e.contains(other) && e.contains("authenticated"), "{e}");
+        }
+        for overriding in ["quic/0.0.0.0:7447#enable_mtls=false", "tcp/0.0.0.0:7447#root_ca_certificate=/tmp/mine.pem"] {
+            let e = over_quic(&serde_json::json!([overriding])).unwrap_err();
+            assert!(e.contains(overriding) && e.contains("override the run's credentials"), "{e}");
         }
     }
 

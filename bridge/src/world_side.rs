@@ -220,14 +220,16 @@ fn tell_end(carried: &mut [Carried], p: &Snapshot, links: &mut Links<'_>) -> any
     Ok(())
 }
 
-/// Whether the host of `alive` names only robots it serves (any, when the hosts are not
-/// known).
+/// Whether `alive` comes from a known host and names only robots it serves (any host and
+/// robots, when the hosts are not known).
 fn serves_its_own(options: &Options, alive: &HostAlive) -> bool {
     if options.peers.is_empty() {
         return true;
     }
-    let own = options.peers.iter().find(|p| p.name == alive.host).map_or(&[][..], |p| &p.robots[..]);
-    alive.serves.iter().chain(&alive.live).all(|r| own.contains(&(*r as usize)))
+    let Some(own) = options.peers.iter().find(|p| p.name == alive.host) else {
+        return false;
+    };
+    alive.serves.iter().chain(&alive.live).all(|r| own.robots.contains(&(*r as usize)))
 }
 
 fn log_changes(changes: &[Change]) {
@@ -271,9 +273,9 @@ fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Pres
             match m {
                 Incoming::Alive(key_host, bytes) => match wire::decode::<ToWorld>("host liveness", &bytes) {
                     Ok(ToWorld::Alive(a)) if a.host == key_host && serves_its_own(options, &a) => heard.push(a),
-                    Ok(ToWorld::Alive(a)) if a.host == key_host => {
-                        me.dropped.add("liveness_naming_robots_of_another_host", format!("host {key_host:?} named robots {:?}", a.serves))
-                    }
+                    Ok(ToWorld::Alive(a)) if a.host == key_host => me
+                        .dropped
+                        .add("liveness_not_of_its_own_robots", format!("host {key_host:?} said it serves robots {:?}, of which {:?} live", a.serves, a.live)),
                     Ok(ToWorld::Alive(a)) => me.dropped.add("liveness_under_another_host", format!("host {:?} on the key of host {key_host:?}", a.host)),
                     Ok(_) => me.dropped.add("not_liveness_on_a_host_key", format!("host {key_host:?}")),
                     Err(e) => me.dropped.add("undecodable_liveness", format!("host {key_host:?}: {e}")),
@@ -372,6 +374,7 @@ mod tests {
         assert!(!serves_its_own(&options, &alive("b", vec![3, 4, 5], vec![])), "robot 5 is c's");
         assert!(!serves_its_own(&options, &alive("b", vec![3], vec![5])), "nor may b say 5 is alive");
         assert!(!serves_its_own(&options, &alive("d", vec![3], vec![])), "an unknown host serves nothing");
+        assert!(!serves_its_own(&options, &alive("d", vec![], vec![])), "not even an empty list");
         let unknown = Options { peers: Vec::new(), ..options };
         assert!(serves_its_own(&unknown, &alive("d", vec![3, 4, 5], vec![5])), "without --peer the hosts are not known");
     }

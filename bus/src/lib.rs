@@ -243,6 +243,20 @@ pub fn check_domain(domain: &str) -> Result<(), BadDomain> {
     }
 }
 
+/// The name of the world's host among a run's hosts: the common name of its certificate,
+/// so that no host of agents may take it.
+pub const WORLD_HOST: &str = "world";
+
+/// Checks the name of a host of agents (it names its IPC domain's files, its log and its
+/// certificate): 1-32 characters of `[A-Za-z0-9_-]`, not [`WORLD_HOST`].
+pub fn check_host_name(name: &str) -> Result<(), String> {
+    check_domain(name).map_err(|_| format!("host name {name:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
+    if name == WORLD_HOST {
+        return Err(format!("host name {name:?} is the world's host's (its certificate's name): name the host otherwise"));
+    }
+    Ok(())
+}
+
 /// This process's IPC domain ([`IPC_DOMAIN_VAR`]); `Ok(None)` when unset.
 pub fn ipc_domain() -> Result<Option<String>, BadDomain> {
     match std::env::var(IPC_DOMAIN_VAR) {

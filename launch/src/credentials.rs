@@ -6,9 +6,6 @@
 
 use std::path::Path;
 
-/// The common name of the world's host's certificate (`enclose_bridge::secure::WORLD`).
-pub const WORLD: &str = "world";
-
 /// What went wrong making credentials, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum CredentialsError {
@@ -16,17 +13,28 @@ pub enum CredentialsError {
     Certificate { name: String, source: rcgen::Error },
     #[error("writing {path}: {source}")]
     Write { path: String, source: std::io::Error },
+    #[error("{path} is there already: a new set would shut out every host given that one; make it in another directory (or remove that set)")]
+    Exists { path: String },
 }
 
-/// Makes in `dir` (created if needed) `ca.pem` and, for the world's host and each of
-/// `hosts`, `NAME.pem` and `NAME.key`.
+/// Makes in `dir` (created if needed, readable by its owner only; it must hold no
+/// credentials yet) `ca.pem` and, for the world's host and each of `hosts`, `NAME.pem` and
+/// `NAME.key`. A set already there is not replaced: the hosts given it would be shut out.
 pub fn make(dir: &Path, hosts: &[&str]) -> Result<(), CredentialsError> {
     use rcgen::{BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose};
     let cert_error = |name: &str| {
         let name = name.to_string();
         move |source| CredentialsError::Certificate { name: name.clone(), source }
     };
-    std::fs::create_dir_all(dir).map_err(|source| CredentialsError::Write { path: dir.display().to_string(), source })?;
+    let at_dir = |source| CredentialsError::Write { path: dir.display().to_string(), source };
+    std::fs::create_dir_all(dir).map_err(at_dir)?;
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(at_dir)?;
+    }
+    if dir.join("ca.pem").exists() {
+        return Err(CredentialsError::Exists { path: dir.join("ca.pem").display().to_string() });
+    }
     let ca_key = KeyPair::generate().map_err(cert_error("the authority"))?;
     let mut ca = CertificateParams::new(Vec::<String>::new()).map_err(cert_error("the authority"))?;
     ca.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
@@ -35,7 +43,7 @@ pub fn make(dir: &Path, hosts: &[&str]) -> Result<(), CredentialsError> {
     let ca_cert = ca.self_signed(&ca_key).map_err(cert_error("the authority"))?;
     write(&dir.join("ca.pem"), ca_cert.pem().as_bytes(), false)?;
     let issuer = Issuer::new(ca, ca_key);
-    for name in std::iter::once(WORLD).chain(hosts.iter().copied()) {
+    for name in std::iter::once(enclose_bus::WORLD_HOST).chain(hosts.iter().copied()) {
         let key = KeyPair::generate().map_err(cert_error(name))?;
         let mut p = CertificateParams::new(vec![name.to_string()]).map_err(cert_error(name))?;
         p.distinguished_name.push(DnType::CommonName, name);
@@ -56,7 +64,8 @@ fn write(path: &Path, bytes: &[u8], secret: bool) -> Result<(), CredentialsError
     use std::os::unix::fs::OpenOptionsExt;
     let failed = |source| CredentialsError::Write { path: path.display().to_string(), source };
     let mut options = std::fs::OpenOptions::new();
-    options.write(true).create(true).truncate(true);
+    // A new file (create_new): a key file already there would keep its permissions.
+    options.write(true).create_new(true);
     if secret {
         options.mode(0o600);
     }
@@ -82,6 +91,9 @@ mod tests {
             assert_eq!(mode & 0o077, 0, "{name}.key is the owner's alone: {mode:o}");
         }
         assert!(!dir.path().join("ca.key").exists(), "the authority's key is not kept");
+        assert_eq!(std::fs::metadata(dir.path()).unwrap().permissions().mode() & 0o077, 0, "the directory is the owner's alone");
+        let again = make(dir.path(), &["b"]).unwrap_err().to_string();
+        assert!(again.contains("ca.pem is there already"), "a set is not replaced: {again}");
         // Two sets are two authorities.
         let other = tempfile::tempdir().unwrap();
         make(other.path(), &["b"]).unwrap();

@@ -113,7 +113,7 @@ impl Hosts {
         let mut hosts = Vec::new();
         for h in file.hosts {
             let at = format!("host {:?}", h.name);
-            check_name(&h.name).map_err(bad)?;
+            enclose_bus::check_host_name(&h.name).map_err(bad)?;
             if hosts.iter().any(|o: &Host| o.name == h.name) {
                 return Err(bad(format!("{at} is named twice")));
             }
@@ -168,8 +168,11 @@ impl Hosts {
         let world_credentials = match file.world.credentials {
             Some(c) => {
                 let dir = here(&c);
-                if !dir.join("ca.pem").is_file() {
-                    return Err(bad(format!("[world] credentials = {:?}: no ca.pem there (make a set with enclose-launch --make-credentials)", dir.display())));
+                if let Some(missing) = ["ca.pem", "world.pem", "world.key"].into_iter().find(|f| !dir.join(f).is_file()) {
+                    return Err(bad(format!(
+                        "[world] credentials = {:?}: no {missing} there (make a set with enclose-launch --make-credentials)",
+                        dir.display()
+                    )));
                 }
                 Some(dir)
             }
@@ -184,7 +187,7 @@ impl Hosts {
         let file = read(path)?;
         let mut names: Vec<String> = Vec::new();
         for h in file.hosts {
-            check_name(&h.name).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
+            enclose_bus::check_host_name(&h.name).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
             if names.contains(&h.name) {
                 return Err(format!("--hosts {}: host {:?} is named twice", path.display(), h.name));
             }
@@ -213,16 +216,6 @@ fn read(path: &Path) -> Result<File, String> {
     let text =
         enclose_truth::scenario::read_text_file(path, enclose_truth::scenario::MAX_FILE_BYTES).map_err(|e| format!("--hosts {}: {e}", path.display()))?;
     toml::from_str(&text).map_err(|e| format!("--hosts {}: {e}", path.display()))
-}
-
-/// A host's name: also the common name of its certificate, where `world` is the world's
-/// host's.
-fn check_name(name: &str) -> Result<(), String> {
-    enclose_bus::check_domain(name).map_err(|_| format!("host name {name:?}: use 1-32 characters of [A-Za-z0-9_-]"))?;
-    if name == crate::credentials::WORLD {
-        return Err(format!("host name {name:?} is the world's host's (its certificate's name): name the host otherwise"));
-    }
-    Ok(())
 }
 
 /// Whether a command prefix goes through a remote shell (ssh), which joins the

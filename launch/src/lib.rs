@@ -146,6 +146,9 @@ impl Setup {
         if let Some(h) = hosts.as_mut().filter(|h| h.world_credentials.is_none()) {
             // The run's own credentials, read by every bridge at this path.
             let dir = out.join("credentials");
+            // A reused run directory: its earlier run's set goes (a set is never replaced
+            // in place, see credentials::make).
+            let _ = std::fs::remove_dir_all(&dir);
             let names: Vec<&str> = h.hosts.iter().map(|x| x.name.as_str()).collect();
             credentials::make(&dir, &names).with_context(|| "making the run's credentials for the links between hosts".to_string())?;
             h.world_credentials = Some(dir.clone());
