@@ -339,6 +339,15 @@ fn bad_hosts_input_is_refused_naming_what_is_wrong() {
     let zenoh = dir.path().join("z.json5");
     let out = bridge(&["--side", "world", "--robots", "3-5", "--credentials", "/nonexistent", "--zenoh-config", zenoh.to_str().unwrap()]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("needs a --peer NAME=LIST"), "{}", String::from_utf8_lossy(&out.stderr));
+    for (args, want) in [
+        (&["--side", "world", "--robots", "3-5", "--peer", "b=3-4", "--peer", "b=5"][..], "host \"b\" is given twice"),
+        (&["--side", "world", "--robots", "3-5", "--peer", "world=3-5"][..], "is the world's host's"),
+        (&["--side", "agents", "--host", "world", "--robots", "3-5"][..], "is the world's host's"),
+    ] {
+        let out = bridge(&[args, &["--zenoh-config", zenoh.to_str().unwrap()]].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.code() == Some(2) && err.contains(want), "{args:?}: {err}");
+    }
     let secured = |credentials: &Path, zenoh: &Path| {
         bridge(&[
             "--side",
@@ -417,37 +426,64 @@ fn the_run_s_end_reaches_a_host_whose_agents_are_all_gone() {
     no_files_left(&run);
 }
 
-/// An intruder on the other host: a bridge for host b (robots 3 to 5) in an iceoryx2
-/// domain of its own, whose Zenoh configuration `zenoh` is host b's and whose
-/// credentials are `credentials` (None: none), with its log in `log_dir`.
-fn intruder(hosts: &TwoHosts, run: &str, zenoh: &Path, credentials: Option<&Path>, log_dir: &Path) -> Command {
-    let mut c = Command::new("ip");
-    c.args(["netns", "exec", &hosts.b]).arg(bin("enclose-bridge"));
-    c.args(["--run", run, "--side", "agents", "--host", "b", "--robots", "3-5", "--world-timeout", "3", "--zenoh-config"]).arg(zenoh);
-    if let Some(dir) = credentials {
-        c.arg("--credentials").arg(dir);
-    }
-    c.arg("--run-dir").arg(log_dir).env(enclose_bus::IPC_DOMAIN_VAR, "intruder").stdout(Stdio::null()).stderr(Stdio::piped());
-    c
+/// An intruder on the other host: a bridge for host `host` (robots 3 to 5) in an iceoryx2
+/// domain of its own (`domain`), whose Zenoh configuration is `zenoh` and whose
+/// credentials are `credentials` (None: none), with its log and stderr in `log_dir`.
+struct Intruder<'a> {
+    what: &'a str,
+    host: &'a str,
+    zenoh: &'a Path,
+    credentials: Option<&'a Path>,
 }
 
-/// The links between hosts run over QUIC with mutual TLS and the run's own credentials: a peer
-/// that reaches the world's port without them, over plain TCP or over QUIC (here a bridge
-/// that would say host b's agents are all gone, as a forged heartbeat did before), hears
-/// nothing, changes nothing and gives up on a silent world; one with another run's
-/// credentials likewise. The run
-/// is the one-host run, bit for bit, and no remote robot ever waited.
+impl Intruder<'_> {
+    fn spawn(&self, hosts: &TwoHosts, run: &str, domain: &str, log_dir: &Path) -> Guarded {
+        std::fs::create_dir_all(log_dir).unwrap();
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &hosts.b]).arg(bin("enclose-bridge"));
+        c.args(["--run", run, "--side", "agents", "--host", self.host, "--robots", "3-5", "--world-timeout", "3", "--zenoh-config"]).arg(self.zenoh);
+        if let Some(dir) = self.credentials {
+            c.arg("--credentials").arg(dir);
+        }
+        let err = std::fs::File::create(log_dir.join("stderr")).unwrap();
+        c.arg("--run-dir").arg(log_dir).env(enclose_bus::IPC_DOMAIN_VAR, domain).stdout(Stdio::null()).stderr(err);
+        Guarded::spawn(&mut c)
+    }
+}
+
+/// A credentials directory `dir` with `ca.pem` from `ca` and host `name`'s certificate
+/// and key from host `from`'s in `certificate`.
+fn mixed_credentials(dir: &Path, ca: &Path, certificate: &Path, from: &str, name: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::copy(ca.join("ca.pem"), dir.join("ca.pem")).unwrap();
+    std::fs::copy(certificate.join(format!("{from}.pem")), dir.join(format!("{name}.pem"))).unwrap();
+    std::fs::copy(certificate.join(format!("{from}.key")), dir.join(format!("{name}.key"))).unwrap();
+    dir.to_path_buf()
+}
+
+/// The links between hosts run over QUIC with mutual TLS and the run's own credentials,
+/// and each host may say only what is its own. Intruders on host b that would say host
+/// b's agents are all gone (as a forged heartbeat did before), all while the run goes:
+///
+/// - over plain TCP, or over QUIC without credentials or with another run's: they hear
+///   nothing and give up on a silent world;
+/// - trusting the run's authority (so that only the world's check of their certificate
+///   can stop them), without a certificate or with another run's: likewise;
+/// - with the run's own host-b certificate but as host c: its link opens (it is host b's
+///   to use), but the access control lets nothing of host c's reach the world.
+///
+/// The run is the one-host run, bit for bit, and no remote robot ever waited.
 #[test]
 fn a_peer_without_the_run_s_credentials_hears_nothing_and_changes_nothing() {
     let _one = one_at_a_time();
     let hosts = two_hosts();
     let dir = tempfile::tempdir().unwrap();
     let file = hosts_file(dir.path(), &hosts);
-    // Long enough for both intruders to try while it runs.
-    let args = ["--duration", "10"];
+    // Long enough for every intruder to try while it runs.
+    let args = ["--duration", "20"];
     let (one, split) = (dir.path().join("one-host"), dir.path().join("split"));
     let (run_one, run) = (unique_run("tls-one"), unique_run("tls-split"));
-    let out = run_bounded(&mut launcher_on(&hosts, &one, &run_one, &args), Duration::from_secs(120));
+    let out = run_bounded(&mut launcher_on(&hosts, &one, &run_one, &args), Duration::from_secs(240));
     assert_eq!(out.status.code(), Some(0), "one host: {}", String::from_utf8_lossy(&out.stderr));
     let mut cmd = launcher_on(&hosts, &split, &run, &args);
     let err = std::fs::File::create(dir.path().join("launcher.err")).unwrap();
@@ -455,33 +491,63 @@ fn a_peer_without_the_run_s_credentials_hears_nothing_and_changes_nothing() {
     let mut launcher = Guarded::spawn(&mut cmd);
     let bridge_log = split.join("logs/bridge-world.jsonl");
     wait_for("the remote agents joined", Duration::from_secs(60), || count(&bridge_log, "remote agent alive: standing in for it") >= REMOTE.len());
-    assert!(split.join("credentials/ca.pem").is_file() && split.join("credentials/b.key").is_file(), "the run made its credentials");
+    let run_credentials = split.join("credentials");
+    assert!(run_credentials.join("ca.pem").is_file() && run_credentials.join("b.key").is_file(), "the run made its credentials");
     // Another run's credentials: a certificate of host b, of an authority this run does not know.
     let other = dir.path().join("other-credentials");
     let made = run_bounded(Command::new(bin("enclose-launch")).arg("--make-credentials").arg(&other).arg("--hosts").arg(&file), Duration::from_secs(30));
     assert_eq!(made.status.code(), Some(0), "{}", String::from_utf8_lossy(&made.stderr));
     // Host b's Zenoh configuration as it is (plain TCP: the world no longer listens
-    // there) and as the run's hosts use it, over QUIC.
+    // there), as the run's hosts use it (QUIC), and QUIC trusting the run's authority
+    // without a certificate of its own.
     let plain = dir.path().join("zenoh-b.json5");
     let quic = dir.path().join("zenoh-b-quic.json5");
     std::fs::write(&quic, std::fs::read_to_string(&plain).unwrap().replace("tcp/", "quic/")).unwrap();
-    let intruders =
-        [("plain TCP, no credentials", &plain, None), ("QUIC, no credentials", &quic, None), ("QUIC, another run's credentials", &quic, Some(other.as_path()))];
-    for (i, (what, zenoh, credentials)) in intruders.into_iter().enumerate() {
-        let logs = dir.path().join(format!("intruder-{i}"));
-        let out = run_bounded(&mut intruder(&hosts, &run, zenoh, credentials, &logs), Duration::from_secs(60));
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains("nothing from the world's host"), "{what}: it hears nothing and gives up: {err}");
-        let log = std::fs::read_to_string(logs.join("logs/bridge-b.jsonl")).unwrap_or_default();
-        assert!(!log.contains("brief published"), "{what}: no brief reached it");
+    let trusting = dir.path().join("zenoh-b-trusting.json5");
+    let ca = run_credentials.join("ca.pem");
+    std::fs::write(
+        &trusting,
+        format!(
+            r#"{{ mode: "peer", listen: {{ endpoints: [] }}, connect: {{ endpoints: ["quic/{ADDRESS_A}:7447"] }}, scouting: {{ multicast: {{ enabled: false }} }}, transport: {{ link: {{ tls: {{ root_ca_certificate: "{}" }} }} }} }}"#,
+            ca.display()
+        ),
+    )
+    .unwrap();
+    let foreign_certificate = mixed_credentials(&dir.path().join("trusting-other"), &run_credentials, &other, "b", "b");
+    let as_c = mixed_credentials(&dir.path().join("as-c"), &run_credentials, &run_credentials, "b", "c");
+    let shut_out = [
+        Intruder { what: "plain TCP, no credentials", host: "b", zenoh: &plain, credentials: None },
+        Intruder { what: "QUIC, no credentials", host: "b", zenoh: &quic, credentials: None },
+        Intruder { what: "QUIC, another run's credentials", host: "b", zenoh: &quic, credentials: Some(&other) },
+        Intruder { what: "QUIC trusting the run's authority, no certificate", host: "b", zenoh: &trusting, credentials: None },
+        Intruder { what: "QUIC trusting the run's authority, another run's certificate", host: "b", zenoh: &plain, credentials: Some(&foreign_certificate) },
+    ];
+    let host_c = Intruder { what: "the run's host-b certificate as host c", host: "c", zenoh: &plain, credentials: Some(&as_c) };
+    let logs = |i: usize| dir.path().join(format!("intruder-{i}"));
+    let mut running: Vec<Guarded> =
+        shut_out.iter().chain([&host_c]).enumerate().map(|(i, x)| x.spawn(&hosts, &run, &format!("intruder{i}"), &logs(i))).collect();
+    for (i, x) in shut_out.iter().enumerate() {
+        let status = running[i].wait_for(Duration::from_secs(60)).unwrap_or_else(|| panic!("{}: it gives up on its own", x.what));
+        let err = std::fs::read_to_string(logs(i).join("stderr")).unwrap_or_default();
+        assert!(!status.success() && err.contains("nothing from the world's host"), "{}: it hears nothing and gives up: {err}", x.what);
+        let log = std::fs::read_to_string(logs(i).join("logs/bridge-b.jsonl")).unwrap_or_default();
+        assert!(!log.contains("brief published"), "{}: no brief reached it", x.what);
     }
     let said = || std::fs::read_to_string(dir.path().join("launcher.err")).unwrap_or_default().lines().rev().take(20).collect::<Vec<_>>().join("\n");
-    let status = launcher.wait_for(Duration::from_secs(120)).unwrap_or_else(|| panic!("the run ends on its own: {}\n{}", story(&split), said()));
+    let status = launcher.wait_for(Duration::from_secs(240)).unwrap_or_else(|| panic!("the run ends on its own: {}\n{}", story(&split), said()));
     assert_eq!(status.code(), Some(0), "{}\n{}", story(&split), said());
+    // Host c's link opened (the world's briefs for host b's robots may reach it), but its
+    // heartbeat, which the world's bridge would drop and count, never got through.
+    let c = shut_out.len();
+    running[c].wait_for(Duration::from_secs(60)).unwrap_or_else(|| panic!("{}: it ends with the run", host_c.what));
+    let c_log = std::fs::read_to_string(logs(c).join("logs/bridge-c.jsonl")).unwrap_or_default();
+    assert!(c_log.contains("brief published"), "{}: its link opened, it heard host b's briefs: {c_log}", host_c.what);
     let (a, b) = (summary(&one), summary(&split));
     assert_eq!(a["fingerprint"], b["fingerprint"], "the same run, bit for bit: {}", story(&split));
     assert_eq!(b["fallbacks"]["world_stop_steps"], 0, "no remote robot ever waited out: {}", story(&split));
     assert_eq!(count(&bridge_log, "host of agents lost"), 0, "{}", story(&split));
+    let heard_c = b["dropped_messages"].as_object().unwrap().keys().filter(|k| k.contains("liveness")).cloned().collect::<Vec<_>>();
+    assert!(heard_c.is_empty(), "nothing of host c's reached the world: {heard_c:?}");
     no_files_left(&run);
 }
 
@@ -526,6 +592,7 @@ fn what_a_bridge_drops_is_counted_in_the_summary() {
     let dropped = &s["dropped_messages"];
     assert_eq!(dropped["bridge-world/command_naming_another_robot"], 20, "{dropped}");
     assert!(dropped["wrong_version"].as_u64().unwrap_or(0) >= 20 && dropped["non_finite_command"].as_u64().unwrap_or(0) >= 40, "{dropped}");
-    assert!(out_dir.join("dropped/bridge-b.json").is_file(), "host b's bridge left its counts too");
+    let left: Vec<String> = std::fs::read_dir(out_dir.join("dropped")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(left.iter().any(|f| f.starts_with("bridge-b.") && f.ends_with(".json")), "host b's bridge left its counts too: {left:?}");
     no_files_left(&run);
 }
