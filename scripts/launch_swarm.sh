@@ -15,11 +15,10 @@
 # when interrupted, other non-zero on a failed process.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-# Build with cargo's progress on the terminal (a cold build takes minutes). The whole
-# workspace, the bridge included even without --hosts: a build of fewer packages resolves
-# other features of the shared dependencies (cargo unifies features per selection), so
-# it and the test suite's build would each recompile what the other built.
-if ! (cd "$repo" && cargo build --release --workspace --bins); then
+# Build with cargo's progress on the terminal (a cold build takes minutes): the whole
+# workspace, the bridge included even without --hosts (scripts/lib/build.sh says why).
+. "$repo/scripts/lib/build.sh"
+if ! build_bins; then
   echo "launch_swarm.sh: build failed" >&2
   exit 1
 fi

@@ -3,7 +3,9 @@
 # relative too) and $out (the run directories: the given one, or a fresh temporary one
 # named after the script). Source it after parsing arguments, with $repo, $out set:
 #   . "$repo/scripts/lib/prelude.sh" NAME
-cd "$repo" && cargo build --release --quiet --bins || exit 1
+. "$repo/scripts/lib/build.sh"
+build_bins --quiet || exit 1
+cd "$repo" || exit 1
 target=${CARGO_TARGET_DIR:-target}
 case "$target" in /*) ;; *) target="$repo/$target" ;; esac
 bin="$target/release"
