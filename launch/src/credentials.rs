@@ -15,6 +15,8 @@ pub enum CredentialsError {
     Write { path: String, source: std::io::Error },
     #[error("{path} is there already: a new set would shut out every host given that one; make it in another directory (or remove that set)")]
     Exists { path: String },
+    #[error("{path} is not empty: make the credentials in a new or empty directory")]
+    NotEmpty { path: String },
 }
 
 /// Makes in `dir` (created if needed, readable by its owner only; it must hold no
@@ -27,13 +29,19 @@ pub fn make(dir: &Path, hosts: &[&str]) -> Result<(), CredentialsError> {
         move |source| CredentialsError::Certificate { name: name.clone(), source }
     };
     let at_dir = |source| CredentialsError::Write { path: dir.display().to_string(), source };
-    std::fs::create_dir_all(dir).map_err(at_dir)?;
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(at_dir)?;
-    }
     if dir.join("ca.pem").exists() {
         return Err(CredentialsError::Exists { path: dir.join("ca.pem").display().to_string() });
+    }
+    // Only a directory of its own is made the owner's alone: an existing one (a home
+    // directory, `.`) keeps its permissions and must be empty.
+    if dir.exists() {
+        if std::fs::read_dir(dir).map_err(at_dir)?.next().is_some() {
+            return Err(CredentialsError::NotEmpty { path: dir.display().to_string() });
+        }
+    } else {
+        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+        std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir).map_err(at_dir)?;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(at_dir)?;
     }
     let ca_key = KeyPair::generate().map_err(cert_error("the authority"))?;
     let mut ca = CertificateParams::new(Vec::<String>::new()).map_err(cert_error("the authority"))?;
@@ -80,7 +88,9 @@ mod tests {
 
     #[test]
     fn a_set_has_the_authority_and_a_certificate_and_a_secret_key_per_host() {
-        let dir = tempfile::tempdir().unwrap();
+        let parent = tempfile::tempdir().unwrap();
+        let dir = tempfile::TempDir::new_in(parent.path()).unwrap();
+        std::fs::remove_dir(dir.path()).unwrap();
         make(dir.path(), &["b", "c"]).unwrap();
         let pem = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
         assert!(pem("ca.pem").starts_with("-----BEGIN CERTIFICATE-----"));
@@ -94,6 +104,11 @@ mod tests {
         assert_eq!(std::fs::metadata(dir.path()).unwrap().permissions().mode() & 0o077, 0, "the directory is the owner's alone");
         let again = make(dir.path(), &["b"]).unwrap_err().to_string();
         assert!(again.contains("ca.pem is there already"), "a set is not replaced: {again}");
+        let busy = parent.path().join("busy");
+        std::fs::create_dir(&busy).unwrap();
+        std::fs::write(busy.join("notes.txt"), "mine").unwrap();
+        let e = make(&busy, &["b"]).unwrap_err().to_string();
+        assert!(e.contains("is not empty"), "a directory with other files is left alone: {e}");
         // Two sets are two authorities.
         let other = tempfile::tempdir().unwrap();
         make(other.path(), &["b"]).unwrap();
