@@ -57,6 +57,7 @@ fn main() -> ExitCode {
 /// What is wrong with the flags, if anything.
 fn check(args: &Args) -> Result<(), String> {
     ipc::check_run_name(&args.run).map_err(|e| e.to_string())?;
+    enclose_common::logging::wall_clock_offset()?;
     if args.robot == 0 {
         return Err("--robot 0 is out of range: robots are numbered from 1".into());
     }
@@ -76,10 +77,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let ending = transport::run(&node, &args.run, args.robot, &options);
     drop(node);
     // On a host of agents no launcher cleans up: the run's last process there does (on
-    // the world's host the world outlives its agents, and this does nothing).
-    if ipc::remove_leftovers_if_last(&args.run) {
-        tracing::info!("no process of the run left here: its iceoryx2 files removed");
-    }
+    // the world's host the world usually outlives its agents, and this does nothing).
+    ipc::clean_up_if_last(&args.run);
     match ending? {
         Ending::RunEnded => tracing::info!("run ended"),
         Ending::Terminated => tracing::info!("terminated by signal"),

@@ -2,16 +2,21 @@
 //! does on its host (so an agent here joins as it would there), publishes the readings
 //! and briefs that come over Zenoh and the run's end, and sends back the agents'
 //! commands and, every [`HEARTBEAT`], which agents are subscribed to their readings.
+//! The heartbeats' answers measure this host's clock against the world's host's
+//! ([`crate::clock`]): readings' stamps cross onto this host's clock, and commands'
+//! onto the world's.
 
+use crate::clock::{self, ClockSync, Exchange};
 use crate::presence::HEARTBEAT;
-use crate::wire::{self, HostAlive, Keys, ToAgent, ToWorld};
+use crate::wire::{self, Echo, HostAlive, Keys, ToAgent, ToWorld};
 use crate::{ipc_error, subscribe, Congestion, Dropped, Inbox, Options, Outbox};
 use anyhow::{bail, Context};
 use enclose_bus::{self as bus, event, services, Names, Reach};
+use enclose_common::logging::wall_ns;
 use enclose_common::msg::world_to_agent::SensorReading;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -28,6 +33,18 @@ struct Shared {
     ended: AtomicUsize,
     /// When the world's host was last heard (anything from it).
     last_heard: Mutex<Instant>,
+    /// This host's clock minus the world's host's, ns ([`UNKNOWN`] before the first
+    /// answer to a heartbeat).
+    offset_ns: AtomicI64,
+}
+
+/// [`Shared::offset_ns`] before it is known.
+const UNKNOWN: i64 = i64::MIN;
+
+impl Shared {
+    fn offset(&self) -> Option<i64> {
+        Some(self.offset_ns.load(Ordering::Relaxed)).filter(|&o| o != UNKNOWN)
+    }
 }
 
 /// The main thread's ports: the carried robots' command topics, the "commands ready"
@@ -49,13 +66,21 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
     for &robot in &options.robots {
         subscribers.push(subscribe(session, keys.to_agent(robot), tx.clone(), move |_, b| (robot, b))?);
     }
-    let shared = Arc::new(Shared { stop: AtomicBool::new(false), ended: AtomicUsize::new(0), last_heard: Mutex::new(Instant::now()) });
+    // The answers to the heartbeats, stamped as they come (t3).
+    let (echo_tx, echoes) = std::sync::mpsc::channel();
+    let _echo_subscriber = subscribe(session, keys.clock(host), echo_tx, |_, b| (wall_ns(), b))?;
+    let shared = Arc::new(Shared {
+        stop: AtomicBool::new(false),
+        ended: AtomicUsize::new(0),
+        last_heard: Mutex::new(Instant::now()),
+        offset_ns: AtomicI64::new(UNKNOWN),
+    });
     let down = {
         let (options, shared, host) = (options.clone(), shared.clone(), host.to_string());
         std::thread::Builder::new().name("zenoh-to-iceoryx2".into()).spawn(move || readings_in(&options, &host, &inbox, &shared))?
     };
     tracing::info!(host, robots = ?options.robots, "bridge on a host of agents: standing in for the world");
-    let here = Here { options, host, keys: &keys, node: &node, ports: &ports, shared: &shared, session };
+    let here = Here { options, host, keys: &keys, node: &node, ports: &ports, shared: &shared, session, echoes: &echoes };
     let result = serve(&here, &down);
     shared.stop.store(true, Ordering::Relaxed);
     let joined = down.join().map_err(|_| anyhow::anyhow!("the readings thread panicked"))?;
@@ -100,18 +125,22 @@ struct Here<'a> {
     ports: &'a Ports,
     shared: &'a Shared,
     session: &'a zenoh::Session,
+    /// The answers to the heartbeats and when each came (this host's clock).
+    echoes: &'a std::sync::mpsc::Receiver<(u64, Vec<u8>)>,
 }
 
 /// Forwards the agents' commands and says which are subscribed, until a signal, the end
 /// of the run (every robot told, no agent left for [`AFTER_THE_END`]), a silent world's
 /// host, or the readings' thread ending.
 fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) -> anyhow::Result<()> {
-    let Here { options, host, keys, node, ports, shared, session } = *here;
+    let Here { options, host, keys, node, ports, shared, session, echoes } = *here;
     let names = Names::new(&options.run);
     let mut outbox = Outbox::new(session, "the world's host")?;
     let command_keys: Vec<String> = options.robots.iter().map(|&r| keys.to_world(r)).collect();
     let beat_key = keys.host(host);
-    let mut alive = HostAlive { host: host.to_string(), serves: options.robots.iter().map(|&r| r as u32).collect(), live: Vec::new() };
+    let mut alive = HostAlive { host: host.to_string(), serves: options.robots.iter().map(|&r| r as u32).collect(), live: Vec::new(), sent_ns: 0, clock: None };
+    let mut sync = ClockSync::new();
+    let mut dropped = Dropped::default();
     let mut next_beat = Instant::now();
     let mut idle_since: Option<Instant> = None;
     while !bus::termination_requested() {
@@ -128,6 +157,8 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
                 tracing::info!(?live, "agents subscribed here");
             }
             alive.live = live;
+            (alive.sent_ns, alive.clock) = (wall_ns(), sync.report());
+            sync.sent(alive.sent_ns);
             outbox.send(&beat_key, Congestion::Drop, wire::encode("host liveness", &ToWorld::Alive(alive.clone()))?);
             next_beat = now + HEARTBEAT;
             let silent = shared.last_heard.lock().expect("last heard").elapsed();
@@ -138,19 +169,49 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
             idle_since = if all_ended && alive.live.is_empty() { idle_since.or(Some(now)) } else { None };
             if idle_since.is_some_and(|t| t.elapsed() >= AFTER_THE_END) {
                 tracing::info!("the run has ended and its agents here are gone");
+                dropped.log();
                 return Ok(());
             }
+        }
+        for (t3, bytes) in echoes.try_iter() {
+            take_echo(&mut sync, t3, &bytes, shared, &mut dropped);
         }
         bus::timed_wait(&ports.ready, next_beat.saturating_duration_since(Instant::now()), |_| {})
             .map_err(ipc_error)
             .with_context(|| format!("waiting on {}", names.commands_ready()))?;
         for (i, sub) in ports.commands.iter().enumerate() {
             while let Some(s) = sub.receive().map_err(ipc_error).with_context(|| format!("receiving on {}", names.commands(options.robots[i])))? {
-                outbox.send(&command_keys[i], Congestion::Block, wire::encode("to world", &ToWorld::Command(wire::bytes_of(s.payload())))?);
+                let mut command = *s.payload();
+                command.sent_ns = clock::to_world(command.sent_ns, shared.offset());
+                outbox.send(&command_keys[i], Congestion::Block, wire::encode("to world", &ToWorld::Command(wire::bytes_of(&command)))?);
             }
         }
     }
+    dropped.log();
     Ok(())
+}
+
+/// One answer to a heartbeat, come at `t3`: a sample of the clock, and the estimate in
+/// use from then on.
+fn take_echo(sync: &mut ClockSync, t3: u64, bytes: &[u8], shared: &Shared, dropped: &mut Dropped) {
+    let echo = match wire::decode::<Echo>("clock echo", bytes) {
+        Ok(e) => e,
+        Err(e) => return dropped.add("undecodable_clock_echo", e),
+    };
+    let exchange = Exchange { t0: echo.t0, t1: echo.t1, t2: echo.t2, t3 };
+    if sync.answered(&exchange).is_none() {
+        return dropped.add("clock_echo_of_no_recent_heartbeat", format!("{exchange:?}"));
+    }
+    let Some(best) = sync.estimate() else { return };
+    let before = shared.offset();
+    shared.offset_ns.store(best.offset_ns, Ordering::Relaxed);
+    if before.is_none() {
+        tracing::info!(
+            offset_ns = best.offset_ns,
+            round_trip_ns = best.round_trip_ns,
+            "this host's clock against the world's host's: stamps cross onto each side's clock from now on"
+        );
+    }
 }
 
 /// One carried robot's ports on the readings' side.
@@ -210,7 +271,8 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
     let robot = r.robot;
     match message {
         ToAgent::Reading(b) => match wire::reading(&b) {
-            Ok(reading) if reading.robot as usize == robot => {
+            Ok(mut reading) if reading.robot as usize == robot => {
+                reading.published_ns = clock::to_host(reading.published_ns, shared.offset());
                 r.sensor.send_copy(reading).map_err(ipc_error).with_context(|| format!("publishing on {}", names.sensor(robot)))?;
                 r.wake
                     .notify_with_custom_event_id(EventId::new(event::DATA))

@@ -15,6 +15,7 @@
 //! [`wire`] exist on Zenoh.
 
 pub mod agent_side;
+pub mod clock;
 pub mod presence;
 pub mod secure;
 pub mod wire;
@@ -123,6 +124,25 @@ pub fn dropped_messages() -> std::collections::BTreeMap<String, u64> {
 /// `dropped/NAME.PID.json`, so that a restarted bridge adds its own file.
 pub fn dropped_file(run_dir: &Path, name: &str) -> PathBuf {
     run_dir.join("dropped").join(format!("{name}.{}.json", std::process::id()))
+}
+
+/// The clock each host of agents last reported in its heartbeat (the world's bridge).
+static HOST_CLOCKS: std::sync::Mutex<std::collections::BTreeMap<String, clock::ClockReport>> = std::sync::Mutex::new(std::collections::BTreeMap::new());
+
+pub(crate) fn heard_clock(host: &str, report: clock::ClockReport) {
+    HOST_CLOCKS.lock().unwrap_or_else(std::sync::PoisonError::into_inner).insert(host.to_string(), report);
+}
+
+/// What each host of agents last said of its clock against this one's (on the world's
+/// host; empty elsewhere, and before a host's first answered heartbeat).
+pub fn host_clocks() -> std::collections::BTreeMap<String, clock::ClockReport> {
+    HOST_CLOCKS.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+}
+
+/// The file in the run directory `run_dir` where the world's bridge leaves
+/// [`host_clocks`] when it ends, as JSON (host: report): `clocks/NAME.PID.json`.
+pub fn clocks_file(run_dir: &Path, name: &str) -> PathBuf {
+    run_dir.join("clocks").join(format!("{name}.{}.json", std::process::id()))
 }
 
 impl Dropped {

@@ -109,6 +109,7 @@ fn peer(s: &str) -> Result<Peer, String> {
 /// The robots and the side the flags name, or what is wrong with them.
 fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
     enclose_bus::check_run_name(&args.run).map_err(|e| e.to_string())?;
+    enclose_common::logging::wall_clock_offset()?;
     let mut robots = robot_list(&args.robots)?;
     robots.sort_unstable();
     robots.dedup();
@@ -176,17 +177,31 @@ fn run(args: &Args, robots: Vec<usize>, side: Side, peers: Vec<Peer>) -> anyhow:
     let options = Options { run: args.run.clone(), side, robots, world_silence: std::time::Duration::from_secs_f64(args.world_timeout), peers };
     let result = enclose_bridge::run(&options, &session);
     tracing::info!("bridge stopped");
+    if options.side == Side::World {
+        // (On a host of agents the bridge's own run does it, before its last words.)
+        enclose_bus::clean_up_if_last(&args.run);
+    }
     leave_dropped(&enclose_bridge::dropped_file(&args.run_dir, &log_name));
+    let clocks = enclose_bridge::host_clocks();
+    if !clocks.is_empty() {
+        leave(&enclose_bridge::clocks_file(&args.run_dir, &log_name), "the hosts' clocks", &clocks);
+    }
     result
 }
 
 /// Leaves what this bridge dropped over the run in `path`, for the launcher's summary
-/// (its log has the first message of each kind); an error is logged, not fatal.
+/// (its log has the first message of each kind).
 fn leave_dropped(path: &std::path::Path) {
-    let text = serde_json::to_string_pretty(&enclose_bridge::dropped_messages()).expect("a map of counts serializes");
+    leave(path, "what it dropped", &enclose_bridge::dropped_messages());
+}
+
+/// Leaves `what` in `path` as JSON, for the launcher's summary; an error is logged, not
+/// fatal.
+fn leave(path: &std::path::Path, name: &str, what: &impl serde::Serialize) {
+    let text = serde_json::to_string_pretty(what).expect("a map of plain values serializes");
     let written = path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|()| enclose_common::files::write_atomically(path, text + "\n"));
     if let Err(e) = written {
         tracing::error!("{}: {e}", path.display());
-        enclose_common::errln!("enclose-bridge: what it dropped could not be written to {}: {e}", path.display());
+        enclose_common::errln!("enclose-bridge: {name} could not be written to {}: {e}", path.display());
     }
 }

@@ -120,7 +120,7 @@ mod tests {
     use super::*;
 
     fn alive(host: &str, live: &[u32], _beat: u64) -> HostAlive {
-        HostAlive { host: host.into(), serves: vec![3, 4, 5], live: live.to_vec() }
+        HostAlive { host: host.into(), serves: vec![3, 4, 5], live: live.to_vec(), sent_ns: 1, clock: None }
     }
 
     #[test]

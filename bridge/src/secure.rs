@@ -30,7 +30,8 @@
 //! - from `H` to the world's host: puts on `a2w/<r>` for `r` in `R` (its robots' commands)
 //!   and on `hosts/H` (its heartbeat);
 //! - from the world's host to `H`: puts on `w2a/<r>` for `r` in `R` (its robots' briefs,
-//!   readings and the run's end: another host's robots are not heard there);
+//!   readings and the run's end: another host's robots are not heard there) and on
+//!   `clock/H` (the answers to its heartbeats);
 //! - declarations of subscribers within the run's keys, both ways (they carry no data;
 //!   without them Zenoh routes nothing).
 //!
@@ -108,7 +109,8 @@ impl Acl<'_> {
         for h in self.hosts {
             let mut up: Vec<String> = h.robots.iter().map(|r| key(format!("a2w/{r}"))).collect();
             up.push(key(format!("hosts/{}", h.name)));
-            let down: Vec<String> = h.robots.iter().map(|r| key(format!("w2a/{r}"))).collect();
+            let mut down: Vec<String> = h.robots.iter().map(|r| key(format!("w2a/{r}"))).collect();
+            down.push(key(format!("clock/{}", h.name)));
             // On the world's host the subject is the host of agents; on the host, the world.
             let (subject, from_them, to_them) = if self.world { (h.name.clone(), up, down) } else { (WORLD.to_string(), down, up) };
             let id = format!("host-{}", h.name);
@@ -207,14 +209,14 @@ mod tests {
         assert_eq!(v["default_permission"], "deny");
         let rule = |id: &str| v["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).cloned().unwrap();
         assert_eq!(rule("host-b-in")["key_exprs"], serde_json::json!(["enclose/r1/a2w/4", "enclose/r1/a2w/5", "enclose/r1/hosts/b"]));
-        assert_eq!(rule("host-b-out")["key_exprs"], serde_json::json!(["enclose/r1/w2a/4", "enclose/r1/w2a/5"]));
+        assert_eq!(rule("host-b-out")["key_exprs"], serde_json::json!(["enclose/r1/w2a/4", "enclose/r1/w2a/5", "enclose/r1/clock/b"]));
         assert_eq!(rule("host-c-in")["key_exprs"], serde_json::json!(["enclose/r1/a2w/6", "enclose/r1/hosts/c"]));
         assert_eq!(v["subjects"][1]["cert_common_names"], serde_json::json!(["c"]));
         // On host b, the rules are the same keys with the world's host as the subject.
         let v = Acl { run: "r1", hosts: &hosts[..1], world: false }.json();
         assert_eq!(v["subjects"][0]["cert_common_names"], serde_json::json!([WORLD]));
         let rule = |id: &str| v["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).cloned().unwrap();
-        assert_eq!(rule("host-b-in")["key_exprs"], serde_json::json!(["enclose/r1/w2a/4", "enclose/r1/w2a/5"]));
+        assert_eq!(rule("host-b-in")["key_exprs"], serde_json::json!(["enclose/r1/w2a/4", "enclose/r1/w2a/5", "enclose/r1/clock/b"]));
         assert_eq!(rule("host-b-out")["key_exprs"], serde_json::json!(["enclose/r1/a2w/4", "enclose/r1/a2w/5", "enclose/r1/hosts/b"]));
     }
 

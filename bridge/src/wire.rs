@@ -1,11 +1,13 @@
 //! What crosses between hosts, and under which Zenoh keys. Only what an agent may see:
 //! a robot's brief, its readings and the run's end (world to agents), its commands and
-//! which agents are alive (agents to world). Every message is one bincode envelope (the
+//! which agents are alive (agents to world), and the heartbeats' answers that measure
+//! the hosts' clocks. Every message is one bincode envelope (the
 //! project's one codec, which refuses trailing bytes) with the protocol version; readings
 //! and commands inside it are the very bytes iceoryx2 carries (`#[repr(C)]`, no padding:
 //! [`bytemuck::Pod`]). Hosts must share the byte order (little-endian, as x86-64 and
 //! arm64 are).
 
+use crate::clock::ClockReport;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec::{self, CodecError};
 use enclose_common::msg::world_to_agent::SensorReading;
@@ -45,6 +47,10 @@ impl Keys {
     pub fn hosts_all(&self) -> String {
         format!("enclose/{}/hosts/*", self.run)
     }
+    /// The world's host to host `name`: [`Echo`], its heartbeats answered.
+    pub fn clock(&self, name: &str) -> String {
+        format!("enclose/{}/clock/{name}", self.run)
+    }
 }
 
 /// World to one robot's agent.
@@ -67,6 +73,21 @@ pub struct HostAlive {
     pub serves: Vec<u32>,
     /// Of those, the robots whose agent is subscribed to its readings now.
     pub live: Vec<u32>,
+    /// The host's wall clock as it sent this, ns since the Unix epoch (`t0` of
+    /// [`crate::clock`]): the world's host answers it with an [`Echo`].
+    pub sent_ns: u64,
+    /// What the host knows of its clock against the world's host's so far.
+    pub clock: Option<ClockReport>,
+}
+
+/// The world's host's answer to a heartbeat, for the host's clock ([`crate::clock`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Echo {
+    /// The heartbeat's [`HostAlive::sent_ns`].
+    pub t0: u64,
+    /// The world's host's wall clock when the heartbeat came, and when it answered.
+    pub t1: u64,
+    pub t2: u64,
 }
 
 /// One robot's agent (or its host) to the world.
@@ -152,7 +173,8 @@ mod tests {
 
     #[test]
     fn other_versions_and_trailing_bytes_are_refused() {
-        let alive = ToWorld::Alive(HostAlive { host: "b".into(), serves: vec![4, 5], live: vec![5] });
+        let clock = Some(ClockReport { offset_ns: -7, round_trip_ns: 90, samples: 3, round_trip_p50_ns: 95, round_trip_max_ns: 99 });
+        let alive = ToWorld::Alive(HostAlive { host: "b".into(), serves: vec![4, 5], live: vec![5], sent_ns: 12, clock });
         let mut m = encode("to world", &alive).unwrap();
         assert_eq!(decode::<ToWorld>("to world", &m).unwrap(), alive);
         m.push(0);
@@ -167,5 +189,6 @@ mod tests {
         assert_ne!(a.to_agent(1), b.to_agent(1));
         assert!(a.to_world(3).starts_with(a.to_world_all().trim_end_matches('*')));
         assert!(a.host("h").starts_with(a.hosts_all().trim_end_matches('*')));
+        assert!(!a.clock("h").starts_with(a.hosts_all().trim_end_matches('*')), "an echo is not a heartbeat");
     }
 }

@@ -3,10 +3,11 @@
 //! agent is subscribed there: the world sees the agent come, go and rejoin as it sees a
 //! local one. Readings, briefs and the run's end go out on Zenoh (one [`Outbox`] a host);
 //! commands come back and are published on the robot's command topic, with the world's
-//! "commands ready" event.
+//! "commands ready" event. Each heartbeat is answered with this host's clock
+//! ([`crate::clock`]), and what each host says of its clock is kept for the summary.
 
 use crate::presence::{Change, Presence, Snapshot};
-use crate::wire::{self, HostAlive, Keys, ToAgent, ToWorld};
+use crate::wire::{self, Echo, HostAlive, Keys, ToAgent, ToWorld};
 use crate::{ipc_error, last_segment, subscribe, Congestion, Dropped, Inbox, Options, Outbox};
 use anyhow::Context;
 use enclose_bus::{self as bus, event, Names, Reach};
@@ -24,10 +25,11 @@ const RECONCILE: Duration = Duration::from_millis(20);
 /// it also tells that bridge the world's host is there).
 const BRIEF_AGAIN: Duration = Duration::from_millis(500);
 
-/// What comes from the hosts of agents: a message and the last segment of its key.
+/// What comes from the hosts of agents: a message and the last segment of its key (and
+/// for a heartbeat, this host's wall clock when it came: `t1` of [`crate::clock`]).
 enum Incoming {
     Command(String, Vec<u8>),
-    Alive(String, Vec<u8>),
+    Alive(String, Vec<u8>, u64),
 }
 
 /// Standing in for one remote agent: its subscription to the robot's readings.
@@ -56,11 +58,12 @@ pub fn run(options: &Options, session: &zenoh::Session) -> anyhow::Result<()> {
     let presence = Arc::new(Mutex::new(Presence::new(options.robots.iter().copied())));
     let (tx, inbox) = Inbox::new();
     let _commands = subscribe(session, keys.to_world_all(), tx.clone(), |k, b| Incoming::Command(last_segment(k).to_string(), b))?;
-    let _hosts = subscribe(session, keys.hosts_all(), tx, |k, b| Incoming::Alive(last_segment(k).to_string(), b))?;
+    let _hosts = subscribe(session, keys.hosts_all(), tx, |k, b| Incoming::Alive(last_segment(k).to_string(), b, enclose_common::logging::wall_ns()))?;
     let stop = Arc::new(AtomicBool::new(false));
+    let echoes = Outbox::new(session, "the hosts of agents (clock echoes)")?;
     let down = {
         let (options, presence, stop) = (options.clone(), presence.clone(), stop.clone());
-        std::thread::Builder::new().name("zenoh-to-iceoryx2".into()).spawn(move || commands_in(&options, &inbox, &presence, &stop))?
+        std::thread::Builder::new().name("zenoh-to-iceoryx2".into()).spawn(move || commands_in(&options, &inbox, &presence, &stop, echoes))?
     };
     let result = readings_out(options, session, &keys, &presence, &down);
     stop.store(true, Ordering::Relaxed);
@@ -232,6 +235,20 @@ fn serves_its_own(options: &Options, alive: &HostAlive) -> bool {
     alive.serves.iter().chain(&alive.live).all(|r| own.robots.contains(&(*r as usize)))
 }
 
+/// Answers heartbeat `a`, come at `t1`, with this host's clock; keeps what it says of
+/// the host's clock.
+fn answer(echoes: &mut Outbox, keys: &Keys, a: &HostAlive, t1: u64) -> anyhow::Result<()> {
+    if echoes.failed() {
+        anyhow::bail!("the Zenoh thread of the clock echoes ended");
+    }
+    if let Some(c) = a.clock {
+        crate::heard_clock(&a.host, c);
+    }
+    let echo = Echo { t0: a.sent_ns, t1, t2: enclose_common::logging::wall_ns() };
+    echoes.send(&keys.clock(&a.host), Congestion::Drop, wire::encode("clock echo", &echo)?);
+    Ok(())
+}
+
 fn log_changes(changes: &[Change]) {
     for c in changes {
         match c {
@@ -254,7 +271,7 @@ struct CommandsIn {
 }
 
 /// Commands and heartbeats, Zenoh to iceoryx2 (its own thread and node).
-fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Presence>, stop: &AtomicBool) -> anyhow::Result<()> {
+fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Presence>, stop: &AtomicBool, mut echoes: Outbox) -> anyhow::Result<()> {
     let node = bus::node(&options.run, "bridge-world-in").with_context(|| format!("creating the iceoryx2 node bridge-world-in of run {}", options.run))?;
     let mut me = CommandsIn {
         node,
@@ -264,6 +281,7 @@ fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Pres
         ready: None,
         dropped: Dropped::default(),
     };
+    let keys = Keys::new(&options.run);
     let mut batch = Vec::new();
     while !stop.load(Ordering::Relaxed) && !bus::termination_requested() {
         inbox.take(RECONCILE, &mut batch);
@@ -271,8 +289,11 @@ fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Pres
         let mut heard = Vec::new();
         for m in batch.drain(..) {
             match m {
-                Incoming::Alive(key_host, bytes) => match wire::decode::<ToWorld>("host liveness", &bytes) {
-                    Ok(ToWorld::Alive(a)) if a.host == key_host && serves_its_own(options, &a) => heard.push(a),
+                Incoming::Alive(key_host, bytes, t1) => match wire::decode::<ToWorld>("host liveness", &bytes) {
+                    Ok(ToWorld::Alive(a)) if a.host == key_host && serves_its_own(options, &a) => {
+                        answer(&mut echoes, &keys, &a, t1)?;
+                        heard.push(a);
+                    }
                     Ok(ToWorld::Alive(a)) if a.host == key_host => me
                         .dropped
                         .add("liveness_not_of_its_own_robots", format!("host {key_host:?} said it serves robots {:?}, of which {:?} live", a.serves, a.live)),
@@ -369,7 +390,7 @@ mod tests {
     fn a_heartbeat_may_name_only_its_own_host_s_robots() {
         let peers = vec![Peer { name: "b".into(), robots: vec![3, 4] }, Peer { name: "c".into(), robots: vec![5] }];
         let options = Options { run: "r".into(), side: crate::Side::World, robots: vec![3, 4, 5], world_silence: std::time::Duration::from_secs(1), peers };
-        let alive = |host: &str, serves: Vec<u32>, live: Vec<u32>| HostAlive { host: host.into(), serves, live };
+        let alive = |host: &str, serves: Vec<u32>, live: Vec<u32>| HostAlive { host: host.into(), serves, live, sent_ns: 1, clock: None };
         assert!(serves_its_own(&options, &alive("b", vec![3, 4], vec![4])));
         assert!(!serves_its_own(&options, &alive("b", vec![3, 4, 5], vec![])), "robot 5 is c's");
         assert!(!serves_its_own(&options, &alive("b", vec![3], vec![5])), "nor may b say 5 is alive");

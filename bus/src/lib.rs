@@ -53,17 +53,32 @@ pub fn make_room_for_files(robots: usize) -> Result<(), String> {
 
 static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
+/// Set by SIGHUP (see [`install_signal_handling`]).
+static HANGUP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> = std::sync::OnceLock::new();
+
 /// Installs iceoryx2's SIGINT/SIGTERM handler (it restarts interrupted system calls, so
-/// every wait in this project is a timed one and checks [`termination_requested`]).
+/// every wait in this project is a timed one and checks [`termination_requested`]), and
+/// makes SIGHUP a request to end as well: a program started over `ssh -tt` gets it when
+/// the connection goes (the launcher gone), and should then end as on SIGTERM, removing
+/// its iceoryx2 files, rather than by the signal's default action. iceoryx2 counts SIGHUP
+/// among the fatal signals and leaves it alone.
 pub fn install_signal_handling() {
+    let flag = HANGUP.get_or_init(Default::default);
+    if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGHUP, flag.clone()) {
+        tracing::warn!("SIGHUP not handled (it will end this process without clean-up): {e}");
+    }
     termination_requested();
 }
 
-/// Whether SIGINT or SIGTERM arrived; stays true once it did. Cheap enough to call
-/// every step.
+/// Whether SIGINT, SIGTERM or SIGHUP arrived; stays true once it did. Cheap enough to
+/// call every step.
 pub fn termination_requested() -> bool {
     use std::sync::atomic::Ordering;
     if TERMINATION.load(Ordering::Relaxed) {
+        return true;
+    }
+    if HANGUP.get().is_some_and(|h| h.load(Ordering::Relaxed)) {
+        TERMINATION.store(true, Ordering::Relaxed);
         return true;
     }
     let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
@@ -308,6 +323,16 @@ fn remove_matching(dir: &std::path::Path, prefixes: &[String]) {
         } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) {
             let _ = std::fs::remove_file(p);
         }
+    }
+}
+
+/// When the run's last process here ends (its nodes dropped), removes the run's iceoryx2
+/// files of this IPC domain ([`remove_leftovers_if_last`]) and logs it: on a host of
+/// agents, where no launcher cleans up, and on the world's host when the launcher was
+/// killed outright (its children end on the parent-death signal, and one of them is last).
+pub fn clean_up_if_last(run: &str) {
+    if remove_leftovers_if_last(run) {
+        tracing::info!("no process of the run left here: its iceoryx2 files removed");
     }
 }
 

@@ -4,11 +4,11 @@
 //! same world loop, agent controllers and monitor in this one process. Either way the run
 //! directory ends with `summary.json`, printed as one screen.
 
+pub mod bridge_files;
 pub mod chaos;
 pub mod children;
 pub mod cli;
 pub mod credentials;
-pub mod dropped;
 pub mod events;
 pub mod hosts;
 pub mod inprocess;
@@ -180,7 +180,7 @@ fn pin(cpus: &CpuChoice) -> anyhow::Result<()> {
 /// end, 130: interrupted).
 fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
     enclose_bus::install_signal_handling();
-    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let epoch = enclose_common::logging::wall_ns();
     let rates =
         OutputRates { record: s.args.record_interval, live: s.args.live, live_wait: s.args.live_wait, timeline: s.args.timeline, ..OutputRates::default() };
     let mut monitor = Monitor::create(&s.out, &s.scenario, rates, &format!("{}#{epoch}", s.run))?;
@@ -208,6 +208,10 @@ fn run_in_process(s: &Setup) -> anyhow::Result<i32> {
 pub fn launch(args: Args) -> i32 {
     if let Some(dir) = &args.make_credentials {
         return make_credentials(dir, args.hosts.as_deref());
+    }
+    if let Err(e) = enclose_common::logging::wall_clock_offset() {
+        enclose_common::errln!("enclose-launch: {e}");
+        return BAD_INPUT;
     }
     let setup = match Setup::new(args) {
         Ok(s) => s,
@@ -303,7 +307,8 @@ fn in_process(setup: &Setup) -> i32 {
 
 fn distributed(setup: &Setup) -> i32 {
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    // SIGHUP too: the terminal (or the ssh session) the launcher ran in went away.
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
         if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
             enclose_common::errln!("enclose-launch: installing the signal handler: {e}");
             return 1;
@@ -393,12 +398,13 @@ fn finish(setup: &Setup, status: i32) -> i32 {
     }
 }
 
-/// Adds what the bridges of a `--hosts` run dropped to its summary, if it has one yet.
+/// Adds what the bridges of a `--hosts` run dropped, and the hosts' clocks, to its
+/// summary, if it has one yet.
 fn bridges_dropped(setup: &Setup) {
     if setup.hosts.is_none() || !setup.out.join("summary.json").is_file() {
         return;
     }
-    if let Err(e) = dropped::add_to_summary(&setup.out) {
-        enclose_common::errln!("enclose-launch: the bridges' dropped messages are not in summary.json: {e:#}");
+    if let Err(e) = bridge_files::add_to_summary(&setup.out) {
+        enclose_common::errln!("enclose-launch: the bridges' dropped messages and the hosts' clocks are not in summary.json: {e:#}");
     }
 }

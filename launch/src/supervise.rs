@@ -308,8 +308,10 @@ impl<'a> Supervisor<'a> {
                 if let Some(t) = s.args.peers_world_timeout() {
                     launch.args(["--world-timeout", &t.to_string()]);
                 }
+                let log = self.stderr_name(p).unwrap_or_default();
                 let cmd = &mut launch.cmd;
-                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&self.stderr_name(p).unwrap_or_default()));
+                // Stdout too: through `ssh -tt` a remote program's stderr comes on ssh's stdout.
+                cmd.stdin(Stdio::null()).stdout(self.stderr_file(&log)).stderr(self.stderr_file(&log));
                 self.agents[i - 1] = Child::spawn(cmd)?;
             }
             Proc::Bridge(k) => {
@@ -342,7 +344,7 @@ impl<'a> Supervisor<'a> {
                     launch.args(["--world-timeout", &t.to_string()]);
                 }
                 let cmd = &mut launch.cmd;
-                cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(self.stderr_file(&log));
+                cmd.stdin(Stdio::null()).stdout(self.stderr_file(&log)).stderr(self.stderr_file(&log));
                 self.bridges[k] = Child::spawn(cmd)?;
             }
             Proc::World => {

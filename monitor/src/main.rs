@@ -92,6 +92,11 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // Bad input: exit 2, as every binary of the project.
+    if let Err(e) = enclose_common::logging::wall_clock_offset() {
+        enclose_common::errln!("enclose-monitor: error: {e}");
+        return ExitCode::from(2);
+    }
     match run(&args) {
         Ok(code) => code,
         Err(e) => {
@@ -177,7 +182,10 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
         world_silence: Duration::from_secs_f64(args.world_timeout),
         report: Duration::from_secs(5),
     };
-    match transport::run(&node, run, &key, run_dir, rates, timeouts)? {
+    let ending = transport::run(&node, run, &key, run_dir, rates, timeouts);
+    drop(node);
+    ipc::clean_up_if_last(run);
+    match ending? {
         None => Ok(ExitCode::SUCCESS),
         Some(MonitorEnding::Complete(s)) if !s.output_errors.is_empty() => {
             enclose_common::errln!("enclose-monitor: summary written, but not every output: {}", s.output_errors.join("; "));

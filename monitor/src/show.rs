@@ -202,6 +202,18 @@ fn fallback_lines(s: &mut String, v: &Summary) {
         fb.agent_fallback_steps,
         json(&v.dropped_messages)
     );
+    for (host, c) in &v.host_clocks {
+        let ms = |ns: u64| ns as f64 / 1e6;
+        let _ = writeln!(
+            s,
+            "host {host}: clock {:+.6} s against the world's host's (within {:.3} ms), {} exchanges over the heartbeat, round trip p50 {:.3} / max {:.3} ms",
+            c.offset_ns as f64 / 1e9,
+            ms(c.round_trip_ns) / 2.0,
+            c.samples,
+            ms(c.round_trip_p50_ns),
+            ms(c.round_trip_max_ns)
+        );
+    }
     if fb.uncertified_hold_steps > 0 {
         let _ = writeln!(s, "UNCERTIFIED: {} robot-steps moved on held inputs (--fallback hold) that no safety certificate covered", fb.uncertified_hold_steps);
     }
@@ -337,6 +349,7 @@ mod tests {
         assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
         assert!(text.contains("safety filter: changed 7 robot-steps (escapes found by the search 2, braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
         assert!(!text.contains("sensing:"), "exact sensing says nothing");
+        assert!(!text.contains("host "), "one host, no clocks");
         let clean = shown(0);
         assert!(!clean.contains("COLLISIONS") && clean.contains("  true collisions: robot-robot 0"), "{clean}");
     }
@@ -371,6 +384,23 @@ mod tests {
             ),
             "{text}"
         );
+    }
+
+    #[test]
+    fn each_host_s_clock_is_shown_with_its_error_bound() {
+        let mut s = base();
+        let c = enclose_common::msg::host_to_world::ClockReport {
+            offset_ns: -5_000_120_976,
+            round_trip_ns: 779_499,
+            samples: 106,
+            round_trip_p50_ns: 782_335,
+            round_trip_max_ns: 2_813_951,
+        };
+        s.host_clocks.insert("b".into(), c);
+        let text = shown_from_file(&s);
+        let line =
+            "host b: clock -5.000121 s against the world's host's (within 0.390 ms), 106 exchanges over the heartbeat, round trip p50 0.782 / max 2.814 ms";
+        assert!(text.contains(line), "{line:?} not in\n{text}");
     }
 
     #[test]

@@ -209,6 +209,11 @@ pub struct Summary {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub output_errors: Vec<String>,
     pub dropped_messages: BTreeMap<String, u64>,
+    /// Each host of agents' clock against the world's host's, as its bridge last measured
+    /// it over the heartbeat (a `--hosts` run; the launcher adds it). The agents' reading
+    /// ages and the world's command ages of those robots are on one clock through it.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub host_clocks: BTreeMap<String, enclose_common::msg::host_to_world::ClockReport>,
     /// Frames the world sent while no monitor was connected (not checked).
     pub unmonitored_frames: u64,
     pub fingerprint: String,
@@ -648,6 +653,7 @@ impl SummaryBuilder {
             chaos_events: Vec::new(),
             output_errors: Vec::new(),
             dropped_messages: report.dropped.iter().cloned().collect(),
+            host_clocks: BTreeMap::new(),
             unmonitored_frames: report.unmonitored_frames,
             fingerprint: report.fingerprint.clone(),
             aborted: report.aborted.clone(),

@@ -224,7 +224,7 @@ fn fresh(c: &Config, scenario: Scenario) -> anyhow::Result<(World, u64, LoopStat
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e).with_context(|| format!("removing {}", stale.display())),
         _ => {}
     }
-    let epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let epoch = enclose_common::logging::wall_ns();
     Ok((World::new(scenario), epoch, LoopState::default()))
 }
 

@@ -156,6 +156,10 @@ fn main() -> ExitCode {
     if args.print_default_scenario {
         return printed(enclose_common::out!("{}", paper_section4().to_toml()));
     }
+    if let Err(e) = enclose_common::logging::wall_clock_offset() {
+        enclose_common::errln!("enclose-world: {e}");
+        return ExitCode::from(2);
+    }
     let config = args.config();
     let scenario = match app::load_scenario(&config.scenario) {
         Ok(s) => s,
@@ -210,5 +214,7 @@ fn exit_status(e: &anyhow::Error) -> u8 {
 fn run(config: &Config, scenario: enclose_truth::scenario::Scenario, key: &TruthKey) -> anyhow::Result<()> {
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("creating {}", config.run_dir.display()))?;
     let _guard = enclose_common::logging::init(&config.run_dir, "world").with_context(|| format!("creating the log file in {}", config.run_dir.display()))?;
-    app::run(config, scenario, key)
+    let result = app::run(config, scenario, key);
+    enclose_bus::clean_up_if_last(&config.run);
+    result
 }

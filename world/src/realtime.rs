@@ -111,8 +111,12 @@ impl Schedule {
     }
 
     /// When a command stamped `sent_ns` reached its robot: its publish stamp, never
-    /// before the start nor after `received` (when the world took it).
+    /// before the start nor after `received` (when the world took it); `received` for an
+    /// unknown stamp (0: an agent on another host before its bridge knew the clocks).
     fn arrival(&self, sent_ns: u64, received: Instant) -> Instant {
+        if sent_ns == 0 {
+            return received;
+        }
         (self.start + Duration::from_nanos(sent_ns.saturating_sub(self.start_wall_ns))).min(received)
     }
 
@@ -523,6 +527,17 @@ mod tests {
         fn finish(&mut self, _: &RunReport) -> anyhow::Result<()> {
             Ok(())
         }
+    }
+
+    #[test]
+    fn a_command_arrives_at_its_stamp_within_the_run_and_an_unstamped_one_when_taken() {
+        let s = Schedule::new(0, 0.01);
+        let received = s.start + Duration::from_millis(30);
+        let stamped = s.start_wall_ns + 10_000_000;
+        assert_eq!(s.arrival(stamped, received), s.start + Duration::from_millis(10));
+        assert_eq!(s.arrival(stamped + 50_000_000, received), received, "never after it was taken");
+        assert_eq!(s.arrival(1, received), s.start, "never before the start");
+        assert_eq!(s.arrival(0, received), received, "an unknown stamp: when taken");
     }
 
     #[test]

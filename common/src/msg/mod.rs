@@ -9,14 +9,16 @@
 
 pub mod agent_to_world;
 pub mod codec;
+pub mod host_to_world;
 pub mod world_to_agent;
 
 /// Version of the message layouts below (and of the services they travel on: 5 gives
 /// each robot its own command service, 8 puts the target's disc in the proximity reading,
 /// 9 tells the brief the obstacles' speed bound and lets a command ask for the hard brake,
-/// 10 tells it how often the proximity sensor misses a disc);
+/// 10 tells it how often the proximity sensor misses a disc, 11 stamps a host's heartbeat
+/// and answers it, for the hosts' clocks);
 /// a receiver drops any other version.
-pub const PROTOCOL_VERSION: u32 = 10;
+pub const PROTOCOL_VERSION: u32 = 11;
 
 /// Most obstacles one sensor reading (and one frame) can carry.
 pub const MAX_SENSED_OBSTACLES: usize = 16;
