@@ -4,10 +4,15 @@
 # (the 200 s paper run against the reference takes about 5 s there).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# The tests of agents on other hosts make network namespaces with iproute2's ip.
-if ! command -v ip > /dev/null && command -v apt-get > /dev/null; then
-  apt-get install -y -q iproute2 > /dev/null 2>&1 || { apt-get update -q > /dev/null && apt-get install -y -q iproute2 > /dev/null; } ||
-    echo "test.sh: could not install iproute2; the tests in tests/tests/hosts.rs will fail" >&2
+# The tests of agents on other hosts make network namespaces with iproute2's ip, and
+# reach one through OpenSSH's sshd.
+missing=()
+for need in ip:iproute2 /usr/sbin/sshd:openssh-server ssh:openssh-client ssh-keygen:openssh-client; do
+  command -v "${need%%:*}" > /dev/null || missing+=("${need#*:}")
+done
+if [ ${#missing[@]} -gt 0 ] && command -v apt-get > /dev/null; then
+  apt-get install -y -q "${missing[@]}" > /dev/null 2>&1 || { apt-get update -q > /dev/null && apt-get install -y -q "${missing[@]}" > /dev/null; } ||
+    echo "test.sh: could not install ${missing[*]}; the tests in tests/tests/hosts.rs and ssh.rs will fail" >&2
 fi
 # Formatting first: it costs a second and keeps every change readable as a diff.
 if cargo fmt --version > /dev/null 2>&1; then

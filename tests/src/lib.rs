@@ -40,6 +40,26 @@ pub fn remove_run_leftovers(run: &str) {
     enclose_bus::remove_leftovers(run);
 }
 
+/// The iceoryx2 files of run `run` on this machine (in `/dev/shm` and `/tmp/iceoryx2`,
+/// of every IPC domain).
+pub fn iceoryx_files_of(run: &str) -> Vec<String> {
+    fn walk(dir: &Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            if e.path().is_dir() {
+                walk(&e.path(), out);
+            } else {
+                out.push(e.file_name().to_string_lossy().into_owned());
+            }
+        }
+    }
+    let mut all = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(Path::new(dir), &mut all);
+    }
+    all.retain(|n| n.starts_with(&format!("iox2_enclose_{run}.")));
+    all
+}
+
 /// Stops `child` the way the launcher stops its processes: SIGTERM (which the launcher
 /// passes on to the run's processes), then SIGKILL after 5 s; then reaps it. A SIGKILL
 /// alone would leave a launcher's world, monitor and agents running until their own

@@ -5,6 +5,7 @@
 //!
 //! Needs root and iproute2's `ip` (scripts/test.sh installs it where it is missing).
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The world's host's address on the link.
@@ -81,6 +82,26 @@ impl TwoHosts {
         let out = Command::new("ip").args(["netns", "exec", &self.a, "cat", &format!("/sys/class/net/{}/statistics/tx_packets", self.link_a)]).output();
         out.ok().and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok()).unwrap_or(0)
     }
+}
+
+/// The repository's Zenoh configurations with the link's address in them, and a hosts
+/// file in `dir` putting `robots` on host `b` (IPC domain "b"), whose programs start
+/// through the command prefix `exec`.
+pub fn hosts_file(dir: &Path, robots: &[usize], exec: &[String]) -> PathBuf {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let read = |f: &str| std::fs::read_to_string(repo.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    let (world, agents) = (read("config/zenoh/world-host.json5"), read("config/zenoh/agent-host.json5"));
+    assert!(world.contains("tcp/0.0.0.0:7447") && agents.contains("tcp/WORLD-HOST:7447"), "the templates' endpoints");
+    std::fs::write(dir.join("zenoh-a.json5"), world.replace("0.0.0.0", ADDRESS_A)).unwrap();
+    std::fs::write(dir.join("zenoh-b.json5"), agents.replace("WORLD-HOST", ADDRESS_A)).unwrap();
+    let exec: Vec<String> = exec.iter().map(|a| format!("{a:?}")).collect();
+    let text = format!(
+        "[world]\nzenoh = \"zenoh-a.json5\"\n\n[[host]]\nname = \"b\"\nrobots = {robots:?}\nexec = [{}]\nipc_domain = \"b\"\nzenoh = \"zenoh-b.json5\"\n",
+        exec.join(", ")
+    );
+    let path = dir.join("hosts.toml");
+    std::fs::write(&path, text).unwrap();
+    path
 }
 
 impl Drop for TwoHosts {

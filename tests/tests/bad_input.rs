@@ -159,6 +159,21 @@ fn missing_file_and_bad_arguments() {
         let name = flag.split('=').next().unwrap();
         assert!(err.contains(name) && err.contains("finite, not negative") && !err.contains("panicked"), "{err}");
     }
+    // A clock offset that is not one, for every binary that stamps or reads the time.
+    let offset = enclose_common::logging::WALL_CLOCK_OFFSET_VAR;
+    let cases: [(&str, &[&str]); 5] = [
+        ("enclose-world", &["--print-scenario"]),
+        ("enclose-launch", &["--duration", "1"]),
+        ("enclose-agent", &["--robot", "1", "--run", "x"]),
+        ("enclose-bridge", &["--run", "x", "--side", "agents", "--host", "b", "--robots", "1", "--zenoh-config", "z.json5"]),
+        ("enclose-monitor", &["--row-header"]),
+    ];
+    for (binary, args) in cases {
+        let out = run_bounded(Command::new(bin(binary)).args(args).env(offset, "5s"), Duration::from_secs(20));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{binary} with {offset}=5s: {err}");
+        assert!(err.contains(&format!("{offset}=\"5s\"")) && err.contains("seconds") && !err.contains("panicked"), "{binary}: {err}");
+    }
     // A sweep of a run directory without a summary, or of an argument without a label.
     let dir = tempfile::tempdir().unwrap();
     let figure = dir.path().join("sweep.svg");

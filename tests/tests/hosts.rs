@@ -31,23 +31,9 @@ fn nix_is_root() -> bool {
     std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")))
 }
 
-/// The repository's Zenoh configurations with the link's address in them, and a hosts
-/// file putting robots 3 to 5 on host `b`.
+/// A hosts file putting robots 3 to 5 on host `b`.
 fn hosts_file(dir: &Path, hosts: &TwoHosts) -> PathBuf {
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let world = std::fs::read_to_string(repo.join("config/zenoh/world-host.json5")).unwrap();
-    let agents = std::fs::read_to_string(repo.join("config/zenoh/agent-host.json5")).unwrap();
-    assert!(world.contains("tcp/0.0.0.0:7447") && agents.contains("tcp/WORLD-HOST:7447"), "the templates' endpoints");
-    std::fs::write(dir.join("zenoh-a.json5"), world.replace("0.0.0.0", ADDRESS_A)).unwrap();
-    std::fs::write(dir.join("zenoh-b.json5"), agents.replace("WORLD-HOST", ADDRESS_A)).unwrap();
-    let exec: Vec<String> = TwoHosts::exec(&hosts.b).iter().map(|a| format!("{a:?}")).collect();
-    let text = format!(
-        "[world]\nzenoh = \"zenoh-a.json5\"\n\n[[host]]\nname = \"b\"\nrobots = {REMOTE:?}\nexec = [{}]\nipc_domain = \"b\"\nzenoh = \"zenoh-b.json5\"\n",
-        exec.join(", ")
-    );
-    let path = dir.join("hosts.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    enclose_tests::netns::hosts_file(dir, &REMOTE, &TwoHosts::exec(&hosts.b))
 }
 
 /// The launcher, started on host `a`.
@@ -85,22 +71,8 @@ fn story(dir: &Path) -> String {
 }
 
 fn no_files_left(run: &str) {
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let left: Vec<String> = walk(Path::new(dir)).into_iter().filter(|n| n.contains(&format!("enclose_{run}"))).collect();
-        assert!(left.is_empty(), "iceoryx2 files of run {run} left in {dir}: {left:?}");
-    }
-}
-
-fn walk(dir: &Path) -> Vec<String> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        if e.path().is_dir() {
-            out.extend(walk(&e.path()));
-        } else {
-            out.push(e.file_name().to_string_lossy().into_owned());
-        }
-    }
-    out
+    let left = enclose_tests::iceoryx_files_of(run);
+    assert!(left.is_empty(), "iceoryx2 files of run {run} left: {left:?}");
 }
 
 #[test]
