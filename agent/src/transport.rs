@@ -185,8 +185,8 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
 
 /// The agent's clock in simulated time as it answers `reading`: in lockstep the time the
 /// world sent it; in real time that plus the wall time since the world's publish stamp,
-/// scaled by the clock's speed (one wall clock on the machine, as synchronised clocks on
-/// a robot network).
+/// scaled by the clock's speed (the publish stamp on this host's clock: across hosts the
+/// bridge puts it there, from the clock offset it measures; 0 until it knows it).
 fn agent_time(reading: &SensorReading, clock: Clock) -> f64 {
     match clock.speed() {
         Some(speed) if reading.published_ns > 0 => {

@@ -87,9 +87,7 @@ pub fn run(options: &Options, host: &str, session: &zenoh::Session) -> anyhow::R
     drop(subscribers);
     drop((ports, node));
     // No launcher cleans up on a host of agents: the last process of the run here does.
-    if bus::remove_leftovers_if_last(&options.run) {
-        tracing::info!("no process of the run left on this host: its iceoryx2 files removed");
-    }
+    bus::clean_up_if_last(&options.run);
     joined.and(result)
 }
 
@@ -199,8 +197,8 @@ fn take_echo(sync: &mut ClockSync, t3: u64, bytes: &[u8], shared: &Shared, dropp
         Err(e) => return dropped.add("undecodable_clock_echo", e),
     };
     let exchange = Exchange { t0: echo.t0, t1: echo.t1, t2: echo.t2, t3 };
-    if sync.answered(&exchange).is_none() {
-        return dropped.add("clock_echo_of_no_recent_heartbeat", format!("{exchange:?}"));
+    if let Err(kind) = sync.answered(&exchange) {
+        return dropped.add(kind, format!("{exchange:?}"));
     }
     let Some(best) = sync.estimate() else { return };
     let before = shared.offset();

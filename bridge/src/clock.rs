@@ -105,18 +105,18 @@ impl ClockSync {
     }
 
     /// An answer: taken when it answers one of the recent heartbeats (once) and its
-    /// stamps can be; the sample, then.
-    pub fn answered(&mut self, e: &Exchange) -> Option<Sample> {
-        let k = self.sent.iter().position(|&t| t == e.t0)?;
+    /// stamps can be; the sample, then, or why not (a kind of dropped message).
+    pub fn answered(&mut self, e: &Exchange) -> Result<Sample, &'static str> {
+        let k = self.sent.iter().position(|&t| t == e.t0).ok_or("clock_echo_of_no_recent_heartbeat")?;
         self.sent.remove(k);
-        let s = e.sample()?;
+        let s = e.sample().ok_or("clock_echo_with_impossible_stamps")?;
         if self.window.len() == WINDOW {
             self.window.pop_front();
         }
         self.window.push_back(s);
         self.round_trips.saturating_record(s.round_trip_ns.max(1));
         self.samples += 1;
-        Some(s)
+        Ok(s)
     }
 
     /// The estimate in use: the recent sample with the shortest round trip.
@@ -206,11 +206,13 @@ mod tests {
             exchanges.push(e);
         }
         for e in &exchanges {
-            assert!(c.answered(e).is_some());
+            assert!(c.answered(e).is_ok());
         }
-        assert_eq!(c.answered(&exchanges[0]), None, "a duplicate answer is not a second sample");
+        assert_eq!(c.answered(&exchanges[0]), Err("clock_echo_of_no_recent_heartbeat"), "a duplicate answer is not a second sample");
         let unasked = exchange(7_000_000_000_000, theta, 10, 10, 10);
-        assert_eq!(c.answered(&unasked), None, "an answer to no heartbeat of this host");
+        assert_eq!(c.answered(&unasked), Err("clock_echo_of_no_recent_heartbeat"), "an answer to no heartbeat of this host");
+        c.sent(500);
+        assert_eq!(c.answered(&Exchange { t0: 500, t1: 50, t2: 40, t3: 600 }), Err("clock_echo_with_impossible_stamps"));
         let r = c.report().unwrap();
         assert_eq!((r.offset_ns, r.round_trip_ns, r.samples), (theta, 100_000, 3), "the symmetric, shortest one");
         assert!(r.round_trip_max_ns.abs_diff(2_010_000) <= 2_010, "2.01 ms to three digits: {r:?}");
@@ -219,7 +221,7 @@ mod tests {
         for k in 0..WINDOW as u64 {
             let e = exchange(2_000_000_000_000 + k * 50_000_000, theta, 400_000, 0, 0);
             c.sent(e.t0);
-            c.answered(&e);
+            c.answered(&e).unwrap();
         }
         let r = c.report().unwrap();
         assert_eq!((r.round_trip_ns, r.offset_ns), (400_000, theta - 200_000), "the old best is gone; a one-way trip is off by half");

@@ -179,7 +179,7 @@ fn run(args: &Args, robots: Vec<usize>, side: Side, peers: Vec<Peer>) -> anyhow:
     tracing::info!("bridge stopped");
     if options.side == Side::World {
         // (On a host of agents the bridge's own run does it, before its last words.)
-        enclose_bus::clean_up_if_last(&args.run);
+        enclose_bus::clean_up_if_orphaned(&args.run);
     }
     leave_dropped(&enclose_bridge::dropped_file(&args.run_dir, &log_name));
     let clocks = enclose_bridge::host_clocks();

@@ -56,18 +56,36 @@ static TERMINATION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBoo
 /// Set by SIGHUP (see [`install_signal_handling`]).
 static HANGUP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> = std::sync::OnceLock::new();
 
+/// This process's parent when it set up its signals (see [`clean_up_if_orphaned`]).
+static PARENT: std::sync::OnceLock<i32> = std::sync::OnceLock::new();
+
 /// Installs iceoryx2's SIGINT/SIGTERM handler (it restarts interrupted system calls, so
 /// every wait in this project is a timed one and checks [`termination_requested`]), and
 /// makes SIGHUP a request to end as well: a program started over `ssh -tt` gets it when
 /// the connection goes (the launcher gone), and should then end as on SIGTERM, removing
 /// its iceoryx2 files, rather than by the signal's default action. iceoryx2 counts SIGHUP
-/// among the fatal signals and leaves it alone.
+/// among the fatal signals and leaves it alone. A SIGHUP ignored already (`nohup`) stays
+/// ignored.
 pub fn install_signal_handling() {
+    PARENT.get_or_init(|| nix::unistd::getppid().as_raw());
     let flag = HANGUP.get_or_init(Default::default);
-    if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGHUP, flag.clone()) {
-        tracing::warn!("SIGHUP not handled (it will end this process without clean-up): {e}");
+    if !hangup_ignored() {
+        if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGHUP, flag.clone()) {
+            tracing::warn!("SIGHUP not handled (it will end this process without clean-up): {e}");
+        }
     }
     termination_requested();
+}
+
+/// Whether SIGHUP is ignored in this process (started under `nohup`, or by a parent that
+/// ignores it), as it then should stay.
+pub fn hangup_ignored() -> bool {
+    let mut old = std::mem::MaybeUninit::<nix::libc::sigaction>::zeroed();
+    // SAFETY: with no new action, sigaction(2) only writes the current one into `old`,
+    // which is large enough and zeroed.
+    let read = unsafe { nix::libc::sigaction(nix::libc::SIGHUP, std::ptr::null(), old.as_mut_ptr()) };
+    // SAFETY: zeroed is a valid sigaction, and the call filled it in when it succeeded.
+    read == 0 && unsafe { old.assume_init() }.sa_sigaction == nix::libc::SIG_IGN
 }
 
 /// Whether SIGINT, SIGTERM or SIGHUP arrived; stays true once it did. Cheap enough to
@@ -328,11 +346,21 @@ fn remove_matching(dir: &std::path::Path, prefixes: &[String]) {
 
 /// When the run's last process here ends (its nodes dropped), removes the run's iceoryx2
 /// files of this IPC domain ([`remove_leftovers_if_last`]) and logs it: on a host of
-/// agents, where no launcher cleans up, and on the world's host when the launcher was
-/// killed outright (its children end on the parent-death signal, and one of them is last).
+/// agents, where no launcher cleans up.
 pub fn clean_up_if_last(run: &str) {
     if remove_leftovers_if_last(run) {
         tracing::info!("no process of the run left here: its iceoryx2 files removed");
+    }
+}
+
+/// [`clean_up_if_last`] once this process's parent is gone (it was reparented since
+/// [`install_signal_handling`]): a launcher killed outright, whose children end on the
+/// parent-death signal, one of them last. While the launcher lives it removes the files
+/// itself, at the run's end, and none of its children does: it may be about to start one
+/// again.
+pub fn clean_up_if_orphaned(run: &str) {
+    if PARENT.get().is_some_and(|&p| p != nix::unistd::getppid().as_raw()) {
+        clean_up_if_last(run);
     }
 }
 
@@ -402,6 +430,18 @@ pub fn quiet_iceoryx_logs() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_hang_up_ignored_already_is_seen_so() {
+        use nix::sys::signal::{signal, SigHandler, Signal};
+        // SAFETY: only the disposition of SIGHUP changes, and no other test of this
+        // binary sends or reads it.
+        let before = unsafe { signal(Signal::SIGHUP, SigHandler::SigIgn) }.unwrap();
+        assert!(hangup_ignored(), "as under nohup");
+        unsafe { signal(Signal::SIGHUP, SigHandler::SigDfl) }.unwrap();
+        assert!(!hangup_ignored());
+        unsafe { signal(Signal::SIGHUP, before) }.unwrap();
+    }
 
     #[test]
     fn run_names() {

@@ -12,7 +12,6 @@ const QUIET: &str = "foxglove::websocket::connected_client=off";
 /// Installs the global subscriber. `RUST_LOG` overrides the default level (info) of the
 /// log file. Returns the guard that flushes the file writer on drop.
 pub fn init(run_dir: &Path, name: &str) -> std::io::Result<tracing_appender::non_blocking::WorkerGuard> {
-    wall_clock_offset().map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     let file = std::fs::OpenOptions::new().create(true).append(true).open(logs.join(format!("{name}.jsonl")))?;
@@ -59,7 +58,8 @@ fn parse_offset(text: &str) -> Result<i64, String> {
 /// Wall-clock time in ns since the Unix epoch (off by [`WALL_CLOCK_OFFSET_VAR`] when it
 /// is set): the `wall_ns` field of the timing events (`sensor_publish`,
 /// `reading_received`, `command_published`, `commands_received`) and the stamps readings
-/// and commands carry; one clock for every process of a machine.
+/// and commands carry. Across hosts the bridges put the stamps that cross on the
+/// reader's clock; the logs' own timestamps stay the machine's clock.
 pub fn wall_ns() -> u64 {
     let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     now.saturating_add_signed(wall_clock_offset().unwrap_or(0))

@@ -307,8 +307,10 @@ fn in_process(setup: &Setup) -> i32 {
 
 fn distributed(setup: &Setup) -> i32 {
     let stop = Arc::new(AtomicBool::new(false));
-    // SIGHUP too: the terminal (or the ssh session) the launcher ran in went away.
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
+    // SIGHUP too: the terminal (or the ssh session) the launcher ran in went away (unless
+    // it runs under nohup).
+    let hangup = (!enclose_bus::hangup_ignored()).then_some(signal_hook::consts::SIGHUP);
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM].into_iter().chain(hangup) {
         if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
             enclose_common::errln!("enclose-launch: installing the signal handler: {e}");
             return 1;

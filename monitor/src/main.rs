@@ -184,7 +184,7 @@ fn run(args: &Args) -> anyhow::Result<ExitCode> {
     };
     let ending = transport::run(&node, run, &key, run_dir, rates, timeouts);
     drop(node);
-    ipc::clean_up_if_last(run);
+    ipc::clean_up_if_orphaned(run);
     match ending? {
         None => Ok(ExitCode::SUCCESS),
         Some(MonitorEnding::Complete(s)) if !s.output_errors.is_empty() => {

@@ -40,6 +40,16 @@ pub fn remove_run_leftovers(run: &str) {
     enclose_bus::remove_leftovers(run);
 }
 
+/// Waits (bounded) until `done` holds; fails the test naming `what` if it does not
+/// within `limit`.
+pub fn wait_for(what: &str, limit: Duration, done: impl Fn() -> bool) {
+    let deadline = Instant::now() + limit;
+    while !done() {
+        assert!(Instant::now() < deadline, "{what}: not within {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// The iceoryx2 files of run `run` on this machine (in `/dev/shm` and `/tmp/iceoryx2`,
 /// of every IPC domain).
 pub fn iceoryx_files_of(run: &str) -> Vec<String> {

@@ -5,11 +5,11 @@
 //! crosses, over the link's addresses only. The namespaces go when a test ends, however.
 
 use enclose_tests::netns::{TwoHosts, ADDRESS_A};
-use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use enclose_tests::{bin, run_bounded, summary, unique_run, wait_for, Guarded};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const REMOTE: [usize; 3] = [3, 4, 5];
 
@@ -45,15 +45,6 @@ fn launcher_on(hosts: &TwoHosts, out: &Path, run: &str, args: &[&str]) -> Comman
 
 fn count(path: &Path, needle: &str) -> usize {
     std::fs::read_to_string(path).map(|t| t.matches(needle).count()).unwrap_or(0)
-}
-
-/// Waits (bounded) until `done` holds.
-fn wait_for(what: &str, limit: Duration, done: impl Fn() -> bool) {
-    let deadline = Instant::now() + limit;
-    while !done() {
-        assert!(Instant::now() < deadline, "{what}: not within {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// The bridges' and the world's warnings and joins, for a failed assertion's message.

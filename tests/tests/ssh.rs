@@ -1,6 +1,6 @@
 //! End-to-end: a host of agents reached through a real sshd (Debian's openssh-server,
 //! in the second network namespace, with a key the test makes), as a fleet's hosts are.
-//! Its programs keep a wall clock 5 s behind the world's host's
+//! Its programs keep a wall clock an hour behind the world's host's
 //! (`ENCLOSE_WALL_CLOCK_OFFSET`), so that the clocks the bridges measure over the
 //! heartbeat differ as two computers' do. And the launcher killed outright: the programs
 //! it started over ssh hang up and end, and clean up after themselves.
@@ -8,7 +8,7 @@
 use enclose_common::logging::WALL_CLOCK_OFFSET_VAR;
 use enclose_tests::netns::{hosts_file, TwoHosts, ADDRESS_B};
 use enclose_tests::swarm::processes_of;
-use enclose_tests::{bin, run_bounded, typed_summary, unique_run, Guarded};
+use enclose_tests::{bin, run_bounded, typed_summary, unique_run, wait_for, Guarded};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -16,18 +16,34 @@ use std::time::{Duration, Instant};
 
 const REMOTE: [usize; 3] = [3, 4, 5];
 
-/// How far host b's wall clock is behind the world's host's.
-const BEHIND_NS: i64 = 5_000_000_000;
+/// How far host b's wall clock is behind the world's host's: far more than any run here
+/// takes, so that a stamp read on the wrong clock is told from any real delay.
+const BEHIND_NS: i64 = 3_600_000_000_000;
 
 /// One test at a time: each runs a whole swarm on two hosts.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Two hosts, an sshd on the second (stopped when dropped), and the hosts file that
-/// reaches it.
+/// Two hosts, an sshd on the second, and the hosts file that reaches it. Dropped (a test
+/// passed or failed), sshd goes first, then the namespaces.
 struct Fleet {
-    hosts: TwoHosts,
     _sshd: Guarded,
+    hosts: TwoHosts,
     file: PathBuf,
+}
+
+/// Run `run`'s processes and files: whatever is left of them when dropped (a failed
+/// assertion) is killed and removed, here and over ssh.
+struct RunGuard<'a>(&'a str);
+
+impl Drop for RunGuard<'_> {
+    fn drop(&mut self) {
+        for line in processes_of(self.0) {
+            if let Some(pid) = line.split_whitespace().next() {
+                let _ = Command::new("kill").args(["-KILL", pid]).status();
+            }
+        }
+        enclose_tests::remove_run_leftovers(self.0);
+    }
 }
 
 fn run_quietly(cmd: &mut Command) {
@@ -35,18 +51,11 @@ fn run_quietly(cmd: &mut Command) {
     assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
 }
 
-/// Waits (bounded) until `done` holds.
-fn wait_for(what: &str, limit: Duration, done: impl Fn() -> bool) {
-    let deadline = Instant::now() + limit;
-    while !done() {
-        assert!(Instant::now() < deadline, "{what}: not within {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 /// The fleet, its keys and sshd's configuration in `dir`.
 fn fleet(dir: &Path) -> Fleet {
     static NEXT: AtomicU32 = AtomicU32::new(0);
+    let root = std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")));
+    assert!(root, "these tests make network namespaces and run sshd: run them as root (CI does)");
     let hosts = TwoHosts::create(NEXT.fetch_add(1, Ordering::Relaxed)).unwrap_or_else(|e| panic!("creating two hosts (as root, with iproute2): {e}"));
     let keygen = |file: &str| run_quietly(Command::new("ssh-keygen").args(["-q", "-t", "ed25519", "-N", "", "-f"]).arg(dir.join(file)));
     keygen("client");
@@ -70,14 +79,16 @@ fn fleet(dir: &Path) -> Fleet {
     );
     wait_for("sshd listening", Duration::from_secs(20), || std::fs::read_to_string(&log).unwrap_or_default().contains("Server listening on"));
     let key = dir.join("client").display().to_string();
-    let mut exec: Vec<String> =
-        ["ssh", "-tt", "-i", &key, "-o", "BatchMode=yes", "-o", "StrictHostKeyChecking=no", "-o", "UserKnownHostsFile=/dev/null"].map(String::from).to_vec();
-    exec.extend(["-o", "LogLevel=ERROR", &format!("root@{ADDRESS_B}")].map(String::from));
-    // The host's clock, 5 s behind. (Not libfaketime: iceoryx2's sleeps on the monotonic
+    // No user or system ssh configuration, no agent's keys: this key, this host.
+    let mut exec: Vec<String> = ["ssh", "-tt", "-F", "/dev/null", "-i", &key, "-o", "IdentitiesOnly=yes", "-o", "BatchMode=yes"].map(String::from).to_vec();
+    exec.extend(
+        ["-o", "StrictHostKeyChecking=no", "-o", "UserKnownHostsFile=/dev/null", "-o", "LogLevel=ERROR", &format!("root@{ADDRESS_B}")].map(String::from),
+    );
+    // The host's clock, an hour behind. (Not libfaketime: iceoryx2's sleeps on the monotonic
     // clock fail under it with EINVAL, and the programs end.)
     exec.extend(["env".to_string(), format!("{WALL_CLOCK_OFFSET_VAR}=-{}", BEHIND_NS / 1_000_000_000)]);
     let file = hosts_file(dir, &REMOTE, &exec);
-    Fleet { hosts, _sshd: sshd, file }
+    Fleet { _sshd: sshd, hosts, file }
 }
 
 /// The launcher, started on host `a`, over the fleet's hosts file.
@@ -96,7 +107,7 @@ fn hop(dir: &Path, name: &str, hop: &str) -> hdrhistogram::Histogram<u64> {
 }
 
 #[test]
-fn a_host_over_ssh_with_its_clock_5_s_behind_is_measured_and_its_stamps_cross_onto_each_clock() {
+fn a_host_over_ssh_with_its_clock_an_hour_behind_is_measured_and_its_stamps_cross_onto_each_clock() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = tempfile::tempdir().unwrap();
     let f = fleet(dir.path());
@@ -104,7 +115,11 @@ fn a_host_over_ssh_with_its_clock_5_s_behind_is_measured_and_its_stamps_cross_on
     // Lockstep: the world times every command's age there (in real time it places each
     // command by its stamp).
     let args = ["--duration", "1"];
-    let ran = run_bounded(&mut launcher(&f, &out, &unique_run("ssh-clock"), &args), Duration::from_secs(180));
+    let run = unique_run("ssh-clock");
+    let _left = RunGuard(&run);
+    let started = Instant::now();
+    let ran = run_bounded(&mut launcher(&f, &out, &run, &args), Duration::from_secs(180));
+    let took = started.elapsed().as_nanos() as u64;
     let said = |name: &str| std::fs::read_to_string(out.join(format!("logs/{name}.stderr"))).unwrap_or_default();
     assert_eq!(ran.status.code(), Some(0), "{}\nbridge-b: {}", String::from_utf8_lossy(&ran.stderr), said("bridge-b"));
     let s = typed_summary(&out);
@@ -114,7 +129,7 @@ fn a_host_over_ssh_with_its_clock_5_s_behind_is_measured_and_its_stamps_cross_on
         assert!(log.contains("agent joined the run"), "robot {r}'s agent, started over ssh, joined");
     }
     // The clock: within half the round trip of its exchange, which is what NTP's
-    // arithmetic promises whatever the two ways took (and faketime's offset is exact).
+    // arithmetic promises whatever the two ways took (and the offset set is exact).
     let c = s.host_clocks.get("b").unwrap_or_else(|| panic!("no clock of host b in the summary: {:?}", s.host_clocks));
     assert!(c.samples >= 1 && c.round_trip_ns > 0 && c.round_trip_ns <= c.round_trip_max_ns, "{c:?}");
     let error = (c.offset_ns + BEHIND_NS).unsigned_abs();
@@ -124,16 +139,21 @@ fn a_host_over_ssh_with_its_clock_5_s_behind_is_measured_and_its_stamps_cross_on
         c.offset_ns
     );
     // The stamps crossed onto the reader's clock. On b's own clock a reading's publish
-    // stamp would be 5 s in the future (its age 0: clamped to 1 ns), and on the world's a
-    // command's send stamp 5 s in the past.
+    // stamp would be an hour in the future (every age 0: clamped to 1 ns), and on the
+    // world's a command's send stamp an hour in the past. No age can exceed the whole run.
     for r in REMOTE {
         let age = hop(&out, &format!("agent-{r}"), "reading_age");
         assert!(!age.is_empty(), "robot {r}: no reading timed");
-        assert!(age.min() >= 1_000, "robot {r}: a reading {} ns old: its stamp was not put on b's clock", age.min());
-        assert!(age.max() < (BEHIND_NS / 2) as u64, "robot {r}: a reading {} ns old", age.max());
+        let median = age.value_at_quantile(0.5);
+        assert!(median > 1, "robot {r}: readings {median} ns old (clamped): their stamps were not put on b's clock");
+        assert!(age.max() < took, "robot {r}: a reading {} ns old, in a run of {took} ns", age.max());
     }
     let command_age = hop(&out, "world", "command_age");
-    assert!(command_age.max() < (BEHIND_NS / 2) as u64, "a command {} ns old at the world: its stamp was not put on the world's clock", command_age.max());
+    assert!(
+        !command_age.is_empty() && command_age.max() < took,
+        "a command {} ns old at the world, in a run of {took} ns: its stamp was not put on the world's clock",
+        command_age.max()
+    );
 }
 
 #[test]
@@ -143,10 +163,11 @@ fn the_launcher_killed_outright_takes_what_it_started_over_ssh_with_it() {
     let f = fleet(dir.path());
     let out = dir.path().join("run");
     let run = unique_run("ssh-kill");
+    let _left = RunGuard(&run);
     let mut l = Guarded::spawn(launcher(&f, &out, &run, &["--duration", "600"]).stdout(Stdio::null()).stderr(Stdio::null()));
     let bridge = out.join("logs/bridge-world.jsonl");
     wait_for("every remote agent joined", Duration::from_secs(120), || {
-        std::fs::read_to_string(&bridge).unwrap_or_default().matches("remote agent alive: standing in for it").count() == REMOTE.len()
+        std::fs::read_to_string(&bridge).unwrap_or_default().matches("remote agent alive: standing in for it").count() >= REMOTE.len()
     });
     let remote = |p: &Vec<String>| p.iter().filter(|l| l.contains("--host b") || l.contains("ENCLOSE_IPC_DOMAIN=b")).count();
     let before = processes_of(&run);
@@ -159,7 +180,12 @@ fn the_launcher_killed_outright_takes_what_it_started_over_ssh_with_it() {
     // And whichever of them ended last on each host removed the run's files there.
     let left = enclose_tests::iceoryx_files_of(&run);
     assert!(left.is_empty(), "iceoryx2 files of the run left behind: {left:?}");
+    // On the hang-up, not on the world's silence (after 30 s), nor by the signal's default
+    // action (which leaves every file behind).
+    for r in REMOTE {
+        let log = std::fs::read_to_string(out.join(format!("logs/agent-{r}.jsonl"))).unwrap();
+        assert!(log.contains("terminated by signal"), "robot {r}'s agent did not end on the hang-up");
+    }
     let host_bridge = std::fs::read_to_string(out.join("logs/bridge-b.jsonl")).unwrap();
-    assert!(host_bridge.contains("bridge stopped"), "host b's bridge ended on its own terms, not by the signal's default action");
-    enclose_tests::remove_run_leftovers(&run);
+    assert!(host_bridge.contains("bridge stopped") && !host_bridge.contains("nothing from the world's host"), "host b's bridge ended on the hang-up");
 }

@@ -215,6 +215,6 @@ fn run(config: &Config, scenario: enclose_truth::scenario::Scenario, key: &Truth
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("creating {}", config.run_dir.display()))?;
     let _guard = enclose_common::logging::init(&config.run_dir, "world").with_context(|| format!("creating the log file in {}", config.run_dir.display()))?;
     let result = app::run(config, scenario, key);
-    enclose_bus::clean_up_if_last(&config.run);
+    enclose_bus::clean_up_if_orphaned(&config.run);
     result
 }
