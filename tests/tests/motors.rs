@@ -9,11 +9,13 @@ use enclose_tests::in_process_summary as run;
 use enclose_truth::scenario::paper_section4;
 
 /// Section IV, 30 s, the sampled law at a 0.01 s period, a 50 ms lag and 2 m/s^2, with
-/// exact sensors and with 2 cm + 0.01 rad + 5% dropout: no contact, and the distance
-/// bounds (6), the closing angle (10) and the obstacle margin (18) hold.
+/// exact sensors, with 2 cm + 0.01 rad + 5% dropout, and with wheels (and their odometry)
+/// off by up to 10% per robot: no contact, and the distance bounds (6), the closing angle
+/// (10) and the obstacle margin (18) hold.
 #[test]
 fn the_sampled_law_alone_keeps_its_distances_on_acceleration_limited_motors() {
-    for (what, noise, compass, dropout) in [("exact sensors", 0.0, 0.0, 0.0), ("noisy sensors", 0.02, 0.01, 0.05)] {
+    let cases = [("exact sensors", 0.0, 0.0, 0.0, 0.0), ("noisy sensors", 0.02, 0.01, 0.05, 0.0), ("wheels off by up to 10%", 0.0, 0.0, 0.0, 0.1)];
+    for (what, noise, compass, dropout, wheels) in cases {
         let mut s = paper_section4();
         s.duration = 30.0;
         s.control_period = Some(0.01);
@@ -21,6 +23,7 @@ fn the_sampled_law_alone_keeps_its_distances_on_acceleration_limited_motors() {
         s.safety.enabled = false;
         s.actuation.lag = 0.05;
         s.actuation.max_accel = Some(2.0);
+        s.actuation.odometry_scale_error = wheels;
         s.actuation.seed = 1;
         s.sensing.position_noise = noise;
         s.sensing.heading_noise = compass;
