@@ -176,20 +176,35 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
         let log = bridge_log.clone();
         move || count(&log, "remote agent alive: standing in for it") >= k * REMOTE.len()
     };
-    // After each (re)join, 5 000 steps before the next fault, so that the agents answer
-    // again in between and each fault is an outage of its own.
-    let answering = || {
+    // After each (re)join, the remote robots back under their agents' commands (the
+    // world says so) and then 5 000 steps, before the next fault: each fault is an outage
+    // of its own. (Joined is not enough: a link's backlog can keep the commands late for a
+    // while after, and the next fault's outage would then be the same one.)
+    let world_log = out_dir.join("logs/world.jsonl");
+    let answering = |faults: usize| {
+        wait_for("the remote robots back under their agents' commands", Duration::from_secs(60), || {
+            let log = std::fs::read_to_string(&world_log).unwrap_or_default();
+            REMOTE.iter().all(|r| {
+                let mine = format!("\"robot\":{r},");
+                let events: Vec<bool> = log
+                    .lines()
+                    .filter(|l| l.contains(&mine))
+                    .filter_map(|l| if l.contains("robot back under its own command") { Some(true) } else { l.contains("robot stopped").then_some(false) })
+                    .collect();
+                events.iter().filter(|&&back| back).count() >= faults && events.last() != Some(&false)
+            })
+        });
         let from = status_step(&out_dir);
         wait_for("the run going on", Duration::from_secs(30), || status_step(&out_dir) >= from + 5_000);
     };
     wait_for("the remote agents joined", Duration::from_secs(30), joined(1));
-    answering();
+    answering(0);
 
     // 1. The bridge on the agents' host is killed; the launcher starts it again.
     kill(&pids(&format!("enclose-bridge --run {run} --side agents")));
     wait_for("the bridge's restart", Duration::from_secs(20), || count(&chaos, "\"restart\",\"process\":\"bridge-host-1\"") >= 1);
     wait_for("the remote agents back after the bridge's restart", Duration::from_secs(20), joined(2));
-    answering();
+    answering(1);
 
     // 2. The link is cut for 2 s (a pulled cable, on the world's side).
     hosts.set_link(false).unwrap();
@@ -197,7 +212,7 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
     std::thread::sleep(Duration::from_secs(2)); // the length of the cut, not a synchronisation
     hosts.set_link(true).unwrap();
     wait_for("the remote agents back after the cut", Duration::from_secs(30), joined(3));
-    answering();
+    answering(2);
 
     // 3. Every agent of the host is lost at once; the launcher starts them again.
     kill(&pids(&format!("enclose-agent --robot [345] --run {run} ")));
