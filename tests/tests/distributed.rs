@@ -3,8 +3,9 @@
 //! run's fingerprint equals the in-process run's, bit for bit.
 
 use enclose_bus::names::TRUTH_KEY_VAR;
+use enclose_monitor::summary::Summary;
 use enclose_tests::swarm::truth_key;
-use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use enclose_tests::{bin, run_bounded, typed_summary, unique_run, Guarded};
 use std::process::Command;
 use std::time::Duration;
 
@@ -12,7 +13,7 @@ fn world_args(cmd: &mut Command, run: &str, dir: &std::path::Path, duration: &st
     cmd.args(["--run", run, "--run-dir"]).arg(dir).args(["--duration", duration, "--connect-timeout", "20"]);
 }
 
-fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> Summary {
     let n = robots.map(|n| n.to_string());
     let extra: Vec<&str> = n.iter().flat_map(|n| ["-n", n.as_str()]).collect();
     distributed_run_with(dir, duration, &extra)
@@ -20,7 +21,7 @@ fn distributed_run(dir: &std::path::Path, duration: &str, robots: Option<usize>)
 
 /// The real binaries for `duration` simulated seconds with `extra` world flags (`-n N` or
 /// `--scenario FILE`).
-fn distributed_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> serde_json::Value {
+fn distributed_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> Summary {
     let robots = match extra {
         ["-n", n] => Some(n.parse::<usize>().unwrap()),
         _ => None,
@@ -43,21 +44,21 @@ fn distributed_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -
         assert!(status.success(), "agent {} exit {status:?}", i + 1);
     }
     enclose_tests::remove_run_leftovers(&run);
-    summary(dir)
+    typed_summary(dir)
 }
 
-fn in_process_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> serde_json::Value {
+fn in_process_run(dir: &std::path::Path, duration: &str, robots: Option<usize>) -> Summary {
     let n = robots.map(|n| n.to_string());
     let extra: Vec<&str> = n.iter().flat_map(|n| ["-n", n.as_str()]).collect();
     in_process_run_with(dir, duration, &extra)
 }
 
-fn in_process_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> serde_json::Value {
+fn in_process_run_with(dir: &std::path::Path, duration: &str, extra: &[&str]) -> Summary {
     let mut cmd = Command::new(bin("enclose-launch"));
     cmd.args(["--in-process", "--run", &unique_run("inproc"), "--duration", duration, "--out"]).arg(dir).args(extra);
     let out = run_bounded(&mut cmd, Duration::from_secs(60));
-    let v = summary(dir);
-    let verdict_status = if v["verdict"] == "pass" { Some(0) } else { Some(1) };
+    let v = typed_summary(dir);
+    let verdict_status = if v.verdict == "pass" { Some(0) } else { Some(1) };
     assert_eq!(out.status.code(), verdict_status, "in-process run: {}", String::from_utf8_lossy(&out.stderr));
     v
 }
@@ -68,13 +69,13 @@ fn distributed_paper_scenario_short_run_matches_in_process_fingerprint() {
     let b = tempfile::tempdir().unwrap();
     let dist = distributed_run(a.path(), "1.5", None);
     let local = in_process_run(b.path(), "1.5", None);
-    assert_eq!(dist["mode"], "distributed");
-    assert_eq!(dist["steps"], 15_000);
-    assert_eq!(dist["frames_seen"], 15_001, "the monitor saw every step");
-    assert_eq!(dist["verdict"], "pass", "{dist:#}");
-    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
-    assert!(!dist["fingerprint"].as_str().unwrap().is_empty());
-    assert_eq!(dist["fingerprint"], local["fingerprint"], "distributed and in-process trajectories differ");
+    assert_eq!(dist.mode, "distributed");
+    assert_eq!(dist.steps, 15_000);
+    assert_eq!(dist.frames_seen, 15_001, "the monitor saw every step");
+    assert_eq!(dist.verdict, "pass", "{dist:#?}");
+    assert_eq!(dist.fallbacks.world_stop_steps, 0);
+    assert!(!dist.fingerprint.is_empty());
+    assert_eq!(dist.fingerprint, local.fingerprint, "distributed and in-process trajectories differ");
     for f in ["margins.csv", "record.bin", "scenario.toml", "logs/world.jsonl", "logs/agent-3.jsonl", "logs/monitor.jsonl"] {
         assert!(a.path().join(f).exists(), "{f} missing");
     }
@@ -112,10 +113,10 @@ fn at_a_control_period_of_ten_steps_distributed_and_in_process_runs_are_identica
     let file = enclose_tests::write_scenario(a.path(), "cp.toml", &text);
     let dist = distributed_run_with(a.path(), "3", &["--scenario", file.to_str().unwrap()]);
     let local = in_process_run_with(b.path(), "3", &["--scenario", file.to_str().unwrap()]);
-    assert_eq!(dist["steps"], 30_000);
-    assert_eq!(dist["frames_seen"], 30_001, "every world step checked, not only the control instants");
-    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
-    assert_eq!(dist["fingerprint"], local["fingerprint"]);
+    assert_eq!(dist.steps, 30_000);
+    assert_eq!(dist.frames_seen, 30_001, "every world step checked, not only the control instants");
+    assert_eq!(dist.fallbacks.world_stop_steps, 0);
+    assert_eq!(dist.fingerprint, local.fingerprint);
     let t = enclose_monitor::hops::merge(a.path()).unwrap();
     assert_eq!(t.get("world", "step").unwrap().len(), 30_001, "every world step timed");
     assert_eq!(t.get("world", "sense").unwrap().len(), 3_001, "the hops of the control instants");
@@ -141,19 +142,21 @@ fn noisy_sensors_draw_the_same_distributed_as_in_process() {
     let other = enclose_tests::write_scenario(c.path(), "noisy2.toml", &sensing(2));
     let dist = distributed_run_with(a.path(), "2", &["--scenario", file.to_str().unwrap()]);
     let local = in_process_run_with(b.path(), "2", &["--scenario", file.to_str().unwrap()]);
-    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0);
-    assert_eq!(dist["fingerprint"], local["fingerprint"], "the draws differ between processes");
+    assert_eq!(dist.fallbacks.world_stop_steps, 0);
+    assert_eq!(dist.fingerprint, local.fingerprint, "the draws differ between processes");
     let reseeded = in_process_run_with(c.path(), "2", &["--scenario", other.to_str().unwrap()]);
-    assert_ne!(reseeded["fingerprint"], local["fingerprint"], "the seed must change the draws");
-    assert_eq!(dist["sensing"]["model"]["dropout"], 0.05);
-    let bound = dist["sensing"]["bounds"]["position"].as_f64().unwrap();
+    assert_ne!(reseeded.fingerprint, local.fingerprint, "the seed must change the draws");
+    let sensing = dist.sensing.as_ref().expect("the sensing model reported");
+    assert_eq!(sensing.model.dropout, 0.05);
+    let bound = sensing.bounds.position;
     let want = std::f64::consts::SQRT_2 * (3.0 * 0.01 + 0.002 + 3.0 * 0.002 + 0.0005);
     assert!((bound - want).abs() < 1e-12, "{bound} vs {want}");
     // The sampled law's target tracks ran, and their innovations are of the size their
     // model expects (2 on average; the declared bounds are worst cases, so less).
-    let nis = dist["estimation"]["target_nis_mean"].as_f64().expect("estimation reported");
-    assert!(dist["estimation"]["robot_steps"].as_u64().unwrap() > 0 && nis > 0.05 && nis < 10.0, "{:#}", dist["estimation"]);
-    assert_eq!(dist["estimation"], local["estimation"]);
+    let estimation = dist.estimation.as_ref().expect("estimation reported");
+    let nis = estimation.target_nis_mean;
+    assert!(estimation.robot_steps > 0 && nis > 0.05 && nis < 10.0, "{estimation:?}");
+    assert_eq!(dist.estimation, local.estimation);
 }
 
 #[test]
@@ -161,19 +164,18 @@ fn a_ring_of_more_robots_than_the_old_cap_of_64_runs_distributed_as_in_process()
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let dist = distributed_run(a.path(), "0.05", Some(80));
     let local = in_process_run(b.path(), "0.05", Some(80));
-    assert_eq!((dist["n"].as_u64(), dist["steps"].as_u64(), dist["frames_seen"].as_u64()), (Some(80), Some(500), Some(501)));
-    assert_eq!(dist["fallbacks"]["world_stop_steps"], 0, "every one of the 80 agents answered every step");
-    assert_eq!(dist["fingerprint"], local["fingerprint"]);
+    assert_eq!((dist.n, dist.steps, dist.frames_seen), (80, 500, 501));
+    assert_eq!(dist.fallbacks.world_stop_steps, 0, "every one of the 80 agents answered every step");
+    assert_eq!(dist.fingerprint, local.fingerprint);
 }
 
 #[test]
 fn generated_ring_of_eight_runs_distributed() {
     let a = tempfile::tempdir().unwrap();
     let s = distributed_run(a.path(), "0.5", Some(8));
-    assert_eq!(s["n"], 8);
-    assert_eq!(s["steps"], 5_000);
-    assert_eq!(s["violations"]["distance_6"], 0);
-    assert_eq!(s["fallbacks"]["world_stop_steps"], 0);
+    assert_eq!((s.n, s.steps), (8, 5_000));
+    assert_eq!(s.violations.distance_6, 0);
+    assert_eq!(s.fallbacks.world_stop_steps, 0);
 }
 
 #[test]
@@ -182,9 +184,9 @@ fn in_process_runs_are_deterministic() {
     let b = tempfile::tempdir().unwrap();
     let x = in_process_run(a.path(), "3", None);
     let y = in_process_run(b.path(), "3", None);
-    assert_eq!(x["fingerprint"], y["fingerprint"]);
-    assert_eq!(x["final_errors"], y["final_errors"]);
+    assert_eq!(x.fingerprint, y.fingerprint);
+    assert_eq!(x.final_errors, y.final_errors);
     let c = tempfile::tempdir().unwrap();
     let z = in_process_run(c.path(), "2.9", None);
-    assert_ne!(x["fingerprint"], z["fingerprint"], "the fingerprint must depend on the trajectory");
+    assert_ne!(x.fingerprint, z.fingerprint, "the fingerprint must depend on the trajectory");
 }

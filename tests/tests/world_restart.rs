@@ -3,7 +3,7 @@
 
 use enclose_monitor::record::read_record;
 use enclose_tests::swarm::{finish, launcher, processes_of, start_with, truth_key, wait_until_step, world};
-use enclose_tests::{summary, unique_run, Guarded};
+use enclose_tests::{typed_summary, unique_run, Guarded};
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::Command;
@@ -36,21 +36,19 @@ fn killed_world_resumes_from_its_snapshot_and_agents_and_monitor_carry_on() {
     s.world = world(&s.run, &s.key, d, "6", &[&flags[..], &["--resume"]].concat());
     finish(s);
 
-    let v = summary(d);
-    let restarts = v["world_restarts"].as_array().unwrap();
+    let v = typed_summary(d);
+    let restarts = &v.world_restarts;
     assert_eq!(restarts.len(), 1, "{restarts:?}");
-    let from = restarts[0]["resumed_from_step"].as_u64().unwrap();
+    let from = restarts[0].resumed_from_step;
     assert!(from >= 20_000 && from.is_multiple_of(5_000), "resumed from a snapshot step: {from}");
-    assert!(restarts[0]["discarded_steps"].as_u64().unwrap() > 0);
-    assert_eq!(restarts[0]["exact"], true, "the summary was rolled back to the snapshot");
+    assert!(restarts[0].discarded_steps > 0);
+    assert!(restarts[0].exact, "the summary was rolled back to the snapshot");
     // Rolled back: every step of the run as it stands was checked exactly once.
-    assert_eq!(v["frames_seen"], 60_001);
-    assert_eq!(v["steps"], 60_000);
-    assert!(v["unchecked_gaps"].as_array().unwrap().is_empty());
-    assert_eq!(v["fallbacks"]["world_stop_steps"], 0, "every agent answered the resumed world");
-    let viol = &v["violations"];
-    assert_eq!((viol["collision_robots"].as_u64(), viol["collision_obstacles"].as_u64()), (Some(0), Some(0)));
-    assert_eq!((viol["distance_6"].as_u64(), viol["angle_11"].as_u64()), (Some(0), Some(0)));
+    assert_eq!((v.frames_seen, v.steps), (60_001, 60_000));
+    assert!(v.unchecked_gaps.is_empty());
+    assert_eq!(v.fallbacks.world_stop_steps, 0, "every agent answered the resumed world");
+    let viol = &v.violations;
+    assert_eq!((viol.collision_robots, viol.collision_obstacles, viol.distance_6, viol.angle_11), (0, 0, 0, 0));
     for i in 1..=5 {
         assert!(log(d, &format!("agent-{i}.jsonl")).contains("fresh observer"), "agent {i} restarted its observer");
     }
@@ -85,15 +83,13 @@ fn chaos_kills_the_world_and_the_run_completes_from_its_snapshots() {
     let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", "7", "--chaos", "kill-every=2s,down=0.5s,target=world", "--out"]).arg(dir.path()));
     l.wait_for(Duration::from_secs(180)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let v = summary(dir.path());
-    let events = v["chaos_events"].as_array().unwrap();
+    let v = typed_summary(dir.path());
+    let events = &v.chaos_events;
     let world_kills = events.iter().filter(|e| e["event"] == "kill" && e["process"] == "world").count();
     assert_eq!(world_kills, 3, "{events:?}");
-    let restarts = v["world_restarts"].as_array().unwrap();
-    assert_eq!(restarts.len(), 3, "{restarts:?}");
-    assert!(restarts.iter().all(|r| r["exact"] == true));
-    assert_eq!(v["frames_seen"], 70_001);
-    assert_eq!(v["steps"], 70_000);
+    assert_eq!(v.world_restarts.len(), 3, "{:?}", v.world_restarts);
+    assert!(v.world_restarts.iter().all(|r| r.exact));
+    assert_eq!((v.frames_seen, v.steps), (70_001, 70_000));
 }
 
 /// Runs `enclose-world --resume` with `args` in `dir`; returns (exit code, stderr).
