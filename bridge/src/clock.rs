@@ -26,11 +26,16 @@ pub use enclose_common::msg::host_to_world::ClockReport;
 use hdrhistogram::Histogram;
 use std::collections::VecDeque;
 
-/// Exchanges the clock filter picks from.
-pub const WINDOW: usize = 8;
-
-/// Heartbeats whose answer is still taken (older answers are dropped as stale).
+/// Heartbeats whose answer is still taken (older answers are dropped as stale): 1.6 s of
+/// them.
 const OUTSTANDING: usize = 32;
+
+/// Exchanges the clock filter picks from: more than [`OUTSTANDING`], so that the burst
+/// of late answers a link delivers when it comes back (heartbeats queued while it was
+/// down, answered at once, round trips of up to 1.6 s measured here) can never push out
+/// every exchange from before, and the estimate stays on a short round trip. About 3 s
+/// of heartbeats: a clock drifting 10 ppm moves 30 us meanwhile.
+pub const WINDOW: usize = 2 * OUTSTANDING;
 
 /// One exchange's four stamps, in nanoseconds since the Unix epoch on the clock of the
 /// host that read them.
@@ -217,6 +222,15 @@ mod tests {
         assert_eq!((r.offset_ns, r.round_trip_ns, r.samples), (theta, 100_000, 3), "the symmetric, shortest one");
         assert!(r.round_trip_max_ns.abs_diff(2_010_000) <= 2_010, "2.01 ms to three digits: {r:?}");
         assert!(r.round_trip_p50_ns.abs_diff(1_000_000) <= 1_000, "the median, 1 ms: {r:?}");
+        // A link back from a cut: every outstanding heartbeat answered at once, each
+        // having waited in a queue on the way out. The estimate stays on the short one.
+        for k in 0..OUTSTANDING as u64 {
+            let e = exchange(1_500_000_000_000 + k * 50_000_000, theta, 1_600_000_000 - k * 50_000_000, 0, 100_000);
+            c.sent(e.t0);
+            c.answered(&e).unwrap();
+        }
+        let r = c.report().unwrap();
+        assert_eq!((r.offset_ns, r.round_trip_ns), (theta, 100_000), "a burst of late answers does not move it");
         // It leaves the window after WINDOW more.
         for k in 0..WINDOW as u64 {
             let e = exchange(2_000_000_000_000 + k * 50_000_000, theta, 400_000, 0, 0);
