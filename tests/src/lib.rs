@@ -40,6 +40,11 @@ pub fn remove_run_leftovers(run: &str) {
     enclose_bus::remove_leftovers(run);
 }
 
+/// Whether this test process runs as root (the tests of other hosts need it).
+pub fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")))
+}
+
 /// Waits (bounded) until `done` holds; fails the test naming `what` if it does not
 /// within `limit`.
 pub fn wait_for(what: &str, limit: Duration, done: impl Fn() -> bool) {

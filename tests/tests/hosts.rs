@@ -23,12 +23,8 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 
 fn two_hosts() -> TwoHosts {
     static NEXT: AtomicU32 = AtomicU32::new(0);
-    assert!(nix_is_root(), "these tests make network namespaces: run them as root (CI does)");
+    assert!(enclose_tests::is_root(), "these tests make network namespaces: run them as root (CI does)");
     TwoHosts::create(NEXT.fetch_add(1, Ordering::Relaxed)).unwrap_or_else(|e| panic!("creating two hosts: {e}"))
-}
-
-fn nix_is_root() -> bool {
-    std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")))
 }
 
 /// A hosts file putting robots 3 to 5 on host `b`.

@@ -54,8 +54,7 @@ fn run_quietly(cmd: &mut Command) {
 /// The fleet, its keys and sshd's configuration in `dir`.
 fn fleet(dir: &Path) -> Fleet {
     static NEXT: AtomicU32 = AtomicU32::new(0);
-    let root = std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")));
-    assert!(root, "these tests make network namespaces and run sshd: run them as root (CI does)");
+    assert!(enclose_tests::is_root(), "these tests make network namespaces and run sshd: run them as root (CI does)");
     let hosts = TwoHosts::create(NEXT.fetch_add(1, Ordering::Relaxed)).unwrap_or_else(|e| panic!("creating two hosts (as root, with iproute2): {e}"));
     let keygen = |file: &str| run_quietly(Command::new("ssh-keygen").args(["-q", "-t", "ed25519", "-N", "", "-f"]).arg(dir.join(file)));
     keygen("client");
