@@ -77,9 +77,10 @@ impl TwoHosts {
         ip(&["-n", &self.a, "link", "set", &self.link_a, if up { "up" } else { "down" }])
     }
 
-    /// Packets sent on the world's end of the link so far.
-    pub fn packets_sent_a(&self) -> u64 {
-        let out = Command::new("ip").args(["netns", "exec", &self.a, "cat", &format!("/sys/class/net/{}/statistics/tx_packets", self.link_a)]).output();
+    /// Bytes sent on the world's end of the link so far (not packets: when the machine is
+    /// busy, Linux's TCP autocorking merges small writes into one segment).
+    pub fn bytes_sent_a(&self) -> u64 {
+        let out = Command::new("ip").args(["netns", "exec", &self.a, "cat", &format!("/sys/class/net/{}/statistics/tx_bytes", self.link_a)]).output();
         out.ok().and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok()).unwrap_or(0)
     }
 }

@@ -4,6 +4,7 @@
 //! domain "b": no file or memory shared with the world's), and Zenoh carries what
 //! crosses, over the link's addresses only. The namespaces go when a test ends, however.
 
+use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_tests::netns::{TwoHosts, ADDRESS_A};
 use enclose_tests::{bin, run_bounded, summary, unique_run, wait_for, Guarded};
 use std::path::{Path, PathBuf};
@@ -73,7 +74,7 @@ fn agents_on_another_host_give_the_one_host_fingerprint() {
     let (run_one, run_split) = (unique_run("one-host"), unique_run("split"));
     let out = run_bounded(&mut launcher_on(&hosts, &one, &run_one, &args), Duration::from_secs(120));
     assert_eq!(out.status.code(), Some(0), "one host: {}", String::from_utf8_lossy(&out.stderr));
-    let sent_before = hosts.packets_sent_a();
+    let sent_before = hosts.bytes_sent_a();
     let mut cmd = launcher_on(&hosts, &split, &run_split, &args);
     cmd.arg("--hosts").arg(&file);
     let out = run_bounded(&mut cmd, Duration::from_secs(300));
@@ -92,9 +93,11 @@ fn agents_on_another_host_give_the_one_host_fingerprint() {
     assert!(host_bridge.contains("standing in for the world"));
     assert!(host_bridge.contains("the run has ended and its agents here are gone"), "the host's bridge ended on its own");
     assert!(host_bridge.contains("its iceoryx2 files removed"), "and, the last of the run there, removed its domain's files");
-    // A reading a remote robot a control step crossed the link (and more besides).
-    let sent = hosts.packets_sent_a() - sent_before;
-    assert!(sent >= 3 * 10_000, "{sent} packets on the link for 30 000 readings");
+    // A reading a remote robot a control step crossed the link (and more besides): TLS
+    // and Zenoh only add to a reading's bytes, they never compress them.
+    let sent = hosts.bytes_sent_a() - sent_before;
+    let readings = 3 * 10_000 * std::mem::size_of::<SensorReading>() as u64;
+    assert!(sent >= readings, "{sent} bytes on the link for 30 000 readings of {readings} bytes in all");
     no_files_left(&run_split);
 }
 
