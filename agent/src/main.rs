@@ -14,7 +14,7 @@ use std::time::Duration;
 struct Args {
     /// Robot number, 1..=n as in the paper.
     #[arg(long)]
-    robot: usize,
+    robot: enclose_common::RobotId,
     /// Name of the run to join (the world's --run).
     #[arg(long)]
     run: String,
@@ -58,9 +58,6 @@ fn main() -> ExitCode {
 fn check(args: &Args) -> Result<(), String> {
     ipc::check_run_name(&args.run).map_err(|e| e.to_string())?;
     enclose_common::logging::wall_clock_offset()?;
-    if args.robot == 0 {
-        return Err("--robot 0 is out of range: robots are numbered from 1".into());
-    }
     Ok(())
 }
 

@@ -10,6 +10,7 @@ use enclose_common::drops::DropCounts;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::timing::Hops;
+use enclose_common::RobotId;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -61,7 +62,7 @@ pub struct RobotClaim {
 }
 
 /// Claims robot `robot` of run `run`, or says which robot already has a live agent.
-pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
+pub fn claim_robot(run: &str, robot: RobotId) -> anyhow::Result<RobotClaim> {
     let path = bus::claim_path(run, robot);
     let file = std::fs::OpenOptions::new()
         .create(true)
@@ -80,7 +81,7 @@ pub fn claim_robot(run: &str, robot: usize) -> anyhow::Result<RobotClaim> {
 
 /// Runs robot `robot` of run `run` until the run ends or a termination signal; then
 /// (however it ended) writes its timing.
-pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOptions) -> anyhow::Result<Ending> {
+pub fn run(node: &Node<ipc::Service>, run: &str, robot: RobotId, options: &AgentOptions) -> anyhow::Result<Ending> {
     let mut hops = options.timing.as_ref().map(|_| Hops::new(&HOPS));
     let ending = serve(node, run, robot, options, &mut hops);
     if let (Some(h), Some(dir)) = (&mut hops, &options.timing) {
@@ -93,7 +94,7 @@ pub fn run(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOp
     ending
 }
 
-fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOptions, hops: &mut Option<Hops>) -> anyhow::Result<Ending> {
+fn serve(node: &Node<ipc::Service>, run: &str, robot: RobotId, options: &AgentOptions, hops: &mut Option<Hops>) -> anyhow::Result<Ending> {
     let (timeouts, trace_every) = (options.timeouts, options.trace_every);
     let names = Names::new(run);
     let Some(joined) = bus::receive_announcement(node, run, &names.brief(robot), bus::ROBOT_BRIEF, timeouts.connect)? else {
@@ -111,7 +112,7 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: usize, options: &AgentOpti
     let wake = bus::event_listener(node, &names.robot_wake(robot), Reach::Open)?;
     let commands = bus::services::command_publisher(node, &names.commands(robot))?;
     let ready = bus::event_notifier(node, &names.commands_ready(), Reach::Open)?;
-    tracing::info!(robot, run, n, "agent joined the run");
+    tracing::info!(robot = robot.get(), run, n, "agent joined the run");
     let mut watch = WorldWatch::new("publishing nothing until it is back");
     let mut last_step: Option<u64> = None;
     let mut dropped = DropCounts::default();
@@ -280,7 +281,7 @@ fn answer(
     reading: &SensorReading,
     now: f64,
     ports: &Ports<'_>,
-    robot: usize,
+    robot: RobotId,
     trace_every: u64,
     hops: &mut Option<Hops>,
 ) -> anyhow::Result<()> {
@@ -293,7 +294,7 @@ fn answer(
     let mut diagnostics = out.diagnostics;
     let computed = Instant::now();
     diagnostics.compute_ns = computed.duration_since(started).as_nanos() as u64;
-    ports.commands.send_copy(Command { diagnostics, ..out.command(robot as u32, reading.step, enclose_common::logging::wall_ns()) })?;
+    ports.commands.send_copy(Command { diagnostics, ..out.command(robot, reading.step, enclose_common::logging::wall_ns()) })?;
     ports.ready.notify_with_custom_event_id(EventId::new(event::DATA))?;
     if let Some(h) = hops.as_mut() {
         h.record(COMPUTE, diagnostics.compute_ns);

@@ -14,6 +14,7 @@ use anyhow::{bail, Context};
 use enclose_bus::{self as bus, event, services, Names, Reach};
 use enclose_common::logging::wall_ns;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::RobotId;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicUsize, Ordering};
@@ -136,7 +137,7 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
     let mut outbox = Outbox::new(session, "the world's host")?;
     let command_keys: Vec<String> = options.robots.iter().map(|&r| keys.to_world(r)).collect();
     let beat_key = keys.host(host);
-    let mut alive = HostAlive { host: host.to_string(), serves: options.robots.iter().map(|&r| r as u32).collect(), live: Vec::new(), sent_ns: 0, clock: None };
+    let mut alive = HostAlive { host: host.to_string(), serves: options.robots.iter().map(|&r| r.get()).collect(), live: Vec::new(), sent_ns: 0, clock: None };
     let mut sync = ClockSync::new();
     let mut dropped = Dropped::default();
     let mut next_beat = Instant::now();
@@ -150,7 +151,7 @@ fn serve(here: &Here<'_>, down: &std::thread::JoinHandle<anyhow::Result<()>>) ->
             // A killed agent's subscription goes with iceoryx2's dead-node clean-up.
             let _ = node.try_cleanup_dead_nodes();
             let live: Vec<u32> =
-                options.robots.iter().zip(&ports.sensors).filter(|(_, s)| s.dynamic_config().number_of_subscribers() > 0).map(|(&r, _)| r as u32).collect();
+                options.robots.iter().zip(&ports.sensors).filter(|(_, s)| s.dynamic_config().number_of_subscribers() > 0).map(|(&r, _)| r.get()).collect();
             if live != alive.live {
                 tracing::info!(?live, "agents subscribed here");
             }
@@ -214,7 +215,7 @@ fn take_echo(sync: &mut ClockSync, t3: u64, bytes: &[u8], shared: &Shared, dropp
 
 /// One carried robot's ports on the readings' side.
 struct RobotOut {
-    robot: usize,
+    robot: RobotId,
     sensor: iceoryx2::port::publisher::Publisher<ipc::Service, SensorReading, ()>,
     wake: iceoryx2::port::notifier::Notifier<ipc::Service>,
     brief: services::BytesPublisher,
@@ -223,7 +224,7 @@ struct RobotOut {
 }
 
 /// Readings, briefs and the run's end, Zenoh to iceoryx2 (its own thread and node).
-fn readings_in(options: &Options, host: &str, inbox: &Inbox<(usize, Vec<u8>)>, shared: &Shared) -> anyhow::Result<()> {
+fn readings_in(options: &Options, host: &str, inbox: &Inbox<(RobotId, Vec<u8>)>, shared: &Shared) -> anyhow::Result<()> {
     let node_name = format!("bridge-{host}-in");
     let node = bus::node(&options.run, &node_name).with_context(|| format!("creating the iceoryx2 node {node_name} of run {}", options.run))?;
     let names = Names::new(&options.run);
@@ -269,7 +270,7 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
     let robot = r.robot;
     match message {
         ToAgent::Reading(b) => match wire::reading(&b) {
-            Ok(mut reading) if reading.robot as usize == robot => {
+            Ok(mut reading) if reading.robot == robot.get() => {
                 reading.published_ns = clock::to_host(reading.published_ns, shared.offset());
                 r.sensor.send_copy(reading).map_err(ipc_error).with_context(|| format!("publishing on {}", names.sensor(robot)))?;
                 r.wake
@@ -283,7 +284,7 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
         ToAgent::Brief(b) => {
             if r.last_brief.as_deref() != Some(&b[..]) {
                 services::publish_bytes(&r.brief, &names.brief(robot), &b)?;
-                tracing::info!(robot, "brief published");
+                tracing::info!(robot = robot.get(), "brief published");
                 r.last_brief = Some(b);
             }
         }
@@ -295,7 +296,7 @@ fn deliver(r: &mut RobotOut, message: ToAgent, names: &Names, dropped: &mut Drop
             if !r.told_end {
                 r.told_end = true;
                 shared.ended.fetch_add(1, Ordering::Relaxed);
-                tracing::info!(robot, "the run ended: told the agent");
+                tracing::info!(robot = robot.get(), "the run ended: told the agent");
             }
         }
     }

@@ -22,6 +22,7 @@ pub mod wire;
 pub mod world_side;
 
 use anyhow::Context;
+use enclose_common::RobotId;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -42,7 +43,7 @@ pub struct Options {
     pub side: Side,
     /// The robots whose agents run on a host of agents (on the world's host: all those
     /// of every other host).
-    pub robots: Vec<usize>,
+    pub robots: Vec<RobotId>,
     /// On a host of agents: how long to go on without a word from the world's host
     /// before giving up (exit non-zero).
     pub world_silence: Duration,

@@ -5,6 +5,7 @@ use anyhow::Context;
 use clap::{Parser, ValueEnum};
 use enclose_bridge::secure::{self, Acl, Credentials, Peer};
 use enclose_bridge::{Options, Side};
+use enclose_common::RobotId;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -62,7 +63,7 @@ enum SideFlag {
     Agents,
 }
 
-fn robot_list(s: &str) -> Result<Vec<usize>, String> {
+fn robot_list(s: &str) -> Result<Vec<RobotId>, String> {
     let bad = || format!("--robots must list robot numbers from 1, such as 4,5 or 3-5; got '{s}'");
     let mut out = Vec::new();
     for part in s.split(',') {
@@ -74,7 +75,7 @@ fn robot_list(s: &str) -> Result<Vec<usize>, String> {
         if b > enclose_bus::MAX_IPC_ROBOTS {
             return Err(format!("--robots: robot {b} is beyond the {} robots a run supports", enclose_bus::MAX_IPC_ROBOTS));
         }
-        out.extend(a..=b);
+        out.extend(RobotId::all(b).skip(a - 1));
     }
     Ok(out)
 }
@@ -107,7 +108,7 @@ fn peer(s: &str) -> Result<Peer, String> {
 }
 
 /// The robots and the side the flags name, or what is wrong with them.
-fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
+fn settings(args: &Args) -> Result<(Vec<RobotId>, Side), String> {
     enclose_bus::check_run_name(&args.run).map_err(|e| e.to_string())?;
     enclose_common::logging::wall_clock_offset()?;
     let mut robots = robot_list(&args.robots)?;
@@ -132,7 +133,7 @@ fn settings(args: &Args) -> Result<(Vec<usize>, Side), String> {
 
 /// The hosts of agents this bridge talks to: on the world's host its --peer entries (each
 /// robot carried by one of them), on a host of agents itself.
-fn peers(args: &Args, robots: &[usize], side: &Side) -> Result<Vec<Peer>, String> {
+fn peers(args: &Args, robots: &[RobotId], side: &Side) -> Result<Vec<Peer>, String> {
     let peers = match side {
         Side::World => args.peer.iter().map(|p| peer(p)).collect::<Result<Vec<_>, _>>()?,
         Side::Agents { host } => vec![Peer { name: host.clone(), robots: robots.to_vec() }],
@@ -141,7 +142,7 @@ fn peers(args: &Args, robots: &[usize], side: &Side) -> Result<Vec<Peer>, String
         return Err(format!("--peer: host {twice:?} is given twice"));
     }
     if let (Side::World, false) = (side, peers.is_empty()) {
-        let named: Vec<usize> = peers.iter().flat_map(|p| p.robots.iter().copied()).collect();
+        let named: Vec<RobotId> = peers.iter().flat_map(|p| p.robots.iter().copied()).collect();
         if let Some(r) = robots.iter().find(|r| named.iter().filter(|n| n == r).count() != 1) {
             return Err(format!("--peer: robot {r} of --robots must be on exactly one host"));
         }
@@ -152,7 +153,7 @@ fn peers(args: &Args, robots: &[usize], side: &Side) -> Result<Vec<Peer>, String
     Ok(peers)
 }
 
-fn run(args: &Args, robots: Vec<usize>, side: Side, peers: Vec<Peer>) -> anyhow::Result<()> {
+fn run(args: &Args, robots: Vec<RobotId>, side: Side, peers: Vec<Peer>) -> anyhow::Result<()> {
     enclose_bus::ipc_domain()?;
     let log_name = match &side {
         Side::World => "bridge-world".to_string(),

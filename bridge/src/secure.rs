@@ -38,6 +38,7 @@
 //! A host of agents applies the same rules to the world's host, from its side.
 
 use anyhow::{bail, Context};
+use enclose_common::RobotId;
 use std::path::{Path, PathBuf};
 
 /// This host's credentials: a directory with `ca.pem`, `NAME.pem` and `NAME.key`.
@@ -79,7 +80,7 @@ impl Credentials {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Peer {
     pub name: String,
-    pub robots: Vec<usize>,
+    pub robots: Vec<RobotId>,
 }
 
 /// Who may say what: the run, and the hosts of agents this bridge talks to (on a host of
@@ -204,7 +205,7 @@ mod tests {
 
     #[test]
     fn each_host_may_put_only_its_own_robots_commands_and_its_own_heartbeat() {
-        let hosts = [Peer { name: "b".into(), robots: vec![4, 5] }, Peer { name: "c".into(), robots: vec![6] }];
+        let hosts = [Peer { name: "b".into(), robots: vec![RobotId::nth(4), RobotId::nth(5)] }, Peer { name: "c".into(), robots: vec![RobotId::nth(6)] }];
         let v = Acl { run: "r1", hosts: &hosts, world: true }.json();
         assert_eq!(v["default_permission"], "deny");
         let rule = |id: &str| v["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).cloned().unwrap();
@@ -225,7 +226,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let creds = Credentials { dir: dir.path().to_path_buf(), name: "b".into() };
         let mut config = zenoh::Config::from_json5(r#"{ mode: "peer", connect: { endpoints: ["tcp/127.0.0.1:7447"] }, listen: { endpoints: [] } }"#).unwrap();
-        let hosts = [Peer { name: "b".into(), robots: vec![2] }];
+        let hosts = [Peer { name: "b".into(), robots: vec![RobotId::nth(2)] }];
         let acl = Acl { run: "r", hosts: &hosts, world: false };
         let e = secure(&mut config, Path::new("z.json5"), &creds, &acl).unwrap_err().to_string();
         assert!(e.contains("ca.pem") && e.contains("does not exist"), "{e}");

@@ -12,6 +12,7 @@ use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec::{self, CodecError};
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::RobotId;
 use serde::{Deserialize, Serialize};
 
 #[cfg(target_endian = "big")]
@@ -28,11 +29,11 @@ impl Keys {
         Self { run: run.to_string() }
     }
     /// World to robot `id`'s agent: [`ToAgent`].
-    pub fn to_agent(&self, id: usize) -> String {
+    pub fn to_agent(&self, id: RobotId) -> String {
         format!("enclose/{}/w2a/{id}", self.run)
     }
     /// Robot `id`'s agent to the world: [`ToWorld::Command`].
-    pub fn to_world(&self, id: usize) -> String {
+    pub fn to_world(&self, id: RobotId) -> String {
         format!("enclose/{}/a2w/{id}", self.run)
     }
     /// Every robot's commands, for the world's host.
@@ -186,8 +187,8 @@ mod tests {
     #[test]
     fn keys_of_two_runs_do_not_meet() {
         let (a, b) = (Keys::new("a"), Keys::new("b"));
-        assert_ne!(a.to_agent(1), b.to_agent(1));
-        assert!(a.to_world(3).starts_with(a.to_world_all().trim_end_matches('*')));
+        assert_ne!(a.to_agent(RobotId::nth(1)), b.to_agent(RobotId::nth(1)));
+        assert!(a.to_world(RobotId::nth(3)).starts_with(a.to_world_all().trim_end_matches('*')));
         assert!(a.host("h").starts_with(a.hosts_all().trim_end_matches('*')));
         assert!(!a.clock("h").starts_with(a.hosts_all().trim_end_matches('*')), "an echo is not a heartbeat");
     }

@@ -13,6 +13,7 @@ use anyhow::Context;
 use enclose_bus::{self as bus, event, Names, Reach};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::RobotId;
 use iceoryx2::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -39,7 +40,7 @@ struct Tap {
 
 /// A carried robot on this side.
 struct Carried {
-    robot: usize,
+    robot: RobotId,
     key: String,
     tap: Option<Tap>,
     /// The robot's wake-ups, held whether or not its agent is there (a listener does not
@@ -168,18 +169,18 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, p: &Snapshot, carried: &m
                 Ok(tap) => {
                     c.tap = Some(tap);
                     c.tap_error = None;
-                    tracing::info!(robot = c.robot, "remote agent alive: standing in for it");
+                    tracing::info!(robot = c.robot.get(), "remote agent alive: standing in for it");
                 }
                 Err(e) => {
                     let e = format!("{e:#}");
                     if c.tap_error.as_ref() != Some(&e) {
-                        tracing::warn!(robot = c.robot, "remote agent alive, but its readings cannot be subscribed to (yet: is the world up?): {e}");
+                        tracing::warn!(robot = c.robot.get(), "remote agent alive, but its readings cannot be subscribed to (yet: is the world up?): {e}");
                     }
                     c.tap_error = Some(e);
                 }
             }
         } else if !want && c.tap.take().is_some() {
-            tracing::warn!(robot = c.robot, "remote agent gone (or its host lost): its subscription is dropped");
+            tracing::warn!(robot = c.robot.get(), "remote agent gone (or its host lost): its subscription is dropped");
         }
         if c.wake.is_none() {
             // Until the world is up there is no wake-up service: tried again later.
@@ -192,7 +193,7 @@ fn reconcile(node: &Node<ipc::Service>, names: &Names, p: &Snapshot, carried: &m
     }
 }
 
-fn open_tap(node: &Node<ipc::Service>, names: &Names, robot: usize) -> anyhow::Result<Tap> {
+fn open_tap(node: &Node<ipc::Service>, names: &Names, robot: RobotId) -> anyhow::Result<Tap> {
     Ok(Tap { sensor: bus::services::reading_subscriber(node, &names.sensor(robot))? })
 }
 
@@ -218,7 +219,7 @@ fn tell_end(carried: &mut [Carried], p: &Snapshot, links: &mut Links<'_>) -> any
     for c in carried.iter_mut().filter(|c| !c.told_end && p.host_of.contains_key(&c.robot)) {
         links.send(p, c, Congestion::Block, wire::encode("to agent", &ToAgent::End)?)?;
         c.told_end = true;
-        tracing::info!(robot = c.robot, "the run ended: told the robot's agent");
+        tracing::info!(robot = c.robot.get(), "the run ended: told the robot's agent");
     }
     Ok(())
 }
@@ -232,7 +233,7 @@ fn serves_its_own(options: &Options, alive: &HostAlive) -> bool {
     let Some(own) = options.peers.iter().find(|p| p.name == alive.host) else {
         return false;
     };
-    alive.serves.iter().chain(&alive.live).all(|r| own.robots.contains(&(*r as usize)))
+    alive.serves.iter().chain(&alive.live).all(|r| RobotId::new(*r).is_some_and(|r| own.robots.contains(&r)))
 }
 
 /// Answers heartbeat `a`, come at `t1`, with this host's clock; keeps what it says of
@@ -264,8 +265,8 @@ fn log_changes(changes: &[Change]) {
 struct CommandsIn {
     node: Node<ipc::Service>,
     names: Names,
-    carried: Vec<usize>,
-    publishers: BTreeMap<usize, iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>>,
+    carried: Vec<RobotId>,
+    publishers: BTreeMap<RobotId, iceoryx2::port::publisher::Publisher<ipc::Service, Command, ()>>,
     ready: Option<iceoryx2::port::notifier::Notifier<ipc::Service>>,
     dropped: Dropped,
 }
@@ -326,7 +327,7 @@ fn commands_in(options: &Options, inbox: &Inbox<Incoming>, presence: &Mutex<Pres
 impl CommandsIn {
     /// Publishes a command from the key of robot `robot`; whether it did.
     fn forward(&mut self, robot: &str, bytes: &[u8]) -> anyhow::Result<bool> {
-        let Some(robot) = robot.parse::<usize>().ok().filter(|r| self.carried.contains(r)) else {
+        let Some(robot) = robot.parse::<RobotId>().ok().filter(|r| self.carried.contains(r)) else {
             self.dropped.add("command_of_robot_not_carried", format!("key segment {robot:?}"));
             return Ok(false);
         };
@@ -339,7 +340,7 @@ impl CommandsIn {
             Err(e) => Err(e),
         };
         let c = match command {
-            Ok(c) if c.robot as usize == robot => c,
+            Ok(c) if c.robot == robot.get() => c,
             Ok(c) => {
                 self.dropped.add("command_naming_another_robot", format!("on robot {robot}'s key, naming robot {}", c.robot));
                 return Ok(false);
@@ -388,8 +389,14 @@ mod tests {
 
     #[test]
     fn a_heartbeat_may_name_only_its_own_host_s_robots() {
-        let peers = vec![Peer { name: "b".into(), robots: vec![3, 4] }, Peer { name: "c".into(), robots: vec![5] }];
-        let options = Options { run: "r".into(), side: crate::Side::World, robots: vec![3, 4, 5], world_silence: std::time::Duration::from_secs(1), peers };
+        let peers = vec![Peer { name: "b".into(), robots: vec![RobotId::nth(3), RobotId::nth(4)] }, Peer { name: "c".into(), robots: vec![RobotId::nth(5)] }];
+        let options = Options {
+            run: "r".into(),
+            side: crate::Side::World,
+            robots: vec![RobotId::nth(3), RobotId::nth(4), RobotId::nth(5)],
+            world_silence: std::time::Duration::from_secs(1),
+            peers,
+        };
         let alive = |host: &str, serves: Vec<u32>, live: Vec<u32>| HostAlive { host: host.into(), serves, live, sent_ns: 1, clock: None };
         assert!(serves_its_own(&options, &alive("b", vec![3, 4], vec![4])));
         assert!(!serves_its_own(&options, &alive("b", vec![3, 4, 5], vec![])), "robot 5 is c's");

@@ -315,7 +315,7 @@ fn run_files(run: &str) -> String {
 /// in `/dev/shm` of this IPC domain (whatever `TMPDIR` a process has), so that every
 /// agent of this machine sees it and the run's clean-up ([`remove_leftovers`],
 /// [`remove_leftovers_if_last`]) removes it with the rest.
-pub fn claim_path(run: &str, robot: usize) -> std::path::PathBuf {
+pub fn claim_path(run: &str, robot: enclose_common::RobotId) -> std::path::PathBuf {
     let domain = ipc_domain().ok().flatten();
     std::path::Path::new("/dev/shm").join(format!("{}claim-robot-{robot}.lock", file_prefix(run, domain.as_deref())))
 }
@@ -430,6 +430,7 @@ pub fn quiet_iceoryx_logs() {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use enclose_common::RobotId;
 
     #[test]
     fn a_hang_up_ignored_already_is_seen_so() {
@@ -450,7 +451,7 @@ mod tests {
         assert!(check_run_name("a/b").is_err());
         assert!(check_run_name(&"x".repeat(65)).is_err());
         let n = Names::new(&"x".repeat(64));
-        let _ = (n.sensor(64), n.commands(64), n.commands_ready(), n.brief(64));
+        let _ = (n.sensor(RobotId::nth(64)), n.commands(RobotId::nth(64)), n.commands_ready(), n.brief(RobotId::nth(64)));
     }
 
     #[test]

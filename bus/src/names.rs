@@ -3,6 +3,7 @@
 //! the frames, the report) carry the run's secret [`TruthKey`], which only the world and
 //! the monitor are given: an agent cannot open them by guessing their names.
 
+use enclose_common::RobotId;
 use iceoryx2::prelude::ServiceName;
 
 /// The environment variable that hands the run's [`TruthKey`] to the world and the
@@ -29,21 +30,21 @@ impl Names {
     }
 
     /// World to robot `id`: its [`enclose_common::brief::RobotBrief`] (bincode, history 1).
-    pub fn brief(&self, id: usize) -> ServiceName {
+    pub fn brief(&self, id: RobotId) -> ServiceName {
         self.name(&format!("robot/{id}/brief"))
     }
     /// World to robot `id`: its sensor readings.
-    pub fn sensor(&self, id: usize) -> ServiceName {
+    pub fn sensor(&self, id: RobotId) -> ServiceName {
         self.name(&format!("robot/{id}/sensor"))
     }
     /// World to robot `id`: wake-ups ([`crate::event::DATA`], [`crate::event::END`]).
-    pub fn robot_wake(&self, id: usize) -> ServiceName {
+    pub fn robot_wake(&self, id: RobotId) -> ServiceName {
         self.name(&format!("robot/{id}/wake"))
     }
     /// Robot `id` to world: its commands. One service a robot, not one for all: a
     /// subscriber's receive scans every publisher of its service, so one shared service
     /// made the world's collection of a step quadratic in the robots.
-    pub fn commands(&self, id: usize) -> ServiceName {
+    pub fn commands(&self, id: RobotId) -> ServiceName {
         self.name(&format!("robot/{id}/commands"))
     }
     /// Agents to world: "a command is out" ([`crate::event::DATA`]).

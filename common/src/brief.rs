@@ -80,8 +80,8 @@ impl Default for SafetySpec {
 /// One robot's own constraints, resolved from the scenario: what its controller needs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RobotParams {
-    /// Robot number, 1-based as in the paper.
-    pub id: usize,
+    /// Which robot: `i` of the paper.
+    pub id: crate::RobotId,
     /// Whether this robot runs law (27).
     pub leader: bool,
     /// `r_i` (m).
@@ -157,7 +157,7 @@ impl RobotBrief {
     /// What is wrong with a brief this agent received for robot `robot`, if anything: a
     /// brief that does not fit (another robot's, non-finite or out-of-order numbers) is
     /// refused before a controller is built from it.
-    pub fn problems(&self, robot: usize) -> Vec<String> {
+    pub fn problems(&self, robot: crate::RobotId) -> Vec<String> {
         let mut out = Vec::new();
         let p = &self.params;
         if self.version != crate::msg::PROTOCOL_VERSION {
@@ -186,7 +186,7 @@ impl RobotBrief {
         if self.period_steps == 0 {
             out.push("period_steps = 0: readings would never follow each other".into());
         }
-        if p.id != robot || !(1..=self.robots).contains(&robot) {
+        if p.id != robot || robot.index() >= self.robots {
             out.push(format!("it is for robot {} of {}, not robot {robot}", p.id, self.robots));
         }
         let positive = [

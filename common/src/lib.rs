@@ -20,6 +20,7 @@ pub mod kinematics;
 pub mod logging;
 pub mod math;
 pub mod msg;
+pub mod robot;
 pub mod safety;
 pub mod say;
 pub mod sensing;
@@ -28,3 +29,5 @@ pub mod timing;
 
 /// 2-vector on the world's axes (metres, or metres per second).
 pub type Vec2 = nalgebra::Vector2<f64>;
+
+pub use robot::{ByRobot, RobotId};

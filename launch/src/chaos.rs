@@ -1,6 +1,7 @@
 //! The fault schedule (`--chaos`) and the restart policy (`--restart`): their syntax, and
 //! the plan of kills and restarts a seed gives, in exact world steps.
 
+use enclose_common::RobotId;
 use enclose_world::gate::{Gate, GateAction};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
@@ -15,7 +16,7 @@ pub enum Target {
     /// A random agent, the world or the monitor.
     Any,
     /// Robot I's agent.
-    Agent(usize),
+    Agent(RobotId),
 }
 
 /// `--chaos kill-every=S[,down=S][,seed=N][,target=T][,until=S]`, times in simulated
@@ -74,9 +75,9 @@ impl Target {
             "monitor" => Target::Monitor,
             "world" => Target::World,
             "any" => Target::Any,
-            _ => match value.strip_prefix("agent-").and_then(|i| i.parse::<usize>().ok()) {
-                Some(i) if i >= 1 => Target::Agent(i),
-                _ => return Err(bad()),
+            _ => match value.strip_prefix("agent-").and_then(|i| i.parse::<RobotId>().ok()) {
+                Some(i) => Target::Agent(i),
+                None => return Err(bad()),
             },
         })
     }
@@ -119,7 +120,7 @@ impl RestartPolicy {
 pub enum Proc {
     World,
     Monitor,
-    Agent(usize),
+    Agent(RobotId),
     /// A bridge to agents on other hosts (`--hosts`): 0 on the world's host, k on the
     /// k-th host of the file.
     Bridge(usize),
@@ -165,14 +166,14 @@ pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64, per_contr
             break;
         }
         let victim = match spec.target {
-            Target::Agents => Proc::Agent(rng.random_range(1..=robots)),
+            Target::Agents => Proc::Agent(RobotId::from_index(rng.random_range(1..=robots) - 1)),
             Target::Monitor => Proc::Monitor,
             Target::World => Proc::World,
             Target::Agent(i) => Proc::Agent(i),
             Target::Any => match rng.random_range(0..robots + 2) {
                 0 => Proc::World,
                 1 => Proc::Monitor,
-                i => Proc::Agent(i - 1),
+                i => Proc::Agent(RobotId::from_index(i - 2)),
             },
         };
         let kill_step = at(t).max(free_from);
@@ -220,7 +221,7 @@ mod tests {
         let s = ChaosSpec::parse("kill-every=10s,down=2s,seed=7").unwrap();
         assert_eq!(s, ChaosSpec { every: 10.0, down: 2.0, seed: 7, target: Target::Agents, until: None });
         let s = ChaosSpec::parse("kill-every=4,target=agent-3,until=13s").unwrap();
-        assert_eq!((s.target, s.until), (Target::Agent(3), Some(13.0)));
+        assert_eq!((s.target, s.until), (Target::Agent(RobotId::nth(3)), Some(13.0)));
         for (bad, message) in [
             ("down=1s", "--chaos needs kill-every=S"),
             ("kill-every=soon", "kill-every needs a number of seconds, got 'soon'"),
@@ -248,7 +249,7 @@ mod tests {
         for (i, k) in a.iter().enumerate() {
             assert_eq!(k.step, (i as u64 + 1) * 100_000);
             assert_eq!(k.back, Some(k.step + 20_000));
-            assert!(matches!(k.victim, Proc::Agent(1..=5)));
+            assert!(matches!(k.victim, Proc::Agent(r) if (1..=5).contains(&r.get())));
         }
         let other = plan(&ChaosSpec { seed: 8, ..spec }, 5, 200.0, 1e-4, 1);
         assert_ne!(a.iter().map(|k| k.victim).collect::<Vec<_>>(), other.iter().map(|k| k.victim).collect::<Vec<_>>());
@@ -302,8 +303,8 @@ mod tests {
         let g = gates(&same);
         let at = |s: u64| settle(&g.iter().filter(|g| g.step == s).map(|g| g.action).collect::<Vec<_>>());
         assert_eq!(same.iter().map(|k| k.step).collect::<Vec<_>>(), vec![20_000, 40_000, 60_000]);
-        assert_eq!(at(40_000), vec![GateAction::AgentDown { robot: 3 }]);
-        assert_eq!(at(60_000), vec![GateAction::AgentDown { robot: 3 }]);
-        assert_eq!(at(80_000), vec![GateAction::AgentUp { robot: 3 }]);
+        assert_eq!(at(40_000), vec![GateAction::AgentDown { robot: RobotId::nth(3) }]);
+        assert_eq!(at(60_000), vec![GateAction::AgentDown { robot: RobotId::nth(3) }]);
+        assert_eq!(at(80_000), vec![GateAction::AgentUp { robot: RobotId::nth(3) }]);
     }
 }

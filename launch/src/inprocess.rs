@@ -7,6 +7,7 @@ use crate::monitor_thread::MonitorThread;
 use enclose_agent::Controller;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 use enclose_monitor::summary::Summary;
 use enclose_monitor::Monitor;
 use enclose_truth::scenario::Scenario;
@@ -25,7 +26,7 @@ pub struct InProcessLink {
 impl InProcessLink {
     /// The agents of `scenario` and `monitor`, started on its thread.
     pub fn new(scenario: &Scenario, monitor: Monitor) -> anyhow::Result<Self> {
-        let agents = (1..=scenario.robot_count()).map(|id| Controller::new(&scenario.brief("in-process", id))).collect();
+        let agents = RobotId::all(scenario.robot_count()).map(|id| Controller::new(&scenario.brief("in-process", id))).collect();
         let monitor = MonitorThread::start(monitor).map_err(|e| anyhow::anyhow!("starting the monitor's thread: {e}"))?;
         Ok(Self { agents, answers: Vec::new(), monitor: Some(monitor), summary: None })
     }
@@ -41,8 +42,11 @@ impl Link for InProcessLink {
         // Each agent answers at once: the readings are not copied.
         self.answers.clear();
         for reading in readings {
-            let o = self.agents[reading.robot as usize - 1].step(reading);
-            self.answers.push(o.command(reading.robot, reading.step, 0));
+            let Some(id) = reading.robot_id().filter(|id| id.index() < self.agents.len()) else {
+                anyhow::bail!("the world sensed for robot {} of {}", reading.robot, self.agents.len());
+            };
+            let o = self.agents.of_mut(id).step(reading);
+            self.answers.push(o.command(id, reading.step, 0));
         }
         Ok(Flow::Continue)
     }
@@ -52,8 +56,9 @@ impl Link for InProcessLink {
         if step.is_multiple_of(1024) && enclose_bus::termination_requested() {
             return Ok(Flow::Stop);
         }
-        for answer in &self.answers {
-            out[answer.robot as usize - 1] = Some(*answer);
+        // Answers of this process's own agents: each names a robot of the run.
+        for (id, answer) in self.answers.iter().filter_map(|a| Some((a.robot_id()?, a))) {
+            *out.of_mut(id) = Some(*answer);
         }
         Ok(Flow::Continue)
     }

@@ -119,7 +119,7 @@ impl Setup {
             }
         }
         if let Some(chaos::Target::Agent(i)) = args.chaos.map(|c| c.target) {
-            if i > n {
+            if i.index() >= n {
                 return Err(bad(format!("--chaos target=agent-{i}: the scenario has {n} robots (agent-1 to agent-{n})")));
             }
         }

@@ -10,6 +10,7 @@ use crate::Setup;
 use enclose_bus::names::TRUTH_KEY_VAR;
 use enclose_bus::IPC_DOMAIN_VAR;
 use enclose_common::clock::Clock;
+use enclose_common::{ByRobot, RobotId};
 use enclose_monitor::view::scene::TimelineChoice;
 use enclose_world::gate::{line_channel, settle, Gate, GateAction, Peer, ToLauncher, ToWorld};
 use std::collections::{BTreeMap, BTreeSet};
@@ -215,7 +216,7 @@ impl<'a> Supervisor<'a> {
         match p {
             Proc::World => &mut self.world.child,
             Proc::Monitor => &mut self.monitor,
-            Proc::Agent(i) => &mut self.agents[i - 1],
+            Proc::Agent(i) => self.agents.of_mut(i),
             Proc::Bridge(k) => &mut self.bridges[k],
         }
     }
@@ -261,8 +262,8 @@ impl<'a> Supervisor<'a> {
     }
 
     /// The host (of `--hosts`) robot `robot`'s agent runs on; None: here.
-    fn host_of(&self, robot: usize) -> Option<usize> {
-        self.setup.hosts.as_ref().and_then(|h| h.of_robot(robot))
+    fn host_of(&self, robot: RobotId) -> Option<usize> {
+        self.setup.hosts.as_ref().and_then(|h| h.of_robot(robot.into()))
     }
 
     fn stderr_file(&self, name: &str) -> Stdio {
@@ -312,7 +313,7 @@ impl<'a> Supervisor<'a> {
                 let cmd = &mut launch.cmd;
                 // Stdout too: through `ssh -tt` a remote program's stderr comes on ssh's stdout.
                 cmd.stdin(Stdio::null()).stdout(self.stderr_file(&log)).stderr(self.stderr_file(&log));
-                self.agents[i - 1] = Child::spawn(cmd)?;
+                *self.agents.of_mut(i) = Child::spawn(cmd)?;
             }
             Proc::Bridge(k) => {
                 let Some(hosts) = s.hosts.as_ref() else { return Ok(()) };
@@ -485,8 +486,8 @@ impl<'a> Supervisor<'a> {
         for k in 0..self.bridges.len() {
             self.start(Proc::Bridge(k))?;
         }
-        for i in 1..=n {
-            self.start(Proc::Agent(i))?;
+        for id in RobotId::all(n) {
+            self.start(Proc::Agent(id))?;
         }
         self.start(Proc::World)?;
         loop {
@@ -529,7 +530,7 @@ impl<'a> Supervisor<'a> {
                 self.event("restart", p, None, format!("after an unexpected exit (restart {count} of {})", self.setup.args.restart.max));
             }
             let procs: Vec<Proc> =
-                [Proc::World, Proc::Monitor].into_iter().chain((1..=n).map(Proc::Agent)).chain((0..self.bridges.len()).map(Proc::Bridge)).collect();
+                [Proc::World, Proc::Monitor].into_iter().chain(RobotId::all(n).map(Proc::Agent)).chain((0..self.bridges.len()).map(Proc::Bridge)).collect();
             for p in procs {
                 if let Some(status) = self.child(p).try_reap() {
                     self.tell_world_gone(p);
@@ -692,26 +693,29 @@ mod tests {
 
     #[test]
     fn every_order_of_events_at_a_gate_kills_and_starts_what_it_should() {
-        let everyone = || [Proc::World, Proc::Monitor, Proc::Agent(1), Proc::Agent(2)].into_iter().collect::<BTreeSet<_>>();
+        let everyone = || [Proc::World, Proc::Monitor, Proc::Agent(RobotId::nth(1)), Proc::Agent(RobotId::nth(2))].into_iter().collect::<BTreeSet<_>>();
         let (mut down, mut running) = (BTreeSet::new(), everyone());
-        assert_eq!(at_gate(&[AgentDown { robot: 1 }], &mut down, &mut running), vec![(Proc::Agent(1), Decision::Kill)]);
+        assert_eq!(at_gate(&[AgentDown { robot: RobotId::nth(1) }], &mut down, &mut running), vec![(Proc::Agent(RobotId::nth(1)), Decision::Kill)]);
         // Agent 1 back and killed again at once: not started, not killed, still down.
-        let same = at_gate(&[AgentUp { robot: 1 }, AgentDown { robot: 1 }], &mut down, &mut running);
-        assert!(matches!(same[..], [(Proc::Agent(1), Decision::Skip(_))]), "{same:?}");
-        assert!(down.contains(&Proc::Agent(1)) && !running.contains(&Proc::Agent(1)));
+        let same = at_gate(&[AgentUp { robot: RobotId::nth(1) }, AgentDown { robot: RobotId::nth(1) }], &mut down, &mut running);
+        assert!(matches!(same[..], [(Proc::Agent(r), Decision::Skip(_))] if r == RobotId::nth(1)), "{same:?}");
+        assert!(down.contains(&Proc::Agent(RobotId::nth(1))) && !running.contains(&Proc::Agent(RobotId::nth(1))));
         // Agent 1 back, agent 2 killed.
-        let other = at_gate(&[AgentUp { robot: 1 }, AgentDown { robot: 2 }], &mut down, &mut running);
-        assert_eq!(other, vec![(Proc::Agent(1), Decision::Start), (Proc::Agent(2), Decision::Kill)]);
+        let other = at_gate(&[AgentUp { robot: RobotId::nth(1) }, AgentDown { robot: RobotId::nth(2) }], &mut down, &mut running);
+        assert_eq!(other, vec![(Proc::Agent(RobotId::nth(1)), Decision::Start), (Proc::Agent(RobotId::nth(2)), Decision::Kill)]);
         // Agent 2 back where the monitor is killed, then the monitor back where the world is.
-        let m = at_gate(&[AgentUp { robot: 2 }, MonitorDown], &mut down, &mut running);
-        assert_eq!(m, vec![(Proc::Agent(2), Decision::Start), (Proc::Monitor, Decision::Kill)]);
+        let m = at_gate(&[AgentUp { robot: RobotId::nth(2) }, MonitorDown], &mut down, &mut running);
+        assert_eq!(m, vec![(Proc::Agent(RobotId::nth(2)), Decision::Start), (Proc::Monitor, Decision::Kill)]);
         let w = at_gate(&[MonitorUp, WorldDown], &mut down, &mut running);
         assert_eq!(w, vec![(Proc::Monitor, Decision::Start), (Proc::World, Decision::Kill)]);
         // A victim that died on its own (restart pending): no kill, and so no return.
-        running.remove(&Proc::Agent(2));
-        assert!(matches!(at_gate(&[AgentDown { robot: 2 }], &mut down, &mut running)[..], [(_, Decision::Skip(_))]));
-        assert_eq!(at_gate(&[AgentUp { robot: 2 }], &mut down, &mut running), vec![(Proc::Agent(2), Decision::Nothing)]);
+        running.remove(&Proc::Agent(RobotId::nth(2)));
+        assert!(matches!(at_gate(&[AgentDown { robot: RobotId::nth(2) }], &mut down, &mut running)[..], [(_, Decision::Skip(_))]));
+        assert_eq!(at_gate(&[AgentUp { robot: RobotId::nth(2) }], &mut down, &mut running), vec![(Proc::Agent(RobotId::nth(2)), Decision::Nothing)]);
         assert!(down.is_empty(), "{down:?}");
-        assert_eq!((peer_of(Proc::Agent(3)), peer_of(Proc::World), proc_of(MonitorUp)), (Some(Peer::Agent { robot: 3 }), None, Proc::Monitor));
+        assert_eq!(
+            (peer_of(Proc::Agent(RobotId::nth(3))), peer_of(Proc::World), proc_of(MonitorUp)),
+            (Some(Peer::Agent { robot: RobotId::nth(3) }), None, Proc::Monitor)
+        );
     }
 }

@@ -13,6 +13,7 @@ use crate::checks::{Other, RobotMargins};
 use crate::summary::Extreme;
 use enclose_common::kinematics::Pose;
 use enclose_common::spatial::SweepIndex;
+use enclose_common::RobotId;
 use enclose_common::Vec2;
 use enclose_truth::motion::Motion;
 use enclose_truth::scenario::Scenario;
@@ -23,8 +24,8 @@ use enclose_truth::world_to_monitor::Frame;
 pub struct Contact {
     /// When (s).
     pub t: f64,
-    /// Robot number, 1-based.
-    pub robot: usize,
+    /// Which robot.
+    pub robot: RobotId,
     pub other: Other,
     /// The evaluated clearance there (m); for an unresolved interval, its lower bound.
     pub clearance: f64,
@@ -63,9 +64,9 @@ impl Default for IntervalReport {
 }
 
 impl IntervalReport {
-    fn lower(&mut self, value: f64, t: f64, robot: usize) {
+    fn lower(&mut self, value: f64, t: f64, robot: RobotId) {
         if value < self.lowest.value {
-            self.lowest = Extreme { value, t, robot };
+            self.lowest = Extreme { value, t, robot: robot.into() };
         }
     }
 }
@@ -184,7 +185,7 @@ impl BetweenSteps {
             let lipschitz = start.paths[i].speed() + s_robots.max(s_bodies);
             let b = Ends { h, c0, c1 }.bound(lipschitz);
             if b.lower >= 0.0 {
-                report.lower(b.lower, t_k + b.tau, i + 1);
+                report.lower(b.lower, t_k + b.tau, RobotId::from_index(i));
                 continue;
             }
             if !indexed {
@@ -207,7 +208,7 @@ impl BetweenSteps {
         let reach = s.lipschitz * h + me.radius + self.r_max + s.c0;
         self.near.clear();
         self.index.for_each_near(self.points[i].x, reach, Some(i), |j| self.near.push(j));
-        let robots = self.near.iter().map(|&j| (Body::Robot(start.paths[j]), Other::Robot(j + 1)));
+        let robots = self.near.iter().map(|&j| (Body::Robot(start.paths[j]), Other::Robot(RobotId::from_index(j))));
         let obstacles = self.obstacles.iter().enumerate().map(|(k, (motion, radius))| (Body::Moving { motion, radius: *radius }, Other::Obstacle(k + 1)));
         let target = (Body::Moving { motion: &self.target.0, radius: self.target.1 }, Other::Target);
         let mut lowest = Bound { lower: s.c0, tau: 0.0 };
@@ -224,9 +225,9 @@ impl BetweenSteps {
                 Finding::Unresolved { tau } => (tau, c.bound.lower, true),
             };
             hit = true;
-            report.contacts.push(Contact { t: t_k + tau, robot: i + 1, other: who, clearance, unresolved });
+            report.contacts.push(Contact { t: t_k + tau, robot: RobotId::from_index(i), other: who, clearance, unresolved });
         }
-        report.lower(lowest.lower, t_k + lowest.tau, i + 1);
+        report.lower(lowest.lower, t_k + lowest.tau, RobotId::from_index(i));
         report.robots_in_contact += hit as u64;
     }
 }

@@ -51,6 +51,7 @@ mod tests {
     use super::*;
     use crate::between_steps::{Contact, IntervalReport};
     use crate::checks::Other;
+    use enclose_common::RobotId;
     use enclose_truth::scenario::paper_section4;
     use enclose_truth::world_to_monitor::RunReport;
 
@@ -58,9 +59,9 @@ mod tests {
     fn the_contacts_and_the_between_step_figures_survive_a_checkpoint() {
         let dir = tempfile::tempdir().unwrap();
         let mut b = SummaryBuilder::default();
-        b.step_contact(0.5, 2, Other::Target, -0.1);
+        b.step_contact(0.5, RobotId::nth(2), Other::Target, -0.1);
         let mut r = IntervalReport { checked: true, bisected: 1, evaluations: 9, robots_in_contact: 1, ..IntervalReport::default() };
-        r.contacts.push(Contact { t: 0.55, robot: 3, other: Other::Obstacle(1), clearance: -0.2, unresolved: false });
+        r.contacts.push(Contact { t: 0.55, robot: RobotId::nth(3), other: Other::Obstacle(1), clearance: -0.2, unresolved: false });
         r.lowest = crate::summary::Extreme { value: -0.25, t: 0.55, robot: 3 };
         b.add_between(&r);
         save(dir.path(), "r", "toml", &b).unwrap();

@@ -4,6 +4,7 @@ use enclose_common::math::geometry::{bearing, closing_angle, included_angle, orb
 use enclose_common::math::PrecisionFunnel;
 use enclose_common::msg::agent_to_world::status;
 use enclose_common::spatial::SweepIndex;
+use enclose_common::RobotId;
 use enclose_common::Vec2;
 use enclose_truth::scenario::{RobotParams, Scenario};
 use enclose_truth::world_to_monitor::Frame;
@@ -12,8 +13,7 @@ use serde::{Deserialize, Serialize};
 /// Every margin of one robot at one step. Positive margins mean "satisfied".
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotMargins {
-    /// Robot number, 1-based.
-    pub robot: usize,
+    pub robot: RobotId,
     /// `rho_i` (4) from the sensor point (m) and `e_rho` (7).
     pub rho: f64,
     pub e_rho: f64,
@@ -82,11 +82,11 @@ pub struct Checker {
 impl Checker {
     pub fn new(s: &Scenario) -> Self {
         let n = s.robot_count();
-        let params: Vec<RobotParams> = (1..=n).map(|id| s.robot_params(id)).collect();
+        let params: Vec<RobotParams> = RobotId::all(n).map(|id| s.robot_params(id)).collect();
         let closing_desired = closing_angle(params.iter().filter(|p| !p.leader).map(|p| p.desired_angle));
         let radii: Vec<f64> = params.iter().map(|p| p.radius).collect();
         Self {
-            funnels: (1..=n).map(|id| s.funnel(id)).collect(),
+            funnels: RobotId::all(n).map(|id| s.funnel(id)).collect(),
             r_max: radii.iter().cloned().fold(0.0, f64::max),
             radii,
             target_radius: s.target.radius,
@@ -153,7 +153,7 @@ impl Checker {
             let d = &frame.robots[i].diagnostics;
             let vhat = if d.status & status::NO_COMMAND != 0 { [f64::NAN; 2] } else { d.vhat };
             out.push(RobotMargins {
-                robot: i + 1,
+                robot: RobotId::from_index(i),
                 rho,
                 e_rho: rho - p.desired_radius,
                 distance_margin: (rho - p.rho_min).min(p.rho_max - rho),
@@ -177,8 +177,8 @@ impl Checker {
 /// What a robot's disc touched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Other {
-    /// Robot number, 1-based.
-    Robot(usize),
+    /// Another robot.
+    Robot(RobotId),
     /// Obstacle number, 1-based, in the scenario's order.
     Obstacle(usize),
     Target,
@@ -203,7 +203,7 @@ impl Checker {
         for (j, (p, rj)) in self.scratch_points.iter().zip(&self.radii).enumerate() {
             let c = (p - me).norm() - ri - rj;
             if j != i && c < 0.0 {
-                found(Other::Robot(j + 1), c);
+                found(Other::Robot(RobotId::from_index(j)), c);
             }
         }
         for (k, o) in frame.obstacles().iter().enumerate() {

@@ -3,13 +3,14 @@
 //! bounds (6) and, for a follower, its included-angle bounds (11) and funnel (14) again.
 
 use crate::checks::RobotMargins;
+use enclose_common::RobotId;
 use enclose_truth::world_to_monitor::Frame;
 use serde::{Deserialize, Serialize};
 
 /// One outage of one robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FaultRecord {
-    pub robot: usize,
+    pub robot: RobotId,
     /// First and last step in which the world stopped the robot.
     pub first_step: u64,
     pub last_step: u64,
@@ -42,7 +43,7 @@ impl FaultTracker {
     }
 
     /// Folds in one frame.
-    pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) {
+    pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: RobotId) {
         if self.open.len() < margins.len() {
             self.open.resize(margins.len(), None);
         }
@@ -66,7 +67,7 @@ impl FaultTracker {
                 (Some(k), false) => {
                     let rec = &mut self.records[k];
                     let resumed = *rec.resumed_t.get_or_insert(t);
-                    if inside(m, i + 1 == leader) {
+                    if inside(m, m.robot == leader) {
                         rec.recovery_seconds = Some(t - resumed);
                         self.open[i] = None;
                     }
@@ -81,7 +82,7 @@ impl FaultTracker {
 
     fn add_single(&mut self, i: usize, step: u64) {
         self.records.push(FaultRecord {
-            robot: i + 1,
+            robot: RobotId::from_index(i),
             first_step: step,
             last_step: step,
             outage_steps: 1,
@@ -105,7 +106,7 @@ mod tests {
     fn margins(ok: bool) -> RobotMargins {
         let v = if ok { 1.0 } else { -1.0 };
         RobotMargins {
-            robot: 1,
+            robot: RobotId::nth(1),
             rho: 5.0,
             e_rho: 0.0,
             distance_margin: 1.0,
@@ -135,7 +136,7 @@ mod tests {
         // steps 0-1 fine, 2-4 stopped, 5-7 back but outside its bounds, 8 inside.
         let script = [(false, true), (false, true), (true, false), (true, false), (true, false), (false, false), (false, false), (false, false), (false, true)];
         for (k, (stopped, ok)) in script.iter().enumerate() {
-            f.add(&frame(k as u64, *stopped), &[margins(*ok)], 2);
+            f.add(&frame(k as u64, *stopped), &[margins(*ok)], RobotId::nth(2));
         }
         let r = &f.records()[0];
         assert_eq!(f.records().len(), 1);
@@ -147,8 +148,8 @@ mod tests {
     #[test]
     fn an_unrecovered_outage_has_no_recovery_time() {
         let mut f = FaultTracker::default();
-        f.add(&frame(0, true), &[margins(false)], 2);
-        f.add(&frame(1, false), &[margins(false)], 2);
+        f.add(&frame(0, true), &[margins(false)], RobotId::nth(2));
+        f.add(&frame(1, false), &[margins(false)], RobotId::nth(2));
         assert_eq!(f.records()[0].recovery_seconds, None);
     }
 

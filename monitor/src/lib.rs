@@ -26,6 +26,7 @@ pub mod view;
 
 use between_steps::{BetweenSteps, IntervalReport};
 use checks::{Checker, RobotMargins};
+use enclose_common::RobotId;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use margins_csv::MarginsCsv;
@@ -76,7 +77,7 @@ pub enum MonitorError {
 pub struct Monitor {
     dir: PathBuf,
     scenario: Scenario,
-    leader: usize,
+    leader: RobotId,
     checker: Checker,
     margins: Vec<RobotMargins>,
     /// The clearances between two frames, and what the last interval's check found.
@@ -184,7 +185,7 @@ impl Monitor {
             tracing::warn!(bytes = record.cut_tail(), "record.bin: cut off the entry a killed monitor left half-written");
         }
         record.append(&Entry::Start { scenario_toml: scenario_toml.clone(), step: dt, every: every.1 }).map_err(io(record_path.clone()))?;
-        let p1 = scenario.robot_params(1);
+        let p1 = scenario.robot_params(RobotId::FIRST);
         let (db, ab) = (p1.distance_bounds(), p1.angle_bounds());
         let leader = scenario.leader_id();
         let plot = PlotData {
@@ -472,7 +473,7 @@ impl Monitor {
         }
         let plots = self.dir.join("plots");
         self.plot.latency = report.timing.as_ref().and_then(plots::LatencyPlot::of);
-        match render_bounded(plots.clone(), std::mem::take(&mut self.plot), RENDER_LIMIT, enclose_bus::termination_requested) {
+        match render_bounded(plots.clone(), self.plot.take(), RENDER_LIMIT, enclose_bus::termination_requested) {
             Ok(Ok(_)) => {}
             Ok(Err(e)) => return Err(MonitorError::Plot(format!("{e:#}"))),
             Err(why) => {

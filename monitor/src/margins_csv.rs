@@ -2,6 +2,7 @@
 
 use crate::checks::RobotMargins;
 use enclose_common::msg::agent_to_world::status;
+use enclose_common::RobotId;
 use enclose_truth::world_to_monitor::Frame;
 use std::fs::File;
 use std::io::{BufWriter, Read};
@@ -69,7 +70,7 @@ impl MarginsCsv {
     /// Writes one row per robot and flushes them (rows come every `--csv-interval` s of
     /// the run, so a killed monitor loses at most the rows in flight). Angle columns are
     /// empty for the leader, which carries no angle constraint.
-    pub fn write(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) -> std::io::Result<()> {
+    pub fn write(&mut self, frame: &Frame, margins: &[RobotMargins], leader: RobotId) -> std::io::Result<()> {
         for (m, r) in margins.iter().zip(&frame.robots) {
             let follower = m.robot != leader;
             let angle = |x: f64| if follower { cell(x) } else { String::new() };
@@ -139,11 +140,11 @@ mod tests {
         }
         let mut margins = Vec::new();
         crate::checks::Checker::new(&enclose_truth::scenario::paper_section4()).check(&frame, &mut margins);
-        MarginsCsv::create(&path).unwrap().write(&frame, &margins, 5).unwrap();
+        MarginsCsv::create(&path).unwrap().write(&frame, &margins, RobotId::nth(5)).unwrap();
         let whole = std::fs::read_to_string(&path).unwrap();
         assert_eq!(whole.lines().count(), 6, "header and a row per robot, flushed as written: {whole}");
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(b"0.1,1,999.25").unwrap();
-        MarginsCsv::create(&path).unwrap().write(&frame, &margins, 5).unwrap();
+        MarginsCsv::create(&path).unwrap().write(&frame, &margins, RobotId::nth(5)).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         let mut rows = csv::Reader::from_path(&path).unwrap();
         assert_eq!(rows.records().map(|r| r.unwrap().len()).collect::<Vec<_>>(), vec![COLUMNS.len(); 10], "{text}");

@@ -311,6 +311,7 @@ fn fault_lines(s: &mut String, v: &Summary) {
 mod tests {
     use super::*;
     use crate::summary::{ContactRecord, Estimation, SensingReport, SummaryBuilder};
+    use enclose_common::RobotId;
     use enclose_truth::world_to_monitor::{RobotTiming, RunReport};
 
     /// A summary of a 10-step run of Section IV, written and shown from its file.
@@ -331,7 +332,7 @@ mod tests {
         let mut s = base();
         s.verdict = if collision_robots > 0 { "fail" } else { "pass" }.into();
         s.violations.collision_robots = collision_robots;
-        s.contacts = vec![ContactRecord { t: 1.5, robot: 2, other: "obstacle 1".into(), clearance: -0.2, between_steps: true }];
+        s.contacts = vec![ContactRecord { t: 1.5, robot: RobotId::nth(2), other: "obstacle 1".into(), clearance: -0.2, between_steps: true }];
         s.extremes.min_clearance_robots = Extreme { value: -0.2, t: 1.5, robot: 2 };
         s.safety.filter_steps = 7;
         s.safety.search_steps = 2;

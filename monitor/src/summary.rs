@@ -4,6 +4,7 @@ use crate::between_steps::IntervalReport;
 use crate::checks::{Other, RobotMargins};
 use crate::faults::{FaultRecord, FaultTracker};
 use enclose_common::msg::agent_to_world::status;
+use enclose_common::RobotId;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::{Frame, Outage, RealtimeTiming, RunReport, FALLBACK_HOLD};
 use serde::{Deserialize, Serialize};
@@ -365,8 +366,7 @@ pub struct Gap {
 pub struct ContactRecord {
     /// When (s).
     pub t: f64,
-    /// Robot number, 1-based.
-    pub robot: usize,
+    pub robot: RobotId,
     /// "robot J", "obstacle K" (1-based, in the scenario's order) or "target".
     pub other: String,
     /// The clearance there (m, negative); for an interval the bisection left
@@ -487,7 +487,7 @@ fn with_reported_restarts(mut seen: Vec<WorldRestart>, report: &RunReport, dt: f
 
 impl SummaryBuilder {
     /// Folds one frame and its margins in.
-    pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: usize) {
+    pub fn add(&mut self, frame: &Frame, margins: &[RobotMargins], leader: RobotId) {
         let t = frame.header.time;
         let step = frame.header.step;
         let expected = if self.frames == 0 { 0 } else { self.last_step + 1 };
@@ -499,7 +499,8 @@ impl SummaryBuilder {
         self.last_time = t;
         let (v, x) = (&mut self.violations, &mut self.extremes);
         for (m, r) in margins.iter().zip(&frame.robots) {
-            let i = m.robot;
+            // An extreme names its robot by number, 0 before any.
+            let i = usize::from(m.robot);
             v.distance_6 += (m.distance_margin <= 0.0) as u64;
             v.obstacle_18 += (m.obstacle_margin <= 0.0) as u64;
             v.collision_robots += (m.clearance_robots < 0.0) as u64;
@@ -512,7 +513,7 @@ impl SummaryBuilder {
             lower(&mut x.min_clearance_robots, m.clearance_robots, t, i);
             lower(&mut x.min_clearance_obstacles, m.clearance_obstacles, t, i);
             lower(&mut x.min_clearance_target, m.clearance_target, t, i);
-            if i == leader {
+            if m.robot == leader {
                 v.closing_angle_10 += (m.angle_margin <= 0.0) as u64;
                 lower(&mut x.min_closing_angle_margin_10, m.angle_margin, t, i);
             } else {
@@ -548,8 +549,8 @@ impl SummaryBuilder {
         self.contacts.len() < CONTACTS_KEPT
     }
 
-    /// Keeps a contact found at step time `t` (s), robot `robot` (1-based), with `other`.
-    pub fn step_contact(&mut self, t: f64, robot: usize, other: Other, clearance: f64) {
+    /// Keeps a contact found at step time `t` (s), robot `robot`, with `other`.
+    pub fn step_contact(&mut self, t: f64, robot: RobotId, other: Other, clearance: f64) {
         if self.wants_contacts() {
             self.contacts.push(ContactRecord { t, robot, other: other.to_string(), clearance, between_steps: false });
         }
@@ -722,7 +723,7 @@ mod tests {
             f.header.step = step;
             f.header.time = step as f64 * s.step;
             checker.check(&f, &mut margins);
-            b.add(&f, &margins, 5);
+            b.add(&f, &margins, RobotId::nth(5));
         }
         b.build(&s, &RunReport { steps: 1, mode: "test".into(), ..RunReport::default() })
     }

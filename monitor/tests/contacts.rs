@@ -93,7 +93,7 @@ fn a_fast_obstacle_through_a_slow_robot_between_two_coarse_steps_fails_the_run()
     assert!(v.extremes.min_clearance_obstacles.value > 2.0);
     assert!(v.extremes.min_clearance_between_steps.value < 0.0, "{:?}", v.extremes.min_clearance_between_steps);
     let c = &v.contacts[0];
-    assert_eq!((c.robot, c.other.as_str(), c.between_steps), (1, "obstacle 1", true), "{c:?}");
+    assert_eq!((c.robot.get(), c.other.as_str(), c.between_steps), (1, "obstacle 1", true), "{c:?}");
     assert!(c.t > 0.0 && c.t < dt && c.clearance < 0.0, "{c:?}");
     // 80 m/s for 0.1 s is more than any robot's clearance: stage one proves none clear,
     // and the bisection clears all but robot 1.
@@ -127,5 +127,5 @@ fn a_robot_on_the_target_is_a_collision_of_its_own() {
     let e = v.extremes.min_clearance_target;
     assert!((e.value + 0.3).abs() < 1e-9 && e.robot == 1, "{e:?}");
     let c = &v.contacts[0];
-    assert_eq!((c.robot, c.other.as_str(), c.between_steps), (1, "target", false), "{c:?}");
+    assert_eq!((c.robot.get(), c.other.as_str(), c.between_steps), (1, "target", false), "{c:?}");
 }

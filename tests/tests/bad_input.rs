@@ -140,7 +140,8 @@ fn missing_file_and_bad_arguments() {
     assert_ne!(out.status.code(), Some(0));
     let out = run_bounded(Command::new(bin("enclose-agent")).args(["--robot", "0", "--run", "x"]), Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2), "bad input is exit 2 for every binary");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--robot 0"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("'0' for '--robot") && stderr.contains("start at 1"), "{stderr}");
     let bridge = ["--run", "x", "--side", "agents", "--robots", "1", "--zenoh-config", "/nonexistent.json5"];
     let out = run_bounded(Command::new(bin("enclose-bridge")).args(bridge), Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));

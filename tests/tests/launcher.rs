@@ -1,6 +1,7 @@
 //! The Rust launcher end to end: exact, reproducible fault injection; Ctrl-C at a
 //! terminal; and what an agent is (not) given.
 
+use enclose_common::RobotId;
 use enclose_tests::swarm::{launcher, processes_of, wait_until_step};
 use enclose_tests::{summary, unique_run, Guarded};
 use std::io::Write;
@@ -88,7 +89,7 @@ fn an_agent_cannot_open_the_ground_truth_under_a_name_it_can_guess() {
     let open_frames =
         |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).publish_subscribe::<[RobotTruth]>().user_header::<FrameHeader>().open().is_ok();
     // The public services are there (the probe works) ...
-    let sensor = enclose_bus::Names::new(&run).sensor(1);
+    let sensor = enclose_bus::Names::new(&run).sensor(RobotId::nth(1));
     let reading = node.service_builder(&sensor).publish_subscribe::<enclose_common::msg::world_to_agent::SensorReading>().open();
     assert!(reading.is_ok(), "robot 1's sensor topic opens: {:?}", reading.err());
     // ... the ground truth is not, under the name it had, nor under another key.

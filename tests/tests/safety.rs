@@ -4,6 +4,7 @@
 
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 use enclose_launch::inprocess::InProcessLink;
 use enclose_monitor::summary::Summary;
 use enclose_monitor::{Monitor, OutputRates};
@@ -16,7 +17,7 @@ use enclose_world::World;
 /// no command from it and applies its fallback, as when the agent is killed.
 struct CutOff {
     inner: InProcessLink,
-    robot: usize,
+    robot: RobotId,
     steps: std::ops::RangeInclusive<u64>,
 }
 
@@ -27,11 +28,11 @@ impl Link for CutOff {
     fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow> {
         let flow = self.inner.collect_commands(step, expect, out, extra)?;
         if self.steps.contains(&step) {
-            out[self.robot - 1] = None;
+            *out.of_mut(self.robot) = None;
         }
         Ok(flow)
     }
-    fn missing_reason(&self, _robot: usize) -> &'static str {
+    fn missing_reason(&self, _robot: RobotId) -> &'static str {
         "agent_absent"
     }
     fn send_frame(&mut self, frame: &Frame) -> anyhow::Result<Flow> {
@@ -44,16 +45,16 @@ impl Link for CutOff {
 
 /// Runs `s` in-process with `fallback`, robot `cut.0`'s agent cut off from `cut.1` to
 /// `cut.2` s if given; returns the summary.
-fn run(s: &Scenario, fallback: Fallback, cut: Option<(usize, f64, f64)>) -> Summary {
+fn run(s: &Scenario, fallback: Fallback, cut: Option<(u32, f64, f64)>) -> Summary {
     run_in(&tempfile::tempdir().unwrap(), s, fallback, cut)
 }
 
 /// [`run`] with the run directory `dir`.
-fn run_in(dir: &tempfile::TempDir, s: &Scenario, fallback: Fallback, cut: Option<(usize, f64, f64)>) -> Summary {
+fn run_in(dir: &tempfile::TempDir, s: &Scenario, fallback: Fallback, cut: Option<(u32, f64, f64)>) -> Summary {
     let monitor = Monitor::create(dir.path(), s, OutputRates::default(), "safety").unwrap();
     let (robot, from, to) = cut.unwrap_or((1, 1.0, 0.0));
     let steps = (from / s.step).round() as u64..=(to / s.step).round() as u64;
-    let mut link = CutOff { inner: InProcessLink::new(s, monitor).unwrap(), robot, steps };
+    let mut link = CutOff { inner: InProcessLink::new(s, monitor).unwrap(), robot: RobotId::nth(robot), steps };
     let options = RunOptions { mode: "in-process".into(), fallback, ..RunOptions::default() };
     lockstep::run(&mut World::new(s.clone()), &mut link, &options).unwrap();
     link.inner.summary().expect("summary").clone()

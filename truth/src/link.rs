@@ -62,8 +62,8 @@ impl LinkSpec {
     }
 
     /// Whether robot `robot`'s link carries the faults.
-    pub fn applies_to(&self, robot: u32) -> bool {
-        self.robot.is_none_or(|i| i == robot)
+    pub fn applies_to(&self, robot: enclose_common::RobotId) -> bool {
+        self.robot.is_none_or(|i| i == robot.get())
     }
 }
 
@@ -121,6 +121,7 @@ mod tests {
         }
         assert!(s.check(5).is_ok());
         assert!(s.check(2).unwrap_err().contains("the run has 2 robots"));
-        assert!(s.applies_to(3) && !s.applies_to(1));
+        let robot = |n| enclose_common::RobotId::new(n).unwrap();
+        assert!(s.applies_to(robot(3)) && !s.applies_to(robot(1)));
     }
 }

@@ -3,6 +3,7 @@
 
 use enclose_common::msg::agent_to_world::Diagnostics;
 use enclose_common::msg::MAX_SENSED_OBSTACLES;
+use enclose_common::RobotId;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -104,7 +105,7 @@ impl Frame {
 /// One stretch of steps in which the world stopped a robot for want of a valid command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Outage {
-    pub robot: u32,
+    pub robot: RobotId,
     pub first_step: u64,
     pub last_step: u64,
     /// Why: "timeout", "invalid", ...

@@ -269,7 +269,7 @@ pub fn run(c: &Config, scenario: Scenario, key: &TruthKey) -> anyhow::Result<()>
         snapshot_every: plan.as_ref().map_or(0, |p| p.every),
         scenario_toml: scenario.to_toml(),
     };
-    let briefs: Vec<_> = (1..=scenario.robot_count()).map(|id| RobotBrief { clock: c.clock, ..scenario.brief(&c.run, id) }).collect();
+    let briefs: Vec<_> = enclose_common::RobotId::all(scenario.robot_count()).map(|id| RobotBrief { clock: c.clock, ..scenario.brief(&c.run, id) }).collect();
     let mut link = IpcLink::create(node, &c.run, key, &announcement, &briefs, c.timeouts)?;
     if c.resume {
         link.adopt_peers(world.step());

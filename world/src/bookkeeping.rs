@@ -6,6 +6,7 @@ use crate::hops::StepClock;
 use crate::loop_types::RunOptions;
 use crate::sim::World;
 use enclose_common::drops::DropCounts;
+use enclose_common::{ByRobot, RobotId};
 use enclose_truth::world_to_monitor::Outage;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -14,17 +15,17 @@ use std::time::Instant;
 /// Bookkeeping of fallbacks and dropped messages.
 #[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Ledger {
-    pub(crate) open: BTreeMap<u32, Outage>,
+    pub(crate) open: BTreeMap<RobotId, Outage>,
     pub(crate) closed: Vec<Outage>,
     pub(crate) fallback_steps: u64,
     pub(crate) dropped: DropCounts,
 }
 
 impl Ledger {
-    pub(crate) fn stop(&mut self, robot: u32, step: u64, reason: &str) {
+    pub(crate) fn stop(&mut self, robot: RobotId, step: u64, reason: &str) {
         self.fallback_steps += 1;
         let o = self.open.entry(robot).or_insert_with(|| {
-            tracing::warn!(robot, step, reason, "robot stopped: no valid command");
+            tracing::warn!(robot = robot.get(), step, reason, "robot stopped: no valid command");
             Outage { robot, first_step: step, last_step: step, reason: reason.to_string() }
         });
         o.last_step = step;
@@ -32,16 +33,16 @@ impl Ledger {
 
     /// Robot `robot`'s outage, if one is open, goes on through `step` (a step between
     /// control instants, under the same fallback).
-    pub(crate) fn extend(&mut self, robot: u32, step: u64) {
+    pub(crate) fn extend(&mut self, robot: RobotId, step: u64) {
         if let Some(o) = self.open.get_mut(&robot) {
             self.fallback_steps += 1;
             o.last_step = step;
         }
     }
 
-    pub(crate) fn resume(&mut self, robot: u32, step: u64) {
+    pub(crate) fn resume(&mut self, robot: RobotId, step: u64) {
         if let Some(o) = self.open.remove(&robot) {
-            tracing::info!(robot, step, first = o.first_step, "robot back under its own command");
+            tracing::info!(robot = robot.get(), step, first = o.first_step, "robot back under its own command");
             self.closed.push(o);
         }
     }
@@ -88,8 +89,8 @@ impl LoopState {
             return Err(format!("it holds last inputs of {} robots, the scenario has {n}", self.last_valid.len()));
         }
         let bad = |(v, omega, at): &(f64, f64, u64)| !v.is_finite() || !omega.is_finite() || *at > step;
-        if let Some(i) = self.last_valid.iter().position(|l| l.as_ref().is_some_and(bad)) {
-            return Err(format!("robot {}'s last valid inputs are not finite or lie after step {step}", i + 1));
+        if let Some((id, _)) = self.last_valid.by_robot().find(|(_, l)| l.as_ref().is_some_and(bad)) {
+            return Err(format!("robot {id}'s last valid inputs are not finite or lie after step {step}"));
         }
         if let Some(w) = self.resumed_from.iter().find(|&&k| k > step) {
             return Err(format!("it says it was resumed from step {w}, after its own step {step}"));

@@ -13,6 +13,7 @@ use crate::link_faults::LinkLines;
 use crate::loop_types::{ControlIo, Flow, Link, WATCHDOG_PERIODS};
 use crate::sim::{Applied, World};
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 
 /// The faulted loop's own state.
 pub(crate) struct Faulted {
@@ -67,8 +68,8 @@ impl Faulted {
     /// until that expires or the watchdog runs out.
     fn decide(&mut self, world: &World, act: &mut Actuation<'_>, i: usize, at: Moment) {
         let Moment { step, watchdog } = at;
-        let robot = (i + 1) as u32;
-        let arrived = self.lines.due_command(i, step);
+        let robot = RobotId::from_index(i);
+        let arrived = self.lines.due_command(robot, step);
         if let Some(reason) = self.missing[i] {
             act.ledger.stop(robot, step, reason);
             act.applied[i] = (act.fallback)(act.last_valid[i], step);
@@ -81,7 +82,7 @@ impl Faulted {
             !late
         }) {
             act.ledger.resume(robot, step);
-            let c = world.saturate(i + 1, c);
+            let c = world.saturate(robot, c);
             act.last_valid[i] = Some((c.v, c.omega, step));
             act.applied[i] = Applied::Command(c);
             self.last_fresh[i] = Some(step);
@@ -124,7 +125,10 @@ impl Faulted {
         io.expect.clear();
         io.expect.resize(n, None);
         for r in &self.due {
-            io.expect[r.robot as usize - 1] = Some(r.step);
+            // The world's own readings: always for a robot of the run.
+            if let Some(slot) = r.robot_id().and_then(|id| io.expect.get_mut(id.index())) {
+                *slot = Some(r.step);
+            }
         }
         io.commands.iter_mut().for_each(|c| *c = None);
         io.extra.clear();
@@ -133,26 +137,26 @@ impl Faulted {
         }
         io.clock.lap(Hop::RoundTrip);
         for c in io.extra.iter() {
-            let kind = match (c.robot as usize).checked_sub(1).and_then(|i| io.expect.get(i)) {
-                Some(Some(k)) => c.refusal(c.robot, *k).unwrap_or("duplicate_command"),
-                Some(None) => "unexpected_command",
+            let kind = match c.robot_id().and_then(|id| Some((id, io.expect.get(id.index())?))) {
+                Some((id, Some(k))) => c.refusal(id, *k).unwrap_or("duplicate_command"),
+                Some((_, None)) => "unexpected_command",
                 None => "unknown_robot",
             };
             ledger.drop_message(kind);
         }
-        for i in 0..n {
-            let Some(k) = io.expect[i] else { continue };
-            match io.commands[i] {
-                Some(c) => match c.refusal((i + 1) as u32, k) {
+        for id in RobotId::all(n) {
+            let Some(k) = *io.expect.of(id) else { continue };
+            match *io.commands.of(id) {
+                Some(c) => match c.refusal(id, k) {
                     None => {
                         self.lines.send_command(c, step);
                     }
                     Some(kind) => {
                         ledger.drop_message(kind);
-                        self.missing[i] = Some(kind);
+                        *self.missing.of_mut(id) = Some(kind);
                     }
                 },
-                None => self.missing[i] = Some(link.missing_reason(i + 1)),
+                None => *self.missing.of_mut(id) = Some(link.missing_reason(id)),
             }
         }
         Ok(Flow::Continue)

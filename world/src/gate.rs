@@ -12,6 +12,7 @@
 //! while it is held. Every wait is bounded; a launcher that goes away (end of stdin) or
 //! does not answer ends the run with an error.
 
+use enclose_common::RobotId;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
@@ -23,9 +24,9 @@ use std::time::Duration;
 #[serde(tag = "action", rename_all = "snake_case")]
 pub enum GateAction {
     /// Robot `robot`'s agent is killed: its robot is absent from this step.
-    AgentDown { robot: usize },
+    AgentDown { robot: RobotId },
     /// Robot `robot`'s agent is started again: it answers this step.
-    AgentUp { robot: usize },
+    AgentUp { robot: RobotId },
     /// The monitor is killed: frames from this step on go unmonitored.
     MonitorDown,
     /// A monitor is started again: it receives this step's frame.
@@ -38,7 +39,7 @@ pub enum GateAction {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(tag = "peer", rename_all = "snake_case")]
 pub enum Peer {
-    Agent { robot: usize },
+    Agent { robot: RobotId },
     Monitor,
 }
 
@@ -282,7 +283,7 @@ mod tests {
         let (tx, rx) = std::sync::mpsc::channel();
         let plan = ToWorld::Plan {
             gates: vec![
-                Gate { step: 10, action: GateAction::AgentDown { robot: 3 } },
+                Gate { step: 10, action: GateAction::AgentDown { robot: RobotId::nth(3) } },
                 Gate { step: 10, action: GateAction::MonitorUp },
                 Gate { step: 30, action: GateAction::WorldDown },
             ],
@@ -291,12 +292,12 @@ mod tests {
         let out = Shared::default();
         let mut g = Gatekeeper::start(rx, Box::new(out.clone()), Duration::from_secs(5)).unwrap();
         assert_eq!(g.take(9), None);
-        assert_eq!(g.take(10), Some(vec![GateAction::AgentDown { robot: 3 }, GateAction::MonitorUp]));
+        assert_eq!(g.take(10), Some(vec![GateAction::AgentDown { robot: RobotId::nth(3) }, GateAction::MonitorUp]));
         assert_eq!(g.take(10), None, "taken once");
         tx.send(r#"{"kind":"release","step":10,"done":[{"action":"agent_down","robot":3}]}"#.into()).unwrap();
-        assert_eq!(g.hold(10, || false).unwrap(), Some(vec![GateAction::AgentDown { robot: 3 }]));
+        assert_eq!(g.hold(10, || false).unwrap(), Some(vec![GateAction::AgentDown { robot: RobotId::nth(3) }]));
         assert_eq!(String::from_utf8(out.0.lock().unwrap().clone()).unwrap(), "{\"kind\":\"held\",\"step\":10}\n");
-        assert!(GateAction::WorldDown.needs_drained_monitor() && !GateAction::AgentUp { robot: 1 }.needs_drained_monitor());
+        assert!(GateAction::WorldDown.needs_drained_monitor() && !GateAction::AgentUp { robot: RobotId::nth(1) }.needs_drained_monitor());
         // A release of another step, then a closed pipe: errors, not hangs.
         tx.send(r#"{"kind":"release","step":11,"done":[]}"#.into()).unwrap();
         assert!(matches!(g.hold(30, || false), Err(GateError::Garbled { .. })));
@@ -308,12 +309,12 @@ mod tests {
     #[test]
     fn a_gate_settles_to_what_can_be_waited_for_in_every_order() {
         use GateAction::*;
-        let (up, down) = (AgentUp { robot: 2 }, AgentDown { robot: 2 });
+        let (up, down) = (AgentUp { robot: RobotId::nth(2) }, AgentDown { robot: RobotId::nth(2) });
         // The same robot back and killed again at one gate: it stays down, never waited for.
         assert_eq!(settle(&[up, down]), vec![down]);
         assert_eq!(settle(&[MonitorUp, MonitorDown]), vec![MonitorDown]);
         // One robot back, another killed: both, in order.
-        let other = AgentDown { robot: 5 };
+        let other = AgentDown { robot: RobotId::nth(5) };
         assert_eq!(settle(&[up, other]), vec![up, other]);
         assert_eq!(settle(&[other, up]), vec![other, up]);
         // Killed, then started again: it answers this step as a new agent.
@@ -331,10 +332,10 @@ mod tests {
     fn an_exit_told_after_a_release_is_heard_and_one_before_it_forgotten() {
         let (tx, rx) = std::sync::mpsc::channel();
         let send = |m: &ToWorld| tx.send(serde_json::to_string(m).unwrap()).unwrap();
-        let up = GateAction::AgentUp { robot: 4 };
+        let up = GateAction::AgentUp { robot: RobotId::nth(4) };
         send(&ToWorld::Plan { gates: vec![Gate { step: 5, action: up }, Gate { step: 9, action: GateAction::MonitorUp }] });
         let mut g = Gatekeeper::start(rx, Box::new(Shared::default()), Duration::from_secs(5)).unwrap();
-        let agent = Peer::Agent { robot: 4 };
+        let agent = Peer::Agent { robot: RobotId::nth(4) };
         // Robot 4's old agent exited before the gate that starts a new one.
         send(&ToWorld::Gone { peer: agent });
         send(&ToWorld::Release { step: 5, done: vec![up] });

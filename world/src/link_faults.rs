@@ -6,6 +6,7 @@
 
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 use enclose_truth::link::{LinkReport, LinkSpec, PathReport};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
@@ -32,18 +33,18 @@ impl<T> Path<T> {
         }
     }
 
-    /// Hands `message` of robot `index` (0-based) to the path at `step`, to be taken at
-    /// the step returned; `None` when the link lost it.
-    fn send(&mut self, spec: &LinkSpec, dt: f64, index: usize, step: u64, message: T) -> Option<u64> {
-        let at = self.draw(spec, dt, index, step)?;
-        self.queues[index].push_back((at, message));
+    /// Hands `message` of robot `robot` to the path at `step`, to be taken at the step
+    /// returned; `None` when the link lost it.
+    fn send(&mut self, spec: &LinkSpec, dt: f64, robot: RobotId, step: u64, message: T) -> Option<u64> {
+        let at = self.draw(spec, dt, robot, step)?;
+        self.queues.of_mut(robot).push_back((at, message));
         Some(at)
     }
 
-    /// The step a message of robot `index` handed over at `step` is delivered at, or
+    /// The step a message of robot `robot` handed over at `step` is delivered at, or
     /// `None` when lost: the draws of one message.
-    fn draw(&mut self, spec: &LinkSpec, dt: f64, index: usize, step: u64) -> Option<u64> {
-        if !spec.applies_to(index as u32 + 1) {
+    fn draw(&mut self, spec: &LinkSpec, dt: f64, robot: RobotId, step: u64) -> Option<u64> {
+        if !spec.applies_to(robot) {
             return Some(step);
         }
         self.report.sent += 1;
@@ -57,18 +58,19 @@ impl<T> Path<T> {
         }
         let steps = ((spec.delay_ms + jitter).max(0.0) * 1e-3 / dt).round() as u64;
         // In order: never before the robot's message ahead of it.
-        let at = (step + steps).max(self.last_at[index]);
-        self.last_at[index] = at;
+        let at = (step + steps).max(*self.last_at.of(robot));
+        *self.last_at.of_mut(robot) = at;
         self.report.delivered += 1;
         self.delay_steps_sum += at - step;
         self.report.delay_ms_max = self.report.delay_ms_max.max((at - step) as f64 * dt * 1e3);
         Some(at)
     }
 
-    /// The oldest message of robot `index` due by `step`.
-    fn take_due(&mut self, index: usize, step: u64) -> Option<T> {
-        if self.queues[index].front().is_some_and(|m| m.0 <= step) {
-            return self.queues[index].pop_front().map(|m| m.1);
+    /// The oldest message of robot `robot` due by `step`.
+    fn take_due(&mut self, robot: RobotId, step: u64) -> Option<T> {
+        let queue = self.queues.of_mut(robot);
+        if queue.front().is_some_and(|m| m.0 <= step) {
+            return queue.pop_front().map(|m| m.1);
         }
         None
     }
@@ -100,16 +102,17 @@ impl LinkLines {
 
     /// Hands every reading sensed at `step` to the reading path.
     pub fn send_readings(&mut self, readings: &[SensorReading], step: u64) {
-        for r in readings {
-            self.readings.send(&self.spec, self.dt, r.robot as usize - 1, step, *r);
+        // The world's own readings: each for a robot of the run.
+        for (robot, r) in readings.iter().filter_map(|r| Some((r.robot_id()?, r))) {
+            self.readings.send(&self.spec, self.dt, robot, step, *r);
         }
     }
 
     /// The readings that reach their agents at `step` (appended to `out`), each stamped
     /// with the simulated time it is handed over (`sent_time`, the agent's clock).
     pub fn due_readings(&mut self, step: u64, out: &mut Vec<SensorReading>) {
-        for i in 0..self.readings.queues.len() {
-            while let Some(mut r) = self.readings.take_due(i, step) {
+        for robot in RobotId::all(self.readings.queues.len()) {
+            while let Some(mut r) = self.readings.take_due(robot, step) {
                 r.sent_time = step as f64 * self.dt;
                 // A robot's older reading still due at the same step is superseded.
                 out.retain(|o| o.robot != r.robot);
@@ -126,19 +129,20 @@ impl LinkLines {
     /// Hands robot `robot`'s command, sent at `step`, to the command path; the step it
     /// reaches the robot at, or `None` when lost.
     pub fn send_command(&mut self, command: Command, step: u64) -> Option<u64> {
-        self.commands.send(&self.spec, self.dt, command.robot as usize - 1, step, command)
+        // A command the loop accepted: for a robot of the run.
+        self.commands.send(&self.spec, self.dt, command.robot_id()?, step, command)
     }
 
     /// Real time: the step a command of robot `robot` that arrived at step `step` takes
     /// effect at, later by the link's delay; `None` when the link lost it.
-    pub fn delay_command(&mut self, robot: u32, step: u64) -> Option<u64> {
-        self.commands.draw(&self.spec, self.dt, robot as usize - 1, step)
+    pub fn delay_command(&mut self, robot: RobotId, step: u64) -> Option<u64> {
+        self.commands.draw(&self.spec, self.dt, robot, step)
     }
 
-    /// The newest command of robot `index` (0-based) that reached it by `step`.
-    pub fn due_command(&mut self, index: usize, step: u64) -> Option<Command> {
+    /// The newest command of robot `robot` that reached it by `step`.
+    pub fn due_command(&mut self, robot: RobotId, step: u64) -> Option<Command> {
         let mut newest = None;
-        while let Some(c) = self.commands.take_due(index, step) {
+        while let Some(c) = self.commands.take_due(robot, step) {
             newest = Some(c);
         }
         newest
@@ -227,8 +231,8 @@ mod tests {
         };
         assert_eq!(lines.send_command(command(0, 1.0), 0), Some(10));
         assert_eq!(lines.send_command(command(5, 2.0), 5), Some(15));
-        assert!(lines.due_command(0, 9).is_none());
-        assert_eq!(lines.due_command(0, 20).map(|c| c.v), Some(2.0), "both arrived: the newer applies");
+        assert!(lines.due_command(RobotId::FIRST, 9).is_none());
+        assert_eq!(lines.due_command(RobotId::FIRST, 20).map(|c| c.v), Some(2.0), "both arrived: the newer applies");
         assert_eq!(lines.report().commands.delay_ms_mean, 1.0);
     }
 }

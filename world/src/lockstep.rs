@@ -17,6 +17,7 @@ use crate::sim::{Applied, World};
 use enclose_common::clock::Clock;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::ByRobot;
 use enclose_truth::world_to_monitor::{Frame, RunReport};
 use std::io::Write;
 use std::time::Instant;
@@ -151,7 +152,7 @@ struct Buffers {
     readings: Vec<SensorReading>,
     /// The reading step each robot answers.
     expect: Vec<Option<u64>>,
-    /// Each robot's command (index = robot - 1).
+    /// Each robot's command, in robot order.
     commands: Vec<Option<Command>>,
     /// Every other message received.
     extra: Vec<Command>,
@@ -316,16 +317,16 @@ impl<'a> Lockstep<'a> {
     /// Between control instants every robot keeps what it was given: its command, held
     /// until it expires, or its fallback (a hold that runs out turns into a stop).
     fn hold_between_instants(&mut self, step: u64) {
-        for (i, a) in self.applied.iter_mut().enumerate() {
+        for (id, a) in self.applied.by_robot_mut() {
             match a {
                 Applied::Command(c) if c.expired_at(step) => {
-                    self.ledger.stop((i + 1) as u32, step, "expired");
-                    *a = self.options.fallback.applied(self.last_valid[i], step, self.dt);
+                    self.ledger.stop(id, step, "expired");
+                    *a = self.options.fallback.applied(*self.last_valid.of(id), step, self.dt);
                 }
                 Applied::Command(_) => {}
                 _ => {
-                    self.ledger.extend((i + 1) as u32, step);
-                    *a = self.options.fallback.applied(self.last_valid[i], step, self.dt);
+                    self.ledger.extend(id, step);
+                    *a = self.options.fallback.applied(*self.last_valid.of(id), step, self.dt);
                 }
             }
         }
@@ -357,8 +358,8 @@ impl<'a> Lockstep<'a> {
         self.clock.lap(Hop::RoundTrip);
         self.clock.command_ages(&io.commands);
         for c in io.extra.iter() {
-            let kind = match c.robot {
-                r if r >= 1 && r as usize <= n => c.refusal(r, step).unwrap_or("duplicate_command"),
+            let kind = match c.robot_id() {
+                Some(id) if id.index() < n => c.refusal(id, step).unwrap_or("duplicate_command"),
                 _ => "unknown_robot",
             };
             self.ledger.drop_message(kind);
@@ -372,25 +373,24 @@ impl<'a> Lockstep<'a> {
     /// After a control instant, what each robot gets: its command if valid (saturated),
     /// else its fallback, the refusal or the missing command noted.
     fn take_commands(&mut self, world: &World, link: &dyn Link, step: u64) {
-        for (i, slot) in self.io.commands.iter().enumerate() {
-            let robot = (i + 1) as u32;
-            self.applied[i] = match slot {
-                Some(c) => match c.refusal(robot, step) {
+        for (id, slot) in self.io.commands.by_robot() {
+            *self.applied.of_mut(id) = match slot {
+                Some(c) => match c.refusal(id, step) {
                     None => {
-                        self.ledger.resume(robot, step);
-                        let c = world.saturate(i + 1, *c);
-                        self.last_valid[i] = Some((c.v, c.omega, step));
+                        self.ledger.resume(id, step);
+                        let c = world.saturate(id, *c);
+                        *self.last_valid.of_mut(id) = Some((c.v, c.omega, step));
                         Applied::Command(c)
                     }
                     Some(kind) => {
                         self.ledger.drop_message(kind);
-                        self.ledger.stop(robot, step, kind);
-                        self.options.fallback.applied(self.last_valid[i], step, self.dt)
+                        self.ledger.stop(id, step, kind);
+                        self.options.fallback.applied(*self.last_valid.of(id), step, self.dt)
                     }
                 },
                 None => {
-                    self.ledger.stop(robot, step, link.missing_reason(i + 1));
-                    self.options.fallback.applied(self.last_valid[i], step, self.dt)
+                    self.ledger.stop(id, step, link.missing_reason(id));
+                    self.options.fallback.applied(*self.last_valid.of(id), step, self.dt)
                 }
             };
         }

@@ -35,16 +35,16 @@ pub trait Link {
     /// instant, or, under link faults, those whose delay ends at this step.
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow>;
     /// Collects at world step `step` the commands answering the readings just delivered
-    /// into `out` (index = robot - 1), within the link's bounded wait: robot `i + 1`'s
-    /// answers the reading of step `expect[i]` (`None`: it got no reading, nothing is
+    /// into `out` (in robot order), within the link's bounded wait: each robot's answers
+    /// the reading of the step `expect` holds for it (`None`: it got no reading, nothing is
     /// waited for). Expected slots left `None` get the safe fallback. A message goes into
     /// its robot's slot as it came (the loop checks it); every other message received
     /// (a second one for a robot, one for no robot of the run) goes into `extra`, which
     /// the loop refuses and counts.
     fn collect_commands(&mut self, step: u64, expect: &[Option<u64>], out: &mut [Option<Command>], extra: &mut Vec<Command>) -> anyhow::Result<Flow>;
-    /// Why robot `robot` (1-based) sent no command in the last collection: "timeout", or
+    /// Why robot `robot` sent no command in the last collection: "timeout", or
     /// "agent_absent" when the link knows its agent is gone.
-    fn missing_reason(&self, _robot: usize) -> &'static str {
+    fn missing_reason(&self, _robot: enclose_common::RobotId) -> &'static str {
         "timeout"
     }
     /// Delivers the ground-truth frame of the current step to the monitor (waiting for the

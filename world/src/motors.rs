@@ -5,6 +5,7 @@
 use crate::noise::generator;
 use enclose_common::actuation::{ActuationSpec, Motors};
 use enclose_common::math::motors::{brake, respond};
+use enclose_common::{ByRobot, RobotId};
 use rand::RngExt;
 
 /// Tag of the scale-error draws among the run's generators.
@@ -25,13 +26,13 @@ impl Drives {
             return None;
         }
         let e = spec.odometry_scale_error;
-        let scale = (1..=robots).map(|id| 1.0 + e * generator(spec.seed, id, 0, SCALE_TAG).random_range(-1.0..=1.0)).collect();
+        let scale = RobotId::all(robots).map(|id| 1.0 + e * generator(spec.seed, id, 0, SCALE_TAG).random_range(-1.0..=1.0)).collect();
         Some(Self { model: spec.motors(), scale })
     }
 
     /// Robot `id`'s wheels' factor `1 + e`.
-    pub fn scale(&self, id: usize) -> f64 {
-        self.scale[id - 1]
+    pub fn scale(&self, id: RobotId) -> f64 {
+        *self.scale.of(id)
     }
 
     /// Robot `id`'s velocity over the next step of `dt` s from `state`, towards `target`

@@ -11,7 +11,7 @@
 
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
 use enclose_common::sensing::{SensingSpec, TRUNCATION};
-use enclose_common::Vec2;
+use enclose_common::{ByRobot, RobotId, Vec2};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -56,9 +56,9 @@ fn truncated(rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-pub(crate) fn generator(seed: u64, robot: usize, step: u64, tag: u64) -> ChaCha8Rng {
+pub(crate) fn generator(seed: u64, robot: RobotId, step: u64, tag: u64) -> ChaCha8Rng {
     let mut key = [0u8; 32];
-    for (chunk, word) in key.chunks_exact_mut(8).zip([seed, robot as u64, step, tag]) {
+    for (chunk, word) in key.chunks_exact_mut(8).zip([seed, u64::from(robot.get()), step, tag]) {
         chunk.copy_from_slice(&word.to_le_bytes());
     }
     ChaCha8Rng::from_seed(key)
@@ -84,7 +84,7 @@ impl Noise {
         if spec.is_exact() {
             return None;
         }
-        let constant = (1..=robots)
+        let constant = RobotId::all(robots)
             .map(|id| {
                 let mut rng = generator(spec.seed, id, 0, CONSTANT);
                 let mut component = || {
@@ -122,8 +122,8 @@ impl Noise {
             return;
         }
         let elapsed = self.state.time.map(|t| (time - t).max(0.0));
-        for (id, robot) in self.state.robots.iter_mut().enumerate() {
-            let mut rng = generator(s.seed, id + 1, step, DRIFT);
+        for (id, robot) in self.state.robots.by_robot_mut() {
+            let mut rng = generator(s.seed, id, step, DRIFT);
             for k in 0..3 {
                 let w = truncated(&mut rng);
                 robot.bias[k] = match elapsed {
@@ -141,10 +141,10 @@ impl Noise {
     }
 
     /// Robot `id`'s reading `r` (the truth, its heading `theta`) as its sensors give it.
-    pub fn apply(&self, id: usize, theta: f64, r: &mut SensorReading) {
+    pub fn apply(&self, id: RobotId, theta: f64, r: &mut SensorReading) {
         let s = &self.spec;
         let mut rng = generator(s.seed, id, r.step, PER_STEP);
-        let (constant, drift) = (self.constant[id - 1], self.state.robots[id - 1].bias);
+        let (constant, drift) = (*self.constant.of(id), self.state.robots.of(id).bias);
         // The compass, and the error it turns every vector by.
         let compass = quantise(theta + s.heading_noise * truncated(&mut rng) + constant[2] + drift[2], s.heading_precision);
         r.heading = compass;
@@ -247,13 +247,13 @@ mod tests {
         a.advance(0.4, 40);
         b.advance(0.4, 40);
         let (mut ra, mut rb) = (reading(), reading());
-        a.apply(1, 0.3, &mut ra);
-        b.apply(1, 0.3, &mut rb);
+        a.apply(RobotId::nth(1), 0.3, &mut ra);
+        b.apply(RobotId::nth(1), 0.3, &mut rb);
         assert_eq!(ra, rb);
         assert_ne!(ra, reading(), "noise was applied");
         let mut rc = reading();
         rc.step = 41;
-        a.apply(1, 0.3, &mut rc);
+        a.apply(RobotId::nth(1), 0.3, &mut rc);
         assert_ne!(rc.target, ra.target);
     }
 
@@ -270,7 +270,7 @@ mod tests {
             noise.advance(step as f64 * 0.01, step);
             let mut r = truth;
             r.step = step;
-            noise.apply(1, 0.3, &mut r);
+            noise.apply(RobotId::nth(1), 0.3, &mut r);
             let turn = r.heading - 0.3;
             assert!(turn.abs() <= bounds.heading + 1e-12, "compass error {turn}");
             heading_errors.push(turn);
@@ -301,7 +301,7 @@ mod tests {
         for step in 0..2000u64 {
             let mut r = reading();
             r.step = step;
-            noise.apply(1, 0.3, &mut r);
+            noise.apply(RobotId::nth(1), 0.3, &mut r);
             seen_target += r.target_visible as u32;
             seen_neighbour += r.neighbour_visible as u32;
             assert_eq!(r.proximity_count, 1);
@@ -326,7 +326,7 @@ mod tests {
             r.proximity[1] = SensedDisc { offset: [-1.0, 0.2], radius: 0.3 };
             r.proximity_count = 2;
             let full = r;
-            noise.apply(1, 0.3, &mut r);
+            noise.apply(RobotId::nth(1), 0.3, &mut r);
             assert!(r.target_visible == 1 && r.neighbour_visible == 1 && r.obstacle_count == 1, "step {step}: {r:?}");
             // The kept ones in order, where they are (but for rounding: turned to the
             // robot's frame and back).

@@ -26,6 +26,7 @@ use crate::loop_types::{Flow, Link, RunOptions};
 use crate::sim::{Applied, World};
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 use enclose_truth::world_to_monitor::{Quantiles, RealtimeTiming, RobotTiming, RunReport};
 use hdrhistogram::Histogram;
 use std::collections::VecDeque;
@@ -165,11 +166,10 @@ impl Loop<'_> {
         let now = Instant::now();
         let n = self.robots.len();
         for c in std::mem::take(&mut self.inbox) {
-            let robot = c.robot;
-            if !(1..=n as u32).contains(&robot) {
+            let Some(robot) = c.robot_id().filter(|id| id.index() < n) else {
                 self.ledger.drop_message("unknown_robot");
                 continue;
-            }
+            };
             // Everything but the step is checked as in lockstep; the step must be a
             // control instant published, newer than the robot's last accepted answer.
             if let Some(kind) = c.refusal(robot, c.step) {
@@ -177,7 +177,7 @@ impl Loop<'_> {
                 continue;
             }
             let published = self.published.back().is_some_and(|&(k, _)| c.step <= k) && c.step.is_multiple_of(self.period_steps);
-            let a = &mut self.robots[robot as usize - 1];
+            let a = self.robots.of_mut(robot);
             if !published {
                 self.ledger.drop_message("wrong_step");
             } else if a.newest.is_some_and(|k| c.step <= k) {
@@ -206,8 +206,8 @@ impl Loop<'_> {
     /// one held, or, past the watchdog, the fallback.
     fn actuate(&mut self, world: &World, step: u64) {
         let watchdog = WATCHDOG_PERIODS * self.period_steps;
-        for i in 0..self.robots.len() {
-            let robot = (i + 1) as u32;
+        for robot in RobotId::all(self.robots.len()) {
+            let i = robot.index();
             let mut newest = None;
             while self.robots[i].pending.front().is_some_and(|p| p.effective <= step) {
                 newest = self.robots[i].pending.pop_front();
@@ -229,7 +229,7 @@ impl Loop<'_> {
                     a.latency_wall.saturating_record(p.at.saturating_duration_since(at).as_nanos() as u64 + 1);
                 }
                 self.ledger.resume(robot, step);
-                let c = world.saturate(i + 1, p.command);
+                let c = world.saturate(robot, p.command);
                 self.last_valid[i] = Some((c.v, c.omega, step));
                 self.applied[i] = Applied::Command(c);
             } else if matches!(self.applied[i], Applied::Command(c) if c.expired_at(step)) {
@@ -310,10 +310,9 @@ impl Loop<'_> {
             latency_ms: quantiles(&all),
             robots: self
                 .robots
-                .iter()
-                .enumerate()
-                .map(|(i, a)| RobotTiming {
-                    robot: (i + 1) as u32,
+                .by_robot()
+                .map(|(robot, a)| RobotTiming {
+                    robot: robot.get(),
                     commands_applied: a.applied,
                     latency_ms: quantiles(&a.latency),
                     latency_wall_ms: quantiles(&a.latency_wall),

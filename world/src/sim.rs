@@ -9,7 +9,7 @@ use enclose_common::msg::agent_to_world::{status, Command, Diagnostics};
 use enclose_common::msg::world_to_agent::{SensedDisc, SensorReading};
 use enclose_common::msg::{MAX_PROXIMITY_DISCS, MAX_SENSED_OBSTACLES, PROTOCOL_VERSION};
 use enclose_common::spatial::SweepIndex;
-use enclose_common::Vec2;
+use enclose_common::{ByRobot, RobotId, Vec2};
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::{Frame, FrameHeader, ObstacleTruth, RobotTruth};
 use serde::{Deserialize, Serialize};
@@ -103,7 +103,7 @@ pub struct WorldState {
 impl World {
     /// The world at step 0 of a validated scenario.
     pub fn new(scenario: Scenario) -> Self {
-        let poses = (1..=scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
+        let poses = RobotId::all(scenario.robot_count()).map(|id| scenario.initial_pose(id)).collect();
         Self::from_parts(scenario, poses, 0, Fingerprint::default(), true)
     }
 
@@ -129,8 +129,8 @@ impl World {
         if state.step > scenario.step_count() {
             return Err(format!("its step {} lies beyond the scenario's last step {}", state.step, scenario.step_count()));
         }
-        if let Some(i) = state.poses.iter().position(|p| ![p.x, p.y, p.theta].iter().all(|x| x.is_finite())) {
-            return Err(format!("robot {}'s pose is not finite", i + 1));
+        if let Some((id, _)) = state.poses.by_robot().find(|(_, p)| ![p.x, p.y, p.theta].iter().all(|x| x.is_finite())) {
+            return Err(format!("robot {id}'s pose is not finite"));
         }
         state.fingerprint.check()?;
         if state.velocities.len() != state.poses.len() || state.velocities.iter().any(|(v, w)| !(v.is_finite() && w.is_finite())) {
@@ -192,14 +192,14 @@ impl World {
         if let Some(noise) = self.noise.as_mut() {
             noise.advance(self.step as f64 * self.scenario.step, self.step);
         }
-        for (i, r) in out.iter_mut().enumerate() {
-            self.sense_into(i + 1, r, &mut found);
+        for (id, r) in out.by_robot_mut() {
+            self.sense_into(id, r, &mut found);
         }
         self.senses.found = found;
     }
 
     /// Robot `id`'s sensor reading at the current step (see [`World::sense_all`]).
-    pub fn sense(&mut self, id: usize) -> SensorReading {
+    pub fn sense(&mut self, id: RobotId) -> SensorReading {
         self.locate();
         let mut r = SensorReading::empty(0, 0, 0.0, 0.0);
         let mut found = Vec::new();
@@ -222,13 +222,13 @@ impl World {
 
     /// Robot `id`'s reading: compass heading and relative vectors to what lies within its
     /// sensors' ranges, nothing else (no identities, no velocities).
-    fn sense_into(&self, id: usize, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
+    fn sense_into(&self, id: RobotId, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
         let s = &self.scenario;
         let t = self.time();
-        let me = self.senses.points[id - 1];
+        let me = *self.senses.points.of(id);
         let range = s.robot_params(id).rho_max;
-        r.reset(id as u32, self.step, t, self.poses[id - 1].theta);
-        let (v, omega) = self.velocities[id - 1];
+        r.reset(id.get(), self.step, t, self.poses.of(id).theta);
+        let (v, omega) = *self.velocities.of(id);
         let k = self.drives.as_ref().map_or(1.0, |d| d.scale(id));
         r.odometry = [v / k, omega / k];
         let to_target = self.senses.target - me;
@@ -236,7 +236,7 @@ impl World {
             r.target = to_target.into();
             r.target_visible = 1;
         }
-        let to_next = self.senses.points[s.next_neighbour(id) - 1] - me;
+        let to_next = self.senses.points.of(s.next_neighbour(id)) - me;
         if to_next.norm() <= range {
             r.neighbour = to_next.into();
             r.neighbour_visible = 1;
@@ -252,7 +252,7 @@ impl World {
         r.obstacle_count = count as u8;
         self.sense_proximity(id, r, found);
         if let Some(noise) = &self.noise {
-            noise.apply(id, self.poses[id - 1].theta, r);
+            noise.apply(id, self.poses.of(id).theta, r);
         }
     }
 
@@ -260,13 +260,13 @@ impl World {
     /// clearance to its disc is within `safety.proximity_range`, nearest surface first
     /// (ties in a fixed order, so runs stay deterministic). It sees all round and misses
     /// nothing, unlike the target sensor: the safety filter relies on it alone.
-    fn sense_proximity(&self, id: usize, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
+    fn sense_proximity(&self, id: RobotId, r: &mut SensorReading, found: &mut Vec<(f64, usize, Vec2, f64)>) {
         let s = &self.scenario;
-        let (me, mine) = (self.senses.points[id - 1], self.senses.radii[id - 1]);
+        let (me, mine) = (*self.senses.points.of(id), *self.senses.radii.of(id));
         let range = s.safety.proximity_range;
         found.clear();
         let n = self.poses.len();
-        self.senses.index.for_each_near(me.x, mine + range + self.senses.r_max, Some(id - 1), |j| {
+        self.senses.index.for_each_near(me.x, mine + range + self.senses.r_max, Some(id.index()), |j| {
             let offset = self.senses.points[j] - me;
             let clearance = offset.norm() - mine - self.senses.radii[j];
             if clearance <= range {
@@ -298,13 +298,12 @@ impl World {
     /// sensor point asked to move faster than [`WILD_SPEED`].
     pub fn wild_inputs(&self, applied: &[Applied]) -> Option<String> {
         let d = self.scenario.sensor_offset;
-        applied.iter().enumerate().find_map(|(i, a)| {
+        applied.by_robot().find_map(|(id, a)| {
             let (v, omega) = a.inputs();
             let speed = (v * v + (d * omega).powi(2)).sqrt();
             (!(speed <= WILD_SPEED)).then(|| {
                 format!(
-                    "robot {} at step {} (t = {} s): commanded sensor-point speed {speed:e} m/s (v = {v:e} m/s, omega = {omega:e} rad/s) beyond {WILD_SPEED:e} m/s",
-                    i + 1,
+                    "robot {id} at step {} (t = {} s): commanded sensor-point speed {speed:e} m/s (v = {v:e} m/s, omega = {omega:e} rad/s) beyond {WILD_SPEED:e} m/s",
                     self.step,
                     self.time()
                 )
@@ -315,12 +314,11 @@ impl World {
     /// Why the state is numerically wild, if it is: a robot beyond [`WILD_POSITION`] of the
     /// origin (or not finite).
     pub fn wild_state(&self) -> Option<String> {
-        self.poses.iter().enumerate().find_map(|(i, p)| {
+        self.poses.by_robot().find_map(|(id, p)| {
             let far = !(p.x.abs() <= WILD_POSITION && p.y.abs() <= WILD_POSITION && p.theta.is_finite());
             far.then(|| {
                 format!(
-                    "robot {} at step {} (t = {} s): pose ({:e} m, {:e} m, {:e} rad) beyond {WILD_POSITION:e} m of the origin or not finite",
-                    i + 1,
+                    "robot {id} at step {} (t = {} s): pose ({:e} m, {:e} m, {:e} rad) beyond {WILD_POSITION:e} m of the origin or not finite",
                     self.step,
                     self.time(),
                     p.x,
@@ -336,14 +334,14 @@ impl World {
     /// sensor point's speed `sqrt(v^2 + d^2 omega^2)` within `[safety] speed_bound`
     /// (both inputs scaled), which every other robot's filter relies on. Unchanged, bit
     /// for bit, within them.
-    pub fn saturate(&self, id: usize, mut c: Command) -> Command {
+    pub fn saturate(&self, id: RobotId, mut c: Command) -> Command {
         (c.v, c.omega) = self.limit(id, (c.v, c.omega));
         c
     }
 
     /// Inputs `(v, omega)` within robot `id`'s limits, as [`World::saturate`] says.
-    fn limit(&self, id: usize, inputs: (f64, f64)) -> (f64, f64) {
-        let r = &self.scenario.robots[id - 1];
+    fn limit(&self, id: RobotId, inputs: (f64, f64)) -> (f64, f64) {
+        let r = self.scenario.robots.of(id);
         let safety = &self.scenario.safety;
         let limits = InputLimits {
             max_speed: r.max_speed,
@@ -360,7 +358,7 @@ impl World {
     /// want of a valid command, and a command that asks to brake (`Command::brake`), is
     /// the drivers' hard brake (at the acceleration limits, without the lag), which the
     /// agents' safety filters plan for.
-    fn actual(&self, id: usize, applied: &Applied) -> (f64, f64) {
+    fn actual(&self, id: RobotId, applied: &Applied) -> (f64, f64) {
         let (v, omega) = applied.inputs();
         let hard = match applied {
             Applied::Stop => true,
@@ -369,10 +367,10 @@ impl World {
         };
         match &self.drives {
             None => (v, omega),
-            Some(d) if hard => d.brake(self.velocities[id - 1], self.scenario.step),
+            Some(d) if hard => d.brake(*self.velocities.of(id), self.scenario.step),
             Some(d) => {
                 let k = d.scale(id);
-                d.respond(self.velocities[id - 1], self.limit(id, (k * v, k * omega)), self.scenario.step)
+                d.respond(*self.velocities.of(id), self.limit(id, (k * v, k * omega)), self.scenario.step)
             }
         }
     }
@@ -403,8 +401,8 @@ impl World {
             obstacles,
         };
         out.robots.clear();
-        out.robots.extend(self.poses.iter().zip(applied).enumerate().map(|(i, (p, a))| {
-            let (v, omega) = self.actual(i + 1, a);
+        out.robots.extend(self.poses.by_robot().zip(applied).map(|((id, p), a)| {
+            let (v, omega) = self.actual(id, a);
             // Without a command of its own in force no agent estimated anything.
             let none = Diagnostics { status: status::NO_COMMAND, ..Diagnostics::default() };
             let (fallback, diagnostics) = match a {
@@ -421,10 +419,11 @@ impl World {
     /// applied inputs with ideal motors).
     pub fn advance(&mut self, applied: &[Applied]) {
         let dt = self.scenario.step;
-        for (i, a) in applied.iter().enumerate().take(self.poses.len()) {
-            let (v, omega) = self.actual(i + 1, a);
-            self.velocities[i] = (v, omega);
-            self.poses[i] = unicycle_step(&self.poses[i], v, omega, dt);
+        for (id, a) in applied.by_robot().take(self.poses.len()) {
+            let (v, omega) = self.actual(id, a);
+            *self.velocities.of_mut(id) = (v, omega);
+            let pose = self.poses.of_mut(id);
+            *pose = unicycle_step(pose, v, omega, dt);
         }
         self.step += 1;
         self.hash_state();
@@ -461,10 +460,10 @@ mod tests {
         let s = paper_section4();
         let mut w = World::new(s.clone());
         let target = s.target.motion.position(0.0);
-        for id in 1..=5 {
+        for id in RobotId::all(5) {
             let r = w.sense(id);
             let me = s.initial_sensor_point(id);
-            assert_eq!(r.robot as usize, id);
+            assert_eq!(r.robot_id(), Some(id));
             assert_eq!(r.heading, s.initial_pose(id).theta);
             assert!((Vec2::from(r.target) - (target - me)).norm() < 1e-12);
             let next = s.initial_sensor_point(s.next_neighbour(id));
@@ -484,18 +483,18 @@ mod tests {
         let mut s = enclose_truth::scenario::ring_scenario(40);
         s.safety.proximity_range = 2.0;
         // An obstacle 0.7 m beyond robot 3's disc.
-        let p3 = s.initial_sensor_point(3);
+        let p3 = s.initial_sensor_point(RobotId::nth(3));
         s.obstacles[1].motion = enclose_truth::motion::Motion::Static { position: (p3 + Vec2::new(0.0, 1.0 + 0.7 + 0.5)).into() };
         let mut w = World::new(s.clone());
         let mut all = Vec::new();
         w.sense_all(&mut all);
-        let points: Vec<Vec2> = (1..=40).map(|id| s.initial_sensor_point(id)).collect();
-        for id in 1..=40 {
-            let r = &all[id - 1];
+        let points: Vec<Vec2> = RobotId::all(40).map(|id| s.initial_sensor_point(id)).collect();
+        for id in RobotId::all(40) {
+            let r = all.of(id);
             assert_eq!(r, &w.sense(id), "one robot's reading as in the batch");
-            let me = points[id - 1];
+            let me = *points.of(id);
             let mut want: Vec<(f64, Vec2, f64)> = (0..40)
-                .filter(|&j| j != id - 1)
+                .filter(|&j| j != id.index())
                 .map(|j| ((points[j] - me).norm() - 1.0, points[j] - me, 0.5))
                 .chain(s.obstacles.iter().map(|o| {
                     let c = o.motion.position(0.0) - me;
@@ -529,12 +528,12 @@ mod tests {
         s.sensing.field_of_view = 0.5;
         s.sensing.dropout = 0.5;
         // The target's disc 0.3 m beyond robot 1's disc, straight behind its sensor point.
-        let (p1, theta) = (s.initial_sensor_point(1), s.robots[0].pose[2]);
+        let (p1, theta) = (s.initial_sensor_point(RobotId::nth(1)), s.robots[0].pose[2]);
         let behind = p1 - (s.robots[0].radius + s.target.radius + 0.3) * Vec2::new(theta.cos(), theta.sin());
         s.target.motion = enclose_truth::motion::Motion::Static { position: behind.into() };
         let mut w = World::new(s.clone());
         for _ in 0..20 {
-            let r = w.sense(1);
+            let r = w.sense(RobotId::nth(1));
             assert_eq!(r.target_visible, 0, "behind, outside the field of view");
             let disc = r.proximity_discs().iter().find(|d| d.radius == s.target.radius);
             let disc = disc.unwrap_or_else(|| panic!("step {}: no target disc in {:?}", w.step(), r.proximity_discs()));
@@ -601,7 +600,7 @@ mod tests {
             reserved: 0,
         };
         let go = vec![Applied::Command(c); 5];
-        let k = w.drives.as_ref().unwrap().scale(1);
+        let k = w.drives.as_ref().unwrap().scale(RobotId::nth(1));
         assert!(k != 1.0 && (0.9..=1.1).contains(&k));
         for _ in 0..100 {
             w.advance(&go);
@@ -609,8 +608,8 @@ mod tests {
         // 0.01 s at 2 m/s^2 at most: 0.02 m/s; the lag alone would give 1 - e^(-0.2) of k.
         let (v, omega) = w.velocities[0];
         assert!(v > 0.0 && v <= 0.02 + 1e-12 && omega > 0.0, "{v} {omega}");
-        assert_eq!(w.frame(&go).robots[0].v, w.actual(1, &go[0]).0, "the frame reports the true velocity");
-        let r = w.sense(1);
+        assert_eq!(w.frame(&go).robots[0].v, w.actual(RobotId::nth(1), &go[0]).0, "the frame reports the true velocity");
+        let r = w.sense(RobotId::nth(1));
         assert!((r.odometry[0] - v / k).abs() < 1e-15 && (r.odometry[1] - omega / k).abs() < 1e-15, "{:?}", r.odometry);
         let saved = w.state();
         let mut again = World::restore(s.clone(), saved).unwrap();
@@ -647,7 +646,7 @@ mod tests {
         let mut ideal = World::new(paper_section4());
         ideal.advance(&go);
         assert_eq!(ideal.velocities[0], (1.0, 0.5));
-        assert_eq!(ideal.sense(1).odometry, [1.0, 0.5]);
+        assert_eq!(ideal.sense(RobotId::nth(1)).odometry, [1.0, 0.5]);
     }
 
     /// With noisy sensors a restored world senses what the saved one would have: the
@@ -682,7 +681,7 @@ mod tests {
             {
                 let mut exact = World::new(paper_section4());
                 (0..600).for_each(|_| exact.advance(&hold));
-                exact.sense(1).target
+                exact.sense(RobotId::nth(1)).target
             },
             "noise applied"
         );

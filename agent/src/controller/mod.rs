@@ -67,10 +67,10 @@ pub struct Output {
 impl Output {
     /// The command robot `robot` sends answering the reading of step `step`, stamped
     /// `sent_ns` (wall ns; 0: not stamped).
-    pub fn command(&self, robot: u32, step: u64, sent_ns: u64) -> Command {
+    pub fn command(&self, robot: enclose_common::RobotId, step: u64, sent_ns: u64) -> Command {
         Command {
             version: enclose_common::msg::PROTOCOL_VERSION,
-            robot,
+            robot: robot.get(),
             step,
             sent_ns,
             v: self.v,
@@ -377,10 +377,12 @@ mod tests {
     use enclose_common::brief::SafetySpec;
     use enclose_common::math::{Direction, ExpFunnel, PrecisionFunnel};
     use enclose_common::msg::world_to_agent::SensedDisc;
+    use enclose_common::RobotId;
     use std::f64::consts::PI;
 
     /// Robot `id`'s brief in the paper's Section IV (robot 5 leads), as the world sends it.
-    fn paper(id: usize) -> RobotBrief {
+    fn paper(id: u32) -> RobotBrief {
+        let id = RobotId::nth(id);
         let side = |initial| ExpFunnel { initial, limit: 0.005, rate: 0.6, start: 0.0 };
         let (min, max, des) = (PI / 6.0, 11.0 * PI / 24.0, 2.0 * PI / 5.0);
         RobotBrief {
@@ -394,7 +396,7 @@ mod tests {
             sensor_offset: 0.2,
             params: RobotParams {
                 id,
-                leader: id == 5,
+                leader: id == RobotId::nth(5),
                 radius: 0.5,
                 rho_min: 1.5,
                 rho_max: 30.0,
@@ -416,27 +418,27 @@ mod tests {
 
     #[test]
     fn the_paper_brief_is_one_an_agent_accepts() {
-        assert_eq!(paper(1).problems(1), Vec::<String>::new());
-        assert!(!paper(1).problems(2).is_empty(), "another robot's brief");
+        assert_eq!(paper(1).problems(RobotId::nth(1)), Vec::<String>::new());
+        assert!(!paper(1).problems(RobotId::nth(2)).is_empty(), "another robot's brief");
         let mut b = paper(3);
         b.gains.k1 = f64::NAN;
         b.params.rho_max = 1.0;
-        let p = b.problems(3);
+        let p = b.problems(RobotId::nth(3));
         assert!(p.iter().any(|x| x.contains("k1")) && p.iter().any(|x| x.contains("(8)")), "{p:?}");
         // The obstacles' bound must be a speed no faster than every disc's.
         for w in [-1.0, 0.0, f64::NAN, 25.0] {
             let mut b = paper(1);
             b.safety.obstacle_speed_bound = Some(w);
-            assert!(b.problems(1).iter().any(|x| x.contains("obstacle_speed_bound")), "{w}");
+            assert!(b.problems(RobotId::nth(1)).iter().any(|x| x.contains("obstacle_speed_bound")), "{w}");
         }
         let mut b = paper(1);
         b.safety.obstacle_speed_bound = Some(0.7);
-        assert_eq!(b.problems(1), Vec::<String>::new());
+        assert_eq!(b.problems(RobotId::nth(1)), Vec::<String>::new());
         // A proximity sensor that misses every disc (or NaN of them) is no sensor.
         for p in [1.0, 2.0, -0.1, f64::NAN] {
             let mut b = paper(1);
             b.sensing.proximity_miss = p;
-            assert!(b.problems(1).iter().any(|x| x.contains("proximity_miss")), "{p}");
+            assert!(b.problems(RobotId::nth(1)).iter().any(|x| x.contains("proximity_miss")), "{p}");
         }
     }
 

@@ -86,7 +86,7 @@ pub struct Diagnostics {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct Command {
     pub version: u32,
-    /// Robot number, 1-based.
+    /// Robot number, 1-based ([`crate::RobotId::get`]; [`Command::robot_id`] reads it).
     pub robot: u32,
     /// The step of the sensor reading this command answers.
     pub step: u64,
@@ -113,6 +113,11 @@ pub struct Command {
 }
 
 impl Command {
+    /// The robot it names, if a robot's (not 0).
+    pub fn robot_id(&self) -> Option<crate::RobotId> {
+        crate::RobotId::new(self.robot)
+    }
+
     /// Whether both inputs are finite numbers (a NaN command never reaches the integrator).
     pub fn is_finite(&self) -> bool {
         self.v.is_finite() && self.omega.is_finite()
@@ -132,10 +137,10 @@ impl Command {
 
     /// Why the world must refuse this command as robot `robot`'s answer to step `step`
     /// (the kind counted in the summary), or `None` when it is valid.
-    pub fn refusal(&self, robot: u32, step: u64) -> Option<&'static str> {
+    pub fn refusal(&self, robot: crate::RobotId, step: u64) -> Option<&'static str> {
         if self.version != super::PROTOCOL_VERSION {
             Some("wrong_version")
-        } else if self.robot != robot {
+        } else if self.robot != robot.get() {
             Some("wrong_robot")
         } else if !self.is_finite() {
             Some("non_finite_command")

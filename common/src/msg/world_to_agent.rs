@@ -24,7 +24,7 @@ pub struct SensedDisc {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct SensorReading {
     pub version: u32,
-    /// Robot number, 1-based.
+    /// Robot number, 1-based ([`crate::RobotId::get`]; [`SensorReading::robot_id`] reads it).
     pub robot: u32,
     /// Step index `k` this reading belongs to; the command must answer it.
     pub step: u64,
@@ -66,6 +66,11 @@ pub struct SensorReading {
 }
 
 impl SensorReading {
+    /// The robot it is for, if a robot's (not 0).
+    pub fn robot_id(&self) -> Option<crate::RobotId> {
+        crate::RobotId::new(self.robot)
+    }
+
     /// An empty reading for `robot` at `step`.
     pub fn empty(robot: u32, step: u64, time: f64, heading: f64) -> Self {
         Self {

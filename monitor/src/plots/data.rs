@@ -1,6 +1,7 @@
 //! Time series kept for the plots, sampled at a fixed interval of simulated time.
 
 use crate::checks::RobotMargins;
+use enclose_common::RobotId;
 use enclose_truth::world_to_monitor::Frame;
 
 /// One sample of every series.
@@ -24,12 +25,12 @@ pub struct PlotSample {
 }
 
 /// Everything the figures need.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlotData {
     /// Scenario name, for titles.
     pub title: String,
-    /// Robot number of the leader (1-based).
-    pub leader: usize,
+    /// The leader.
+    pub leader: RobotId,
     /// Bounds of the distance error (8): `(-e_rho_lo, e_rho_hi)` (m), of robot 1.
     pub distance_bounds: (f64, f64),
     /// Hard angle-error bounds (13): `(-e_alpha_lo, e_alpha_hi)` (rad), of robot 1.
@@ -68,6 +69,12 @@ impl LatencyPlot {
 }
 
 impl PlotData {
+    /// Hands over what was gathered, leaving the figures' settings with no samples.
+    pub fn take(&mut self) -> PlotData {
+        let empty = PlotData { title: self.title.clone(), samples: Vec::new(), latency: None, ..*self };
+        std::mem::replace(self, empty)
+    }
+
     /// Adds a sample from a frame and its margins.
     pub fn push(&mut self, frame: &Frame, margins: &[RobotMargins]) {
         let funnel = margins.iter().find(|m| m.robot != self.leader).map(|m| (m.funnel_lo, m.funnel_hi)).unwrap_or((f64::NAN, f64::NAN));

@@ -136,7 +136,14 @@ mod tests {
                 }
             })
             .collect();
-        PlotData { title: "synthetic".into(), leader: 1, distance_bounds: (-1.5, 1.2), angle_bounds: (-0.8, 0.8), samples, latency: None }
+        PlotData {
+            title: "synthetic".into(),
+            leader: enclose_common::RobotId::FIRST,
+            distance_bounds: (-1.5, 1.2),
+            angle_bounds: (-0.8, 0.8),
+            samples,
+            latency: None,
+        }
     }
 
     #[test]
@@ -165,7 +172,7 @@ mod tests {
             assert_eq!((frame.width, frame.height), size, "{name}");
             assert!(pixels[..frame.buffer_size()].iter().any(|&b| b < 128), "{name}.png has nothing drawn on it");
         }
-        let empty = render_all(&dir.path().join("empty"), &PlotData::default()).unwrap();
+        let empty = render_all(&dir.path().join("empty"), &PlotData { samples: Vec::new(), ..synthetic() }).unwrap();
         assert_eq!(empty.len(), 6, "a run without samples still gets (empty) figures");
         // To look at the figures: ENCLOSE_KEEP_PLOTS=/some/dir cargo test -p enclose-monitor plots
         if let Ok(keep) = std::env::var("ENCLOSE_KEEP_PLOTS") {

@@ -4,6 +4,7 @@
 use super::scene::{SceneGeometry, Timeline};
 use super::signals::{Placement, RobotState};
 use crate::checks::RobotMargins;
+use enclose_common::RobotId;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::Frame;
 use foxglove::messages::{log, FrameTransforms, Log, SceneUpdate};
@@ -23,16 +24,16 @@ pub struct RunChannels {
     timeline: Timeline,
 }
 
-/// Topic of robot `i`'s state (1-based).
-pub fn robot_topic(i: usize) -> String {
-    format!("/robot/{i}/state")
+/// Topic of robot `id`'s state.
+pub fn robot_topic(id: RobotId) -> String {
+    format!("/robot/{id}/state")
 }
 
 impl RunChannels {
     /// The channels of a run of `scenario` on `ctx`, stamped on `timeline`.
     pub fn new(ctx: &Arc<Context>, scenario: &Scenario, timeline: Timeline) -> Self {
         let n = scenario.robot_count();
-        let bounds = (1..=n)
+        let bounds = RobotId::all(n)
             .map(|id| {
                 let p = scenario.robot_params(id);
                 (p.rho_min - p.desired_radius, p.rho_max - p.desired_radius)
@@ -41,7 +42,7 @@ impl RunChannels {
         Self {
             scene: ctx.channel_builder("/scene").build(),
             transforms: ctx.channel_builder("/tf").build(),
-            robots: (1..=n).map(|i| ctx.channel_builder(robot_topic(i)).build()).collect(),
+            robots: RobotId::all(n).map(|id| ctx.channel_builder(robot_topic(id)).build()).collect(),
             events: ctx.channel_builder("/events").build(),
             geometry: SceneGeometry::new(scenario, timeline),
             bounds,

@@ -107,7 +107,7 @@ fn write(run_dir: &Path, partial: &Path, choice: TimelineChoice) -> Result<Expor
     let count = frames.len() as u64;
     messages.insert("/scene".to_string(), count);
     messages.insert("/tf".to_string(), count);
-    messages.extend((1..=n).map(|i| (robot_topic(i), count)));
+    messages.extend(enclose_common::RobotId::all(n).map(|id| (robot_topic(id), count)));
     writer.write_metadata("scenario", BTreeMap::from([("toml".to_string(), scenario_toml.clone())])).map_err(write_err)?;
     if let Some(serde_json::Value::Object(fields)) = summary.as_ref().and_then(|s| serde_json::to_value(s).ok()) {
         let flat = fields.iter().map(|(k, v)| (k.clone(), v.to_string())).collect();

@@ -9,6 +9,7 @@
 //! as none); any other field is one click away in the panel's settings.
 
 use super::channels::robot_topic;
+use enclose_common::RobotId;
 use enclose_truth::scenario::Scenario;
 use serde_json::{json, Value};
 
@@ -19,7 +20,7 @@ pub const LAYOUT_FILE: &str = "foxglove-layout.json";
 pub const PLOTTED: usize = 8;
 
 /// One line of a plot: `field` of robot `i`'s state.
-fn line(i: usize, field: &str) -> Value {
+fn line(i: RobotId, field: &str) -> Value {
     json!({ "value": format!("{}.{field}", robot_topic(i)), "enabled": true, "timestampMethod": "receiveTime", "label": format!("{field} {i}") })
 }
 
@@ -40,10 +41,10 @@ fn plot(title: &str, paths: Vec<Value>) -> Value {
 
 /// The layout for a run of `scenario`.
 pub fn layout(scenario: &Scenario) -> Value {
-    let shown: Vec<usize> = (1..=scenario.robot_count().min(PLOTTED)).collect();
+    let shown: Vec<RobotId> = RobotId::all(scenario.robot_count().min(PLOTTED)).collect();
     let leader = scenario.leader_id();
-    let of = |fields: &[&str], robots: &[usize]| robots.iter().flat_map(|&i| fields.iter().map(move |f| line(i, f))).collect::<Vec<_>>();
-    let followers: Vec<usize> = shown.iter().copied().filter(|&i| i != leader).collect();
+    let of = |fields: &[&str], robots: &[RobotId]| robots.iter().flat_map(|&i| fields.iter().map(move |f| line(i, f))).collect::<Vec<_>>();
+    let followers: Vec<RobotId> = shown.iter().copied().filter(|&i| i != leader).collect();
     let first = shown[0];
     let mut distance = of(&["e_rho"], &shown);
     distance.extend(of(&["e_rho_lo", "e_rho_hi"], &[first]));

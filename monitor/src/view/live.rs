@@ -10,6 +10,7 @@ use super::channels::RunChannels;
 use super::run_info::{ScenarioMessage, SummaryMessage, SCENARIO_TOPIC, SUMMARY_TOPIC};
 use super::scene::Timeline;
 use crate::checks::RobotMargins;
+use enclose_common::ByRobot;
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::Frame;
 use foxglove::messages::log;
@@ -234,11 +235,12 @@ impl LiveView {
         if self.replayed(frame) {
             return;
         }
-        for (i, r) in frame.robots.iter().enumerate() {
+        for (id, r) in frame.robots.by_robot() {
             let now = r.fallback != 0;
+            let i = id.index();
             if self.fallback.get(i).is_some_and(|&was| was != now) {
                 let (level, what) = if now { (log::Level::Warning, "on the world's fallback") } else { (log::Level::Info, "commanded by its agent again") };
-                self.channels.log_event(self.stamp(frame.header.time), level, format!("robot {}: {what} (step {})", i + 1, frame.header.step));
+                self.channels.log_event(self.stamp(frame.header.time), level, format!("robot {id}: {what} (step {})", frame.header.step));
                 self.fallback[i] = now;
             }
         }

@@ -12,6 +12,7 @@
 use crate::checks::RobotMargins;
 use enclose_common::math::geometry::sensor_point;
 use enclose_common::Vec2;
+use enclose_common::{ByRobot, RobotId};
 use enclose_truth::scenario::Scenario;
 use enclose_truth::world_to_monitor::Frame;
 use foxglove::messages::{
@@ -40,7 +41,7 @@ impl SceneGeometry {
     /// The geometry of a run of `s`, stamped on `timeline`.
     pub fn new(s: &Scenario, timeline: Timeline) -> Self {
         let n = s.robot_count();
-        let params: Vec<_> = (1..=n).map(|id| s.robot_params(id)).collect();
+        let params: Vec<_> = RobotId::all(n).map(|id| s.robot_params(id)).collect();
         Self {
             offset: s.sensor_offset,
             radii: params.iter().map(|p| p.radius).collect(),
@@ -48,7 +49,7 @@ impl SceneGeometry {
             desired: params.first().map_or(0.0, |p| p.desired_radius),
             proximity: s.safety.proximity_range,
             target_radius: s.target.radius,
-            next: (1..=n).map(|id| s.next_neighbour(id) - 1).collect(),
+            next: RobotId::all(n).map(|id| s.next_neighbour(id).index()).collect(),
             timeline,
         }
     }
@@ -80,7 +81,7 @@ impl SceneGeometry {
             entities.push(SceneEntity {
                 timestamp: Some(stamp),
                 frame_id: FRAME_ID.into(),
-                id: format!("robot/{}", i + 1),
+                id: robot_frame(RobotId::from_index(i)),
                 cylinders: vec![disc(centre, self.radii[i], colour)],
                 arrows: vec![ArrowPrimitive {
                     pose: Some(pose(axle, r.pose[2])),
@@ -99,7 +100,7 @@ impl SceneGeometry {
                 .into_iter()
                 .flatten()
                 .collect(),
-                texts: vec![label(centre, self.radii[i], i + 1)],
+                texts: vec![label(centre, self.radii[i], RobotId::from_index(i))],
                 ..Default::default()
             });
         }
@@ -131,15 +132,15 @@ impl SceneGeometry {
             let p = pose(at, heading);
             FrameTransform { timestamp: Some(stamp), parent_frame_id: FRAME_ID.into(), child_frame_id: id, translation: p.position, rotation: p.orientation }
         };
-        let robots = frame.robots.iter().enumerate().map(|(i, r)| child(robot_frame(i + 1), Vec2::new(r.pose[0], r.pose[1]), r.pose[2]));
+        let robots = frame.robots.by_robot().map(|(id, r)| child(robot_frame(id), Vec2::new(r.pose[0], r.pose[1]), r.pose[2]));
         let target = child(TARGET_FRAME.into(), Vec2::new(frame.header.target[0], frame.header.target[1]), 0.0);
         FrameTransforms { transforms: robots.chain(std::iter::once(target)).collect() }
     }
 }
 
-/// The frame of robot `i` (1-based): its axle, x along its heading.
-pub fn robot_frame(i: usize) -> String {
-    format!("robot/{i}")
+/// The frame of robot `id`: its axle, x along its heading.
+pub fn robot_frame(id: RobotId) -> String {
+    format!("robot/{id}")
 }
 
 /// The target's frame (its centre).
@@ -256,7 +257,7 @@ fn line(kind: line_primitive::Type, at: Vec2, points: Vec<Point3>, color: Color)
     LinePrimitive { r#type: kind as i32, pose: Some(pose(at, 0.0)), thickness: LINE_THICKNESS, points, color: Some(color), ..Default::default() }
 }
 
-fn label(centre: Vec2, radius: f64, robot: usize) -> TextPrimitive {
+fn label(centre: Vec2, radius: f64, robot: RobotId) -> TextPrimitive {
     TextPrimitive {
         pose: Some(pose(centre + Vec2::new(0.0, 1.5 * radius), 0.0)),
         billboard: true,
@@ -272,7 +273,8 @@ mod tests {
     use super::*;
     use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth};
 
-    fn margins(robot: usize, clearance: f64) -> RobotMargins {
+    fn margins(robot: u32, clearance: f64) -> RobotMargins {
+        let robot = RobotId::nth(robot);
         RobotMargins {
             robot,
             rho: 2.0,
@@ -297,7 +299,7 @@ mod tests {
     fn a_violating_robot_is_red_and_a_link_is_drawn_only_within_sensing_range() {
         let s = enclose_truth::scenario::paper_section4();
         let g = SceneGeometry::new(&s, Timeline::SIMULATED);
-        let range = s.robot_params(1).rho_max;
+        let range = s.robot_params(RobotId::nth(1)).rho_max;
         // Robots 1..5 on a line: 1 and 2 close, 2 -> 3 beyond robot 2's range.
         let xs = [0.0, 1.0, 1.0 + 1.5 * range, 2.0 + 1.5 * range, 3.0 + 1.5 * range];
         let robots = xs.iter().map(|&x| RobotTruth { pose: [x, 0.0, 0.0], ..RobotTruth::default() }).collect();
@@ -333,7 +335,7 @@ mod tests {
         assert_eq!((axle.x, axle.y), (x, y));
         // The proximity ring around the disc's centre, radius r_i + R_p.
         let ring = &u.entities[0].lines[1];
-        let r = s.robot_params(1).radius + s.safety.proximity_range;
+        let r = s.robot_params(RobotId::nth(1)).radius + s.safety.proximity_range;
         let c = ring.pose.unwrap().position.unwrap();
         for p in &ring.points {
             assert!((((c.x + p.x - sx).powi(2) + (c.y + p.y - sy).powi(2)).sqrt() - r).abs() < 1e-9);

@@ -168,12 +168,13 @@ json_message!(RobotState, "enclose.RobotState", SCHEMA);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use enclose_common::RobotId;
 
     #[test]
     fn the_schema_is_json_and_names_every_field() {
         let schema: serde_json::Value = serde_json::from_str(SCHEMA).unwrap();
         let m = RobotMargins {
-            robot: 1,
+            robot: RobotId::nth(1),
             rho: 2.0,
             e_rho: 0.1,
             distance_margin: 0.5,

@@ -31,6 +31,7 @@ use enclose_common::msg::agent_to_world::{Command, Diagnostics};
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::RobotId;
 use enclose_truth::scenario::paper_section4;
 use enclose_truth::world_to_monitor::{FrameHeader, RobotTruth, RunAnnouncement};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -45,7 +46,7 @@ struct Args {
     #[arg(long)]
     run_dir: PathBuf,
     #[arg(long)]
-    robot: usize,
+    robot: RobotId,
     /// Robots of the run.
     #[arg(long, default_value_t = 5)]
     robots: usize,
@@ -97,7 +98,7 @@ fn main() -> anyhow::Result<()> {
         return Ok(());
     }
     // One brief of robot I and one run announcement, both of another protocol version.
-    let mut brief = paper_section4().brief(&args.run, args.robot.min(5));
+    let mut brief = paper_section4().brief(&args.run, args.robot.min(RobotId::nth(5)));
     brief.version = PROTOCOL_VERSION + 1;
     let announcement = RunAnnouncement { version: PROTOCOL_VERSION + 1, run: args.run.clone(), epoch: 0, snapshot_every: 0, scenario_toml: String::new() };
     let foreign = [codec::encode("robot brief", &brief)?, codec::encode("run announcement", &announcement)?];
@@ -137,7 +138,7 @@ fn main() -> anyhow::Result<()> {
         ipc::timed_wait(&wake, Duration::from_millis(100), |_| {})?;
         while let Some(s) = sensor.receive()? {
             let r = *s.payload();
-            if r.version != PROTOCOL_VERSION || r.robot as usize != args.robot || !r.is_finite() {
+            if r.version != PROTOCOL_VERSION || r.robot != args.robot.get() || !r.is_finite() {
                 continue; // one of ours
             }
             // One per reading, kinds in turn: the agent's buffer keeps the newest two.
@@ -187,10 +188,10 @@ fn until_finished(run_dir: &Path, deadline: Instant) -> anyhow::Result<()> {
 
 /// For a reading of `robot` at `step`: a command of the wrong protocol version, one for
 /// the previous step, one with v = NaN, one with omega = inf and one for robot 999.
-fn bad_commands_for(robot: usize, step: u64) -> [Command; 5] {
+fn bad_commands_for(robot: RobotId, step: u64) -> [Command; 5] {
     let good = Command {
         version: PROTOCOL_VERSION,
-        robot: robot as u32,
+        robot: robot.get(),
         step,
         sent_ns: 0,
         v: 0.1,

@@ -23,6 +23,7 @@ use enclose_common::brief::RobotBrief;
 use enclose_common::kinematics::Pose;
 use enclose_common::math::{geometry, Direction, ExpFunnel, PrecisionFunnel};
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::{ByRobot, RobotId};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -242,14 +243,19 @@ impl Scenario {
         self.robots.len()
     }
 
-    /// 1-based id of the robot with the encircling speed.
-    pub fn leader_id(&self) -> usize {
-        self.leader.unwrap_or(self.robots.len())
+    /// The robot with the encircling speed (robot n unless `leader` says otherwise).
+    pub fn leader_id(&self) -> RobotId {
+        let n = self.robots.len();
+        // A leader outside 1..=n is refused by validation; until then robot n leads.
+        match self.leader {
+            Some(l) if (1..=n).contains(&l) => RobotId::from_index(l - 1),
+            _ => RobotId::from_index(n.saturating_sub(1)),
+        }
     }
 
-    /// 1-based id of robot `id`'s next neighbour `i+` (robot 1 after robot n).
-    pub fn next_neighbour(&self, id: usize) -> usize {
-        id % self.robots.len() + 1
+    /// Robot `id`'s next neighbour `i+` (robot 1 after robot n).
+    pub fn next_neighbour(&self, id: RobotId) -> RobotId {
+        id.next(self.robots.len())
     }
 
     /// How long an agent's command is held (s): the control period. The agents' laws,
@@ -273,10 +279,10 @@ impl Scenario {
         (self.duration / self.step).round() as u64
     }
 
-    /// Resolved parameters of robot `id` (1-based). Panics if `id` is out of range:
-    /// callers check ids against [`Scenario::robot_count`] first.
-    pub fn robot_params(&self, id: usize) -> RobotParams {
-        let r = &self.robots[id - 1];
+    /// Resolved parameters of robot `id`. Panics if `id` is out of range: callers check
+    /// ids against [`Scenario::robot_count`] first.
+    pub fn robot_params(&self, id: RobotId) -> RobotParams {
+        let r = self.robots.of(id);
         let c = &self.constraints;
         RobotParams {
             id,
@@ -295,7 +301,7 @@ impl Scenario {
     }
 
     /// Precision funnel (14) of follower `id`.
-    pub fn funnel(&self, id: usize) -> PrecisionFunnel {
+    pub fn funnel(&self, id: RobotId) -> PrecisionFunnel {
         let hard = self.robot_params(id).angle_bounds();
         let f = &self.funnel;
         let side = |initial: Option<f64>, hard: f64| ExpFunnel { initial: initial.unwrap_or(hard), limit: f.limit, rate: f.rate, start: 0.0 };
@@ -305,7 +311,7 @@ impl Scenario {
     /// What robot `id`'s agent is told of run `run`: its own parameters, the gains, its
     /// funnel, the direction, `d`, the step, `n` and whether it leads; never a pose, a
     /// motion, an obstacle or another robot's parameters.
-    pub fn brief(&self, run: &str, id: usize) -> RobotBrief {
+    pub fn brief(&self, run: &str, id: RobotId) -> RobotBrief {
         RobotBrief {
             version: PROTOCOL_VERSION,
             run: run.to_string(),
@@ -324,14 +330,14 @@ impl Scenario {
         }
     }
 
-    /// Initial pose of robot `id` (1-based).
-    pub fn initial_pose(&self, id: usize) -> Pose {
-        let p = self.robots[id - 1].pose;
+    /// Initial pose of robot `id`.
+    pub fn initial_pose(&self, id: RobotId) -> Pose {
+        let p = self.robots.of(id).pose;
         Pose { x: p[0], y: p[1], theta: p[2] }
     }
 
     /// Initial sensor point of robot `id`.
-    pub fn initial_sensor_point(&self, id: usize) -> Vec2 {
+    pub fn initial_sensor_point(&self, id: RobotId) -> Vec2 {
         let p = self.initial_pose(id);
         geometry::sensor_point(&p.position(), p.theta, self.sensor_offset)
     }

@@ -1,5 +1,6 @@
 use super::*;
 use crate::motion::Motion;
+use enclose_common::RobotId;
 
 #[test]
 fn paper_scenario_is_valid_and_round_trips_through_toml() {
@@ -15,7 +16,7 @@ fn paper_initial_errors_match_reference() {
     // tests/reference/paper-section4.json, t = 0.
     let s = paper_section4();
     let target = s.target.motion.position(0.0);
-    let e_rho: Vec<f64> = (1..=5).map(|i| (s.initial_sensor_point(i) - target).norm() - 5.0).collect();
+    let e_rho: Vec<f64> = RobotId::all(5).map(|i| (s.initial_sensor_point(i) - target).norm() - 5.0).collect();
     let want = [-0.34812, 1.91485, 3.34506, 3.82736, -1.19813];
     for (a, b) in e_rho.iter().zip(want) {
         assert!((a - b).abs() < 1e-5, "{a} vs {b}");
@@ -30,7 +31,7 @@ fn ring_scenarios_are_valid_and_feasible_for_every_n_up_to_the_limit() {
             panic!("n = {n}: {v:?}");
         }
         // At the desired radius, the smallest angle (11) allows keeps neighbours apart.
-        let p = s.robot_params(1);
+        let p = s.robot_params(RobotId::nth(1));
         let chord = 2.0 * p.desired_radius * (p.angle_min / 2.0).sin();
         assert!(chord >= 2.0 * p.radius + s.safety.distance - 1e-9, "n = {n}: chord {chord}");
     }

@@ -3,6 +3,7 @@
 use super::*;
 use crate::realtime::WATCHDOG_PERIODS;
 use enclose_common::msg::PROTOCOL_VERSION;
+use enclose_common::RobotId;
 use enclose_truth::link::LinkSpec;
 use enclose_truth::scenario::{paper_section4, Scenario};
 use std::collections::BTreeMap;
@@ -133,30 +134,35 @@ fn no_order_of_events_at_a_gate_leaves_the_world_waiting_for_a_killed_agent() {
     s.duration = 10.0 * s.step;
     let gates = vec![
         // Robot 2 back and killed again at one gate (kill-every = down, the same victim).
-        Gate { step: 3, action: AgentUp { robot: 2 } },
-        Gate { step: 3, action: AgentDown { robot: 2 } },
+        Gate { step: 3, action: AgentUp { robot: RobotId::nth(2) } },
+        Gate { step: 3, action: AgentDown { robot: RobotId::nth(2) } },
         // Robot 2 back, robot 4 killed.
-        Gate { step: 5, action: AgentUp { robot: 2 } },
-        Gate { step: 5, action: AgentDown { robot: 4 } },
+        Gate { step: 5, action: AgentUp { robot: RobotId::nth(2) } },
+        Gate { step: 5, action: AgentDown { robot: RobotId::nth(4) } },
         // Robot 4 back, but its new agent dies before it answers.
-        Gate { step: 7, action: AgentUp { robot: 4 } },
+        Gate { step: 7, action: AgentUp { robot: RobotId::nth(4) } },
     ];
     let (tx, rx) = std::sync::mpsc::channel();
     let send = |m: &ToWorld| tx.send(serde_json::to_string(m).unwrap()).unwrap();
     send(&ToWorld::Plan { gates });
     // A launcher that reports both halves of step 3 (as one that does not settle would).
-    send(&ToWorld::Release { step: 3, done: vec![AgentUp { robot: 2 }, AgentDown { robot: 2 }] });
-    send(&ToWorld::Release { step: 5, done: vec![AgentUp { robot: 2 }, AgentDown { robot: 4 }] });
-    send(&ToWorld::Gone { peer: Peer::Agent { robot: 4 } });
-    send(&ToWorld::Release { step: 7, done: vec![AgentUp { robot: 4 }] });
-    send(&ToWorld::Gone { peer: Peer::Agent { robot: 4 } });
+    send(&ToWorld::Release { step: 3, done: vec![AgentUp { robot: RobotId::nth(2) }, AgentDown { robot: RobotId::nth(2) }] });
+    send(&ToWorld::Release { step: 5, done: vec![AgentUp { robot: RobotId::nth(2) }, AgentDown { robot: RobotId::nth(4) }] });
+    send(&ToWorld::Gone { peer: Peer::Agent { robot: RobotId::nth(4) } });
+    send(&ToWorld::Release { step: 7, done: vec![AgentUp { robot: RobotId::nth(4) }] });
+    send(&ToWorld::Gone { peer: Peer::Agent { robot: RobotId::nth(4) } });
     let mut keeper = Gatekeeper::start(rx, Box::new(std::io::sink()), std::time::Duration::from_secs(5)).unwrap();
     let mut link = GateLog::default();
     let report = run_gated(&mut World::new(s), &mut link, &RunOptions::default(), LoopState::default(), &mut keeper).unwrap();
     assert_eq!(report.steps, 10, "every step run");
     assert_eq!(
         link.applied,
-        vec![(3, AgentDown { robot: 2 }, false), (5, AgentUp { robot: 2 }, false), (5, AgentDown { robot: 4 }, false), (7, AgentUp { robot: 4 }, true),],
+        vec![
+            (3, AgentDown { robot: RobotId::nth(2) }, false),
+            (5, AgentUp { robot: RobotId::nth(2) }, false),
+            (5, AgentDown { robot: RobotId::nth(4) }, false),
+            (7, AgentUp { robot: RobotId::nth(4) }, true),
+        ],
         "never a return killed at its own gate; the exit of robot 4's old agent (before step 7's release) is not its new one's"
     );
 }
@@ -212,7 +218,7 @@ fn two_rates_sense_at_control_instants_and_integrate_the_held_command_exactly() 
     assert_eq!(link.frames.len(), 31, "every world step is sent to the monitor");
     // Robot 2 holds (1.0, 0.2) over steps 0-9 and (1.1, 0.2) over 10-19: its pose at step
     // 20 is the exact unicycle update over each whole period.
-    let start = s.initial_pose(2);
+    let start = s.initial_pose(RobotId::nth(2));
     let exact = enclose_common::kinematics::unicycle_step;
     let after = exact(&exact(&start, 1.0, 0.2, 10.0 * s.step), 1.1, 0.2, 10.0 * s.step);
     let p = link.frames[20].robots[1].pose;
@@ -300,13 +306,13 @@ fn a_robot_whose_first_command_never_comes_misses_its_deadline_and_the_run_canno
     let spec = LinkSpec { delay_ms: 100.0, jitter_ms: 0.0, loss: 0.0, robot: Some(4), seed: 1 };
     let (report, link) = echo_run(spec);
     let watchdog = WATCHDOG_PERIODS * 10;
-    let o: Vec<_> = report.outages.iter().filter(|o| o.robot == 4).collect();
+    let o: Vec<_> = report.outages.iter().filter(|o| o.robot == RobotId::nth(4)).collect();
     assert_eq!(o.len(), 1, "{:?}", report.outages);
     assert_eq!((o[0].first_step, o[0].reason.as_str()), (watchdog + 1, "deadline"));
     assert_eq!(link.frames[watchdog as usize].robots[3].fallback, 0, "waiting within the watchdog is no fallback");
     assert_eq!(link.frames[watchdog as usize + 1].robots[3].fallback, 1);
     assert_eq!(report.fallback_steps, 100 - watchdog, "every step after the watchdog counts");
-    assert!(report.outages.iter().all(|o| o.robot == 4));
+    assert!(report.outages.iter().all(|o| o.robot == RobotId::nth(4)));
 }
 
 #[test]
@@ -325,7 +331,7 @@ fn lost_messages_hold_the_last_command_and_the_watchdog_stops_the_robot() {
         assert!(w[1] > w[0] || w[1] == 0.0, "a change is a newer command (or the watchdog's stop): {w:?}");
     }
     let deadline: Vec<_> = report.outages.iter().filter(|o| o.reason == "deadline").collect();
-    assert!(deadline.iter().all(|o| o.robot == 3), "only robot 3 can miss its deadline");
+    assert!(deadline.iter().all(|o| o.robot == RobotId::nth(3)), "only robot 3 can miss its deadline");
 }
 
 #[test]
@@ -387,7 +393,7 @@ fn invalid_commands_never_reach_the_integrator() {
     assert_eq!(dropped["wrong_version"], 1);
     assert_eq!(report.fallback_steps, 5);
     assert_eq!(report.outages.len(), 5);
-    assert!(report.outages.iter().any(|o| o.robot == 3 && o.first_step == 3 && o.reason == "timeout"));
+    assert!(report.outages.iter().any(|o| o.robot == RobotId::nth(3) && o.first_step == 3 && o.reason == "timeout"));
 }
 
 /// Agents without memory: robot i answers (1, 0.1 i), robot 2 sends NaN in steps 7-9

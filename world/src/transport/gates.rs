@@ -65,35 +65,36 @@ impl IpcLink {
         while let Some(sample) = self.robots[index].commands.receive()? {
             got = true;
             let c = *sample.payload();
-            let slot = (c.robot as usize).checked_sub(1).filter(|&i| i < out.len());
-            let Some((slot, Some(answers))) = slot.map(|i| (&mut out[i], expect[i])) else {
+            let Some((id, Some(answers))) = c.robot_id().filter(|id| id.index() < out.len()).map(|id| (id, *expect.of(id))) else {
                 extra.push(c);
                 continue;
             };
-            match slot {
-                Some(kept) if kept.refusal(c.robot, answers).is_some() && c.refusal(c.robot, answers).is_none() => {
+            match out.of_mut(id) {
+                Some(kept) if kept.refusal(id, answers).is_some() && c.refusal(id, answers).is_none() => {
                     extra.push(std::mem::replace(kept, c));
                 }
                 Some(_) => extra.push(c),
-                None => *slot = Some(c),
+                slot @ None => *slot = Some(c),
             }
         }
         if got && self.hung[index] {
             self.hung[index] = false;
-            tracing::info!(robot = index + 1, step, "the hung agent answers again: the world waits for it again");
+            tracing::info!(robot = RobotId::from_index(index).get(), step, "the hung agent answers again: the world waits for it again");
         }
         Ok(())
     }
 
-    /// Whether robot `index + 1` needs nothing more this step: no reading to answer, an
+    /// Whether the robot at `index` needs nothing more this step: no reading to answer, an
     /// absent agent, or its command for the step (valid, while `patient`).
     pub(super) fn satisfied(&self, index: usize, patient: bool, expect: &[Option<u64>], out: &[Option<Command>]) -> bool {
         let Some(k) = expect[index] else { return true };
-        self.absent[index] || self.hung[index] || matches!(out[index], Some(c) if c.step == k && (!patient || c.refusal(index as u32 + 1, k).is_none()))
+        self.absent[index]
+            || self.hung[index]
+            || matches!(out[index], Some(c) if c.step == k && (!patient || c.refusal(RobotId::from_index(index), k).is_none()))
     }
 
-    pub(super) fn subscribers_of_robot(&self, robot: usize) -> usize {
-        self.robots[robot - 1].sensor_service.dynamic_config().number_of_subscribers()
+    pub(super) fn subscribers_of_robot(&self, robot: RobotId) -> usize {
+        self.robots.of(robot).sensor_service.dynamic_config().number_of_subscribers()
     }
 
     pub(super) fn monitor_subscribers(&self) -> usize {

@@ -7,7 +7,7 @@ use super::*;
 impl Link for IpcLink {
     fn send_readings(&mut self, readings: &[SensorReading]) -> anyhow::Result<Flow> {
         for r in readings {
-            let Some(ports) = (r.robot as usize).checked_sub(1).and_then(|i| self.robots.get(i)) else {
+            let Some(ports) = r.robot_id().and_then(|id| self.robots.get(id.index())) else {
                 anyhow::bail!("a reading for robot {} of a run of {} robots", r.robot, self.robots.len());
             };
             let mut r = *r;
@@ -124,21 +124,21 @@ impl Link for IpcLink {
         // A killed process is dead already: its clean-up is waited for, not its exit notice.
         let mut dead = || Ok(false);
         let outcome = match action {
-            GateAction::AgentDown { robot } if (1..=self.robots.len()).contains(&robot) => {
-                self.absent[robot - 1] = true;
-                self.hung[robot - 1] = false;
-                tracing::warn!(robot, step, "agent killed by the fault schedule: the robot is absent");
+            GateAction::AgentDown { robot } if robot.index() < self.robots.len() => {
+                *self.absent.of_mut(robot) = true;
+                *self.hung.of_mut(robot) = false;
+                tracing::warn!(robot = robot.get(), step, "agent killed by the fault schedule: the robot is absent");
                 self.await_condition(CLEANUP_PATIENCE, |l| l.subscribers_of_robot(robot) == 0, &mut dead)?
             }
-            GateAction::AgentUp { robot } if (1..=self.robots.len()).contains(&robot) => {
+            GateAction::AgentUp { robot } if robot.index() < self.robots.len() => {
                 let back = self.await_condition(self.timeouts.connect, |l| l.subscribers_of_robot(robot) > 0, gone)?;
                 match back {
                     Awaited::Done => {
-                        self.absent[robot - 1] = false;
-                        tracing::info!(robot, step, "agent rejoined at its gate");
+                        *self.absent.of_mut(robot) = false;
+                        tracing::info!(robot = robot.get(), step, "agent rejoined at its gate");
                     }
-                    Awaited::TimedOut => tracing::warn!(robot, step, "the restarted agent did not subscribe in time: the robot stays absent"),
-                    Awaited::Gone => tracing::warn!(robot, step, "the restarted agent exited before it subscribed: the robot stays absent"),
+                    Awaited::TimedOut => tracing::warn!(robot = robot.get(), step, "the restarted agent did not subscribe in time: the robot stays absent"),
+                    Awaited::Gone => tracing::warn!(robot = robot.get(), step, "the restarted agent exited before it subscribed: the robot stays absent"),
                     Awaited::Stopped => {}
                 }
                 back
@@ -165,10 +165,10 @@ impl Link for IpcLink {
         Ok(if outcome == Awaited::Stopped { Flow::Stop } else { Flow::Continue })
     }
 
-    fn missing_reason(&self, robot: usize) -> &'static str {
-        if self.absent.get(robot - 1).copied().unwrap_or(false) {
+    fn missing_reason(&self, robot: RobotId) -> &'static str {
+        if self.absent.get(robot.index()).copied().unwrap_or(false) {
             "agent_absent"
-        } else if self.hung.get(robot - 1).copied().unwrap_or(false) {
+        } else if self.hung.get(robot.index()).copied().unwrap_or(false) {
             "agent_hung"
         } else {
             "timeout"

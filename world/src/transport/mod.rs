@@ -13,6 +13,7 @@ use enclose_common::brief::RobotBrief;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::codec;
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_common::{ByRobot, RobotId};
 use enclose_truth::world_to_monitor::{Frame, FrameHeader, RobotTruth, RunAnnouncement, RunReport};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -93,8 +94,8 @@ fn bytes_service(node: &Node<ipc::Service>, name: &ServiceName, max_len: usize) 
 }
 
 impl IpcLink {
-    /// Creates every service of run `run`, publishes each robot's brief (`briefs[i]` for
-    /// robot i + 1) and, under `key`, the monitor's announcement. Services left by a
+    /// Creates every service of run `run`, publishes each robot's brief (`briefs`, in
+    /// robot order) and, under `key`, the monitor's announcement. Services left by a
     /// killed world of the same run (kept alive by peers that opened them) are opened
     /// instead of created.
     pub fn create(
@@ -109,7 +110,7 @@ impl IpcLink {
         let truth = TruthNames::new(run, key);
         let n = briefs.len();
         let mut robots = Vec::with_capacity(n);
-        for id in 1..=n {
+        for id in RobotId::all(n) {
             let brief = bytes_service(&node, &names.brief(id), 4096)?;
             let sensor_service = services::sensor(&node, &names.sensor(id))?;
             let sensor = sensor_service.publisher_builder().create()?;
@@ -142,8 +143,8 @@ impl IpcLink {
         // Only now the briefs: an agent that has its brief opens its sensor, wake, commands
         // and commands-ready services at once, so every one of them must exist (robot 21
         // of 64 once found no commands service and gave up).
-        for (i, (ports, b)) in robots.iter().zip(briefs).enumerate() {
-            publish_bytes(&ports.brief, &names.brief(i + 1), &codec::encode("robot brief", b)?)?;
+        for ((id, ports), b) in robots.by_robot().zip(briefs) {
+            publish_bytes(&ports.brief, &names.brief(id), &codec::encode("robot brief", b)?)?;
         }
         let report = bytes_service(&node, &truth.report(), 4096)?;
         let announce = bytes_service(&node, &truth.announcement(), 16 * 1024)?;
@@ -187,8 +188,8 @@ impl IpcLink {
             // A publisher hands its history (briefs, announcement) to late subscribers
             // when it updates its connections.
             self.hand_over_history()?;
-            let missing: Vec<usize> =
-                self.robots.iter().enumerate().filter(|(_, r)| r.sensor_service.dynamic_config().number_of_subscribers() == 0).map(|(i, _)| i + 1).collect();
+            let missing: Vec<u32> =
+                self.robots.by_robot().filter(|(_, r)| r.sensor_service.dynamic_config().number_of_subscribers() == 0).map(|(id, _)| id.get()).collect();
             let monitor = self.frames_service.dynamic_config().number_of_subscribers() > 0;
             if missing.is_empty() && monitor {
                 return Ok(Flow::Continue);
@@ -212,10 +213,10 @@ impl IpcLink {
     pub fn adopt_peers(&mut self, step: u64) {
         let _ = self.node.try_cleanup_dead_nodes();
         let _ = self.hand_over_history();
-        for (i, r) in self.robots.iter().enumerate() {
+        for (id, r) in self.robots.by_robot() {
             if r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
-                self.absent[i] = true;
-                tracing::warn!(robot = i + 1, step, "no agent after the world restart: the robot gets the fallback until one joins");
+                *self.absent.of_mut(id) = true;
+                tracing::warn!(robot = id.get(), step, "no agent after the world restart: the robot gets the fallback until one joins");
             }
         }
         if self.frames_service.dynamic_config().number_of_subscribers() == 0 {
@@ -228,12 +229,12 @@ impl IpcLink {
     /// their sensor topic has no subscriber), so later steps do not wait for them.
     fn notice_gone(&mut self, step: u64, expect: &[Option<u64>], out: &[Option<Command>]) {
         let _ = self.node.try_cleanup_dead_nodes();
-        for (i, r) in self.robots.iter().enumerate() {
-            let answered = matches!((out[i], expect[i]), (Some(c), Some(k)) if c.step == k);
-            if !self.absent[i] && !answered && r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
-                self.absent[i] = true;
-                self.hung[i] = false;
-                tracing::warn!(robot = i + 1, step, "agent gone: the robot is stopped until an agent rejoins");
+        for (id, r) in self.robots.by_robot() {
+            let answered = matches!((out.of(id), expect.of(id)), (Some(c), Some(k)) if c.step == *k);
+            if !self.absent.of(id) && !answered && r.sensor_service.dynamic_config().number_of_subscribers() == 0 {
+                *self.absent.of_mut(id) = true;
+                *self.hung.of_mut(id) = false;
+                tracing::warn!(robot = id.get(), step, "agent gone: the robot is stopped until an agent rejoins");
             }
         }
     }
@@ -242,11 +243,11 @@ impl IpcLink {
     /// agents alive, for hung: their robots stop and later steps do not wait for them
     /// until they answer again.
     fn notice_hung(&mut self, step: u64, expect: &[Option<u64>], out: &[Option<Command>]) {
-        for i in 0..self.robots.len() {
-            if !self.satisfied(i, false, expect, out) {
-                self.hung[i] = true;
+        for id in RobotId::all(self.robots.len()) {
+            if !self.satisfied(id.index(), false, expect, out) {
+                *self.hung.of_mut(id) = true;
                 tracing::warn!(
-                    robot = i + 1,
+                    robot = id.get(),
                     step,
                     bound_s = self.timeouts.hung.as_secs_f64(),
                     "agent hung: alive but no answer within the bound; its robot is stopped and not waited for until it answers"
@@ -257,10 +258,10 @@ impl IpcLink {
 
     /// Clears the absence of robots whose (restarted) agent subscribed again.
     fn notice_rejoined(&mut self, step: u64) {
-        for (i, r) in self.robots.iter().enumerate() {
-            if self.absent[i] && r.sensor_service.dynamic_config().number_of_subscribers() > 0 {
-                self.absent[i] = false;
-                tracing::info!(robot = i + 1, step, "agent rejoined");
+        for (id, r) in self.robots.by_robot() {
+            if *self.absent.of(id) && r.sensor_service.dynamic_config().number_of_subscribers() > 0 {
+                *self.absent.of_mut(id) = false;
+                tracing::info!(robot = id.get(), step, "agent rejoined");
             }
         }
     }

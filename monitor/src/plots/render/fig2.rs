@@ -4,6 +4,7 @@ use super::chart::{draw_panel, plot_dims, robot_colour, Line, Note, Panel, FONT,
 use super::series::{closest_approach, finite_range, padded, path};
 use super::Figure;
 use crate::plots::data::PlotData;
+use enclose_common::RobotId;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -48,7 +49,9 @@ fn obstacle_count(data: &PlotData) -> usize {
 }
 
 fn robot_lines(data: &PlotData) -> Vec<Line> {
-    (0..robot_count(data)).map(|i| Line::solid(robot_colour(i), path(data, |s| s.robots.get(i).copied())).labelled(format!("robot {}", i + 1))).collect()
+    (0..robot_count(data))
+        .map(|i| Line::solid(robot_colour(i), path(data, |s| s.robots.get(i).copied())).labelled(format!("robot {}", RobotId::from_index(i))))
+        .collect()
 }
 
 /// Centre paths (dashed) and discs at the start, the end and the closest approach to the target.

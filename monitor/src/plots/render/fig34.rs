@@ -4,6 +4,7 @@ use super::chart::{draw_panel, robot_colour, Line, Panel, FONT};
 use super::series::{finite_range, padded, robust_range, series, time_range};
 use super::Figure;
 use crate::plots::data::{PlotData, PlotSample};
+use enclose_common::RobotId;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -63,7 +64,7 @@ fn robot_lines(data: &PlotData, pick: Pick) -> Vec<Line> {
     (0..robot_count(data, pick))
         .map(|i| {
             let points = series(data, |s| pick(s).get(i).copied().unwrap_or(f64::NAN));
-            Line::solid(robot_colour(i), points).labelled(format!("robot {}", i + 1))
+            Line::solid(robot_colour(i), points).labelled(format!("robot {}", RobotId::from_index(i)))
         })
         .filter(Line::has_data)
         .collect()

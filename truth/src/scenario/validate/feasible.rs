@@ -5,6 +5,7 @@
 use super::Checker;
 use crate::scenario::Scenario;
 use enclose_common::msg::MAX_PROXIMITY_DISCS;
+use enclose_common::{ByRobot, RobotId};
 use std::f64::consts::TAU;
 
 /// Overlaps reported one by one before the rest are summed up in one line.
@@ -155,15 +156,15 @@ fn chord(a: f64, b: f64, angle: f64) -> f64 {
 pub(super) fn check_formation(c: &mut Checker, s: &Scenario) {
     let n = s.robot_count();
     let leader = s.leader_id();
-    let params: Vec<_> = (1..=n).map(|id| s.robot_params(id)).collect();
+    let params: Vec<_> = RobotId::all(n).map(|id| s.robot_params(id)).collect();
     let closing = TAU - params.iter().filter(|p| !p.leader).map(|p| p.desired_angle).sum::<f64>();
     for p in &params {
-        let q = &params[s.next_neighbour(p.id) - 1];
+        let q = params.of(s.next_neighbour(p.id));
         let angle = if p.id == leader { closing } else { p.desired_angle };
         let gap = chord(p.desired_radius, q.desired_radius, angle);
         let need = p.radius + q.radius + s.safety.distance;
         if gap < need {
-            let field = if p.id == leader { "constraints.desired_angle".to_string() } else { format!("robots[{}]", p.id - 1) };
+            let field = if p.id == leader { "constraints.desired_angle".to_string() } else { format!("robots[{}]", p.id.index()) };
             c.fail(
                 field,
                 format!("{angle:.6} rad"),
@@ -180,7 +181,7 @@ pub(super) fn check_formation(c: &mut Checker, s: &Scenario) {
 /// target is Assumption 2).
 pub(super) fn check_initial_discs(c: &mut Checker, s: &Scenario) {
     let n = s.robot_count();
-    let points: Vec<_> = (1..=n).map(|id| s.initial_sensor_point(id)).collect();
+    let points: Vec<_> = RobotId::all(n).map(|id| s.initial_sensor_point(id)).collect();
     let mut overlaps = 0usize;
     let mut report = |c: &mut Checker, field: String, value: String, rule: String| {
         overlaps += 1;
@@ -197,7 +198,11 @@ pub(super) fn check_initial_discs(c: &mut Checker, s: &Scenario) {
                     c,
                     format!("robots[{j}].pose"),
                     format!("{:?}", s.robots[j].pose),
-                    format!("robots {} and {}: their discs overlap at t = 0 (sensor points {apart:.4} m apart, less than r_i + r_j = {touch} m)", i + 1, j + 1),
+                    format!(
+                        "robots {} and {}: their discs overlap at t = 0 (sensor points {apart:.4} m apart, less than r_i + r_j = {touch} m)",
+                        RobotId::from_index(i),
+                        RobotId::from_index(j)
+                    ),
                 );
             }
         }
@@ -208,7 +213,10 @@ pub(super) fn check_initial_discs(c: &mut Checker, s: &Scenario) {
                     c,
                     format!("robots[{i}].pose"),
                     format!("{:?}", s.robots[i].pose),
-                    format!("robot {} overlaps obstacle {k} at t = 0 (sensor point {apart:.4} m from its centre, less than r_i + r_ob = {touch} m)", i + 1),
+                    format!(
+                        "robot {} overlaps obstacle {k} at t = 0 (sensor point {apart:.4} m from its centre, less than r_i + r_ob = {touch} m)",
+                        RobotId::from_index(i)
+                    ),
                 );
             }
         }

@@ -12,6 +12,7 @@ use crate::scenario::Scenario;
 use enclose_common::math::control::{radial_drive, tangential_input, TangentialInputs};
 use enclose_common::math::geometry::{bearing, included_angle, orbit_obstacle_distance};
 use enclose_common::math::potential::PotentialValue;
+use enclose_common::RobotId;
 use std::f64::consts::TAU;
 
 /// A closed interval a number must lie in, with its unit and what it bounds.
@@ -189,7 +190,7 @@ fn check_motion(c: &mut Checker, field: &str, m: &crate::motion::Motion, duratio
 
 /// A bound on the sensor-point speed the law asks of robot `id` at t = 0 (m/s): `k_1` times
 /// the radial barrier terms of (26) plus the tangential input's terms, at the initial state.
-fn first_command(s: &Scenario, id: usize) -> f64 {
+fn first_command(s: &Scenario, id: RobotId) -> f64 {
     let p = s.robot_params(id);
     let target = s.target.motion.position(0.0);
     let me = s.initial_sensor_point(id);
@@ -220,11 +221,11 @@ fn first_command(s: &Scenario, id: usize) -> f64 {
 /// Nothing the law computes at t = 0 overflows or is absurd (run after the initial state
 /// is known to lie inside every barrier's domain).
 pub(super) fn check_first_commands(c: &mut Checker, s: &Scenario) {
-    for id in 1..=s.robot_count() {
+    for id in RobotId::all(s.robot_count()) {
         let u = first_command(s, id);
         if !(u <= FIRST_COMMAND) {
             c.fail(
-                format!("robots[{}]", id - 1),
+                format!("robots[{}]", id.index()),
                 format!("{u:e} m/s"),
                 format!("robot {id}: the law's first command (the gains times its barrier terms at t = 0) would exceed {FIRST_COMMAND:e} m/s: a gain is too large or the robot starts too close to a bound"),
             );

@@ -11,6 +11,7 @@ pub use feasible::proximity_capacity_needed;
 use super::{Scenario, Violation};
 use crate::motion::Motion;
 use enclose_common::math::geometry::{bearing, included_angle};
+use enclose_common::{ByRobot, RobotId};
 use std::f64::consts::TAU;
 
 /// Most robots a scenario may hold (the distributed mode's iceoryx2 limits are sized
@@ -181,16 +182,16 @@ fn check_bounds(c: &mut Checker, s: &Scenario) {
     let leader = s.leader_id();
     let mut sum_max = 0.0;
     let mut funnel_reported = false;
-    for id in 1..=n {
+    for id in RobotId::all(n) {
         let p = s.robot_params(id);
         let at = |name: &str, over: bool| {
             if over {
-                format!("robots[{}].{name}", id - 1)
+                format!("robots[{}].{name}", id.index())
             } else {
                 format!("constraints.{name}")
             }
         };
-        let r = &s.robots[id - 1];
+        let r = s.robots.of(id);
         if !(p.rho_min < p.desired_radius && p.desired_radius < p.rho_max) {
             c.fail(
                 at("desired_radius", r.desired_radius.is_some()),
@@ -249,11 +250,11 @@ fn check_bounds(c: &mut Checker, s: &Scenario) {
 fn check_initial_state(c: &mut Checker, s: &Scenario) {
     let n = s.robots.len();
     let target = s.target.motion.position(0.0);
-    let bearings: Vec<f64> = (1..=n).map(|id| bearing(&(s.initial_sensor_point(id) - target))).collect();
-    for id in 1..=n {
+    let bearings: Vec<f64> = RobotId::all(n).map(|id| bearing(&(s.initial_sensor_point(id) - target))).collect();
+    for id in RobotId::all(n) {
         let p = s.robot_params(id);
-        let field = format!("robots[{}].pose", id - 1);
-        let pose = s.robots[id - 1].pose;
+        let field = format!("robots[{}].pose", id.index());
+        let pose = s.robots.of(id).pose;
         let rho = (s.initial_sensor_point(id) - target).norm();
         if rho <= p.rho_min {
             c.fail(
@@ -273,7 +274,7 @@ fn check_initial_state(c: &mut Checker, s: &Scenario) {
         }
         if !p.leader {
             let next = s.next_neighbour(id);
-            let alpha = included_angle(bearings[id - 1], bearings[next - 1], s.direction);
+            let alpha = included_angle(*bearings.of(id), *bearings.of(next), s.direction);
             if !(alpha > p.angle_min && alpha < p.angle_max) {
                 c.fail(
                     &field,
