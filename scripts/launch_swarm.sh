@@ -15,10 +15,14 @@
 # when interrupted, other non-zero on a failed process.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-# Build with cargo's progress on the terminal (a cold build takes minutes): the whole
-# workspace, the bridge included even without --hosts (scripts/lib/build.sh says why).
+# Build with cargo's progress on the terminal (a cold build takes minutes), only what the
+# run needs: the bridge (and its Zenoh, half the cold build) only with --hosts.
 . "$repo/scripts/lib/build.sh"
-if ! build_bins; then
+packages=(-p enclose-launch -p enclose-world -p enclose-agent -p enclose-monitor)
+for a in "$@"; do
+  case "$a" in --hosts | --hosts=*) packages+=(-p enclose-bridge) ;; esac
+done
+if ! build_bins "${packages[@]}"; then
   echo "launch_swarm.sh: build failed" >&2
   exit 1
 fi

@@ -128,6 +128,14 @@ impl Setup {
             Some(path) => Some(hosts::Hosts::load(path, n).map_err(bad)?),
             None => None,
         };
+        let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
+        let bridge = bins.join("enclose-bridge");
+        if hosts.is_some() && !bridge.is_file() {
+            anyhow::bail!(
+                "--hosts needs the bridge, and {} is not built: cargo build --release -p enclose-bridge (scripts/launch_swarm.sh builds it when given --hosts)",
+                bridge.display()
+            );
+        }
         let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S").to_string();
         let run = args.run.clone().unwrap_or_else(|| format!("enclose-{stamp}-{}", std::process::id()));
         enclose_bus::check_run_name(&run).map_err(|e| bad(e.to_string()))?;
@@ -156,7 +164,6 @@ impl Setup {
                 x.credentials = Some(dir.clone());
             }
         }
-        let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Setup { args, scenario, run, out, bins, key: TruthKey::random(), hosts })
     }
 

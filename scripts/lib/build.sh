@@ -1,6 +1,8 @@
 # build_bins [CARGO FLAGS...]: the workspace's release binaries, as the test suite builds
-# them (the whole workspace: a build of fewer packages resolves other features of the
-# shared dependencies, and the two builds would each recompile what the other built).
+# them; `-p PACKAGE ...` among the flags builds only those. A build of fewer packages
+# resolves the shared dependencies' features as the whole workspace's does because every
+# member depends on workspace-hack/ (made by cargo-hakari, docs/design.md says how to
+# renew it): without it, the two builds would each recompile what the other built.
 #
 # Without the variables cargo sets for a program it runs (a test that runs a script has
 # them): ring's build script reruns when CARGO_PKG_NAME, CARGO_MANIFEST_DIR or OUT_DIR
@@ -14,6 +16,9 @@ build_bins() {
         CARGO_PKG_* | CARGO_MANIFEST_* | CARGO_CRATE_NAME | CARGO_BIN_NAME | CARGO_BIN_EXE_* | CARGO_PRIMARY_PACKAGE | CARGO_TARGET_TMPDIR | OUT_DIR) unset "$v" ;;
       esac
     done
-    cargo build --release --workspace --bins "$@"
+    case " $* " in
+      *" -p "*) cargo build --release --bins "$@" ;;
+      *) cargo build --release --workspace --bins "$@" ;;
+    esac
   )
 }

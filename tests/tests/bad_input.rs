@@ -268,8 +268,8 @@ fn launcher_set_overrides_the_scenario_the_run_records() {
     (want.gains.law, want.control_period, want.duration) = (enclose_common::brief::Law::Sampled, Some(0.01), 1.0);
     want.robots[1].max_speed = Some(3.0);
     assert_eq!(s, want);
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["scenario"], "set by --set", "{summary}");
+    let summary = enclose_tests::typed_summary(dir.path());
+    assert_eq!(summary.scenario, "set by --set", "{summary:#?}");
 }
 
 /// Runs `bin args` with its stderr (or its stdout, `on_stdout`) on /dev/full, where every
@@ -312,4 +312,21 @@ fn a_stream_that_cannot_be_written_changes_no_exit_status_but_its_own() {
         assert_eq!(heard.status.code(), Some(0), "{name} {args:?}");
         assert_eq!(status_with_a_full(true, name, args), Some(4), "{name} {args:?} with stdout on /dev/full");
     }
+}
+
+/// `scripts/launch_swarm.sh` builds the bridge only for runs with `--hosts`: a launcher
+/// whose directory has no bridge refuses such a run at once, saying what to build, and
+/// starts nothing (no run directory).
+#[test]
+fn hosts_without_a_built_bridge_are_refused_naming_what_to_build() {
+    let dir = tempfile::tempdir().unwrap();
+    let launcher = dir.path().join("enclose-launch");
+    std::fs::copy(bin("enclose-launch"), &launcher).unwrap();
+    let hosts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/hosts-local.toml");
+    let out_dir = dir.path().join("run");
+    let out = run_bounded(Command::new(&launcher).arg("--hosts").arg(&hosts).arg("--out").arg(&out_dir), Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("enclose-bridge is not built") && stderr.contains("cargo build --release -p enclose-bridge"), "{stderr}");
+    assert!(!out_dir.exists(), "nothing started");
 }
