@@ -181,8 +181,9 @@ pub fn in_process_summary(s: &enclose_truth::scenario::Scenario, link: Option<en
     l.summary().expect("summary").clone()
 }
 
-/// Reads `summary.json` of a run directory as JSON (for the fields of other processes,
-/// such as `chaos_events`, and for checks of the file's form).
+/// Reads `summary.json` of a run directory as untyped JSON, only for checks of the file
+/// itself (a field absent, not merely null); read its fields with [`typed_summary`], where a
+/// renamed or retyped field is a compile error, not a silent null.
 pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
     serde_json::from_str(&text).expect("summary.json is JSON")

@@ -112,6 +112,6 @@ fn sigterm_while_the_plots_render_ends_the_run_with_its_summary() {
     assert!(std::process::Command::new("kill").args(["-TERM", &run.pid().to_string()]).status().unwrap().success());
     let status = run.wait_for(Duration::from_secs(60)).expect("it ends");
     assert_eq!(status.code(), Some(130), "{status:?}");
-    assert_eq!(enclose_tests::summary(dir.path())["verdict"], "pass", "the summary was written before the plots");
+    assert_eq!(enclose_tests::typed_summary(dir.path()).verdict, "pass", "the summary was written before the plots");
     assert!(!dir.path().join("plots/fig2-trajectories.svg").exists());
 }

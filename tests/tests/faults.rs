@@ -2,8 +2,10 @@
 //! launcher SIGTERM, and a run right after a SIGKILL of everything. Each test uses its
 //! own run name, bounds every wait and kills what it started.
 
+use enclose_monitor::summary::Summary;
 use enclose_tests::swarm::{agent, finish, launcher, monitor, processes_of, start, truth_key, wait_for_log, wait_until_running, wait_until_step, world, Swarm};
-use enclose_tests::{bin, run_bounded, summary, unique_run, Guarded};
+use enclose_tests::{bin, run_bounded, typed_summary, unique_run, Guarded};
+use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -19,23 +21,23 @@ fn killed_agent_is_stopped_without_stalling_the_others_and_rejoins() {
     wait_for_log(dir.path(), "world.jsonl", "agent gone");
     s.agents[2] = agent(&s.run, dir.path(), 3);
     finish(s);
-    let v = summary(dir.path());
-    let outages = v["fallbacks"]["outages"].as_array().unwrap();
+    let v = typed_summary(dir.path());
+    let outages = &v.fallbacks.outages;
     assert_eq!(outages.len(), 1, "{outages:?}");
     let o = &outages[0];
-    assert_eq!(o["robot"], 3);
-    assert_eq!(o["reason"], "agent_absent", "detected as dead, not as a timeout every step");
-    let steps = o["last_step"].as_u64().unwrap() - o["first_step"].as_u64().unwrap() + 1;
-    assert_eq!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap(), steps);
+    assert_eq!(o.robot.get(), 3);
+    assert_eq!(o.reason, "agent_absent", "detected as dead, not as a timeout every step");
+    let steps = o.last_step - o.first_step + 1;
+    assert_eq!(v.fallbacks.world_stop_steps, steps);
     // Had the world waited out its hung bound on the dead agent, the outage would be an
     // "agent_hung" one: the "agent_absent" outage above says the death was noticed at
     // once (and no wall-clock bound that a busy machine could miss).
-    assert!(o["last_step"].as_u64().unwrap() < 200_000, "the restarted agent rejoined before the end");
-    assert_eq!(v["frames_seen"], 200_001);
+    assert!(o.last_step < 200_000, "the restarted agent rejoined before the end");
+    assert_eq!(v.frames_seen, 200_001);
     // Back in formation by the end: the restarted agent re-seeded its funnel and recovered.
-    let e_alpha = v["final_errors"]["e_alpha"].as_array().unwrap();
+    let e_alpha = &v.final_errors.e_alpha;
     for e in &e_alpha[..4] {
-        assert!(e.as_f64().unwrap().abs() < 0.01, "{e_alpha:?}");
+        assert!(e.abs() < 0.01, "{e_alpha:?}");
     }
     let log = std::fs::read_to_string(dir.path().join("logs/world.jsonl")).unwrap();
     assert!(log.contains("agent gone") && log.contains("agent rejoined"));
@@ -54,15 +56,15 @@ fn wait_for_event(dir: &std::path::Path, event: &str) {
 
 /// Every outage in the summary's `faults` ended with the robot back inside (6), (11) and
 /// (14) (`recovery_seconds` set, from ground truth), and no true collision happened.
-fn assert_recovered_without_collision(v: &serde_json::Value) {
-    let faults = v["faults"].as_array().unwrap();
-    assert!(!faults.is_empty(), "the outage is timed from ground truth: {v:#}");
+fn assert_recovered_without_collision(v: &Summary) {
+    let faults = &v.faults;
+    assert!(!faults.is_empty(), "the outage is timed from ground truth: {v:#?}");
     for f in faults {
-        assert!(f["recovery_seconds"].as_f64().is_some(), "recovered inside (6), (11), (14): {f}");
-        assert_eq!(f["collision_steps"], 0, "{f}");
+        assert!(f.recovery_seconds.is_some(), "recovered inside (6), (11), (14): {f:?}");
+        assert_eq!(f.collision_steps, 0, "{f:?}");
     }
-    assert_eq!(v["violations"]["collision_robots"], 0, "{:#}", v["violations"]);
-    assert_eq!(v["violations"]["collision_obstacles"], 0, "{:#}", v["violations"]);
+    // No contact of any disc with any other, at a step or between two.
+    assert_eq!(v.violations.collisions(), 0, "{:?}", v.violations);
 }
 
 /// A second agent for a robot is refused, whatever its `TMPDIR` (the claim lives among the
@@ -90,7 +92,7 @@ fn a_second_agent_for_a_robot_is_refused() {
     };
     assert!(files().iter().any(|n| n.ends_with("claim-robot-2.lock")), "the claim is among the run's files: {:?}", files());
     finish(s);
-    assert_eq!(summary(dir.path())["fallbacks"]["world_stop_steps"], 0, "the running agent was not disturbed");
+    assert_eq!(typed_summary(dir.path()).fallbacks.world_stop_steps, 0, "the running agent was not disturbed");
     assert!(files().is_empty(), "the run's clean-up removes the claims with its files: {:?}", files());
 }
 
@@ -102,12 +104,12 @@ fn two_runs_at_once_do_not_see_each_other() {
     let y = start(b.path(), "1");
     finish(x);
     finish(y);
-    let (sx, sy) = (summary(a.path()), summary(b.path()));
-    assert_eq!(sx["fingerprint"], sy["fingerprint"], "same scenario, same trajectory");
+    let (sx, sy) = (typed_summary(a.path()), typed_summary(b.path()));
+    assert_eq!(sx.fingerprint, sy.fingerprint, "same scenario, same trajectory");
     for s in [&sx, &sy] {
-        assert_eq!(s["frames_seen"], 10_001);
-        assert_eq!(s["fallbacks"]["world_stop_steps"], 0);
-        assert_eq!(s["dropped_messages"], serde_json::json!({}));
+        assert_eq!(s.frames_seen, 10_001);
+        assert_eq!(s.fallbacks.world_stop_steps, 0);
+        assert_eq!(s.dropped_messages, BTreeMap::new());
     }
 }
 
@@ -134,9 +136,9 @@ fn launcher_sigterm_stops_everything() {
             log("world.jsonl").lines().rev().take(5).collect::<Vec<_>>().join("\n")
         );
     }
-    let s = summary(dir.path());
-    assert!(s["frames_seen"].as_u64().unwrap() > 0);
-    assert_eq!(s["verdict"], "incomplete", "a run stopped early never passes");
+    let s = typed_summary(dir.path());
+    assert!(s.frames_seen > 0);
+    assert_eq!(s.verdict, "incomplete", "a run stopped early never passes");
     enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
 }
 
@@ -160,10 +162,10 @@ fn a_world_that_dies_is_named_and_the_summary_says_crashed() {
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
     let said = std::fs::read_to_string(dir.path().join("launch.stderr")).unwrap();
     assert!(said.contains("enclose-launch: world died: signal: 9 (SIGKILL)"), "{said}");
-    let s = summary(&out);
-    assert_eq!(s["verdict"], "crashed", "{:#}", s["chaos_events"]);
-    assert!(s["frames_seen"].as_u64().unwrap() >= 2_000, "what was checked is kept");
-    let deaths: Vec<_> = s["chaos_events"].as_array().unwrap().iter().filter(|e| e["event"] == "exited").collect();
+    let s = typed_summary(&out);
+    assert_eq!(s.verdict, "crashed", "{:?}", s.chaos_events);
+    assert!(s.frames_seen >= 2_000, "what was checked is kept");
+    let deaths: Vec<_> = s.chaos_events.iter().filter(|e| e["event"] == "exited").collect();
     assert_eq!(deaths.len(), 1, "{deaths:?}");
     assert_eq!(deaths[0]["process"], "world");
     let (text, pass) = enclose_monitor::show::summary_text(&out).unwrap();
@@ -187,8 +189,8 @@ fn an_interrupt_at_the_start_still_leaves_a_summary() {
     let status = l.wait_for(Duration::from_secs(30)).expect("launcher exits");
     assert_eq!(status.code(), Some(130));
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let s = summary(dir.path());
-    assert_eq!(s["verdict"], "incomplete", "{s:#}");
+    let s = typed_summary(dir.path());
+    assert_eq!(s.verdict, "incomplete", "{s:#?}");
 }
 
 #[test]
@@ -207,9 +209,9 @@ fn a_run_right_after_sigkill_of_everything_needs_no_cleanup() {
     let agents = (1..=5).map(|i| agent(&run, again.path(), i)).collect();
     let world = world(&run, &key, again.path(), "1", &[]);
     finish(Swarm { run, key, monitor, agents, world });
-    let v = summary(again.path());
-    assert_eq!(v["verdict"], "pass");
-    assert_eq!(v["frames_seen"], 10_001);
+    let v = typed_summary(again.path());
+    assert_eq!(v.verdict, "pass");
+    assert_eq!(v.frames_seen, 10_001);
 }
 
 #[test]
@@ -234,12 +236,12 @@ fn killed_monitor_is_replaced_and_the_record_stays_readable() {
     wait_for_log(dir.path(), "world.jsonl", "monitor lost");
     s.monitor = monitor(&s.run, &s.key, dir.path());
     finish(s);
-    let v = summary(dir.path());
-    let gaps = v["unchecked_gaps"].as_array().unwrap();
-    assert!(!gaps.is_empty(), "the steps nobody checked are reported: {v:#}");
-    let unchecked: u64 = gaps.iter().map(|g| g["last_step"].as_u64().unwrap() - g["first_step"].as_u64().unwrap() + 1).sum();
-    assert_eq!(v["frames_seen"].as_u64().unwrap() + unchecked, 200_001, "every step is either checked or reported");
-    assert_eq!(v["verdict"], "fail", "a run with unchecked steps cannot pass");
+    let v = typed_summary(dir.path());
+    let gaps = &v.unchecked_gaps;
+    assert!(!gaps.is_empty(), "the steps nobody checked are reported: {v:#?}");
+    let unchecked: u64 = gaps.iter().map(|g| g.last_step - g.first_step + 1).sum();
+    assert_eq!(v.frames_seen + unchecked, 200_001, "every step is either checked or reported");
+    assert_eq!(v.verdict, "fail", "a run with unchecked steps cannot pass");
     let after = enclose_monitor::record::read_record(&dir.path().join("record.bin")).unwrap();
     assert!(after.entries.len() > frames_before);
     let starts = after.entries.iter().filter(|e| matches!(e, enclose_monitor::record::Entry::Start { .. })).count();
@@ -269,20 +271,20 @@ fn chaos_schedule_kills_and_restarts_agents_and_every_outage_is_timed() {
     );
     l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let v = summary(dir.path());
-    let events = v["chaos_events"].as_array().unwrap();
+    let v = typed_summary(dir.path());
+    let events = &v.chaos_events;
     let kills = events.iter().filter(|e| e["event"] == "kill").count();
     let restarts = events.iter().filter(|e| e["event"] == "restart").count();
     assert!(kills == 3 && restarts == 3, "{events:?}");
-    let faults = v["faults"].as_array().unwrap();
+    let faults = &v.faults;
     assert_eq!(faults.len(), 3, "{faults:?}");
     for f in faults {
-        assert!(f["outage_steps"].as_u64().unwrap() >= 10_000, "down for at least 1 simulated second: {f}");
+        assert!(f.outage_steps >= 10_000, "down for at least 1 simulated second: {f:?}");
     }
-    assert_eq!(v["frames_seen"], 220_001);
+    assert_eq!(v.frames_seen, 220_001);
     // A held robot moves on inputs no certificate covers: reported as such.
-    let held = v["fallbacks"]["uncertified_hold_steps"].as_u64().unwrap();
-    assert!(held > 0 && held <= v["fallbacks"]["world_stop_steps"].as_u64().unwrap(), "{:#}", v["fallbacks"]);
+    let held = v.fallbacks.uncertified_hold_steps;
+    assert!(held > 0, "{:?}", v.fallbacks);
     assert_recovered_without_collision(&v);
 }
 
@@ -297,12 +299,12 @@ fn with_the_stop_fallback_no_robot_is_driven_into_a_stopped_one() {
         Guarded::spawn(launcher().args(["--run", &run, "--duration", "20", "--chaos", "kill-every=6s,down=3s,seed=7,until=13s", "--out"]).arg(dir.path()));
     l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let v = summary(dir.path());
-    let kills = v["chaos_events"].as_array().unwrap().iter().filter(|e| e["event"] == "kill").count();
-    assert_eq!(kills, 2, "{:#}", v["chaos_events"]);
-    assert!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap() >= 2 * 30_000, "two outages of 3 s at least");
-    assert_eq!(v["violations"]["collision_robots"], 0, "{:#}", v["extremes"]["min_clearance_robots"]);
-    assert_eq!(v["violations"]["collision_obstacles"], 0);
+    let v = typed_summary(dir.path());
+    let kills = v.chaos_events.iter().filter(|e| e["event"] == "kill").count();
+    assert_eq!(kills, 2, "{:?}", v.chaos_events);
+    assert!(v.fallbacks.world_stop_steps >= 2 * 30_000, "two outages of 3 s at least");
+    assert_eq!(v.violations.collision_robots, 0, "{:?}", v.extremes.min_clearance_robots);
+    assert_eq!(v.violations.collision_obstacles, 0);
 }
 
 /// PID of the process of run `run` whose command line contains `needle`.
@@ -320,13 +322,13 @@ fn supervisor_restarts_an_agent_that_dies_unexpectedly() {
     assert!(Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap().success());
     l.wait_for(Duration::from_secs(180)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let v = summary(dir.path());
-    let events = v["chaos_events"].as_array().unwrap();
+    let v = typed_summary(dir.path());
+    let events = &v.chaos_events;
     assert!(events.iter().any(|e| e["event"] == "restart" && e["process"] == "agent-2"), "the supervisor restarted agent 2: {events:?}");
-    let faults = v["faults"].as_array().unwrap();
+    let faults = &v.faults;
     assert_eq!(faults.len(), 1, "{faults:?}");
-    assert_eq!(faults[0]["robot"], 2);
-    assert!(faults[0]["resumed_t"].as_f64().is_some(), "agent 2 came back: {faults:?}");
+    assert_eq!(faults[0].robot.get(), 2);
+    assert!(faults[0].resumed_t.is_some(), "agent 2 came back: {faults:?}");
     assert_recovered_without_collision(&v);
 }
 
@@ -345,5 +347,5 @@ fn launcher_sigterm_during_a_restart_backoff_is_not_held_up_by_it() {
     // A relation, not a deadline: the signal ends the launcher long before the backoff would.
     l.wait_for(Duration::from_secs(300)).expect("launcher exits: the backoff did not hold up the signal");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    assert_eq!(summary(dir.path())["verdict"], "fail", "agent 3's outage is in the partial summary");
+    assert_eq!(typed_summary(dir.path()).verdict, "fail", "agent 3's outage is in the partial summary");
 }

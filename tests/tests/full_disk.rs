@@ -3,6 +3,7 @@
 //! comes out whole and names each output it could not write, and the launcher exits 4
 //! (the machine's fault) at once, in-process and distributed.
 
+use enclose_monitor::summary::Summary;
 use enclose_tests::run_bounded;
 use enclose_tests::swarm::launcher;
 use std::path::{Path, PathBuf};
@@ -36,8 +37,11 @@ impl Drop for SmallDisk {
     }
 }
 
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written")).expect("summary.json whole")
+/// `summary.json` of `dir`, typed (as `typed_summary` reads it), saying which went wrong:
+/// not written at all, or written but not whole (cut short by the full disk).
+fn summary(dir: &Path) -> Summary {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    enclose_monitor::summary_file::from_str(&text).expect("summary.json whole")
 }
 
 #[test]
@@ -48,9 +52,9 @@ fn a_full_disk_loses_outputs_but_not_the_summary_and_exits_4() {
         let out = run_bounded(launcher().args(mode).args(["-n", "5", "--duration", "20", "--out"]).arg(&out_dir), Duration::from_secs(300));
         assert_eq!(out.status.code(), Some(4), "{mode:?}: the machine's fault");
         let v = summary(&out_dir);
-        assert_eq!(v["steps"], 200_000, "{mode:?}: every step checked");
-        assert_eq!(v["verdict"], "pass", "{mode:?}");
-        let errors: Vec<&str> = v["output_errors"].as_array().unwrap().iter().map(|e| e.as_str().unwrap()).collect();
+        assert_eq!(v.steps, 200_000, "{mode:?}: every step checked");
+        assert_eq!(v.verdict, "pass", "{mode:?}");
+        let errors: Vec<&str> = v.output_errors.iter().map(String::as_str).collect();
         assert!(errors.iter().any(|e| e.contains("record.bin") && e.contains("No space left")), "{mode:?}: {errors:?}");
         assert!(!out_dir.join(".summary-reserve").exists(), "{mode:?}: the reserve was given back");
     }

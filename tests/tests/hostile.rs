@@ -4,8 +4,8 @@
 //! ends on its own, every death is named with its signal, summary.json says what was
 //! checked and does not pass, and nothing of the run is left, processes or files.
 
-use enclose_tests::summary;
 use enclose_tests::swarm::{launcher, processes_of, wait_until_running, wait_until_step};
+use enclose_tests::typed_summary;
 use enclose_tests::{unique_run, Guarded};
 use std::io::{Read, Write};
 use std::time::Duration;
@@ -46,22 +46,22 @@ fn random_bytes_in_the_shared_memory_end_the_run_with_a_summary_naming_the_dead_
     let left: Vec<_> =
         std::fs::read_dir("/dev/shm").unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.contains(&run)).collect();
     assert!(left.is_empty(), "files of the run left: {left:?}");
-    let s = summary(&out);
+    let s = typed_summary(&out);
     let said = std::fs::read_to_string(dir.path().join("launch.stderr")).unwrap();
-    let deaths: Vec<_> = s["chaos_events"].as_array().unwrap().iter().filter(|e| matches!(e["event"].as_str(), Some("exited" | "died" | "gave-up"))).collect();
+    let deaths: Vec<_> = s.chaos_events.iter().filter(|e| matches!(e["event"].as_str(), Some("exited" | "died" | "gave-up"))).collect();
     for d in &deaths {
         let line = format!("enclose-launch: {} died: {}", d["process"].as_str().unwrap(), d["detail"].as_str().unwrap());
         assert!(said.contains(&line), "{line:?} not on stderr:\n{said}");
     }
-    enclose_common::errln!("exit {status:?}, verdict {}, deaths {deaths:?}", s["verdict"]);
+    enclose_common::errln!("exit {status:?}, verdict {}, deaths {deaths:?}", s.verdict);
     if status.success() {
-        assert_eq!(s["verdict"], "pass", "exit 0 only with a pass");
+        assert_eq!(s.verdict, "pass", "exit 0 only with a pass");
         assert!(deaths.is_empty(), "{deaths:?}");
     } else {
-        assert_ne!(s["verdict"], "pass", "{status:?} with a pass");
+        assert_ne!(s.verdict, "pass", "{status:?} with a pass");
     }
     // A world that died ends the run as crashed unless what was checked failed it.
     if deaths.iter().any(|d| d["process"] == "world") {
-        assert!(matches!(s["verdict"].as_str(), Some("crashed" | "fail")), "{}", s["verdict"]);
+        assert!(matches!(s.verdict.as_str(), "crashed" | "fail"), "{}", s.verdict);
     }
 }

@@ -5,8 +5,10 @@
 //! crosses, over the link's addresses only. The namespaces go when a test ends, however.
 
 use enclose_common::msg::world_to_agent::SensorReading;
+use enclose_monitor::faults::FaultRecord;
+use enclose_monitor::summary::Summary;
 use enclose_tests::netns::{TwoHosts, ADDRESS_A};
-use enclose_tests::{bin, run_bounded, summary, unique_run, wait_for, Guarded};
+use enclose_tests::{bin, run_bounded, typed_summary, unique_run, wait_for, Guarded};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -79,10 +81,10 @@ fn agents_on_another_host_give_the_one_host_fingerprint() {
     cmd.arg("--hosts").arg(&file);
     let out = run_bounded(&mut cmd, Duration::from_secs(300));
     assert_eq!(out.status.code(), Some(0), "split: {}", String::from_utf8_lossy(&out.stderr));
-    let (a, b) = (summary(&one), summary(&split));
-    assert_eq!(b["steps"], 10_000);
-    assert_eq!(a["fingerprint"], b["fingerprint"], "the same run, bit for bit, with robots {REMOTE:?} on the other host");
-    assert_eq!(b["fallbacks"]["world_stop_steps"], 0, "no remote robot ever waited out");
+    let (a, b) = (typed_summary(&one), typed_summary(&split));
+    assert_eq!(b.steps, 10_000);
+    assert_eq!(a.fingerprint, b.fingerprint, "the same run, bit for bit, with robots {REMOTE:?} on the other host");
+    assert_eq!(b.fallbacks.world_stop_steps, 0, "no remote robot ever waited out");
     let bridge = split.join("logs/bridge-world.jsonl");
     assert_eq!(count(&bridge, "remote agent alive: standing in for it"), REMOTE.len(), "each remote agent joined once");
     for r in REMOTE {
@@ -117,16 +119,18 @@ fn real_time_runs_across_hosts() {
     cmd.arg("--hosts").arg(&file);
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    let s = summary(&out_dir);
-    assert_eq!(s["frames_seen"], 80_001, "every step integrated and checked");
-    assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)));
-    for r in s["timing"]["robots"].as_array().expect("timing.robots") {
-        let (robot, applied) = (r["robot"].as_u64().unwrap(), r["commands_applied"].as_u64().unwrap());
+    let s = typed_summary(&out_dir);
+    assert_eq!(s.frames_seen, 80_001, "every step integrated and checked");
+    assert_eq!((s.violations.collision_robots, s.violations.collision_obstacles), (0, 0));
+    let robots = &s.timing.as_ref().expect("timing").robots;
+    assert_eq!(robots.len(), 5, "every robot's timing, the remote ones' too");
+    for r in robots {
+        let (robot, applied) = (r.robot, r.commands_applied);
         // How many of the 800 periods got a command depends on the machine's load (and a
         // late command is refused): scripts/bench_hosts.sh measures it. Here: each robot
         // was driven by its agent, from its first simulated second on.
         assert!(applied > 0, "robot {robot}: no command applied");
-        assert!(r["first_command_s"].as_f64().unwrap() < 1.0, "robot {robot} answered in its first simulated second");
+        assert!(r.first_command_s.expect("first_command_s") < 1.0, "robot {robot} answered in its first simulated second");
     }
 }
 
@@ -158,7 +162,7 @@ fn status_step(dir: &Path) -> u64 {
 /// A killed bridge (restarted by the launcher), the link down for 2 s and every agent of
 /// the host killed at once, one after the other in a run of `clock`; each survived and
 /// reported. Returns the run's summary.
-fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
+fn three_faults(clock: &[&str], duration: &str, end: End) -> Summary {
     let _one = one_at_a_time();
     let hosts = two_hosts();
     let dir = tempfile::tempdir().unwrap();
@@ -222,8 +226,8 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
         End::OnItsOwn { frames } => {
             let status = launcher.wait_for(Duration::from_secs(120)).expect("the run ends on its own");
             assert!(matches!(status.code(), Some(0 | 1)), "the run ended with a verdict, not a failure: {status:?}");
-            let s = summary(&out_dir);
-            assert_eq!(s["frames_seen"], frames, "every step integrated and checked: no hang");
+            let s = typed_summary(&out_dir);
+            assert_eq!(s.frames_seen, frames, "every step integrated and checked: no hang");
             s
         }
         End::Interrupted { steps_after } => {
@@ -232,14 +236,14 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
             assert!(Command::new("kill").args(["-TERM", &launcher.pid().to_string()]).status().unwrap().success());
             let status = launcher.wait_for(Duration::from_secs(30)).expect("the launcher stops on SIGTERM");
             assert_eq!(status.code(), Some(130), "interrupted");
-            let s = summary(&out_dir);
+            let s = typed_summary(&out_dir);
             // Frames 0 to steps - 1 at least (the interrupted world may not send its last).
-            let (seen, steps) = (s["frames_seen"].as_u64().unwrap(), s["steps"].as_u64().unwrap());
-            assert!(seen >= steps && s["unchecked_gaps"].as_array().is_some_and(|g| g.is_empty()), "every step done was checked: {seen} frames, {steps} steps");
+            let (seen, steps) = (s.frames_seen, s.steps);
+            assert!(seen >= steps && s.unchecked_gaps.is_empty(), "every step done was checked: {seen} frames, {steps} steps");
             s
         }
     };
-    assert_eq!((s["violations"]["collision_robots"].as_u64(), s["violations"]["collision_obstacles"].as_u64()), (Some(0), Some(0)), "no true collision");
+    assert_eq!((s.violations.collision_robots, s.violations.collision_obstacles), (0, 0), "no true collision");
     // A command whose certificate ran out before the next came (real time's jitter) is an
     // outage too, of any robot, ended by the next command: about the world's watchdog of
     // 5 control periods, longer when a loaded machine did not run an agent for a while
@@ -249,14 +253,14 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> serde_json::Value {
     // size reaches. (In lockstep no command comes late: the watchdog is the bound.)
     let period = clock.iter().position(|a| *a == "--control-period").map(|i| clock[i + 1].parse::<f64>().unwrap()).unwrap();
     let bound = if clock.contains(&"realtime") { (5.0 * period).max(0.25) } else { 5.0 * period };
-    let of_a_fault = |f: &&serde_json::Value| f["outage_steps"].as_u64().unwrap() as f64 * 1e-4 > bound; // the paper step, 1e-4 s
-    let faults: Vec<&serde_json::Value> = s["faults"].as_array().expect("faults").iter().filter(of_a_fault).collect();
+    let of_a_fault = |f: &&FaultRecord| f.outage_steps as f64 * 1e-4 > bound; // the paper step, 1e-4 s
+    let faults: Vec<&FaultRecord> = s.faults.iter().filter(of_a_fault).collect();
     for r in REMOTE {
-        let outages: Vec<&&serde_json::Value> = faults.iter().filter(|f| f["robot"] == r).collect();
+        let outages: Vec<&&FaultRecord> = faults.iter().filter(|f| usize::from(f.robot) == r).collect();
         assert!(outages.len() >= 3, "robot {r}: an outage for each of the three faults, got {outages:?}\n{}", story(&out_dir));
-        assert!(outages.iter().all(|o| o["resumed_t"].is_number()), "robot {r} resumed after each: {outages:?}");
+        assert!(outages.iter().all(|o| o.resumed_t.is_some()), "robot {r} resumed after each: {outages:?}");
     }
-    assert!(faults.iter().all(|f| REMOTE.contains(&(f["robot"].as_u64().unwrap() as usize))), "the local robots were never out: {faults:?}");
+    assert!(faults.iter().all(|f| REMOTE.contains(&usize::from(f.robot))), "the local robots were never out: {faults:?}");
     no_files_left(&run);
     s
 }
@@ -273,7 +277,7 @@ fn lockstep_across_hosts_survives_the_same_faults_without_a_hang() {
     // outage is long in simulated time and the run's end is a SIGTERM once the lockstep
     // has gone on with the remote robots back (10 000 steps, about 1 s across).
     let s = three_faults(&["--control-period", "0.001"], "2000", End::Interrupted { steps_after: 10_000 });
-    assert!(s["steps"].as_u64().unwrap() > 10_000);
+    assert!(s.steps > 10_000);
 }
 
 #[test]
@@ -395,8 +399,8 @@ fn the_run_s_end_reaches_a_host_whose_agents_are_all_gone() {
     kill(&pids(&format!("enclose-agent --robot [345] --run {run} ")));
     let status = launcher.wait_for(Duration::from_secs(120)).expect("the run ends on its own");
     assert!(matches!(status.code(), Some(0 | 1)), "{status:?}");
-    let s = summary(&out_dir);
-    assert_eq!(s["frames_seen"], 20_001, "every step checked");
+    let s = typed_summary(&out_dir);
+    assert_eq!(s.frames_seen, 20_001, "every step checked");
     let host_bridge = std::fs::read_to_string(out_dir.join("logs/bridge-b.jsonl")).unwrap();
     assert_eq!(host_bridge.matches("the run ended: told the agent").count(), REMOTE.len(), "each robot's end reached the host");
     assert!(host_bridge.contains("the run has ended and its agents here are gone"), "the host's bridge ended on its own");
@@ -519,11 +523,11 @@ fn a_peer_without_the_run_s_credentials_hears_nothing_and_changes_nothing() {
     running[c].wait_for(Duration::from_secs(60)).unwrap_or_else(|| panic!("{}: it ends with the run", host_c.what));
     let c_log = std::fs::read_to_string(logs(c).join("logs/bridge-c.jsonl")).unwrap_or_default();
     assert!(c_log.contains("brief published"), "{}: its link opened, it heard host b's briefs: {c_log}", host_c.what);
-    let (a, b) = (summary(&one), summary(&split));
-    assert_eq!(a["fingerprint"], b["fingerprint"], "the same run, bit for bit: {}", story(&split));
-    assert_eq!(b["fallbacks"]["world_stop_steps"], 0, "no remote robot ever waited out: {}", story(&split));
+    let (a, b) = (typed_summary(&one), typed_summary(&split));
+    assert_eq!(a.fingerprint, b.fingerprint, "the same run, bit for bit: {}", story(&split));
+    assert_eq!(b.fallbacks.world_stop_steps, 0, "no remote robot ever waited out: {}", story(&split));
     assert_eq!(count(&bridge_log, "host of agents lost"), 0, "{}", story(&split));
-    let heard_c = b["dropped_messages"].as_object().unwrap().keys().filter(|k| k.contains("liveness")).cloned().collect::<Vec<_>>();
+    let heard_c = b.dropped_messages.keys().filter(|k| k.contains("liveness")).cloned().collect::<Vec<_>>();
     assert!(heard_c.is_empty(), "nothing of host c's reached the world: {heard_c:?}");
     no_files_left(&run);
 }
@@ -565,10 +569,10 @@ fn what_a_bridge_drops_is_counted_in_the_summary() {
     let said = || std::fs::read_to_string(dir.path().join("launcher.err")).unwrap_or_default();
     let status = launcher.wait_for(Duration::from_secs(120)).unwrap_or_else(|| panic!("the run ends on its own: {}", said()));
     assert!(matches!(status.code(), Some(0 | 1)), "{status:?}: {}", said());
-    let s = summary(&out_dir);
-    let dropped = &s["dropped_messages"];
-    assert_eq!(dropped["bridge-world/command_naming_another_robot"], 20, "{dropped}");
-    assert!(dropped["wrong_version"].as_u64().unwrap_or(0) >= 20 && dropped["non_finite_command"].as_u64().unwrap_or(0) >= 40, "{dropped}");
+    let s = typed_summary(&out_dir);
+    let dropped = &s.dropped_messages;
+    assert_eq!(dropped.get("bridge-world/command_naming_another_robot"), Some(&20), "{dropped:?}");
+    assert!(dropped.get("wrong_version").copied().unwrap_or(0) >= 20 && dropped.get("non_finite_command").copied().unwrap_or(0) >= 40, "{dropped:?}");
     let left: Vec<String> = std::fs::read_dir(out_dir.join("dropped")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert!(left.iter().any(|f| f.starts_with("bridge-b.") && f.ends_with(".json")), "host b's bridge left its counts too: {left:?}");
     no_files_left(&run);

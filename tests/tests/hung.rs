@@ -4,8 +4,8 @@
 //! robot waits for it again once it answers. Each test bounds its waits and kills what it
 //! started.
 
-use enclose_tests::summary;
 use enclose_tests::swarm::{finish, start_with, wait_for_log, wait_until_step};
+use enclose_tests::typed_summary;
 use std::process::Command;
 use std::time::Duration;
 
@@ -29,10 +29,10 @@ fn an_agent_stalled_for_seconds_changes_nothing_in_a_lockstep_run() {
     std::thread::sleep(STALL);
     signal(pid, "-CONT");
     finish(s);
-    let v = summary(dir.path());
-    assert_eq!(v["fallbacks"]["outages"].as_array().unwrap().len(), 0, "{:#}", v["fallbacks"]);
-    assert_eq!(v["fallbacks"]["world_stop_steps"], 0, "{:#}", v["fallbacks"]);
-    assert_eq!(v["frames_seen"], 200_001);
+    let v = typed_summary(dir.path());
+    assert_eq!(v.fallbacks.outages.len(), 0, "{:?}", v.fallbacks);
+    assert_eq!(v.fallbacks.world_stop_steps, 0, "{:?}", v.fallbacks);
+    assert_eq!(v.frames_seen, 200_001);
     let log = std::fs::read_to_string(dir.path().join("logs/world.jsonl")).unwrap();
     assert!(!log.contains("agent hung"), "the 10 s hung bound was not reached");
 }
@@ -52,17 +52,17 @@ fn an_agent_stalled_past_the_hung_bound_is_reported_hung_and_waited_for_once_it_
     signal(pid, "-CONT");
     wait_for_log(dir.path(), "world.jsonl", "the hung agent answers again");
     finish(s);
-    let v = summary(dir.path());
-    let outages = v["fallbacks"]["outages"].as_array().unwrap();
+    let v = typed_summary(dir.path());
+    let outages = &v.fallbacks.outages;
     assert_eq!(outages.len(), 1, "{outages:?}");
     let o = &outages[0];
-    assert_eq!(o["robot"], 3);
-    assert_eq!(o["reason"], "agent_hung");
-    assert_eq!(o["first_step"].as_u64().unwrap(), hung_at);
-    assert!(o["last_step"].as_u64().unwrap() >= hung_at + 2_000, "{o}");
-    assert!(o["last_step"].as_u64().unwrap() < 200_000, "waited for again and back under its own command before the end: {o}");
-    assert_eq!(v["frames_seen"], 200_001);
-    assert_eq!(v["violations"]["collision_robots"], 0, "{:#}", v["violations"]);
+    assert_eq!(o.robot.get(), 3);
+    assert_eq!(o.reason, "agent_hung");
+    assert_eq!(o.first_step, hung_at);
+    assert!(o.last_step >= hung_at + 2_000, "{o:?}");
+    assert!(o.last_step < 200_000, "waited for again and back under its own command before the end: {o:?}");
+    assert_eq!(v.frames_seen, 200_001);
+    assert_eq!(v.violations.collision_robots, 0, "{:?}", v.violations);
 }
 
 /// The `step` field of a JSON log line.

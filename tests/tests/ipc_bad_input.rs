@@ -6,7 +6,7 @@
 use enclose_bus::names::TRUTH_KEY_VAR;
 use enclose_monitor::record::read_record;
 use enclose_tests::swarm::{agent, finish, monitor, truth_key, world, Swarm};
-use enclose_tests::{bin, summary, unique_run, Guarded};
+use enclose_tests::{bin, typed_summary, unique_run, Guarded};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -42,26 +42,26 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     let done = injector.wait_for(Duration::from_secs(10)).expect("injector finishes");
     assert!(done.success(), "injector: {done:?}");
 
-    let v = summary(d);
-    let dropped = &v["dropped_messages"];
+    let v = typed_summary(d);
+    let dropped = &v.dropped_messages;
     for (kind, at_least) in [("wrong_version", 50), ("stale_step", 50), ("non_finite_command", 100), ("unknown_robot", 50)] {
-        assert!(dropped[kind].as_u64().unwrap_or(0) >= at_least, "{kind}: {dropped}");
+        assert!(dropped.get(kind).copied().unwrap_or(0) >= at_least, "{kind}: {dropped:?}");
     }
     // The monitor refused the four bad frames (one would have crashed its checker, one
     // would have passed every margin test as NaN).
     for kind in ["monitor_wrong_version", "monitor_wrong_robot_count", "monitor_non_finite_frame", "monitor_out_of_order"] {
-        assert_eq!(dropped[kind], 1, "{kind}: {dropped}");
+        assert_eq!(dropped.get(kind), Some(&1), "{kind}: {dropped:?}");
     }
     // The undecodable announcement reaches a joiner only if it comes before the world's
     // (see the next test for a run where it is all there is): logged once at most.
-    assert!(dropped["monitor_undecodable_announcement"].as_u64().unwrap_or(0) <= 1, "{dropped}");
+    assert!(dropped.get("monitor_undecodable_announcement").copied().unwrap_or(0) <= 1, "{dropped:?}");
     // Logged once per kind, not once per message.
     let world_log = log(d, "world.jsonl");
-    let kinds = dropped.as_object().unwrap().keys().filter(|k| !k.starts_with("monitor_")).count();
-    assert_eq!(world_log.matches("dropping a message (logged once per kind)").count(), kinds, "{dropped}");
-    let monitor_kinds = dropped.as_object().unwrap().keys().filter(|k| k.starts_with("monitor_")).count();
+    let kinds = dropped.keys().filter(|k| !k.starts_with("monitor_")).count();
+    assert_eq!(world_log.matches("dropping a message (logged once per kind)").count(), kinds, "{dropped:?}");
+    let monitor_kinds = dropped.keys().filter(|k| k.starts_with("monitor_")).count();
     let monitor_log = log(d, "monitor.jsonl");
-    assert_eq!(monitor_log.matches("dropping a message (logged once per kind)").count(), monitor_kinds, "{dropped}");
+    assert_eq!(monitor_log.matches("dropping a message (logged once per kind)").count(), monitor_kinds, "{dropped:?}");
     // Robot 2's agent dropped the fake readings, each kind logged once and counted in
     // its log at the end, and none of them reset or poisoned its controller.
     let agent2 = log(d, "agent-2.jsonl");
@@ -70,15 +70,15 @@ fn bad_commands_frames_and_payloads_are_dropped_counted_and_logged_once() {
     }
     assert!(agent2.contains("sensor readings dropped over the run"), "{agent2}");
     assert!(!agent2.contains("readings jumped"), "a fake reading restarted the observer: {agent2}");
-    assert!(v["fallbacks"]["world_stop_steps"].as_u64().unwrap() <= 50, "at most one fallback per injected step: {:#}", v["fallbacks"]);
+    assert!(v.fallbacks.world_stop_steps <= 50, "at most one fallback per injected step: {:?}", v.fallbacks);
     for i in 1..=5 {
         let a = log(d, &format!("agent-{i}.jsonl"));
         assert!(a.matches("dropping an announcement that fails to decode").count() <= 1, "agent {i}");
     }
     // Everyone kept running: the run is complete, every step checked. (Robot 2 may get
     // the fallback on a step where a bad command for that step came before its agent's.)
-    assert_eq!(v["frames_seen"], 20_001);
-    assert_eq!(v["steps"], 20_000);
+    assert_eq!(v.frames_seen, 20_001);
+    assert_eq!(v.steps, 20_000);
     // Nothing non-finite was ever applied.
     let record = read_record(&d.join("record.bin")).unwrap();
     for f in record.effective_frames() {

@@ -2,27 +2,23 @@
 //! terminal; and what an agent is (not) given.
 
 use enclose_common::RobotId;
+use enclose_monitor::summary::Summary;
 use enclose_tests::swarm::{launcher, processes_of, wait_until_step};
-use enclose_tests::{summary, unique_run, Guarded};
+use enclose_tests::{typed_summary, unique_run, Guarded};
 use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// The fields of an event that a rerun of the same schedule must reproduce (not its wall
 /// time, nor the status-file time of a restart the world's wall-clock down time sets).
-fn exact_events(v: &serde_json::Value) -> Vec<(String, String, Option<u64>)> {
-    v["chaos_events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| (e["event"].as_str().unwrap().to_string(), e["process"].as_str().unwrap().to_string(), e["step"].as_u64()))
-        .collect()
+fn exact_events(v: &Summary) -> Vec<(String, String, Option<u64>)> {
+    v.chaos_events.iter().map(|e| (e["event"].as_str().unwrap().to_string(), e["process"].as_str().unwrap().to_string(), e["step"].as_u64())).collect()
 }
 
 #[test]
 fn the_same_chaos_schedule_gives_the_same_faults_steps_and_trajectory() {
     // Seed 10 kills agent 1, agent 2, the monitor and the world, at 2, 4, 6 and 8 s.
-    let runs: Vec<serde_json::Value> = (0..2)
+    let runs: Vec<Summary> = (0..2)
         .map(|_| {
             let dir = tempfile::tempdir().unwrap();
             let run = unique_run("repro");
@@ -31,7 +27,7 @@ fn the_same_chaos_schedule_gives_the_same_faults_steps_and_trajectory() {
             );
             l.wait_for(Duration::from_secs(240)).expect("launcher finishes");
             assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-            summary(dir.path())
+            typed_summary(dir.path())
         })
         .collect();
     let (a, b) = (&runs[0], &runs[1]);
@@ -43,9 +39,13 @@ fn the_same_chaos_schedule_gives_the_same_faults_steps_and_trajectory() {
         "every kill at its exact step: {events:?}"
     );
     assert_eq!(events, exact_events(b), "the same events at the same steps");
-    for key in ["faults", "fingerprint", "unchecked_gaps", "world_restarts", "violations", "steps", "frames_seen"] {
-        assert_eq!(a[key], b[key], "{key} differs between two runs of the same schedule");
-    }
+    assert_eq!(a.faults, b.faults, "faults differs between two runs of the same schedule");
+    assert_eq!(a.fingerprint, b.fingerprint, "fingerprint differs between two runs of the same schedule");
+    assert_eq!(a.unchecked_gaps, b.unchecked_gaps, "unchecked_gaps differs between two runs of the same schedule");
+    assert_eq!(a.world_restarts, b.world_restarts, "world_restarts differs between two runs of the same schedule");
+    assert_eq!(a.violations, b.violations, "violations differs between two runs of the same schedule");
+    assert_eq!(a.steps, b.steps, "steps differs between two runs of the same schedule");
+    assert_eq!(a.frames_seen, b.frames_seen, "frames_seen differs between two runs of the same schedule");
     // The agents' outages are exactly the down time: 0.5 s = 5 000 steps each.
     let outages = outages(a);
     assert_eq!(outages, vec![(1, 20_000, 24_999), (2, 40_000, 44_999)]);
@@ -70,10 +70,10 @@ fn ctrl_c_at_a_terminal_stops_everything_world_first_with_a_summary() {
     let status = term.wait_for(Duration::from_secs(20)).expect("the launcher stops on ^C");
     assert!(!status.success(), "{status:?}");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    let v = summary(dir.path());
-    assert_eq!(v["mode"], "distributed", "the monitor had the world's own report: the world ended first ({})", v["mode"]);
-    assert_eq!(v["verdict"], "incomplete");
-    assert!(v["steps"].as_u64().unwrap() >= 5_000 && v["steps"].as_u64().unwrap() < 2_000_000);
+    let v = typed_summary(dir.path());
+    assert_eq!(v.mode, "distributed", "the monitor had the world's own report: the world ended first ({})", v.mode);
+    assert_eq!(v.verdict, "incomplete");
+    assert!(v.steps >= 5_000 && v.steps < 2_000_000);
 }
 
 #[test]
@@ -138,7 +138,7 @@ fn a_scheduled_kill_of_a_process_that_already_exited_signals_nothing() {
     let victim = processes_of(&run).iter().find(|p| p.contains("--robot 2 ")).and_then(|p| p.split_whitespace().next()?.parse::<u32>().ok());
     assert!(Command::new("kill").args(["-KILL", &victim.expect("agent 2 runs").to_string()]).status().unwrap().success());
     l.wait_for(Duration::from_secs(120)).expect("launcher finishes");
-    let v = summary(dir.path());
+    let v = typed_summary(dir.path());
     let events = exact_events(&v);
     assert_eq!(events[0].0, "exited", "{events:?}");
     assert_eq!(events[1], ("skip".to_string(), "agent-2".to_string(), Some(30_000)), "{events:?}");
@@ -147,14 +147,14 @@ fn a_scheduled_kill_of_a_process_that_already_exited_signals_nothing() {
 
 /// Runs the launcher on `chaos` for `duration` simulated seconds (the paper's 5 robots)
 /// and returns its exit code and summary, with no process left behind.
-fn chaos_run(tag: &str, duration: &str, chaos: &str) -> (Option<i32>, serde_json::Value) {
+fn chaos_run(tag: &str, duration: &str, chaos: &str) -> (Option<i32>, Summary) {
     let dir = tempfile::tempdir().unwrap();
     let run = unique_run(tag);
     let mut l = Guarded::spawn(launcher().args(["--run", &run, "--duration", duration, "--chaos", chaos, "--out"]).arg(dir.path()));
     // A stalled gate costs 30 s (the world's wait for a restarted agent) and then the run.
     let status = l.wait_for(Duration::from_secs(120)).expect("launcher finishes");
     assert!(processes_of(&run).is_empty(), "orphans: {:?}", processes_of(&run));
-    (status.code(), summary(dir.path()))
+    (status.code(), typed_summary(dir.path()))
 }
 
 #[test]
@@ -162,10 +162,10 @@ fn a_return_and_the_next_kill_at_one_step_do_not_stall_the_run() {
     // kill-every = down and always agent 2: it is back at 2 s and 3 s just as it is
     // killed again, so it stays down from 1 s to its last return at 4 s.
     let (code, v) = chaos_run("samegate", "5", "kill-every=1s,down=1s,target=agent-2");
-    assert!(matches!(code, Some(0 | 1)), "the verdict's exit code, not a failed run: {code:?} {:#}", v["chaos_events"]);
-    assert_eq!(v["frames_seen"], 50_001, "every step checked: {:#}", v["chaos_events"]);
-    assert_eq!(v["steps"], 50_000);
-    assert_ne!(v["verdict"], "incomplete");
+    assert!(matches!(code, Some(0 | 1)), "the verdict's exit code, not a failed run: {code:?} {:?}", v.chaos_events);
+    assert_eq!(v.frames_seen, 50_001, "every step checked: {:?}", v.chaos_events);
+    assert_eq!(v.steps, 50_000);
+    assert_ne!(v.verdict, "incomplete");
     // The stall showed as agent 2 restarted at 2 s and 3 s and waited for: the schedule
     // must skip those returns instead.
     let events = exact_events(&v);
@@ -176,9 +176,8 @@ fn a_return_and_the_next_kill_at_one_step_do_not_stall_the_run() {
 }
 
 /// The summary's outages as (robot, first step, last step).
-fn outages(v: &serde_json::Value) -> Vec<(u64, u64, u64)> {
-    let steps = |f: &serde_json::Value| (f["robot"].as_u64().unwrap(), f["first_step"].as_u64().unwrap(), f["last_step"].as_u64().unwrap());
-    v["faults"].as_array().unwrap().iter().map(steps).collect()
+fn outages(v: &Summary) -> Vec<(u32, u64, u64)> {
+    v.faults.iter().map(|f| (f.robot.get(), f.first_step, f.last_step)).collect()
 }
 
 #[test]

@@ -2,18 +2,19 @@
 //! the same run again, in-process and distributed alike; what was applied is in the
 //! summary; a spec that cannot hold is refused with exit 2.
 
-use enclose_tests::{bin, run_bounded, summary, unique_run};
+use enclose_monitor::summary::Summary;
+use enclose_tests::{bin, run_bounded, summary, typed_summary, unique_run};
 use std::process::Command;
 use std::time::Duration;
 
 const SPEC: &str = "delay=5,jitter=2,loss=0.05,seed=3";
 
-fn run(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
+fn run(dir: &std::path::Path, extra: &[&str]) -> Summary {
     let mut cmd = Command::new(bin("enclose-launch"));
     cmd.args(["--duration", "3", "--control-period", "0.01", "--law", "sampled", "--run", &unique_run("link"), "--out"]).arg(dir).args(extra);
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    summary(dir)
+    typed_summary(dir)
 }
 
 #[test]
@@ -23,27 +24,29 @@ fn a_seeded_link_is_the_same_run_again_in_process_and_distributed() {
     let b = run(dirs[1].path(), &["--in-process", "--link", SPEC]);
     let other = run(dirs[2].path(), &["--in-process", "--link", "delay=5,jitter=2,loss=0.05,seed=4"]);
     let dist = run(dirs[3].path(), &["--link", SPEC]);
-    assert_eq!(a["fingerprint"], b["fingerprint"], "the same spec, the same trajectory");
-    assert_eq!(a["link"], b["link"], "the same messages delayed and lost");
-    assert_ne!(a["fingerprint"], other["fingerprint"], "another seed, another run");
-    assert_eq!(dist["mode"], "distributed");
-    assert_eq!(dist["fingerprint"], a["fingerprint"], "distributed lockstep over the faulty link is the in-process run");
-    assert_eq!(dist["link"], a["link"]);
-    assert_eq!(dist["frames_seen"], 30_001, "every step checked");
-    let l = &a["link"];
-    assert_eq!(l["spec"]["delay_ms"], 5.0);
-    assert_eq!(l["spec"]["seed"], 3);
-    let readings = &l["readings"];
-    assert_eq!(readings["sent"], 5 * 301, "every robot's reading at every control instant");
-    let (sent, lost) = (readings["sent"].as_u64().unwrap(), readings["lost"].as_u64().unwrap());
-    assert_eq!(readings["delivered"].as_u64().unwrap() + lost, sent);
+    assert_eq!(a.fingerprint, b.fingerprint, "the same spec, the same trajectory");
+    assert_eq!(a.link, b.link, "the same messages delayed and lost");
+    assert_ne!(a.fingerprint, other.fingerprint, "another seed, another run");
+    assert_eq!(dist.mode, "distributed");
+    assert_eq!(dist.fingerprint, a.fingerprint, "distributed lockstep over the faulty link is the in-process run");
+    assert_eq!(dist.link, a.link);
+    assert_eq!(dist.frames_seen, 30_001, "every step checked");
+    let l = a.link.as_ref().expect("link");
+    assert_eq!(l.spec.delay_ms, 5.0);
+    assert_eq!(l.spec.seed, 3);
+    let readings = &l.readings;
+    assert_eq!(readings.sent, 5 * 301, "every robot's reading at every control instant");
+    let (sent, lost) = (readings.sent, readings.lost);
+    assert_eq!(readings.delivered + lost, sent);
     assert!(lost > 0 && lost < sent / 5, "{lost} of {sent} lost at p = 0.05");
-    let (mean, max) = (readings["delay_ms_mean"].as_f64().unwrap(), readings["delay_ms_max"].as_f64().unwrap());
+    let (mean, max) = (readings.delay_ms_mean, readings.delay_ms_max);
     assert!((4.5..=5.5).contains(&mean) && max <= 7.0 + 1e-9, "delays of 5 +- 2 ms: mean {mean}, max {max}");
-    assert!(l["commands"]["sent"].as_u64().unwrap() > 0);
+    assert!(l.commands.sent > 0);
     // Without --link no link section at all.
     let clean = tempfile::tempdir().unwrap();
-    assert!(run(clean.path(), &["--in-process"]).get("link").is_none());
+    run(clean.path(), &["--in-process"]);
+    // Raw JSON: the section is absent from the file, not only null (which reads as None).
+    assert!(summary(clean.path()).get("link").is_none());
 }
 
 #[test]

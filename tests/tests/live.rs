@@ -3,7 +3,7 @@
 //! run still finishes (the world waits for the monitor, so a monitor held up by a viewer
 //! would hold the run up).
 
-use enclose_tests::{bin, summary, unique_run, Guarded};
+use enclose_tests::{bin, typed_summary, unique_run, Guarded};
 use foxglove::ws_protocol::server::ServerMessage;
 use std::net::TcpStream;
 use std::path::Path;
@@ -98,8 +98,8 @@ fn a_client_of_the_live_view_receives_a_robots_state_and_a_client_that_never_rea
     drop(ws);
     let status = run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes with a silent client connected");
     assert!(status.success(), "the 40 s paper run passes: {status:?}");
-    let v = summary(d);
-    assert_eq!(v["frames_seen"], 400_001, "every step checked: {v:#}");
+    let v = typed_summary(d);
+    assert_eq!(v.frames_seen, 400_001, "every step checked: {v:#?}");
     drop(silent);
 }
 
@@ -142,9 +142,9 @@ fn a_live_client_across_a_world_restart_never_sees_time_go_back() {
     }
     let status = run.wait_for(deadline.saturating_duration_since(Instant::now())).expect("the run finishes");
     assert!(status.code().is_some(), "{status:?}");
-    let v = summary(d);
-    let restarts = v["world_restarts"].as_array().map_or(0, |r| r.len());
-    assert!(restarts >= 1, "the world was restarted: {:#}", v["chaos_events"]);
+    let v = typed_summary(d);
+    let restarts = v.world_restarts.len();
+    assert!(restarts >= 1, "the world was restarted: {:?}", v.chaos_events);
     assert_eq!(resumed, restarts, "each resumption announced once");
     // The launcher's kills and restarts come live too, and the end of the run.
     let said = |needle: &str| events.iter().filter(|e| e.contains(needle)).count();

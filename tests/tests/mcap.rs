@@ -2,7 +2,7 @@
 //! schemas, read back with the `mcap` crate (an independent reader).
 
 use enclose_monitor::record::read_record;
-use enclose_tests::{bin, summary, unique_run};
+use enclose_tests::{bin, typed_summary, unique_run};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::process::Command;
@@ -59,9 +59,9 @@ fn a_distributed_run_with_faults_records_an_mcap_file_an_independent_reader_open
         assert_eq!(by_stats[topic], frames, "{topic}");
     }
     // The faults: each kill and restart of the schedule, and the outage they caused.
-    let v = summary(d);
-    let chaos = v["chaos_events"].as_array().map_or(0, |a| a.len()) as u64;
-    assert!(chaos >= 2, "{v:#}");
+    let v = typed_summary(d);
+    let chaos = v.chaos_events.len() as u64;
+    assert!(chaos >= 2, "{v:#?}");
     assert!(by_stats["/events"] > chaos, "the chaos events and at least one outage: {by_stats:?}");
     // Written in time order, events among the frames: a reader streaming the file meets
     // each message at its time.
@@ -130,7 +130,7 @@ fn the_paper_run_with_mcap_holds_every_recorded_frame_on_each_channel() {
     want.insert("/scene".into(), frames);
     want.insert("/tf".into(), frames);
     assert_eq!(by_stats, want);
-    assert_eq!(summary(d)["frames_seen"], 2_000_001);
+    assert_eq!(typed_summary(d).frames_seen, 2_000_001);
 }
 
 /// Decodes message `name` from `data` with the schema the recording embeds for it (a

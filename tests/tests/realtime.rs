@@ -3,17 +3,16 @@
 //! between its figures, never an absolute time: the machine (and the tests beside this
 //! one) decide how fast a wall second goes.
 
-use enclose_tests::{bin, run_bounded, summary, unique_run};
+use enclose_tests::{bin, run_bounded, typed_summary, unique_run};
+use enclose_truth::world_to_monitor::Quantiles;
 use std::process::Command;
 use std::time::Duration;
 
 const DURATION: f64 = 4.0;
 const CONTROL_PERIOD: f64 = 0.01;
 
-fn quantiles(q: &serde_json::Value, what: &str) -> (u64, f64, f64, f64) {
-    let f = |k: &str| q[k].as_f64().unwrap_or_else(|| panic!("{what}.{k} missing in {q}"));
-    let count = q["count"].as_u64().unwrap_or_else(|| panic!("{what}.count missing"));
-    let (p50, p99, max) = (f("p50"), f("p99"), f("max"));
+fn quantiles(q: &Quantiles, what: &str) -> (u64, f64, f64, f64) {
+    let Quantiles { count, p50, p99, max } = *q;
     assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{what}: p50 {p50} <= p99 {p99} <= max {max}");
     (count, p50, p99, max)
 }
@@ -28,48 +27,48 @@ fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    let s = summary(dir.path());
-    assert_eq!(s["mode"], "distributed");
-    assert_eq!(s["steps"], 40_000);
-    assert_eq!(s["frames_seen"], 40_001, "every step integrated and checked");
-    let t = &s["timing"];
-    assert_eq!(t["speed"], 4.0);
-    assert_eq!(t["control_period"], CONTROL_PERIOD);
+    let s = typed_summary(dir.path());
+    assert_eq!(s.mode, "distributed");
+    assert_eq!(s.steps, 40_000);
+    assert_eq!(s.frames_seen, 40_001, "every step integrated and checked");
+    let t = s.timing.as_ref().expect("timing");
+    assert_eq!(t.speed, 4.0);
+    assert_eq!(t.control_period, CONTROL_PERIOD);
     let periods = (DURATION / CONTROL_PERIOD) as u64;
-    let (ticks, _, _, late_max) = quantiles(&t["tick_lateness_ms"], "tick_lateness_ms");
+    let (ticks, _, _, late_max) = quantiles(&t.tick_lateness_ms, "tick_lateness_ms");
     assert_eq!(ticks, periods + 1, "the world's lateness at every control instant");
     let mut applied_all = 0;
-    for r in t["robots"].as_array().expect("timing.robots") {
-        let what = format!("robot {}", r["robot"]);
-        let applied = r["commands_applied"].as_u64().unwrap();
-        let (count, p50, _, _) = quantiles(&r["latency_ms"], &format!("{what} latency_ms"));
-        let (wall_count, wall_p50, _, _) = quantiles(&r["latency_wall_ms"], &format!("{what} latency_wall_ms"));
+    for r in &t.robots {
+        let what = format!("robot {}", r.robot);
+        let applied = r.commands_applied;
+        let (count, p50, _, _) = quantiles(&r.latency_ms, &format!("{what} latency_ms"));
+        let (wall_count, wall_p50, _, _) = quantiles(&r.latency_wall_ms, &format!("{what} latency_wall_ms"));
         assert_eq!(count, applied, "{what}: one latency per command applied");
         assert!(wall_count <= applied, "{what}: a wall latency per applied command whose reading is still known");
         // The simulated latency is the wall latency at speed 4 rounded up to a step (0.1
         // ms), later by at most the world's lateness (it takes a command in at its wake).
         assert!(p50 >= 4.0 * wall_p50 - 0.01, "{what}: simulated p50 {p50} ms against wall p50 {wall_p50} ms");
         assert!(p50 <= 4.0 * (wall_p50 + late_max) + 0.11, "{what}: simulated p50 {p50} ms, wall p50 {wall_p50} ms, lateness {late_max} ms");
-        let robot_periods = r["periods"].as_u64().unwrap();
+        let robot_periods = r.periods;
         // Periods count from the robot's first command, however late a busy machine made
         // it (a relation, not a rate).
-        let first = r["first_command_s"].as_f64().unwrap_or_else(|| panic!("{what} answered"));
+        let first = r.first_command_s.unwrap_or_else(|| panic!("{what} answered"));
         assert!(first < DURATION, "{what} answered within the run: {first} s");
         let before = (first / CONTROL_PERIOD).floor() as u64;
         assert!(
             robot_periods <= periods && (robot_periods + before).abs_diff(periods) <= 1,
             "{what}: {robot_periods} periods of {periods}, first command at {first} s"
         );
-        let misses = r["deadline_misses"].as_u64().unwrap();
+        let misses = r.deadline_misses;
         assert!(misses <= robot_periods, "{what}: {misses} misses in {robot_periods} periods");
         // A command per period at most, bar the odd one whose arrival shares a period.
         assert!(applied <= robot_periods + misses + 1, "{what}: {applied} commands in {robot_periods} periods");
         applied_all += applied;
     }
-    assert_eq!(t["robots"].as_array().unwrap().len(), 5);
-    let (count, ..) = quantiles(&t["latency_ms"], "latency_ms");
+    assert_eq!(t.robots.len(), 5);
+    let (count, ..) = quantiles(&t.latency_ms, "latency_ms");
     assert_eq!(count, applied_all, "the run's latency counts every robot's");
-    let binned: u64 = t["latency_histogram"].as_array().unwrap().iter().map(|b| b[1].as_u64().unwrap()).sum();
+    let binned: u64 = t.latency_histogram.iter().map(|b| b.1).sum();
     assert_eq!(binned, applied_all, "the histogram holds every command");
     assert!(dir.path().join("plots/latency.svg").exists(), "the latency histogram is drawn");
     assert!(stdout.contains("real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50"), "{stdout}");
@@ -85,19 +84,20 @@ fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
         .arg(dir.path());
     let out = run_bounded(&mut cmd, Duration::from_secs(120));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    let s = summary(dir.path());
-    let l = &s["link"];
-    assert_eq!(l["readings"]["sent"], 5 * 201, "every reading of every control instant went onto the link");
-    assert_eq!(l["readings"]["lost"], 0);
-    let max = l["readings"]["delay_ms_max"].as_f64().unwrap();
+    let s = typed_summary(dir.path());
+    let l = s.link.as_ref().expect("link");
+    assert_eq!(l.readings.sent, 5 * 201, "every reading of every control instant went onto the link");
+    assert_eq!(l.readings.lost, 0);
+    let max = l.readings.delay_ms_max;
     assert!((3.0..=7.0 + 1e-9).contains(&max), "delays of 5 +- 2 ms, the largest {max}");
     // Reading path and command path at least 3 ms each: no command acts sooner than 6 ms
     // after its reading was sampled.
-    let (count, p50, _, _) = quantiles(&s["timing"]["latency_ms"], "latency_ms");
+    let t = s.timing.as_ref().expect("timing");
+    let (count, p50, _, _) = quantiles(&t.latency_ms, "latency_ms");
     assert!(count > 0 && p50 >= 6.0, "latency p50 {p50} ms over a link of 5 +- 2 ms each way");
-    for r in s["timing"]["robots"].as_array().unwrap() {
-        let (_, p50, _, _) = quantiles(&r["latency_ms"], "robot latency");
-        assert!(p50 >= 6.0, "robot {}: latency p50 {p50} ms", r["robot"]);
+    for r in &t.robots {
+        let (_, p50, _, _) = quantiles(&r.latency_ms, "robot latency");
+        assert!(p50 >= 6.0, "robot {}: latency p50 {p50} ms", r.robot);
     }
 }
 
