@@ -75,7 +75,7 @@ fn robot_list(s: &str) -> Result<Vec<RobotId>, String> {
         if b > enclose_bus::MAX_IPC_ROBOTS {
             return Err(format!("--robots: robot {b} is beyond the {} robots a run supports", enclose_bus::MAX_IPC_ROBOTS));
         }
-        out.extend(RobotId::all(b).skip(a - 1));
+        out.extend((a..=b).filter_map(|r| u32::try_from(r).ok().and_then(RobotId::new)));
     }
     Ok(out)
 }

@@ -105,8 +105,23 @@ pub fn reading_subscriber(
     open_sensor(node, name)?.subscriber_builder().create().map_err(|e| failed(name, "creating a subscriber", e))
 }
 
+/// The world's subscriber to the monitor's "checked" service (the last step the monitor
+/// checked), which it creates if need be: history 1, one sample buffered, so a late or
+/// restarted reader gets the newest step at once.
+pub fn checked_subscriber(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, u64, ()>, Error> {
+    node.service_builder(name)
+        .publish_subscribe::<u64>()
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .open_or_create()
+        .map_err(|e| failed(name, "creating it", e))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| failed(name, "creating a subscriber", e))
+}
+
 /// A publisher on the monitor's existing "checked" service (the last step it checked),
-/// which the world creates (history 1, one sample buffered).
+/// which the world creates ([`checked_subscriber`]).
 pub fn checked_publisher(node: &Node<ipc::Service>, name: &ServiceName) -> Result<iceoryx2::port::publisher::Publisher<ipc::Service, u64, ()>, Error> {
     node.service_builder(name)
         .publish_subscribe::<u64>()

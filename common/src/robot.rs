@@ -81,12 +81,6 @@ impl From<RobotId> for u32 {
     }
 }
 
-impl From<RobotId> for usize {
-    fn from(id: RobotId) -> usize {
-        id.get() as usize
-    }
-}
-
 /// Why a number is not a robot's.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("robot numbers start at 1 (robot i of the paper, i = 1..n); 0 is none")]

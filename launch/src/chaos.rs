@@ -166,6 +166,7 @@ pub fn plan(spec: &ChaosSpec, robots: usize, duration: f64, step: f64, per_contr
             break;
         }
         let victim = match spec.target {
+            // Drawn as ever from 1..=n (the same draws, the same schedule as before RobotId).
             Target::Agents => Proc::Agent(RobotId::from_index(rng.random_range(1..=robots) - 1)),
             Target::Monitor => Proc::Monitor,
             Target::World => Proc::World,

@@ -263,7 +263,7 @@ impl<'a> Supervisor<'a> {
 
     /// The host (of `--hosts`) robot `robot`'s agent runs on; None: here.
     fn host_of(&self, robot: RobotId) -> Option<usize> {
-        self.setup.hosts.as_ref().and_then(|h| h.of_robot(robot.into()))
+        self.setup.hosts.as_ref().and_then(|h| h.of_robot(robot.get() as usize))
     }
 
     fn stderr_file(&self, name: &str) -> Stdio {

@@ -66,7 +66,7 @@ impl Default for IntervalReport {
 impl IntervalReport {
     fn lower(&mut self, value: f64, t: f64, robot: RobotId) {
         if value < self.lowest.value {
-            self.lowest = Extreme { value, t, robot: robot.into() };
+            self.lowest = Extreme { value, t, robot: robot.get() as usize };
         }
     }
 }

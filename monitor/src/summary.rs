@@ -500,7 +500,7 @@ impl SummaryBuilder {
         let (v, x) = (&mut self.violations, &mut self.extremes);
         for (m, r) in margins.iter().zip(&frame.robots) {
             // An extreme names its robot by number, 0 before any.
-            let i = usize::from(m.robot);
+            let i = m.robot.get() as usize;
             v.distance_6 += (m.distance_margin <= 0.0) as u64;
             v.obstacle_18 += (m.obstacle_margin <= 0.0) as u64;
             v.collision_robots += (m.clearance_robots < 0.0) as u64;

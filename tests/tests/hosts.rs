@@ -256,11 +256,11 @@ fn three_faults(clock: &[&str], duration: &str, end: End) -> Summary {
     let of_a_fault = |f: &&FaultRecord| f.outage_steps as f64 * 1e-4 > bound; // the paper step, 1e-4 s
     let faults: Vec<&FaultRecord> = s.faults.iter().filter(of_a_fault).collect();
     for r in REMOTE {
-        let outages: Vec<&&FaultRecord> = faults.iter().filter(|f| usize::from(f.robot) == r).collect();
+        let outages: Vec<&&FaultRecord> = faults.iter().filter(|f| f.robot.get() as usize == r).collect();
         assert!(outages.len() >= 3, "robot {r}: an outage for each of the three faults, got {outages:?}\n{}", story(&out_dir));
         assert!(outages.iter().all(|o| o.resumed_t.is_some()), "robot {r} resumed after each: {outages:?}");
     }
-    assert!(faults.iter().all(|f| REMOTE.contains(&usize::from(f.robot))), "the local robots were never out: {faults:?}");
+    assert!(faults.iter().all(|f| REMOTE.contains(&(f.robot.get() as usize))), "the local robots were never out: {faults:?}");
     no_files_left(&run);
     s
 }

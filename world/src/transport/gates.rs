@@ -47,7 +47,7 @@ impl IpcLink {
         }
     }
 
-    /// Files every message on the command topic of robot `index + 1` into `out` by the
+    /// Files every message on the command topic of the robot at `index` into `out` by the
     /// robot it names: the first per robot, replaced by a valid answer to its reading;
     /// the lockstep loop refuses (and counts) the slot if invalid and every message in
     /// `extra`.

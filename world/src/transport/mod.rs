@@ -131,15 +131,7 @@ impl IpcLink {
         let frames = frames_service.publisher_builder().initial_max_slice_len(n).backpressure_strategy(BackpressureStrategy::DiscardData).create()?;
         let frames_ready = bus::event_notifier(&node, &truth.frames_ready(), Reach::OpenOrCreate)?;
         let monitor_progress = bus::event_listener(&node, &truth.monitor_progress(), Reach::OpenOrCreate)?;
-        let checked = node
-            .service_builder(&truth.monitor_checked())
-            .publish_subscribe::<u64>()
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .open_or_create()
-            .with_context(|| format!("creating service {}", truth.monitor_checked()))?
-            .subscriber_builder()
-            .create()?;
+        let checked = services::checked_subscriber(&node, &truth.monitor_checked())?;
         // Only now the briefs: an agent that has its brief opens its sensor, wake, commands
         // and commands-ready services at once, so every one of them must exist (robot 21
         // of 64 once found no commands service and gave up).
