@@ -330,18 +330,34 @@ pub fn remove_leftovers(run: &str) {
     }
 }
 
-/// Removes the files under `dir` whose names start with one of `prefixes`.
-fn remove_matching(dir: &std::path::Path, prefixes: &[String]) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+/// Removes the files under `dir` whose names start with one of `prefixes`, and each
+/// directory below `dir`'s own subdirectories that this leaves empty: a node's directory
+/// (`/tmp/iceoryx2/nodes/<id>`, which holds only that node's files, of one run). `dir`
+/// and its direct subdirectories (`nodes`, `services`) stay: another run's process may be
+/// about to create its node in them. Returns how many files it removed.
+fn remove_matching(dir: &std::path::Path, prefixes: &[String]) -> usize {
+    remove_below(dir, prefixes, 0)
+}
+
+fn remove_below(dir: &std::path::Path, prefixes: &[String], depth: usize) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let mut removed = 0;
     for e in entries.flatten() {
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
         if p.is_dir() {
-            remove_matching(&p, prefixes);
-        } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) {
-            let _ = std::fs::remove_file(p);
+            let inside = remove_below(&p, prefixes, depth + 1);
+            removed += inside;
+            // Only a directory some of the run's files were in, and only if now empty
+            // (remove_dir refuses one that is not).
+            if inside > 0 && depth >= 1 {
+                let _ = std::fs::remove_dir(&p);
+            }
+        } else if prefixes.iter().any(|x| name.starts_with(x.as_str())) && std::fs::remove_file(p).is_ok() {
+            removed += 1;
         }
     }
+    removed
 }
 
 /// When the run's last process here ends (its nodes dropped), removes the run's iceoryx2
@@ -442,6 +458,30 @@ mod tests {
         unsafe { signal(Signal::SIGHUP, SigHandler::SigDfl) }.unwrap();
         assert!(!hangup_ignored());
         unsafe { signal(Signal::SIGHUP, before) }.unwrap();
+    }
+
+    /// A node's directory goes with its files; another run's node, an empty directory
+    /// none of the run's files were in, and the top two levels stay.
+    #[test]
+    fn removing_a_run_s_files_removes_its_emptied_node_directories_only() {
+        let root = tempfile::tempdir().unwrap();
+        let node = |id: &str, file: &str| {
+            let d = root.path().join("nodes").join(id);
+            std::fs::create_dir_all(&d).unwrap();
+            if !file.is_empty() {
+                std::fs::write(d.join(file), b"").unwrap();
+            }
+            d
+        };
+        let ours = node("1", "iox2_enclose_r.node");
+        let theirs = node("2", "iox2_enclose_other.node");
+        let just_made = node("3", "");
+        std::fs::create_dir_all(root.path().join("services")).unwrap();
+        std::fs::write(root.path().join("services").join("iox2_enclose_r.service"), b"").unwrap();
+        assert_eq!(remove_matching(root.path(), &["iox2_enclose_r.".to_string()]), 2);
+        assert!(!ours.exists(), "the run's node directory, emptied, is gone");
+        assert!(theirs.join("iox2_enclose_other.node").exists() && just_made.exists());
+        assert!(root.path().join("nodes").is_dir() && root.path().join("services").is_dir());
     }
 
     #[test]
