@@ -15,10 +15,15 @@ if [ ${#missing[@]} -gt 0 ] && command -v apt-get > /dev/null; then
   made_policy=""
   if [ ! -e /usr/sbin/policy-rc.d ] && printf '#!/bin/sh\nexit 101\n' > /usr/sbin/policy-rc.d 2> /dev/null; then
     chmod +x /usr/sbin/policy-rc.d && made_policy=1
+    # Gone however this script ends (an interrupted apt-get, set -e), not only below.
+    trap 'rm -f /usr/sbin/policy-rc.d' EXIT
   fi
   apt-get install -y -q "${missing[@]}" > /dev/null 2>&1 || { apt-get update -q > /dev/null && apt-get install -y -q "${missing[@]}" > /dev/null; } ||
     echo "test.sh: could not install ${missing[*]}; the tests in tests/tests/hosts.rs and ssh.rs will fail" >&2
-  if [ -n "$made_policy" ]; then rm -f /usr/sbin/policy-rc.d; fi
+  if [ -n "$made_policy" ]; then
+    rm -f /usr/sbin/policy-rc.d
+    trap - EXIT
+  fi
 fi
 # Formatting first: it costs a second and keeps every change readable as a diff.
 if cargo fmt --version > /dev/null 2>&1; then

@@ -372,8 +372,12 @@ pub fn clean_up_if_last(run: &str) {
 /// [`clean_up_if_last`] once this process's parent is gone (it was reparented since
 /// [`install_signal_handling`]): a launcher killed outright, whose children end on the
 /// parent-death signal, one of them last. While the launcher lives it removes the files
-/// itself, at the run's end, and none of its children does: it may be about to start one
-/// again.
+/// itself, at the run's end, and the world, the monitor and the world's bridge do not: it
+/// may be about to start one again. Agents call [`clean_up_if_last`] whatever their
+/// parent (on a host of agents no launcher cleans up), so on the world's host an agent
+/// that is the run's last process while the launcher is about to restart the world and
+/// the monitor both can remove the files first; the restarted ones then create them
+/// afresh.
 pub fn clean_up_if_orphaned(run: &str) {
     if PARENT.get().is_some_and(|&p| p != nix::unistd::getppid().as_raw()) {
         clean_up_if_last(run);

@@ -131,8 +131,10 @@ impl Setup {
         let bins = std::env::current_exe().context("locating enclose-launch")?.parent().map(Path::to_path_buf).unwrap_or_default();
         let bridge = bins.join("enclose-bridge");
         if hosts.is_some() && !bridge.is_file() {
+            // Beside this launcher, in its own profile.
+            let profile = if cfg!(debug_assertions) { "" } else { " --release" };
             anyhow::bail!(
-                "--hosts needs the bridge, and {} is not built: cargo build --release -p enclose-bridge (scripts/launch_swarm.sh builds it when given --hosts)",
+                "--hosts needs the bridge, and {} is not built: cargo build{profile} -p enclose-bridge (scripts/launch_swarm.sh builds it when given --hosts)",
                 bridge.display()
             );
         }

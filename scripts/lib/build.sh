@@ -17,7 +17,7 @@ build_bins() {
       esac
     done
     case " $* " in
-      *" -p "*) cargo build --release --bins "$@" ;;
+      *" -p "* | *" --package "*) cargo build --release --bins "$@" ;;
       *) cargo build --release --workspace --bins "$@" ;;
     esac
   )

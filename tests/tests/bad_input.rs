@@ -2,7 +2,7 @@
 //! naming the file, the field and the rule, and never panics.
 
 use enclose_tests::swarm::launcher;
-use enclose_tests::{bin, run_bounded, write_scenario};
+use enclose_tests::{bin, run_bounded, wait_for, write_scenario};
 use std::process::Command;
 use std::time::Duration;
 
@@ -322,6 +322,12 @@ fn hosts_without_a_built_bridge_are_refused_naming_what_to_build() {
     let dir = tempfile::tempdir().unwrap();
     let launcher = dir.path().join("enclose-launch");
     std::fs::copy(bin("enclose-launch"), &launcher).unwrap();
+    // A fork in another test's thread may hold the fresh copy open for writing for a
+    // moment (exec then fails with ETXTBSY, rust-lang/rust#114554): wait, bounded, until
+    // it runs.
+    wait_for("the copied launcher runs", Duration::from_secs(10), || {
+        Command::new(&launcher).arg("--version").output().map_or_else(|e| e.raw_os_error() != Some(26), |_| true)
+    });
     let hosts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/hosts-local.toml");
     let out_dir = dir.path().join("run");
     let out = run_bounded(Command::new(&launcher).arg("--hosts").arg(&hosts).arg("--out").arg(&out_dir), Duration::from_secs(20));

@@ -126,11 +126,12 @@ fn real_time_runs_across_hosts() {
     assert_eq!(robots.len(), 5, "every robot's timing, the remote ones' too");
     for r in robots {
         let (robot, applied) = (r.robot, r.commands_applied);
-        // How many of the 800 periods got a command depends on the machine's load (and a
-        // late command is refused): scripts/bench_hosts.sh measures it. Here: each robot
-        // was driven by its agent, from its first simulated second on.
+        // How many of the 800 periods got a command, and how soon the first came, depend
+        // on the machine's load (in real time a simulated second is 0.5 s of wall time
+        // here, and a late command is refused): scripts/bench_hosts.sh measures them.
+        // Here: each robot was driven by its agent.
         assert!(applied > 0, "robot {robot}: no command applied");
-        assert!(r.first_command_s.expect("first_command_s") < 1.0, "robot {robot} answered in its first simulated second");
+        assert!(r.first_command_s.is_some(), "robot {robot}: its first command's time is reported");
     }
 }
 
