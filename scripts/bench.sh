@@ -10,11 +10,15 @@
 #     (durations d and 2d; 10 d and 20 d in-process), so start-up and connection costs
 #     cancel. A distributed n above the IPC cap is reported as refused, with the
 #     launcher's message.
+#  3. Real time at speed 1 for n = 256 (the generated ring, sampled law, control period
+#     0.05 s, 10 s), at the ring's step (1e-4 s) and at 1e-3 s: deadline misses,
+#     sensor-to-actuation latency in wall ms (all robots together), the world's tick
+#     lateness, the verdict.
 #
 #   scripts/bench.sh [--out DIR] [--skip-paper] [--cpus LIST|all]
 #
 # --cpus goes to every launch (default: the launcher's, all cores); bench.json says which.
-# About 5 minutes on 2 cores (2 with --skip-paper). Needs perf (linux-tools) for part 2's
+# About 5.5 minutes on 2 cores (2.5 with --skip-paper). Needs perf (linux-tools) for part 2's
 # counters; without it the counters are left empty.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -24,7 +28,7 @@ while [ $# -gt 0 ]; do
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --skip-paper) paper=0; shift ;;
     --cpus) cpus="${2:?--cpus needs a CPU list or all}"; shift 2 ;;
-    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -67,6 +71,14 @@ for n in 5 20 50 64 100 256; do
     run "n$n-$mode-2" -n $n --duration $b $flag
   done
 done
+
+echo "== 3. real time at speed 1, n = 256, control period 0.05 s"
+# The ring's default speed bound (20 m/s) and max_age (0.015 s) are for lockstep at its
+# step: at a 0.05 s hold the proximity range could not see such a disc coming, and every
+# reading in real time is older than 0.015 s. 5 m/s and 0.1 s fit the hold.
+rt_args=(-n 256 --clock realtime,speed=1 --law sampled --control-period 0.05 --speed-bound 5 --max-age 0.1 --duration 10)
+run realtime-n256 "${rt_args[@]}"
+run realtime-n256-step1e-3 "${rt_args[@]}" --set step=0.001
 
 python3 - "$out" "$paper" "$(nproc)" "$cpus" <<'PY'
 import json, os, sys
@@ -139,6 +151,21 @@ for n in (5, 20, 50, 64, 100, 256):
         else:
             row["error"] = "no summary (see the .log files)"
         result["lockstep"].append(row)
+result["realtime"] = []
+for name, step in (("realtime-n256", 1e-4), ("realtime-n256-step1e-3", 1e-3)):
+    rt = summary(name)
+    if not (rt and rt.get("timing")):
+        result["realtime"].append({"run": name, "step": step, "error": f"no timing (see {out}/{name}.log)"})
+        continue
+    t = rt["timing"]
+    misses = sum(r["deadline_misses"] for r in t["robots"])
+    periods = sum(r["periods"] for r in t["robots"])
+    result["realtime"].append({
+        "run": name, "n": rt["n"], "step": step, "speed": t["speed"], "control_period": t["control_period"],
+        "deadline_misses": misses, "periods": periods, "miss_share": misses / periods if periods else None,
+        "latency_wall_ms": t["latency_wall_ms"], "tick_lateness_ms": t["tick_lateness_ms"],
+        "wall_s": rt["wall_seconds"], "verdict": rt["verdict"],
+    })
 json.dump(result, open(f"{out}/bench.json", "w"), indent=2)
 
 print(f"machine: {cores} cores; processes on CPUs: {cpus}")
@@ -156,5 +183,13 @@ for r in result["lockstep"]:
     else:
         cpu = r["cpu_s_per_step"] * 1e6 if r["cpu_s_per_step"] is not None else None
         print(f'{r["n"]:>4} {r["mode"]:<12} {fmt(r["steps_per_s"], ".0f"):>10} {fmt(cpu, ".1f"):>12} {fmt(r["context_switches_per_step"], ".2f"):>12} {fmt(r["syscalls_per_step"], ".1f"):>14}')
+q = lambda x: f'p50 {x["p50"]:.2f} / p99 {x["p99"]:.2f} / max {x["max"]:.2f} ms'
+for r in result["realtime"]:
+    if "error" in r:
+        print(f'real time n = 256, step {r["step"]} s: {r["error"]}')
+        continue
+    share = "-" if r["miss_share"] is None else f'{100 * r["miss_share"]:.2f}%'
+    print(f'real time n = {r["n"]}, step {r["step"]} s, speed {r["speed"]}, period {r["control_period"]} s: deadline misses {r["deadline_misses"]} of {r["periods"]} ({share}); '
+          f'latency {q(r["latency_wall_ms"])} (wall); world tick lateness {q(r["tick_lateness_ms"])}; verdict {r["verdict"]}')
 print(f"bench.json and run directories: {out}")
 PY

@@ -42,10 +42,11 @@ fn timing_lines(s: &mut String, t: &RealtimeTiming) {
     let share = if periods > 0 { 100.0 * misses as f64 / periods as f64 } else { 0.0 };
     let _ = writeln!(
         s,
-        "real time at speed {} (control period {} s): sensor-to-actuation latency {} (simulated)",
+        "real time at speed {} (control period {} s): sensor-to-actuation latency {} (simulated), {} (wall)",
         json(&t.speed),
         json(&t.control_period),
-        quantiles(&t.latency_ms)
+        quantiles(&t.latency_ms),
+        quantiles(&t.latency_wall_ms)
     );
     let _ = writeln!(
         s,
@@ -424,12 +425,13 @@ mod tests {
             watchdog_periods: 5,
             tick_lateness_ms: q(0.2, 0.5, 5.8),
             latency_ms: q(6.4, 10.9, 24.8),
+            latency_wall_ms: q(1.6, 2.4, 3.1),
             robots: vec![robot(1, 10), robot(2, 30)],
             latency_histogram: Vec::new(),
         });
         let text = shown_from_file(&s);
         for line in [
-            "real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50 6.40 / p99 10.90 / max 24.80 ms (simulated)",
+            "real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50 6.40 / p99 10.90 / max 24.80 ms (simulated), p50 1.60 / p99 2.40 / max 3.10 ms (wall)",
             "deadline misses 40 of 2000 robot-periods (2.0%), stale commands 0; world tick lateness p50 0.20 / p99 0.50 / max 5.80 ms (wall)",
             "robot 2: 990 commands, latency p50 6.00 / p99 9.00 / max 12.00 ms, wall p50 1.50 / p99 2.30 / max 3.00 ms, misses 30",
         ] {

@@ -37,7 +37,7 @@ fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
     let periods = (DURATION / CONTROL_PERIOD) as u64;
     let (ticks, _, _, late_max) = quantiles(&t.tick_lateness_ms, "tick_lateness_ms");
     assert_eq!(ticks, periods + 1, "the world's lateness at every control instant");
-    let mut applied_all = 0;
+    let (mut applied_all, mut wall_all) = (0, 0);
     for r in &t.robots {
         let what = format!("robot {}", r.robot);
         let applied = r.commands_applied;
@@ -64,10 +64,13 @@ fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
         // A command per period at most, bar the odd one whose arrival shares a period.
         assert!(applied <= robot_periods + misses + 1, "{what}: {applied} commands in {robot_periods} periods");
         applied_all += applied;
+        wall_all += wall_count;
     }
     assert_eq!(t.robots.len(), 5);
     let (count, ..) = quantiles(&t.latency_ms, "latency_ms");
     assert_eq!(count, applied_all, "the run's latency counts every robot's");
+    let (wall_count, ..) = quantiles(&t.latency_wall_ms, "latency_wall_ms");
+    assert_eq!(wall_count, wall_all, "the run's wall latency counts every robot's");
     let binned: u64 = t.latency_histogram.iter().map(|b| b.1).sum();
     assert_eq!(binned, applied_all, "the histogram holds every command");
     assert!(dir.path().join("plots/latency.svg").exists(), "the latency histogram is drawn");

@@ -186,6 +186,10 @@ pub struct RealtimeTiming {
     pub tick_lateness_ms: Quantiles,
     /// Every robot's latency together (simulated ms).
     pub latency_ms: Quantiles,
+    /// Every robot's latency together in wall ms: a reading's publish to its command's
+    /// application (absent in summaries written before it was recorded).
+    #[serde(default)]
+    pub latency_wall_ms: Quantiles,
     pub robots: Vec<RobotTiming>,
     /// Latency histogram of all robots (simulated ms): `(upper bound of the bin, count)`.
     pub latency_histogram: Vec<(f64, u64)>,

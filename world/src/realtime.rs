@@ -292,9 +292,10 @@ impl Loop<'_> {
     }
 
     fn timing(&self, speed: f64, control_period: f64) -> RealtimeTiming {
-        let mut all = histogram();
+        let (mut all, mut all_wall) = (histogram(), histogram());
         for a in &self.robots {
             let _ = all.add(&a.latency);
+            let _ = all_wall.add(&a.latency_wall);
         }
         let mut latency_histogram = Vec::new();
         if !all.is_empty() {
@@ -308,6 +309,7 @@ impl Loop<'_> {
             watchdog_periods: WATCHDOG_PERIODS,
             tick_lateness_ms: quantiles(&self.lateness),
             latency_ms: quantiles(&all),
+            latency_wall_ms: quantiles(&all_wall),
             robots: self
                 .robots
                 .by_robot()
