@@ -5,11 +5,15 @@
 #  1. The paper's Section IV (2e6 steps) in-process and distributed (world + monitor + 5
 #     agent processes): loop wall, steps/s, their ratio, both fingerprints.
 #  2. Lockstep at n = 5, 20, 50, 64, 100, 256 robots (generated rings), distributed and
-#     in-process: steps/s, and per step CPU seconds, context switches and syscalls of the
-#     whole process tree (perf stat). Each is the difference of two runs of the same n
-#     (durations d and 2d; 10 d and 20 d in-process), so start-up and connection costs
-#     cancel. A distributed n above the IPC cap is reported as refused, with the
-#     launcher's message.
+#     in-process: steps/s, and per step CPU seconds, context switches and syscalls.
+#     Distributed: in the run's steady state (scripts/lib/steady.py): once the world has
+#     made a few hundred steps, over a window of 8 wall seconds, the CPU and context
+#     switches of the launcher and every process below it (/proc) and the machine's
+#     syscalls (perf stat -a); the run is then interrupted. (The difference of two runs
+#     of different lengths, used before, let the start-up of 256 processes swing the
+#     CPU a step by a factor of 3.) In-process: the difference of two runs (10 d and
+#     20 d simulated seconds) under perf stat, so start-up cancels. A distributed n above
+#     the IPC cap is reported as refused, with the launcher's message.
 #  3. Real time at speed 1 for n = 256 (the generated ring, sampled law, control period
 #     0.05 s, 10 s), at the ring's step (1e-4 s) and at 1e-3 s: deadline misses,
 #     sensor-to-actuation latency in wall ms (all robots together), the world's tick
@@ -59,17 +63,34 @@ if [ $paper = 1 ]; then
   run paper-distributed
 fi
 
-echo "== 2. lockstep by robot count (two durations each; per step = their difference)"
+# steady NAME WARM ARGS...: a distributed run measured in its steady state (after WARM
+# steps, over 8 s; NAME.steady), then interrupted.
+steady() {
+  local name=$1 warm=$2; shift 2
+  "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1 &
+  local pid=$!
+  python3 "$repo/scripts/lib/steady.py" "$out/$name/status" $pid "$warm" 8 $([ $perf_ok = 1 ] && echo perf) > "$out/$name.steady"
+  kill -INT $pid 2> /dev/null
+  # Bounded: an interrupted run stops within seconds; one that does not is killed.
+  local tries=0
+  while [ $tries -lt 300 ]; do
+    case "$(ps -o stat= -p $pid 2> /dev/null)" in "" | Z*) break ;; esac
+    sleep 0.2
+    tries=$((tries + 1))
+  done
+  [ $tries -lt 300 ] || { echo "bench.sh: $name did not stop within 60 s of SIGINT; killing it" >&2; kill -KILL $pid; }
+  wait $pid
+  echo $? > "$out/$name.status"
+}
+
+echo "== 2. lockstep by robot count (distributed: steady state; in-process: two durations, per step = their difference)"
 for n in 5 20 50 64 100 256; do
   case $n in 5) d=1 ;; 20) d=0.5 ;; 50|64) d=0.2 ;; *) d=0.1 ;; esac
-  d2=$(awk "BEGIN{print 2 * $d}")
-  for mode in distributed in-process; do
-    flag="" a=$d b=$d2
-    # In-process runs 10x the simulated time: short ones are all start-up and noise.
-    [ $mode = in-process ] && flag=--in-process a=$(awk "BEGIN{print 10 * $d}") b=$(awk "BEGIN{print 10 * $d2}")
-    run "n$n-$mode-1" -n $n --duration $a $flag
-    run "n$n-$mode-2" -n $n --duration $b $flag
-  done
+  # Long enough never to end before its window: the run is interrupted after it.
+  steady "n$n-distributed" $((n < 100 ? 2000 : 300)) -n $n --duration 100000
+  # In-process runs 10x the simulated time: short ones are all start-up and noise.
+  run "n$n-in-process-1" -n $n --duration "$(awk "BEGIN{print 10 * $d}")" --in-process
+  run "n$n-in-process-2" -n $n --duration "$(awk "BEGIN{print 20 * $d}")" --in-process
 done
 
 echo "== 3. real time at speed 1, n = 256, control period 0.05 s"
@@ -129,28 +150,43 @@ if paper:
             "ratio": b["wall_seconds"] / a["wall_seconds"],
             "same_fingerprint": a["fingerprint"] == b["fingerprint"],
         }
+def steady(name):
+    try:
+        return json.load(open(f"{out}/{name}.steady"))
+    except Exception:
+        return {"error": f"no steady-state figures (see {out}/{name}.log)"}
+
 for n in (5, 20, 50, 64, 100, 256):
-    for mode in ("distributed", "in-process"):
-        one, two = f"n{n}-{mode}-1", f"n{n}-{mode}-2"
-        row = {"n": n, "mode": mode}
-        why = refusal(one)
-        s1, s2 = summary(one), summary(two)
-        if why:
-            row["refused"] = why
-        elif s1 and s2 and s2["steps"] > s1["steps"]:
-            steps = s2["steps"] - s1["steps"]
-            wall = s2["wall_seconds"] - s1["wall_seconds"]
-            row["steps_per_s"] = steps / wall if wall > 0 else None
-            c1, c2 = counters(one), counters(two)
-            per = lambda k: (c2[k] - c1[k]) / steps if k in c1 and k in c2 else None
-            cpu = per("task-clock")
-            row["cpu_s_per_step"] = cpu / 1e3 if cpu is not None else None
-            row["context_switches_per_step"] = per("context-switches")
-            row["syscalls_per_step"] = per("raw_syscalls:sys_enter")
-            row["verdicts"] = [s1["verdict"], s2["verdict"]]
-        else:
-            row["error"] = "no summary (see the .log files)"
-        result["lockstep"].append(row)
+    name = f"n{n}-distributed"
+    row = {"n": n, "mode": "distributed"}
+    why, st = refusal(name), steady(name)
+    if why:
+        row["refused"] = why
+    else:
+        row.update(st)
+        s = summary(name)
+        if s and "error" not in st:
+            # Interrupted after its window: the run so far, checked from ground truth.
+            row["collisions"] = sum(v for k, v in s["violations"].items() if k.startswith("collision"))
+    result["lockstep"].append(row)
+    one, two = f"n{n}-in-process-1", f"n{n}-in-process-2"
+    row = {"n": n, "mode": "in-process"}
+    s1, s2 = summary(one), summary(two)
+    if s1 and s2 and s2["steps"] > s1["steps"]:
+        steps = s2["steps"] - s1["steps"]
+        wall = s2["wall_seconds"] - s1["wall_seconds"]
+        row["steps_per_s"] = steps / wall if wall > 0 else None
+        c1, c2 = counters(one), counters(two)
+        per = lambda k: (c2[k] - c1[k]) / steps if k in c1 and k in c2 else None
+        cpu = per("task-clock")
+        row["cpu_s_per_step"] = cpu / 1e3 if cpu is not None else None
+        row["context_switches_per_step"] = per("context-switches")
+        row["syscalls_per_step"] = per("raw_syscalls:sys_enter")
+        row["verdicts"] = [s1["verdict"], s2["verdict"]]
+        row["collisions"] = sum(v for k, v in s2["violations"].items() if k.startswith("collision"))
+    else:
+        row["error"] = "no summary (see the .log files)"
+    result["lockstep"].append(row)
 result["realtime"] = []
 for name, step in (("realtime-n256", 1e-4), ("realtime-n256-step1e-3", 1e-3)):
     rt = summary(name)
@@ -176,13 +212,13 @@ if result["paper"]:
     print(f'paper run in-process: {p["in_process"]["wall_s"]:.2f} s, {p["in_process"]["steps_per_s"]:.0f} steps/s ({p["in_process"]["robot_steps_per_s"] / 1e6:.2f} M robot-steps/s)')
     print(f'paper run distributed: {p["distributed"]["wall_s"]:.2f} s, {p["distributed"]["steps_per_s"]:.0f} steps/s; {p["ratio"]:.1f}x in-process; same fingerprint: {p["same_fingerprint"]}')
 fmt = lambda x, f: "-" if x is None else format(x, f)
-print(f'{"n":>4} {"mode":<12} {"steps/s":>10} {"CPU us/step":>12} {"ctx sw/step":>12} {"syscalls/step":>14}')
+print(f'{"n":>4} {"mode":<12} {"steps/s":>10} {"CPU us/step":>12} {"ctx sw/step":>12} {"syscalls/step":>14} {"collisions":>11}')
 for r in result["lockstep"]:
     if "refused" in r or "error" in r:
         print(f'{r["n"]:>4} {r["mode"]:<12} {r.get("refused") or r.get("error")}')
     else:
         cpu = r["cpu_s_per_step"] * 1e6 if r["cpu_s_per_step"] is not None else None
-        print(f'{r["n"]:>4} {r["mode"]:<12} {fmt(r["steps_per_s"], ".0f"):>10} {fmt(cpu, ".1f"):>12} {fmt(r["context_switches_per_step"], ".2f"):>12} {fmt(r["syscalls_per_step"], ".1f"):>14}')
+        print(f'{r["n"]:>4} {r["mode"]:<12} {fmt(r["steps_per_s"], ".0f"):>10} {fmt(cpu, ".1f"):>12} {fmt(r["context_switches_per_step"], ".2f"):>12} {fmt(r["syscalls_per_step"], ".1f"):>14} {fmt(r.get("collisions"), "d"):>11}')
 q = lambda x: f'p50 {x["p50"]:.2f} / p99 {x["p99"]:.2f} / max {x["max"]:.2f} ms'
 for r in result["realtime"]:
     if "error" in r:
