@@ -15,14 +15,15 @@
 #     20 d simulated seconds) under perf stat, so start-up cancels. A distributed n above
 #     the IPC cap is reported as refused, with the launcher's message.
 #  3. Real time at speed 1 for n = 256 (the generated ring, sampled law, control period
-#     0.05 s, 10 s), at the ring's step (1e-4 s) and at 1e-3 s: deadline misses,
-#     sensor-to-actuation latency in wall ms (all robots together), the world's tick
-#     lateness, the verdict.
+#     0.05 s, 10 s), at the ring's step (1e-4 s) and at 1e-3 s with the agents on their
+#     timers, and at 1e-3 s with the agents answering each reading as it arrives:
+#     deadline misses, sensor-to-actuation latency in wall ms (all robots together), the
+#     world's tick lateness, the verdict.
 #
 #   scripts/bench.sh [--out DIR] [--skip-paper] [--cpus LIST|all]
 #
 # --cpus goes to every launch (default: the launcher's, all cores); bench.json says which.
-# About 5.5 minutes on 2 cores (2.5 with --skip-paper). Needs perf (linux-tools) for part 2's
+# About 5 minutes on 2 cores (4 with --skip-paper). Needs perf (linux-tools) for part 2's
 # counters; without it the counters are left empty.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -100,6 +101,8 @@ echo "== 3. real time at speed 1, n = 256, control period 0.05 s"
 rt_args=(-n 256 --clock realtime,speed=1 --law sampled --control-period 0.05 --speed-bound 5 --max-age 0.1 --duration 10)
 run realtime-n256 "${rt_args[@]}"
 run realtime-n256-step1e-3 "${rt_args[@]}" --set step=0.001
+rt_args[3]=realtime,speed=1,answer=reading
+run realtime-n256-step1e-3-reading "${rt_args[@]}" --set step=0.001
 
 python3 - "$out" "$paper" "$(nproc)" "$cpus" <<'PY'
 import json, os, sys
@@ -188,7 +191,7 @@ for n in (5, 20, 50, 64, 100, 256):
         row["error"] = "no summary (see the .log files)"
     result["lockstep"].append(row)
 result["realtime"] = []
-for name, step in (("realtime-n256", 1e-4), ("realtime-n256-step1e-3", 1e-3)):
+for name, step in (("realtime-n256", 1e-4), ("realtime-n256-step1e-3", 1e-3), ("realtime-n256-step1e-3-reading", 1e-3)):
     rt = summary(name)
     if not (rt and rt.get("timing")):
         result["realtime"].append({"run": name, "step": step, "error": f"no timing (see {out}/{name}.log)"})
@@ -197,7 +200,7 @@ for name, step in (("realtime-n256", 1e-4), ("realtime-n256-step1e-3", 1e-3)):
     misses = sum(r["deadline_misses"] for r in t["robots"])
     periods = sum(r["periods"] for r in t["robots"])
     result["realtime"].append({
-        "run": name, "n": rt["n"], "step": step, "speed": t["speed"], "control_period": t["control_period"],
+        "run": name, "n": rt["n"], "step": step, "speed": t["speed"], "control_period": t["control_period"], "answer": t.get("answer", "timer"),
         "deadline_misses": misses, "periods": periods, "miss_share": misses / periods if periods else None,
         "latency_wall_ms": t["latency_wall_ms"], "tick_lateness_ms": t["tick_lateness_ms"],
         "wall_s": rt["wall_seconds"], "verdict": rt["verdict"],
@@ -225,7 +228,7 @@ for r in result["realtime"]:
         print(f'real time n = 256, step {r["step"]} s: {r["error"]}')
         continue
     share = "-" if r["miss_share"] is None else f'{100 * r["miss_share"]:.2f}%'
-    print(f'real time n = {r["n"]}, step {r["step"]} s, speed {r["speed"]}, period {r["control_period"]} s: deadline misses {r["deadline_misses"]} of {r["periods"]} ({share}); '
+    print(f'real time n = {r["n"]}, step {r["step"]} s, speed {r["speed"]}, period {r["control_period"]} s, answer={r["answer"]}: deadline misses {r["deadline_misses"]} of {r["periods"]} ({share}); '
           f'latency {q(r["latency_wall_ms"])} (wall); world tick lateness {q(r["tick_lateness_ms"])}; verdict {r["verdict"]}')
 print(f"bench.json and run directories: {out}")
 PY

@@ -116,8 +116,10 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: RobotId, options: &AgentOp
     let mut watch = WorldWatch::new("publishing nothing until it is back");
     let mut last_step: Option<u64> = None;
     let mut dropped = DropCounts::default();
-    // Real time: the agent's own timer, at its control period in wall time.
-    let mut timer = brief.clock.wall(brief.step).map(Timer::new);
+    // Real time: the agent's own timer, at its control period in wall time (none when it
+    // answers each reading as it arrives).
+    let mut timer = brief.clock.agent_timer(brief.step).map(Timer::new);
+    let lockstep = brief.clock.speed().is_none();
     loop {
         if bus::termination_requested() {
             log_drops(&dropped);
@@ -126,7 +128,9 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: RobotId, options: &AgentOp
         let mut ended = false;
         match timer.as_mut() {
             None => {
-                if !bus::spin_until(bus::SPIN, || sensor.has_samples().unwrap_or(true)) {
+                // Spinning pays in lockstep only, where the next reading comes within
+                // microseconds; in real time it comes a control period later.
+                if !(lockstep && bus::spin_until(bus::SPIN, || sensor.has_samples().unwrap_or(true))) {
                     bus::timed_wait(&wake, Duration::from_millis(200), |e| ended |= e.id.as_value() == event::END)?;
                 }
             }
@@ -145,7 +149,7 @@ fn serve(node: &Node<ipc::Service>, run: &str, robot: RobotId, options: &AgentOp
         }
         // In real time a tick may find no new reading (the world's instant fell after it):
         // nothing new to answer.
-        let fresh = newest.filter(|r| timer.is_none() || last_step.is_none_or(|k| r.step > k));
+        let fresh = newest.filter(|r| lockstep || last_step.is_none_or(|k| r.step > k));
         if let Some(reading) = fresh {
             let age = (reading.published_ns > 0).then(|| enclose_common::logging::wall_ns().saturating_sub(reading.published_ns));
             if let (Some(h), Some(age)) = (hops.as_mut(), age) {

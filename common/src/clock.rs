@@ -14,14 +14,46 @@ pub enum Clock {
     #[default]
     Lockstep,
     /// The world integrates against the wall clock at `speed` times real time and never
-    /// waits for an agent; each agent runs on its own timer at its control period
-    /// (divided by `speed` in wall time), answers the newest reading it has, and the
-    /// world applies a command when it arrives (zero-order hold).
-    Realtime { speed: f64 },
+    /// waits for an agent; each agent answers the newest reading it has when `answer`
+    /// says, and the world applies a command when it arrives (zero-order hold).
+    Realtime { speed: f64, answer: Answer },
+}
+
+/// When an agent answers in real time (`--clock realtime,answer=...`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Answer {
+    /// On its own timer at its control period (divided by the speed in wall time),
+    /// phase-locked a quarter period after the readings arrive: a robot whose control
+    /// loop keeps its own clock. A reading waits for its tick: a quarter period at least.
+    #[default]
+    Timer,
+    /// As soon as a new reading arrives: a control loop triggered by its sensor, with no
+    /// wait but the agent's own turn.
+    Reading,
+}
+
+impl Answer {
+    fn parse(v: &str) -> Result<Answer, String> {
+        match v {
+            "timer" => Ok(Answer::Timer),
+            "reading" => Ok(Answer::Reading),
+            _ => Err(format!("--clock realtime: answer={v:?} must be timer or reading")),
+        }
+    }
+
+    /// `timer` or `reading`, as `--clock` writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Answer::Timer => "timer",
+            Answer::Reading => "reading",
+        }
+    }
 }
 
 impl Clock {
-    /// `lockstep`, `realtime` (speed 1) or `realtime,speed=X`.
+    /// `lockstep`, `realtime` (speed 1, answers on the agents' timers) or
+    /// `realtime,speed=X,answer=timer|reading` (either option may be left out).
     pub fn parse(s: &str) -> Result<Clock, String> {
         let mut parts = s.split(',');
         match parts.next().map(str::trim) {
@@ -30,14 +62,15 @@ impl Clock {
                 Some(p) => Err(format!("--clock lockstep takes no options, got {p:?}")),
             },
             Some("realtime") => {
-                let mut speed = 1.0;
+                let (mut speed, mut answer) = (1.0, Answer::default());
                 for p in parts {
                     match p.trim().split_once('=') {
                         Some(("speed", v)) => speed = v.trim().parse().map_err(|_| format!("--clock realtime: speed={v:?} is not a number"))?,
-                        _ => return Err(format!("--clock realtime: unknown option {p:?} (the only one is speed=X)")),
+                        Some(("answer", v)) => answer = Answer::parse(v.trim())?,
+                        _ => return Err(format!("--clock realtime: unknown option {p:?} (the options are speed=X and answer=timer|reading)")),
                     }
                 }
-                let clock = Clock::Realtime { speed };
+                let clock = Clock::Realtime { speed, answer };
                 clock.problem().map_or(Ok(clock), Err)
             }
             _ => Err(format!("--clock {s:?}: expected lockstep, realtime or realtime,speed=X")),
@@ -48,7 +81,7 @@ impl Clock {
     pub fn problem(&self) -> Option<String> {
         match *self {
             Clock::Lockstep => None,
-            Clock::Realtime { speed } if !(speed.is_finite() && (SPEED_RANGE.0..=SPEED_RANGE.1).contains(&speed)) => {
+            Clock::Realtime { speed, .. } if !(speed.is_finite() && (SPEED_RANGE.0..=SPEED_RANGE.1).contains(&speed)) => {
                 Some(format!("--clock realtime: speed={speed} must be within [{}, {}] times real time", SPEED_RANGE.0, SPEED_RANGE.1))
             }
             Clock::Realtime { .. } => None,
@@ -59,7 +92,25 @@ impl Clock {
     pub fn speed(&self) -> Option<f64> {
         match *self {
             Clock::Lockstep => None,
-            Clock::Realtime { speed } => Some(speed),
+            Clock::Realtime { speed, .. } => Some(speed),
+        }
+    }
+
+    /// When agents answer, in real time.
+    pub fn answer(&self) -> Option<Answer> {
+        match *self {
+            Clock::Lockstep => None,
+            Clock::Realtime { answer, .. } => Some(answer),
+        }
+    }
+
+    /// The wall period of an agent's own timer: in real time with `answer=timer`, its
+    /// control period `period` (simulated s) at this clock's speed; none in lockstep or
+    /// when agents answer each reading as it arrives.
+    pub fn agent_timer(&self, period: f64) -> Option<Duration> {
+        match self {
+            Clock::Realtime { answer: Answer::Timer, .. } => self.wall(period),
+            _ => None,
         }
     }
 
@@ -73,7 +124,7 @@ impl std::fmt::Display for Clock {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Clock::Lockstep => write!(f, "lockstep"),
-            Clock::Realtime { speed } => write!(f, "realtime,speed={speed}"),
+            Clock::Realtime { speed, answer } => write!(f, "realtime,speed={speed},answer={}", answer.name()),
         }
     }
 }
@@ -85,11 +136,21 @@ mod tests {
     #[test]
     fn clocks_parse_and_print_back() {
         assert_eq!(Clock::parse("lockstep"), Ok(Clock::Lockstep));
-        assert_eq!(Clock::parse("realtime"), Ok(Clock::Realtime { speed: 1.0 }));
-        assert_eq!(Clock::parse("realtime,speed=4"), Ok(Clock::Realtime { speed: 4.0 }));
-        assert_eq!(Clock::parse(&Clock::Realtime { speed: 0.5 }.to_string()), Ok(Clock::Realtime { speed: 0.5 }));
-        assert_eq!(Clock::Realtime { speed: 4.0 }.wall(0.01), Some(Duration::from_micros(2500)));
+        let timer = |speed| Clock::Realtime { speed, answer: Answer::Timer };
+        let reading = |speed| Clock::Realtime { speed, answer: Answer::Reading };
+        assert_eq!(Clock::parse("realtime"), Ok(timer(1.0)));
+        assert_eq!(Clock::parse("realtime,speed=4"), Ok(timer(4.0)));
+        assert_eq!(Clock::parse("realtime,answer=reading"), Ok(reading(1.0)));
+        assert_eq!(Clock::parse("realtime, answer=timer, speed=2"), Ok(timer(2.0)));
+        for clock in [timer(0.5), reading(3.0), Clock::Lockstep] {
+            assert_eq!(Clock::parse(&clock.to_string()), Ok(clock), "{clock}");
+        }
+        assert_eq!(timer(4.0).wall(0.01), Some(Duration::from_micros(2500)));
+        assert_eq!(timer(4.0).agent_timer(0.01), Some(Duration::from_micros(2500)));
+        assert_eq!(reading(4.0).agent_timer(0.01), None, "answering on readings, an agent has no timer");
+        assert_eq!(reading(4.0).wall(0.01), Some(Duration::from_micros(2500)));
         assert_eq!(Clock::Lockstep.wall(1.0), None);
+        assert_eq!(Clock::Lockstep.agent_timer(1.0), None);
     }
 
     #[test]
@@ -100,6 +161,7 @@ mod tests {
             ("realtime,speed=1e6", "within"),
             ("realtime,speed=x", "not a number"),
             ("realtime,pace=2", "unknown option"),
+            ("realtime,answer=sometimes", "timer or reading"),
             ("lockstep,speed=2", "no options"),
             ("wallclock", "expected"),
         ] {

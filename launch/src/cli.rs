@@ -55,9 +55,10 @@ pub struct Args {
     #[arg(long)]
     pub in_process: bool,
     /// How the run keeps time: lockstep (the world waits for every command; the
-    /// default), or realtime[,speed=X]: the world against the wall clock at X times real
-    /// time, each agent on its own timer at its control period (distributed only; no
-    /// --chaos).
+    /// default), or realtime[,speed=X][,answer=timer|reading]: the world against the wall
+    /// clock at X times real time, each agent on its own timer at its control period
+    /// (answer=timer, the default) or answering each reading as it arrives
+    /// (answer=reading) (distributed only; no --chaos).
     #[arg(long, value_name = "CLOCK", default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
     pub clock: enclose_common::clock::Clock,
 

@@ -2,6 +2,7 @@
 //! its `summary.json` read as a [`Summary`].
 
 use crate::summary::{Extreme, Summary};
+use enclose_common::clock::Answer;
 use enclose_truth::link::LinkReport;
 use enclose_truth::world_to_monitor::{Quantiles, RealtimeTiming};
 use std::fmt::Write;
@@ -42,9 +43,13 @@ fn timing_lines(s: &mut String, t: &RealtimeTiming) {
     let share = if periods > 0 { 100.0 * misses as f64 / periods as f64 } else { 0.0 };
     let _ = writeln!(
         s,
-        "real time at speed {} (control period {} s): sensor-to-actuation latency {} (simulated), {} (wall)",
+        "real time at speed {} (control period {} s, agents answering {}): sensor-to-actuation latency {} (simulated), {} (wall)",
         json(&t.speed),
         json(&t.control_period),
+        match t.answer {
+            Answer::Timer => "on their timers",
+            Answer::Reading => "each reading as it arrives",
+        },
         quantiles(&t.latency_ms),
         quantiles(&t.latency_wall_ms)
     );
@@ -426,12 +431,13 @@ mod tests {
             tick_lateness_ms: q(0.2, 0.5, 5.8),
             latency_ms: q(6.4, 10.9, 24.8),
             latency_wall_ms: q(1.6, 2.4, 3.1),
+            answer: Answer::Timer,
             robots: vec![robot(1, 10), robot(2, 30)],
             latency_histogram: Vec::new(),
         });
         let text = shown_from_file(&s);
         for line in [
-            "real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50 6.40 / p99 10.90 / max 24.80 ms (simulated), p50 1.60 / p99 2.40 / max 3.10 ms (wall)",
+            "real time at speed 4.0 (control period 0.01 s, agents answering on their timers): sensor-to-actuation latency p50 6.40 / p99 10.90 / max 24.80 ms (simulated), p50 1.60 / p99 2.40 / max 3.10 ms (wall)",
             "deadline misses 40 of 2000 robot-periods (2.0%), stale commands 0; world tick lateness p50 0.20 / p99 0.50 / max 5.80 ms (wall)",
             "robot 2: 990 commands, latency p50 6.00 / p99 9.00 / max 12.00 ms, wall p50 1.50 / p99 2.30 / max 3.00 ms, misses 30",
         ] {

@@ -3,6 +3,7 @@
 //! between its figures, never an absolute time: the machine (and the tests beside this
 //! one) decide how fast a wall second goes.
 
+use enclose_common::clock::Answer;
 use enclose_tests::{bin, run_bounded, typed_summary, unique_run};
 use enclose_truth::world_to_monitor::Quantiles;
 use std::process::Command;
@@ -74,8 +75,39 @@ fn a_real_time_run_reports_latency_deadline_misses_and_tick_lateness() {
     let binned: u64 = t.latency_histogram.iter().map(|b| b.1).sum();
     assert_eq!(binned, applied_all, "the histogram holds every command");
     assert!(dir.path().join("plots/latency.svg").exists(), "the latency histogram is drawn");
-    assert!(stdout.contains("real time at speed 4.0 (control period 0.01 s): sensor-to-actuation latency p50"), "{stdout}");
+    assert!(stdout.contains("real time at speed 4.0 (control period 0.01 s, agents answering on their timers): sensor-to-actuation latency p50"), "{stdout}");
     assert!(stdout.contains("deadline misses"), "{stdout}");
+    assert_eq!(t.answer, Answer::Timer, "agents answer on their timers by default");
+    for i in 1..=5 {
+        let log = std::fs::read_to_string(dir.path().join(format!("logs/agent-{i}.jsonl"))).unwrap();
+        assert!(log.contains("agent timer over the run"), "agent {i} ran on its timer:\n{log}");
+    }
+}
+
+#[test]
+fn agents_answering_each_reading_run_without_a_timer() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cmd = Command::new(bin("enclose-launch"));
+    cmd.args(["--clock", "realtime,speed=4,answer=reading", "--law", "sampled", "--run", &unique_run("rt-reading")])
+        .args(["--duration", "2", "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
+        .arg(dir.path());
+    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
+    let s = typed_summary(dir.path());
+    let t = s.timing.as_ref().expect("timing");
+    assert_eq!(t.answer, Answer::Reading);
+    assert_eq!(t.robots.len(), 5);
+    for r in &t.robots {
+        let (count, ..) = quantiles(&r.latency_ms, &format!("robot {} latency_ms", r.robot));
+        assert!(r.commands_applied > 0 && count == r.commands_applied, "robot {}: {} commands, {count} latencies", r.robot, r.commands_applied);
+    }
+    for i in 1..=5 {
+        let log = std::fs::read_to_string(dir.path().join(format!("logs/agent-{i}.jsonl"))).unwrap();
+        assert!(log.contains("agent joined the run"), "agent {i}:\n{log}");
+        assert!(!log.contains("agent timer over the run"), "agent {i} had no timer:\n{log}");
+    }
+    assert!(stdout.contains("(control period 0.01 s, agents answering each reading as it arrives)"), "{stdout}");
 }
 
 #[test]

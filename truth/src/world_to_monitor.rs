@@ -178,6 +178,10 @@ pub struct RealtimeTiming {
     pub speed: f64,
     /// The agents' control period (simulated s).
     pub control_period: f64,
+    /// When the agents answered: on their timers or on each reading (summaries written
+    /// before there was a choice: timer).
+    #[serde(default)]
+    pub answer: enclose_common::clock::Answer,
     /// Control periods without a fresh command after which the world applies its
     /// fallback to a robot (its motor watchdog).
     pub watchdog_periods: u64,

@@ -49,7 +49,7 @@ pub fn run_gated(world: &mut World, link: &mut dyn Link, options: &RunOptions, s
 /// go together refused, then one world step per turn until the last step, a stop
 /// request or a run gone wild.
 fn run_loop(world: &mut World, link: &mut dyn Link, options: &RunOptions, state: LoopState, mut gates: Option<&mut Gatekeeper>) -> anyhow::Result<RunReport> {
-    if let Clock::Realtime { speed } = options.clock {
+    if let Clock::Realtime { speed, .. } = options.clock {
         if gates.is_some() || options.snapshot.is_some() || state != LoopState::default() {
             anyhow::bail!("--clock realtime runs without gates, snapshots or a resume (they hold or rewind the world)");
         }

@@ -88,8 +88,8 @@ struct Args {
     #[arg(long)]
     resume: bool,
     /// How the run keeps time: lockstep (the world waits for every command), or
-    /// realtime[,speed=X] (against the wall clock at X times real time; agents on their
-    /// own timers).
+    /// realtime[,speed=X][,answer=timer|reading] (against the wall clock at X times real
+    /// time; agents on their own timers, or answering each reading as it arrives).
     #[arg(long, default_value = "lockstep", value_parser = enclose_common::clock::Clock::parse)]
     clock: enclose_common::clock::Clock,
     /// Link faults on the reading and command paths: delay=MS[,jitter=MS][,loss=P][,robot=I][,seed=N]

@@ -1,4 +1,4 @@
-//! The real-time loop (`--clock realtime[,speed=X]`): the world integrates against the
+//! The real-time loop (`--clock realtime[,speed=X][,answer=...]`): the world integrates against the
 //! wall clock at X times real time and never waits for an agent. At each control instant
 //! it senses and publishes every robot's reading; a command takes effect at the step its
 //! arrival falls in (zero-order hold until the next one); a robot whose commands stop
@@ -24,6 +24,7 @@ use crate::hops::{Hop, StepClock};
 use crate::link_faults::LinkLines;
 use crate::loop_types::{Flow, Link, RunOptions};
 use crate::sim::{Applied, World};
+use enclose_common::clock::Answer;
 use enclose_common::msg::agent_to_world::Command;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::{ByRobot, RobotId};
@@ -291,7 +292,8 @@ impl Loop<'_> {
         Ok(flow)
     }
 
-    fn timing(&self, speed: f64, control_period: f64) -> RealtimeTiming {
+    /// The timing of a run at `speed` whose agents answered as `answer` says.
+    fn timing(&self, speed: f64, answer: Answer, control_period: f64) -> RealtimeTiming {
         let (mut all, mut all_wall) = (histogram(), histogram());
         for a in &self.robots {
             let _ = all.add(&a.latency);
@@ -306,6 +308,7 @@ impl Loop<'_> {
         RealtimeTiming {
             speed,
             control_period,
+            answer,
             watchdog_periods: WATCHDOG_PERIODS,
             tick_lateness_ms: quantiles(&self.lateness),
             latency_ms: quantiles(&all),
@@ -478,7 +481,7 @@ impl<'a> Realtime<'a> {
     fn finish(mut self, world: &World, link: &mut dyn Link) -> anyhow::Result<RunReport> {
         let options = self.lp.options;
         close_out(options, world, &mut self.clock, &self.progress, (self.first_step, self.last, self.started))?;
-        let timing = self.lp.timing(self.speed, world.scenario().hold());
+        let timing = self.lp.timing(self.speed, options.clock.answer().unwrap_or_default(), world.scenario().hold());
         let report = RunReport {
             steps: world.step(),
             fingerprint: world.fingerprint(),

@@ -163,7 +163,7 @@ mod tests {
 
     #[test]
     fn real_time_adds_the_agents_own_delay_and_slack() {
-        let mut p = AgePlanner::new(1e-4, 100, 0.05, Clock::Realtime { speed: 1.0 });
+        let mut p = AgePlanner::new(1e-4, 100, 0.05, Clock::Realtime { speed: 1.0, answer: Default::default() });
         // Sampled and sent at 1.0 s, answered at 1.003 s: 3 ms there (the way out and the
         // agent's work), as much back, plus half a 10 ms hold.
         let plan = p.plan(&reading(10_000, 1.0, 1.0), 1.003);
