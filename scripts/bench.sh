@@ -7,7 +7,7 @@
 #  2. Lockstep at n = 5, 20, 50, 64, 100, 256 robots (generated rings), distributed and
 #     in-process: steps/s, and per step CPU seconds, context switches and syscalls.
 #     Distributed: in the run's steady state (scripts/lib/steady.py): once the world has
-#     made a few hundred steps, over a window of 8 wall seconds, the CPU and context
+#     made 2 000 steps (300 from n = 100), over a window of 8 wall seconds, the CPU and context
 #     switches of the launcher and every process below it (/proc) and the machine's
 #     syscalls (perf stat -a); the run is then interrupted. (The difference of two runs
 #     of different lengths, used before, let the start-up of 256 processes swing the
@@ -24,7 +24,7 @@
 #
 # --cpus goes to every launch (default: the launcher's, all cores); bench.json says which.
 # About 5 minutes on 2 cores (4 with --skip-paper). Needs perf (linux-tools) for part 2's
-# counters; without it the counters are left empty.
+# syscall counts and in-process counters; without it they are left empty.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 out="" paper=1 cpus=all
@@ -33,7 +33,7 @@ while [ $# -gt 0 ]; do
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
     --skip-paper) paper=0; shift ;;
     --cpus) cpus="${2:?--cpus needs a CPU list or all}"; shift 2 ;;
-    -h|--help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -68,6 +68,8 @@ fi
 # steps, over 8 s; NAME.steady), then interrupted.
 steady() {
   local name=$1 warm=$2; shift 2
+  # A status file left by an earlier run in the same --out would pass for this run's.
+  rm -f "$out/$name/status"
   "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1 &
   local pid=$!
   python3 "$repo/scripts/lib/steady.py" "$out/$name/status" $pid "$warm" 8 $([ $perf_ok = 1 ] && echo perf) > "$out/$name.steady"
@@ -168,7 +170,9 @@ for n in (5, 20, 50, 64, 100, 256):
     else:
         row.update(st)
         s = summary(name)
-        if s and "error" not in st:
+        # A summary the launcher wrote without the monitor's checks says no collision
+        # because nothing was checked: no figure then.
+        if s and "error" not in st and not s["mode"].startswith("distributed (incomplete"):
             # Interrupted after its window: the run so far, checked from ground truth.
             row["collisions"] = sum(v for k, v in s["violations"].items() if k.startswith("collision"))
     result["lockstep"].append(row)

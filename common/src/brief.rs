@@ -149,7 +149,8 @@ pub struct RobotBrief {
     /// What the robot's motors do to its commands, as their data sheet says.
     pub motors: crate::actuation::Motors,
     /// How the run keeps time: in lockstep the agent answers each reading as it comes;
-    /// in real time it runs on its own timer at `step / speed` of wall time.
+    /// in real time it runs on its own timer at `step / speed` of wall time, or answers
+    /// each reading as it arrives (`answer=reading`).
     pub clock: crate::clock::Clock,
 }
 

@@ -73,7 +73,7 @@ impl Clock {
                 let clock = Clock::Realtime { speed, answer };
                 clock.problem().map_or(Ok(clock), Err)
             }
-            _ => Err(format!("--clock {s:?}: expected lockstep, realtime or realtime,speed=X")),
+            _ => Err(format!("--clock {s:?}: expected lockstep, realtime or realtime,speed=X,answer=timer|reading")),
         }
     }
 

@@ -90,7 +90,10 @@ impl Setup {
             check_fits_ipc(&scenario).map_err(|e| bad(e.to_string()))?;
         }
         if args.clock != Clock::Lockstep && args.in_process {
-            return Err(bad(format!("--clock {} needs the distributed mode (agents on their own timers): drop --in-process", args.clock)));
+            return Err(bad(format!(
+                "--clock {} needs the distributed mode (agents in processes of their own, on the wall clock): drop --in-process",
+                args.clock
+            )));
         }
         if let Some(x) = args.pace.filter(|x| scenario.step / x > 10.0) {
             return Err(bad(format!(

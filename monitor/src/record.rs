@@ -1,6 +1,6 @@
 //! `record.bin`: the run's ground-truth frames, append-only.
 //!
-//! Layout: the 8 magic bytes `ENCLREC3`, then entries, each a little-endian `u32` byte
+//! Layout: the 8 magic bytes `ENCLREC4`, then entries, each a little-endian `u32` byte
 //! length followed by that many bytes of one bincode-encoded [`Entry`] (standard config,
 //! see `enclose_common::msg::codec`). The first entry is [`Entry::Start`]. Entries are
 //! flushed as they are written, so a killed monitor loses at most the entry in flight;
@@ -15,7 +15,7 @@ use std::io::{BufWriter, Read, Write};
 use std::path::Path;
 
 /// File magic of `record.bin`.
-pub const MAGIC: &[u8; 8] = b"ENCLREC3";
+pub const MAGIC: &[u8; 8] = b"ENCLREC4";
 
 /// One entry of `record.bin`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,7 +43,7 @@ pub struct RecordWriter {
 pub enum RecordError {
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
-    #[error("{path}: not a record file (bad magic)")]
+    #[error("{path}: not a record file of this version of enclose (bad magic: its first 8 bytes are not ENCLREC4; a record of another version cannot be read by this one)")]
     Magic { path: String },
     #[error("{path}: entry {index}: {source}")]
     Decode { path: String, index: usize, source: CodecError },
@@ -75,7 +75,10 @@ impl RecordWriter {
         } else if bytes.starts_with(MAGIC) {
             MAGIC.len() + whole_entries(&bytes).map(|e| 4 + e.len()).sum::<usize>()
         } else {
-            return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a record file (bad magic)"));
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "not a record file of this version (bad magic: its first 8 bytes are not ENCLREC4)",
+            ));
         };
         if keep < bytes.len() {
             file.set_len(keep as u64)?;
@@ -201,6 +204,10 @@ mod tests {
         let err = RecordWriter::open(&path).err().expect("refused");
         assert!(err.to_string().contains("bad magic"), "{err}");
         assert_eq!(std::fs::read(&path).unwrap(), b"not a record at all", "left as it was");
+        // A record of the layout before (ENCLREC3) is refused by name, not misread.
+        std::fs::write(&path, b"ENCLREC3\x04\x00\x00\x00abcd").unwrap();
+        let err = read_record(&path).expect_err("refused");
+        assert!(err.to_string().contains("not a record file of this version"), "{err}");
     }
 
     #[test]

@@ -51,7 +51,7 @@ fn timing_lines(s: &mut String, t: &RealtimeTiming) {
             Answer::Reading => "each reading as it arrives",
         },
         quantiles(&t.latency_ms),
-        quantiles(&t.latency_wall_ms)
+        if t.latency_wall_ms.count > 0 { quantiles(&t.latency_wall_ms) } else { "not recorded".to_string() }
     );
     let _ = writeln!(
         s,

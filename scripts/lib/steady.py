@@ -5,7 +5,7 @@
 Waits (at most 300 s) until the run's world has made WARM_STEPS steps (its status file,
 rewritten about every 50 ms: "<step> <time> running|finished"), then measures over
 WINDOW_S wall seconds the steps made, and the CPU seconds and context switches of the
-launcher and every process below it (from /proc, every thread); with "perf", also the
+launcher and every process below it (from /proc); with "perf", also the
 syscalls of the whole machine over the window (perf stat -a). Prints one JSON object:
 the figures, or {"error": ...} when the run ended or never got there.
 """
@@ -51,17 +51,18 @@ def tree(root):
 
 
 def usage(root):
-    """CPU seconds and context switches of the tree below `root`, every thread."""
+    """CPU seconds (a process's own, of its threads dead or alive) and context switches
+    (every live thread's) of the tree below `root`."""
     cpu = switches = 0.0
     for pid in tree(root):
         try:
+            fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            cpu += (int(fields[11]) + int(fields[12])) / TICK
             tasks = os.listdir(f"/proc/{pid}/task")
-        except OSError:
+        except (OSError, ValueError, IndexError):
             continue
         for tid in tasks:
             try:
-                fields = open(f"/proc/{pid}/task/{tid}/stat").read().rsplit(")", 1)[1].split()
-                cpu += (int(fields[11]) + int(fields[12])) / TICK
                 for line in open(f"/proc/{pid}/task/{tid}/status"):
                     if line.startswith(("voluntary_ctxt_switches", "nonvoluntary_ctxt_switches")):
                         switches += int(line.split()[1])
