@@ -155,6 +155,10 @@ if paper:
             "ratio": b["wall_seconds"] / a["wall_seconds"],
             "same_fingerprint": a["fingerprint"] == b["fingerprint"],
         }
+def collisions(s):
+    """True collisions of a run, in robot-steps and robot-intervals together."""
+    return sum(v for k, v in s["violations"].items() if k.startswith("collision"))
+
 def steady(name):
     try:
         return json.load(open(f"{out}/{name}.steady"))
@@ -174,7 +178,7 @@ for n in (5, 20, 50, 64, 100, 256):
         # because nothing was checked: no figure then.
         if s and "error" not in st and not s["mode"].startswith("distributed (incomplete"):
             # Interrupted after its window: the run so far, checked from ground truth.
-            row["collisions"] = sum(v for k, v in s["violations"].items() if k.startswith("collision"))
+            row["collisions"] = collisions(s)
     result["lockstep"].append(row)
     one, two = f"n{n}-in-process-1", f"n{n}-in-process-2"
     row = {"n": n, "mode": "in-process"}
@@ -190,7 +194,7 @@ for n in (5, 20, 50, 64, 100, 256):
         row["context_switches_per_step"] = per("context-switches")
         row["syscalls_per_step"] = per("raw_syscalls:sys_enter")
         row["verdicts"] = [s1["verdict"], s2["verdict"]]
-        row["collisions"] = sum(v for k, v in s2["violations"].items() if k.startswith("collision"))
+        row["collisions"] = collisions(s2)
     else:
         row["error"] = "no summary (see the .log files)"
     result["lockstep"].append(row)
