@@ -233,8 +233,11 @@ fn fallback_lines(s: &mut String, v: &Summary) {
     let _ = writeln!(
         s,
         "safety filter: changed {} robot-steps (escapes found by the search {}, braked {}, of which on stale readings {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
-        sf.filter_steps, sf.search_steps, sf.brake_steps, sf.stale_steps, sf.limit_steps, sf.guard_steps, sf.proximity_overflow_steps
+        sf.filter_steps, sf.search_steps, sf.brake_steps, sf.stale_brake_steps, sf.limit_steps, sf.guard_steps, sf.proximity_overflow_steps
     );
+    if sf.stale_steps > 0 {
+        let _ = writeln!(s, "  stale readings (older than max_age when their command started, certified at their own age): {} robot-steps", sf.stale_steps);
+    }
 }
 
 /// The motor and sensor models, and what the estimators made of them.
@@ -343,6 +346,8 @@ mod tests {
         s.safety.filter_steps = 7;
         s.safety.search_steps = 2;
         s.safety.brake_steps = 1;
+        s.safety.stale_steps = 3;
+        s.safety.stale_brake_steps = 1;
         s.safety.max_change = Extreme { value: 0.5, t: 1.0, robot: 3 };
         shown_from_file(&s)
     }
@@ -354,7 +359,8 @@ mod tests {
         let violations = text.lines().position(|l| l.starts_with("violations")).unwrap();
         assert!(first < violations && text.contains("robot-robot 12"), "{text}");
         assert!(text.contains("  t = 1.5000 s: robot 2 touched obstacle 1 (between steps), clearance -0.2000 m"), "{text}");
-        assert!(text.contains("safety filter: changed 7 robot-steps (escapes found by the search 2, braked 1, of which on stale readings 0, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        assert!(text.contains("safety filter: changed 7 robot-steps (escapes found by the search 2, braked 1, of which on stale readings 1, input limits 0), largest change 0.5000 m/s at t = 1.00 s (robot 3)"), "{text}");
+        assert!(text.contains("  stale readings (older than max_age when their command started, certified at their own age): 3 robot-steps"), "{text}");
         assert!(!text.contains("sensing:"), "exact sensing says nothing");
         assert!(!text.contains("host "), "one host, no clocks");
         let clean = shown(0);

@@ -128,10 +128,13 @@ pub struct Safety {
     pub guard_steps: u64,
     /// More discs were in proximity range than a reading carries.
     pub proximity_overflow_steps: u64,
-    /// Of the braked steps, those on a reading older than `[safety] max_age` (status bit
-    /// `SAFETY_STALE`): the agent would not rely on it.
+    /// Robot-steps whose command answered a reading older than `[safety] max_age` (status
+    /// bit `SAFETY_STALE`), certified at its own age.
     #[serde(default)]
     pub stale_steps: u64,
+    /// Of the braked steps, those on such a stale reading.
+    #[serde(default)]
+    pub stale_brake_steps: u64,
     /// Of the changed steps, those whose command the filter's search of the whole
     /// command set found after its first solve found nothing (status bit
     /// `SAFETY_SEARCHED`): without the search these would have braked.
@@ -150,6 +153,7 @@ impl Default for Safety {
             guard_steps: 0,
             proximity_overflow_steps: 0,
             stale_steps: 0,
+            stale_brake_steps: 0,
             search_steps: 0,
             max_change: Extreme { value: 0.0, t: f64::NAN, robot: 0 },
         }
@@ -166,6 +170,7 @@ impl Safety {
         self.guard_steps += has(GUARDED);
         self.proximity_overflow_steps += has(PROXIMITY_OVERFLOW);
         self.stale_steps += has(SAFETY_STALE);
+        self.stale_brake_steps += has(SAFETY_STALE) & has(SAFETY_BRAKED);
         self.search_steps += has(SAFETY_SEARCHED);
         if change > self.max_change.value {
             self.max_change = Extreme { value: change, t, robot };

@@ -117,14 +117,34 @@ fn a_lost_command_expires_with_its_certificate_and_the_world_brakes_the_robot() 
 }
 
 #[test]
-fn readings_older_than_the_filter_was_built_for_brake_and_are_counted() {
-    // A round trip of 100 ms and more on a filter built for 60 ms: every agent brakes.
+fn readings_older_than_max_age_are_certified_at_their_own_age_and_counted() {
+    // A round trip of 100 ms and more on a filter built for 60 ms: every reading is stale,
+    // certified at its own age (up to (1 - 0.05) / 5 - 0.05 = 0.14 s, what the 1 m range
+    // carries at 5 m/s), and counted.
     let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
     s.duration = 3.0;
     let v = run(&s, Some(link("delay=50")));
     assert!(v.safety.stale_steps > 0, "{:?}", v.safety);
-    assert!(v.safety.stale_steps <= v.safety.brake_steps, "a stale reading is a brake: {:?}", v.safety);
+    assert!(v.safety.stale_brake_steps <= v.safety.brake_steps.min(v.safety.stale_steps), "{:?}", v.safety);
     assert_no_contact(&v, "stale readings");
+}
+
+/// Section IV's sampled law at 0.01 s on a link whose round trip (20 ms and up to 6 ms
+/// of jitter) exceeds the 15 ms `max_age` it plans for: nearly every reading is stale. An
+/// agent that braked on each stale reading stood in the target's way and the target,
+/// which no filter steers, ran into it (robot 1, from t = 15.07 s). Certified at their
+/// own age, the commands keep every disc clear, the target's included, and the robots
+/// keep moving: few of the stale steps are brakes.
+#[test]
+fn a_robot_on_stale_readings_keeps_clear_of_the_target_that_does_not_give_way() {
+    let mut s = paper_section4();
+    s.control_period = Some(0.01);
+    s.gains.law = Law::Sampled;
+    s.duration = 20.0;
+    let v = run(&s, Some(link("delay=10,jitter=3")));
+    assert_no_contact(&v, "stale readings near the target");
+    assert!(v.safety.stale_steps > 5 * 180_000, "nearly every robot-step answers a stale reading: {:?}", v.safety);
+    assert!(v.safety.stale_brake_steps * 10 < v.safety.stale_steps, "a stale reading is not a brake: {:?}", v.safety);
 }
 
 /// Section IV with one more obstacle.

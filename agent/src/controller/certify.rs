@@ -1,21 +1,36 @@
 //! How old a reading will be when its command starts, and the window the command is
-//! certified for: the agent knows when the reading was sampled (`time`), when the world
-//! sent it (`sent_time`) and its own clock as it answers (`now`: in lockstep the
-//! simulated time the reading was handed over, which a delayed link puts after `time`;
-//! in real time the world's publish stamp plus the wall time since). The way back it
-//! takes to be at most the largest way out of its last readings (lockstep: `now - time`,
-//! the link's delay; real time: `now - sent_time`, the transit, the world's own lateness
-//! being no part of the way back). The command states the latest step it may start at
-//! and the step it expires at ([`Certificate`]); the world refuses it later and brakes
-//! the robot when it expires, so a wrong guess costs a brake, never a collision.
+//! certified for: the agent knows when the reading was sampled (`time`), when it was
+//! handed over to the agent (`sent_time`: later than `time` by a link's delay) and its
+//! own clock as it answers (`now`: in lockstep `sent_time`; in real time the world's
+//! publish stamp plus the wall time since). Its command starts the way back later: in
+//! both clocks a command is on its robot when published, and then the link's delay on
+//! the command path. That delay it takes to be at most the largest link delay of its
+//! last readings (`sent_time - time`), a link being alike both ways, and no less than
+//! their smoothed mean and four mean deviations (TCP's bound on its next round trip,
+//! RFC 6298), which a few readings or a calm spell leave above the largest. In real time
+//! half a hold of slack covers what the clocks cannot tell (the transit, the agent's
+//! work, the world's lateness); the agent's own wait for its timer is part of its
+//! reading's age, not of the way back. The command states the latest step it may start
+//! at and the step it expires at ([`Certificate`]); the world refuses it later and
+//! brakes the robot when it expires, so a wrong guess costs a brake, never a collision.
+//!
+//! A reading older than `[safety] max_age` (what validation checked the range for) is
+//! *stale*: flagged, and certified at its own age for as long as the filter can certify
+//! anything at that age ([`FilterParams::oldest_certifiable`]); beyond that the agent
+//! brakes. Braking blindly on every stale reading would leave the robot standing in the
+//! way of a body that does not give way (the target, an obstacle).
+//!
+//! [`FilterParams::oldest_certifiable`]: enclose_common::safety::FilterParams::oldest_certifiable
 
 use enclose_common::clock::Clock;
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::safety::Certificate;
 use std::collections::VecDeque;
 
-/// Readings whose way out is remembered for the way back's delay.
-const DELAYS_KEPT: usize = 32;
+/// Readings whose link delay is remembered for the way back's bound: for delays alike
+/// and independent, the next one exceeds the largest of the last N with chance
+/// `1 / (N + 1)` (32 readings left 3% of the commands late on a jittered link).
+const DELAYS_KEPT: usize = 1023;
 
 /// Slack for the scheduling of real time (a share of the hold): the agent's clock and the
 /// world's wake-ups jitter by a fraction of a period.
@@ -30,11 +45,64 @@ pub(crate) struct Plan {
     /// `E` (s): how much longer than the hold `H` the command stays in force once started:
     /// when the next command may come later than this one (its reading answered at a
     /// larger age, or real time's scheduling), as much as `max_age` leaves, so that
-    /// `A + E <= max_age` and the window `A + H + E` is one the validation checked.
+    /// `A + E <= max_age` and the window `A + H + E` is one the validation checked (a
+    /// stale command's: as much as the limit leaves).
     pub extra: f64,
     pub certificate: Certificate,
-    /// The age exceeds what the filter is built for: the agent brakes.
+    /// The age exceeds `max_age`: flagged, and certified at that age.
     pub stale: bool,
+    /// The age exceeds what any command can be certified for: the agent brakes.
+    pub uncertifiable: bool,
+}
+
+/// The largest of the last [`DELAYS_KEPT`] values pushed, kept as they come and
+/// recomputed only when it leaves the window (once per step would cost as much as the
+/// filter).
+#[derive(Debug, Clone)]
+struct RecentMax {
+    kept: VecDeque<f64>,
+    largest: f64,
+}
+
+impl RecentMax {
+    fn new() -> Self {
+        Self { kept: VecDeque::with_capacity(DELAYS_KEPT), largest: 0.0 }
+    }
+
+    /// Pushes `x` (>= 0) and returns the largest kept.
+    fn push(&mut self, x: f64) -> f64 {
+        if self.kept.len() == DELAYS_KEPT {
+            let gone = self.kept.pop_front().unwrap_or(0.0);
+            if gone >= self.largest && self.largest > 0.0 {
+                self.largest = self.kept.iter().cloned().fold(0.0, f64::max);
+            }
+        }
+        self.kept.push_back(x);
+        self.largest = self.largest.max(x);
+        self.largest
+    }
+}
+
+/// A link delay's smoothed mean and mean deviation, as TCP's retransmission timer keeps
+/// the round trip's (RFC 6298: gains 1/8 and 1/4, the bound mean + 4 deviations).
+#[derive(Debug, Clone, Copy, Default)]
+struct Smoothed {
+    mean: f64,
+    deviation: f64,
+    started: bool,
+}
+
+impl Smoothed {
+    /// Takes in the delay `x` (s) and returns the bound on the next.
+    fn bound(&mut self, x: f64) -> f64 {
+        if self.started {
+            self.deviation += 0.25 * ((self.mean - x).abs() - self.deviation);
+            self.mean += 0.125 * (x - self.mean);
+        } else {
+            (self.mean, self.deviation, self.started) = (x, 0.5 * x, true);
+        }
+        self.mean + 4.0 * self.deviation
+    }
 }
 
 /// What the agent measures of its readings' ages.
@@ -44,21 +112,32 @@ pub(crate) struct AgePlanner {
     dt: f64,
     hold_steps: u64,
     max_age: f64,
+    /// The oldest age any command is certified at (s), at least `max_age`.
+    limit: f64,
     clock: Clock,
-    delays: VecDeque<f64>,
-    /// The largest of `delays` (s).
-    largest: f64,
+    /// Readings' ages as answered (`now - time`).
+    ages: RecentMax,
+    /// Readings' link delays (`sent_time - time`): the way back's delay taken.
+    links: RecentMax,
+    /// The smoothed link delay and its deviation (s).
+    jitter: Smoothed,
 }
 
 impl AgePlanner {
     pub fn new(dt: f64, hold_steps: u64, max_age: f64, clock: Clock) -> Self {
-        Self { dt, hold_steps, max_age, clock, delays: VecDeque::with_capacity(DELAYS_KEPT), largest: 0.0 }
+        Self { dt, hold_steps, max_age, limit: max_age, clock, ages: RecentMax::new(), links: RecentMax::new(), jitter: Smoothed::default() }
     }
 
-    /// The longest a command may be in force (world steps): the largest age accepted plus
-    /// the hold.
+    /// The same planner certifying stale readings up to `limit` (s) old (it never goes
+    /// below `max_age`).
+    pub fn with_limit(self, limit: f64) -> Self {
+        Self { limit: limit.max(self.max_age), ..self }
+    }
+
+    /// The longest a command may be in force (world steps): the largest age certified
+    /// plus the hold.
     pub fn longest(&self) -> u64 {
-        self.steps(self.max_age) + self.hold_steps
+        self.steps(self.limit) + self.hold_steps
     }
 
     /// Whole world steps covering `seconds` (a hair of rounding is no step).
@@ -66,45 +145,33 @@ impl AgePlanner {
         (seconds / self.dt - 1e-6).ceil().max(0.0) as u64
     }
 
-    /// Remembers how long `reading` took to reach the agent at `now` (s) and returns the
-    /// largest of those kept: the way back's delay taken. The largest is kept as they
-    /// come and recomputed only when it leaves the window (once per step would cost as
-    /// much as the filter).
-    fn remember(&mut self, reading: &SensorReading, now: f64) -> f64 {
-        let sent = if matches!(self.clock, Clock::Lockstep) { reading.time } else { reading.sent_time };
-        let up = (now - sent).max(0.0);
-        if self.delays.len() == DELAYS_KEPT {
-            let gone = self.delays.pop_front().unwrap_or(0.0);
-            if gone >= self.largest && self.largest > 0.0 {
-                self.largest = self.delays.iter().cloned().fold(0.0, f64::max);
-            }
-        }
-        self.delays.push_back(up);
-        self.largest = self.largest.max(up);
-        self.largest
-    }
-
     /// The plan for the command answering `reading` as the agent answers at `now`
     /// (simulated s).
     pub fn plan(&mut self, reading: &SensorReading, now: f64) -> Plan {
-        let down = self.remember(reading, now);
-        let slack = if matches!(self.clock, Clock::Lockstep) { 0.0 } else { REALTIME_SLACK * self.hold_steps as f64 * self.dt };
         let own = (now - reading.time).max(0.0);
-        if own == 0.0 && down == 0.0 && slack == 0.0 {
+        let oldest = self.ages.push(own);
+        let link = (reading.sent_time - reading.time).max(0.0);
+        // The way back: the largest recent delay, and no less than the smoothed delay and
+        // four deviations (a few readings, or a calm spell, are no bound on the next).
+        let back = self.links.push(link).max(self.jitter.bound(link));
+        let slack = if matches!(self.clock, Clock::Lockstep) { 0.0 } else { REALTIME_SLACK * self.hold_steps as f64 * self.dt };
+        if own == 0.0 && back == 0.0 && slack == 0.0 {
             // Lockstep on a perfect link, every step of the paper run: nothing to round.
             let certificate = Certificate { start_by: reading.step, valid_until: reading.step + self.hold_steps };
-            return Plan { age: 0.0, extra: 0.0, certificate, stale: false };
+            return Plan { age: 0.0, extra: 0.0, certificate, stale: false, uncertifiable: false };
         }
-        let age_steps = self.steps(own + down + slack);
+        let age_steps = self.steps(own + back + slack);
         let age = age_steps as f64 * self.dt;
         let stale = age > self.max_age + 1e-9;
-        // The next command answers a reading one hold later at an age of up to `down` on the
-        // way there and back, so it may start `down - own + slack` after this one's hold.
-        let budget = self.steps(self.max_age).saturating_sub(age_steps);
-        let extra_steps = self.steps(down - own + slack).min(budget);
+        let uncertifiable = age_steps > self.steps(self.limit);
+        // The next command answers a reading one hold later at an age of up to `oldest`
+        // (and real time's slack), so it may start `oldest - own + slack` after this one's
+        // hold: within what `max_age` leaves (a stale command: what the limit leaves).
+        let budget = self.steps(if stale { self.limit } else { self.max_age }).saturating_sub(age_steps);
+        let extra_steps = self.steps(oldest - own + slack).min(budget);
         let start_by = reading.step + age_steps;
         let certificate = Certificate { start_by, valid_until: start_by + self.hold_steps + extra_steps };
-        Plan { age, extra: extra_steps as f64 * self.dt, certificate, stale }
+        Plan { age, extra: extra_steps as f64 * self.dt, certificate, stale, uncertifiable }
     }
 }
 
@@ -122,55 +189,131 @@ mod tests {
     fn lockstep_on_a_perfect_link_starts_at_once_and_holds_one_period() {
         let mut p = AgePlanner::new(1e-4, 10, 0.05, Clock::Lockstep);
         let plan = p.plan(&reading(30, 3e-3, 3e-3), 3e-3);
-        assert_eq!(plan, Plan { age: 0.0, extra: 0.0, certificate: Certificate { start_by: 30, valid_until: 40 }, stale: false });
+        let certificate = Certificate { start_by: 30, valid_until: 40 };
+        assert_eq!(plan, Plan { age: 0.0, extra: 0.0, certificate, stale: false, uncertifiable: false });
+    }
+
+    /// Steps of 0.1 ms: a jittered link's delays of 3.0 to 7.0 ms, in an order that
+    /// repeats every 41 readings.
+    fn jittered(k: u64) -> f64 {
+        (30 + (k * 37) % 41) as f64 * 1e-4
     }
 
     #[test]
-    fn a_delayed_link_plans_for_the_largest_recent_delay_both_ways() {
-        let mut p = AgePlanner::new(1e-3, 10, 0.05, Clock::Lockstep);
-        // Readings 5, 8 and 3 ms old when answered: the way back is taken to be up to 8 ms.
-        for (k, up) in [(0, 5), (10, 8), (20, 3)] {
-            let t = k as f64 * 1e-3;
-            let s = t + up as f64 * 1e-3;
-            let plan = p.plan(&reading(k, t, s), s);
-            let want = if k == 0 { 10 } else { up + 8 };
-            assert_eq!(plan.certificate.start_by, k + want, "reading {k}");
-            // Answered 5 ms sooner than the 8 ms the next may take: in force 5 ms longer.
-            let extra = if k == 20 { 5 } else { 0 };
-            assert_eq!(plan.certificate.valid_until, plan.certificate.start_by + 10 + extra, "reading {k}");
-            assert!((plan.extra - extra as f64 * 1e-3).abs() < 1e-12);
-            assert!((plan.age - want as f64 * 1e-3).abs() < 1e-12 && !plan.stale);
+    fn a_jittered_link_leaves_no_command_late_from_the_first_reading_on() {
+        let mut p = AgePlanner::new(1e-4, 100, 0.05, Clock::Lockstep);
+        for k in 0..3000u64 {
+            let t = k as f64 * 0.01;
+            let up = jittered(k);
+            let plan = p.plan(&reading(k * 100, t, t + up), t + up);
+            // The command goes back over the same link, answered at once on arrival.
+            let back = jittered(k * 7 + 3);
+            let arrives = k * 100 + ((up + back) / 1e-4).round() as u64;
+            assert!(arrives <= plan.certificate.start_by, "reading {k}: the command would be late: {plan:?}");
+            assert!(!plan.stale, "reading {k}: {plan:?}");
+            if k > 100 {
+                // Not needlessly old: no deviation exceeds the 2 ms jitter, so the way back
+                // taken is at most the mean 5 ms and four times that, 13 ms.
+                assert!(plan.age <= up + 13e-3 + 1e-9, "reading {k}: {plan:?}");
+            }
         }
-        // A reading 60 ms old is beyond the 50 ms the filter is built for.
-        assert!(p.plan(&reading(100, 0.1, 0.16), 0.16).stale);
-        assert_eq!(p.longest(), 50 + 10);
     }
 
     #[test]
-    fn the_down_link_delay_is_the_largest_of_the_last_32_up_link_delays() {
-        let mut p = AgePlanner::new(1e-3, 10, 1.0, Clock::Lockstep);
+    fn a_delay_once_seen_stays_planned_for_a_thousand_readings() {
+        let mut p = AgePlanner::new(1e-3, 10, 0.2, Clock::Lockstep);
+        let plan_at = |p: &mut AgePlanner, k: u64, up_ms: u64| {
+            let t = k as f64 * 0.01;
+            let s = t + up_ms as f64 * 1e-3;
+            p.plan(&reading(k * 10, t, s), s)
+        };
+        for k in 0..100 {
+            plan_at(&mut p, k, 5);
+        }
+        // One reading 40 ms late: for the next 1 022 readings the way back may be 40 ms.
+        plan_at(&mut p, 100, 40);
+        for k in 101..1123 {
+            let plan = plan_at(&mut p, k, 5);
+            assert_eq!(plan.certificate.start_by, k * 10 + 5 + 40, "reading {k}");
+        }
+        // Then it is forgotten: 5 ms each way (the smoothed bound has long settled).
+        let plan = plan_at(&mut p, 1123, 5);
+        assert_eq!(plan.certificate.start_by, 1123 * 10 + 5 + 5);
+        // 60 ms there and as much back is within the 200 ms planned for; 150 ms is not,
+        // and beyond what the filter can certify anything at (the limit, here max_age).
+        assert!(!plan_at(&mut p, 1124, 60).stale);
+        let plan = plan_at(&mut p, 1125, 150);
+        assert!(plan.stale && plan.uncertifiable, "{plan:?}");
+        assert_eq!(p.longest(), 200 + 10);
+    }
+
+    #[test]
+    fn the_first_readings_plan_for_more_than_their_delays() {
+        let mut p = AgePlanner::new(1e-3, 10, 0.05, Clock::Lockstep);
+        // One reading 5 ms old: the way back is bounded by 5 ms and four deviations of
+        // half of it, 15 ms, not by the 5 ms seen.
+        let plan = p.plan(&reading(0, 0.0, 0.005), 0.005);
+        assert_eq!(plan.certificate.start_by, 5 + 15);
+        // The next comes 8 ms old: mean 5.375 ms, deviation 2.5 + (3 - 2.5) / 4 = 2.625 ms,
+        // the bound 15.875 ms: 16 steps.
+        let plan = p.plan(&reading(10, 0.01, 0.018), 0.018);
+        assert_eq!(plan.certificate.start_by, 10 + 8 + 16);
+    }
+
+    #[test]
+    fn a_stale_reading_is_certified_at_its_own_age_up_to_the_limit() {
+        let mut p = AgePlanner::new(1e-3, 10, 0.015, Clock::Lockstep).with_limit(0.0375);
+        // 0.0375 s rounds up to 38 steps, so the limit admits 38.
+        assert_eq!(p.longest(), 38 + 10);
+        // A steady link of 12 ms each way: 24 ms old at the start, stale, certified.
+        let mut plan = None;
+        for k in 0..200u64 {
+            let t = k as f64 * 0.01;
+            plan = Some(p.plan(&reading(k * 10, t, t + 0.012), t + 0.012));
+        }
+        let plan = plan.unwrap();
+        assert!(plan.stale && !plan.uncertifiable, "{plan:?}");
+        assert_eq!(plan.certificate.start_by, 1990 + 24);
+        // 20 ms each way: 40 ms, older than the filter can certify anything at.
+        let plan = p.plan(&reading(2000, 2.0, 2.02), 2.02);
+        assert!(plan.stale && plan.uncertifiable, "{plan:?}");
+        // A limit below max_age is max_age.
+        assert_eq!(AgePlanner::new(1e-3, 10, 0.015, Clock::Lockstep).with_limit(0.001).longest(), 15 + 10);
+    }
+
+    #[test]
+    fn the_largest_recent_delay_is_the_largest_of_those_kept() {
+        let mut p = RecentMax::new();
         let mut seen = Vec::new();
         // A delay pattern with repeated and departing maxima.
         for k in 0..200u64 {
             let up = ((k * 37 % 23) as f64 + if k % 50 == 7 { 40.0 } else { 0.0 }) * 1e-3;
             let t = k as f64 * 1e-3;
             seen.push((t + up) - t);
-            let got = p.remember(&reading(k, t, t + up), t + up);
+            let got = p.push((t + up) - t);
             let want = seen.iter().rev().take(DELAYS_KEPT).cloned().fold(0.0, f64::max);
             assert_eq!(got, want, "reading {k}");
         }
     }
 
     #[test]
-    fn real_time_adds_the_agents_own_delay_and_slack() {
+    fn real_time_adds_the_agents_own_delay_and_slack_and_the_links_delay_back() {
         let mut p = AgePlanner::new(1e-4, 100, 0.05, Clock::Realtime { speed: 1.0, answer: Default::default() });
-        // Sampled and sent at 1.0 s, answered at 1.003 s: 3 ms there (the way out and the
-        // agent's work), as much back, plus half a 10 ms hold.
+        // Sampled and sent at 1.0 s, answered at 1.003 s: 3 ms (the transit, the wait for
+        // the agent's timer, its work), no link delay back, half a 10 ms hold of slack.
         let plan = p.plan(&reading(10_000, 1.0, 1.0), 1.003);
-        assert_eq!(plan.certificate.start_by, 10_000 + 110);
-        assert!((plan.age - 11e-3).abs() < 1e-12);
+        assert_eq!(plan.certificate.start_by, 10_000 + 80);
+        assert!((plan.age - 8e-3).abs() < 1e-12);
         // The next may start half a hold later still: in force 5 ms past the hold (the
         // 50 ms max_age leaves room).
-        assert_eq!(plan.certificate.valid_until, 10_000 + 110 + 100 + 50);
+        assert_eq!(plan.certificate.valid_until, 10_000 + 80 + 100 + 50);
+        // Then a link of 5 ms: sampled at 1.01 s, handed over at 1.015 s, answered at
+        // 1.016 s: 6 ms old; back 5 ms, or the smoothed bound, a mean of 0.625 ms and four
+        // deviations of 1.25 ms: 5.625 ms; 5 ms of slack: 16.625 ms.
+        let plan = p.plan(&reading(10_100, 1.01, 1.015), 1.016);
+        assert_eq!(plan.certificate.start_by, 10_100 + 167);
+        // No reading so far was older as answered: in force the slack past the hold.
+        assert_eq!(plan.certificate.valid_until, plan.certificate.start_by + 100 + 50);
+        assert!(!plan.stale);
     }
 }

@@ -115,7 +115,8 @@ impl Controller {
     pub fn new(brief: &RobotBrief) -> Self {
         let g = brief.gains.clone();
         let dt = brief.step / brief.period_steps.max(1) as f64;
-        let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock);
+        let filter = FilterParams::of(brief);
+        let ages = AgePlanner::new(dt, brief.period_steps.max(1), brief.safety.max_age, brief.clock).with_limit(filter.oldest_certifiable());
         Self {
             params: brief.params,
             direction: brief.direction,
@@ -126,7 +127,7 @@ impl Controller {
             gains: g,
             odometry: Odometry::new(brief.motors, dt, input_limits(brief)),
             funnel_reseeds: 0,
-            safety: brief.safety.enabled.then(|| SafetyLayer::new(FilterParams::of(brief), ages.longest()).with_sensing(brief.sensing)),
+            safety: brief.safety.enabled.then(|| SafetyLayer::new(filter, ages.longest()).with_sensing(brief.sensing)),
             ages,
             memory: sampled::Memory::default(),
             tracks: track::Tracks::new(brief.sensing, track::Gate::of(brief)),
@@ -198,11 +199,12 @@ impl Controller {
     }
 
     /// The safety filter's verdict on the law's command for the reading as sensed (the
-    /// filter accounts for its age itself), recorded in the diagnostics; the command is
-    /// remembered as in force until it expires.
+    /// filter accounts for its age itself, a stale one's included), recorded in the
+    /// diagnostics; the command is remembered as in force until it expires. Only a
+    /// reading too old for any certificate brakes without the filter.
     fn protect(&mut self, reading: &SensorReading, plan: &Plan, nominal: (f64, f64), d: &mut Diagnostics) -> (f64, f64) {
         let Some(layer) = self.safety.as_mut() else { return nominal };
-        let f = if plan.stale {
+        let f = if plan.uncertifiable {
             let change = enclose_common::math::geometry::input_map(reading.heading, self.offset, nominal.0, nominal.1).norm();
             enclose_common::safety::Filtered { v: 0.0, omega: 0.0, action: Action::Braked, change }
         } else {
@@ -598,6 +600,45 @@ mod tests {
         s.safety.enabled = false;
         let unfiltered = Controller::new(&s).step(&blocked);
         assert_eq!((unfiltered.v, unfiltered.omega), (free.v, free.omega));
+    }
+
+    /// A reading older than `max_age` is filtered at its own age, not braked on: braking
+    /// would leave the robot in the way of whatever does not give way. Only a reading too
+    /// old for any certificate brakes, unfiltered. Both are flagged stale.
+    #[test]
+    fn a_stale_reading_is_filtered_at_its_age_and_only_a_hopeless_one_brakes() {
+        let mut s = paper(5);
+        s.step = 0.01;
+        s.safety.speed_bound = 3.0;
+        s.safety.max_age = 0.015;
+        let mut r = reading(5, 5.0, 0.0, 1.0);
+        let free = Controller::new(&s).step(&r);
+        let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, free.v, free.omega);
+        // A disc 0.5 m beyond the safety distance, ahead; handed over 10 ms after it was
+        // sensed: with as much back and the bound's margin, older than 15 ms.
+        let gap = 0.5;
+        let ahead = pdot / pdot.norm() * (1.0 + s.safety.distance + gap);
+        r.proximity[0] = SensedDisc { offset: ahead.into(), radius: 0.5 };
+        r.proximity_count = 1;
+        r.sent_time = r.time + 0.01;
+        let out = Controller::new(&s).step(&r);
+        assert_ne!(out.diagnostics.status & status::SAFETY_STALE, 0, "{out:?}");
+        assert_eq!(out.diagnostics.status & status::SAFETY_BRAKED, 0, "{out:?}");
+        let moved = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
+        assert!(moved.norm() > 0.0, "{out:?}");
+        // Certified over its whole window (the (0, A + H) corner of (B)): started at once
+        // and run to its expiry, its advance and the disc's reach at 3 m/s keep the gap.
+        let dt = s.step / s.period_steps.max(1) as f64;
+        let window = (out.certificate.valid_until - r.step) as f64 * dt;
+        assert!(window > 0.02, "{out:?}");
+        let advance = moved.dot(&(ahead / ahead.norm())) * window;
+        assert!(advance + s.safety.speed_bound * window <= s.safety.rate * gap + 1e-9, "{out:?}");
+        // 0.2 s on the way out: beyond (1 - 0.05) / 3 - 0.01 = 0.307 s with the way back.
+        r.sent_time = r.time + 0.2;
+        let hopeless = Controller::new(&s).step(&r);
+        assert_eq!((hopeless.v, hopeless.omega), (0.0, 0.0));
+        assert_ne!(hopeless.diagnostics.status & status::SAFETY_STALE, 0);
+        assert_ne!(hopeless.diagnostics.status & status::SAFETY_BRAKED, 0);
     }
 
     #[test]

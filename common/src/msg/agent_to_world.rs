@@ -35,8 +35,10 @@ pub mod status {
     /// The proximity reading held more discs than it can carry (see
     /// `SensorReading::proximity_overflow`).
     pub const PROXIMITY_OVERFLOW: u32 = 1 << 11;
-    /// The reading would be older than the filter is built for (`[safety] max_age`) when
-    /// its command starts: the agent braked.
+    /// The reading would be older than `[safety] max_age` when its command starts: the
+    /// filter certified the command at that age, with no extension (set with
+    /// `SAFETY_BRAKED` when it braked, or when the age was beyond what any command can
+    /// be certified at).
     pub const SAFETY_STALE: u32 = 1 << 12;
     /// The filter's first solve found nothing and its search of the whole command set
     /// found the command (set with `SAFETY_AVOIDED`).
@@ -49,7 +51,7 @@ pub mod status {
     /// fallback), so the rest of the diagnostics say nothing (no estimate `vhat`).
     pub const NO_COMMAND: u32 = 1 << 15;
     /// Any bit by which the safety filter changed the command.
-    pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED | SAFETY_STALE;
+    pub const SAFETY_CHANGED: u32 = SAFETY_AVOIDED | SAFETY_BRAKED | SAFETY_LIMITED;
 }
 
 /// The agent's view of its own constraints at one step.

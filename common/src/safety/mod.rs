@@ -39,6 +39,20 @@ impl FilterParams {
             motors: brief.motors,
         }
     }
+
+    /// `A_max` (s): the oldest a reading may be when its command starts for the filter to
+    /// certify any command at all, braking included, against what lies beyond the range:
+    /// an unseen disc at the range's edge coming at `V` reaches the safety distance within
+    /// the hold of a standing robot once `V (A + H) >= gamma (R_p - delta)`, so
+    ///
+    /// `A_max = gamma (R_p - delta) / V - H`
+    ///
+    /// where: `gamma` the barrier rate, `R_p` the proximity range (m), `delta` the safety
+    /// distance (m), `V` the speed bound (m/s), `H` the hold (s). Validation keeps
+    /// `[safety] max_age` below it; an older reading is filtered at its own age up to it.
+    pub fn oldest_certifiable(&self) -> f64 {
+        (self.rate * (self.range - self.distance) / self.speed_bound - self.hold).max(0.0)
+    }
 }
 
 /// The world steps over which a command answering a reading of step `k` may act: it
@@ -232,7 +246,9 @@ impl SafetyLayer {
     /// Records the command `(v, omega)` answering the reading of step `step`, sent under
     /// `certificate`: in force at most until it expires.
     pub fn sent(&mut self, step: u64, certificate: Certificate, v: f64, omega: f64) {
-        self.known_from.get_or_insert(step + self.longest);
+        // Nothing was commanded before the run's first reading: an agent that answers it
+        // is no successor (the robots await their first command standing still).
+        self.known_from.get_or_insert(if step == 0 { 0 } else { step + self.longest });
         if self.sent.len() == SENT_KEPT {
             self.sent.pop_front();
         }
@@ -390,6 +406,31 @@ mod tests {
             assert_ne!(layer.apply(&reading(k, false), Horizon::default(), (1.0, 0.0)).action, Action::Kept, "reading {k}: still remembered");
         }
         assert_eq!(layer.apply(&reading(13, false), Horizon::default(), (1.0, 0.0)).action, Action::Kept, "forgotten");
+    }
+
+    #[test]
+    fn the_oldest_certifiable_age_is_where_an_unseen_disc_could_reach_a_standing_robot() {
+        // (1 - 0.05) / 2 - 0.01 s: a disc at the range's edge covers the rest at 2 m/s.
+        let p = params(0.01, 2.0);
+        assert!((p.oldest_certifiable() - 0.465).abs() < 1e-12);
+        assert_eq!(params(0.01, 200.0).oldest_certifiable(), 0.0, "never negative");
+    }
+
+    /// An agent that answered the run's first reading is nobody's successor: from then on
+    /// only its own commands can be in force. One that started later assumes anything
+    /// within V was in flight until its predecessor's commands must have expired.
+    #[test]
+    fn only_an_agent_that_started_after_the_first_reading_assumes_a_predecessor() {
+        let p = params(0.01, 2.0);
+        let at = |step: u64| SensorReading::empty(1, step, step as f64 * 1e-3, 0.0);
+        let certificate = |step: u64| Certificate { start_by: step + 5, valid_until: step + 15 };
+        let mut first = SafetyLayer::new(p, 100);
+        first.sent(0, certificate(0), 0.0, 0.0);
+        let mut later = SafetyLayer::new(p, 100);
+        later.sent(500, certificate(500), 0.0, 0.0);
+        assert_eq!(first.window(&at(10), 0.005).inflight_speed, 0.0, "its own stop only");
+        assert_eq!(later.window(&at(510), 0.005).inflight_speed, 2.0, "anything within V");
+        assert_eq!(later.window(&at(600), 0.005).inflight_speed, 0.0, "after the longest a command lasts");
     }
 
     /// A layer that has just started (a restarted agent, or the run's first reading)
