@@ -20,6 +20,7 @@ use cli::{Args, CpuChoice};
 use enclose_bus::TruthKey;
 use enclose_common::clock::Clock;
 use enclose_monitor::{Monitor, OutputRates};
+use enclose_truth::link::LinkSpec;
 use enclose_truth::scenario::Scenario;
 use enclose_world::app::{check_fits_ipc, load_scenario, ScenarioChoice};
 use enclose_world::hops::Detail;
@@ -58,6 +59,22 @@ pub struct Setup {
     pub key: TruthKey,
     /// Which agents run on other hosts (`--hosts`).
     pub hosts: Option<hosts::Hosts>,
+}
+
+/// A note when the link's round trip (both ways at their longest, and in real time half
+/// a hold of the agents' slack) leaves no room under `[safety] max_age`: most readings
+/// will then be stale: certified at their own age, so more cautiously than planned.
+fn link_advisory(spec: &LinkSpec, scenario: &Scenario, clock: Clock) -> Option<String> {
+    let slack = if clock == Clock::Lockstep { 0.0 } else { 0.5 * scenario.hold() };
+    let round_trip = 2.0 * (spec.delay_ms + spec.jitter_ms) * 1e-3 + slack;
+    let max_age = scenario.safety.max_age;
+    (scenario.safety.enabled && round_trip >= max_age).then(|| {
+        let real_time = if slack > 0.0 { format!(" and half a {} s hold of real-time slack", scenario.hold()) } else { String::new() };
+        format!(
+            "--link {spec}: a round trip of up to {:.1} ms{real_time} is not less than safety.max_age = {max_age} s, so most readings will be stale: each command is certified at its reading's own age, more cautiously than the scenario plans for; raise --max-age to plan for the link",
+            2.0 * (spec.delay_ms + spec.jitter_ms)
+        )
+    })
 }
 
 /// Bad input: a message for stderr, exit status 2, nothing started.
@@ -114,6 +131,9 @@ impl Setup {
         let n = scenario.robot_count();
         if let Some(spec) = args.link {
             spec.check(n).map_err(bad)?;
+            if let Some(advice) = link_advisory(&spec, &scenario, args.clock) {
+                let _ = std::io::Write::write_all(&mut std::io::stderr(), format!("enclose-launch: note: {advice}\n").as_bytes());
+            }
             if let Some(c) = args.chaos.filter(|c| matches!(c.target, chaos::Target::World | chaos::Target::Any)) {
                 let target = if c.target == chaos::Target::World { "world" } else { "any" };
                 return Err(bad(format!(
@@ -420,5 +440,28 @@ fn bridges_dropped(setup: &Setup) {
     }
     if let Err(e) = bridge_files::add_to_summary(&setup.out) {
         enclose_common::errln!("enclose-launch: the bridges' dropped messages and the hosts' clocks are not in summary.json: {e:#}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_link_whose_round_trip_reaches_max_age_is_noted_naming_both() {
+        let s = enclose_truth::scenario::paper_section4();
+        let link = |text: &str| LinkSpec::parse(text).unwrap();
+        // 2 x (5 + 2) = 14 ms under the paper scenario's 15 ms: fine in lockstep, not with
+        // real time's half a hold of slack (a 1e-2 s control period).
+        assert_eq!(link_advisory(&link("delay=5,jitter=2"), &s, Clock::Lockstep), None);
+        let mut sampled = s.clone();
+        sampled.control_period = Some(0.01);
+        let real_time = Clock::Realtime { speed: 4.0, answer: Default::default() };
+        let note = link_advisory(&link("delay=5,jitter=2"), &sampled, real_time).expect("a note");
+        assert!(note.contains("--link delay=5") && note.contains("safety.max_age = 0.015") && note.contains("--max-age"), "{note}");
+        assert!(link_advisory(&link("delay=10,jitter=3"), &s, Clock::Lockstep).is_some());
+        let mut off = s.clone();
+        off.safety.enabled = false;
+        assert_eq!(link_advisory(&link("delay=10,jitter=3"), &off, Clock::Lockstep), None, "no filter, no stale readings");
     }
 }
