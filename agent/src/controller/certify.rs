@@ -45,11 +45,11 @@ pub(crate) struct Plan {
     /// `E` (s): how much longer than the hold `H` the command stays in force once started:
     /// when the next command may come later than this one (its reading answered at a
     /// larger age, or real time's scheduling), as much as `max_age` leaves, so that
-    /// `A + E <= max_age` and the window `A + H + E` is one the validation checked (a
-    /// stale command's: as much as the limit leaves).
+    /// `A + E <= max_age` and the window `A + H + E` is one the validation checked (none
+    /// for a stale command).
     pub extra: f64,
     pub certificate: Certificate,
-    /// The age exceeds `max_age`: flagged, and certified at that age.
+    /// The age exceeds `max_age`: flagged, and certified at that age with no extension.
     pub stale: bool,
     /// The age exceeds what any command can be certified for: the agent brakes.
     pub uncertifiable: bool,
@@ -166,8 +166,9 @@ impl AgePlanner {
         let uncertifiable = age_steps > self.steps(self.limit);
         // The next command answers a reading one hold later at an age of up to `oldest`
         // (and real time's slack), so it may start `oldest - own + slack` after this one's
-        // hold: within what `max_age` leaves (a stale command: what the limit leaves).
-        let budget = self.steps(if stale { self.limit } else { self.max_age }).saturating_sub(age_steps);
+        // hold: within what `max_age` leaves (a stale command: nothing, as a longer window
+        // leaves a robot less speed against what may come from beyond the range).
+        let budget = self.steps(self.max_age).saturating_sub(age_steps);
         let extra_steps = self.steps(oldest - own + slack).min(budget);
         let start_by = reading.step + age_steps;
         let certificate = Certificate { start_by, valid_until: start_by + self.hold_steps + extra_steps };
