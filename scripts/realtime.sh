@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
 # Real time and link faults (docs/guide/realtime.md): Section IV with the
-# sampled-data law at a 1e-2 s control period,
+# sampled-data law at a 1e-2 s control period, the target and obstacles declared no
+# faster than 1 m/s (safety.obstacle_speed_bound; they move at most 0.6 m/s),
 #  1. --clock realtime,speed=4 on a perfect link, and with --link delay=5,jitter=2
-#     (about 50 s wall each): violations, collisions, latency, deadline misses, the
-#     world's tick lateness;
-#  2. lockstep in-process with --link delay=5,jitter=2 and delay=10,jitter=3, and the
-#     first again distributed (the same fingerprint) and again in-process (the same
-#     run: the link is seeded).
+#     and --max-age 0.03 (about 50 s wall each): violations, collisions, latency,
+#     deadline misses, the world's tick lateness;
+#  2. lockstep in-process with --link delay=5,jitter=2 and delay=10,jitter=3 (--max-age
+#     0.03), the first again distributed (the same fingerprint) and again in-process
+#     (the same run: the link is seeded); and delay=10,jitter=3 at the scenario's own
+#     max_age of 0.015 s, where nearly every reading is stale.
 #
 #   scripts/realtime.sh [--out DIR]
 #
-# About 2.5 minutes on 2 cores. Keep the machine otherwise idle: a real-time run shares
+# About 3 minutes on 2 cores. Keep the machine otherwise idle: a real-time run shares
 # the CPUs with whatever else runs.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -18,12 +20,13 @@ out=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="${2:?--out needs a directory}"; shift 2 ;;
-    -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "realtime.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
 . "$repo/scripts/lib/prelude.sh" realtime
-law=(--control-period 0.01 --law sampled)
+law=(--control-period 0.01 --law sampled --set safety.obstacle_speed_bound=1)
+linked=(--max-age 0.03)
 timing() {
   python3 - "$1" <<'PY'
 import json, sys
@@ -37,6 +40,8 @@ if t:
 if l:
     p = lambda d: f'{d["sent"]} sent, {d["lost"]} lost, delay mean {d["delay_ms_mean"]:.2f} / max {d["delay_ms_max"]:.2f} ms'
     print(f'    link: readings {p(l["readings"])}; commands {p(l["commands"])}')
+f, o = s["safety"], s["fallbacks"]
+print(f'    safety filter: changed {f["filter_steps"]}, braked {f["brake_steps"]}; stale readings {f.get("stale_steps", 0)} (braked {f.get("stale_brake_steps", 0)}); world brakes {o["world_stop_steps"]} robot-steps in {len(o["outages"])} outages')
 print(f'    fingerprint {s["fingerprint"][:16]}')
 PY
 }
@@ -50,11 +55,12 @@ one() { # name, run args...
 echo "== 1. real time, speed 4"
 row_header
 one realtime "${law[@]}" --clock realtime,speed=4
-one realtime-link "${law[@]}" --clock realtime,speed=4 --link delay=5,jitter=2
+one realtime-link "${law[@]}" "${linked[@]}" --clock realtime,speed=4 --link delay=5,jitter=2
 echo "== 2. lockstep over a faulty link"
 row_header
-one lockstep-link "${law[@]}" --in-process --link delay=5,jitter=2
-one lockstep-link-again "${law[@]}" --in-process --link delay=5,jitter=2
-one lockstep-link-distributed "${law[@]}" --link delay=5,jitter=2
-one lockstep-link-10ms "${law[@]}" --in-process --link delay=10,jitter=3
+one lockstep-link "${law[@]}" "${linked[@]}" --in-process --link delay=5,jitter=2
+one lockstep-link-again "${law[@]}" "${linked[@]}" --in-process --link delay=5,jitter=2
+one lockstep-link-distributed "${law[@]}" "${linked[@]}" --link delay=5,jitter=2
+one lockstep-link-10ms "${law[@]}" "${linked[@]}" --in-process --link delay=10,jitter=3
+one lockstep-link-10ms-stale "${law[@]}" --in-process --link delay=10,jitter=3
 echo "run directories: $out"
