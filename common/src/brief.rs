@@ -67,7 +67,8 @@ pub struct SafetySpec {
     /// at `V`); validation refuses a target or obstacle faster than it.
     pub obstacle_speed_bound: Option<f64>,
     /// The largest age (s) of a reading at the moment its command starts that the filter
-    /// is built for: an agent whose reading would be older brakes and says so.
+    /// is built for (validation checks the range against it): an older reading is stale,
+    /// flagged and certified at its own age with no extension.
     pub max_age: f64,
 }
 

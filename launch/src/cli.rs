@@ -36,7 +36,8 @@ pub struct Args {
     #[arg(long, value_name = "M/S", value_parser = enclose_common::cli::speed)]
     pub speed_bound: Option<f64>,
     /// Override `[safety] max_age`: the oldest a reading may be when its command starts
-    /// (seconds) that the safety filter is built for; an older one makes the agent brake.
+    /// (seconds) that the safety filter is built for; an older one is stale, certified at
+    /// its own age.
     #[arg(long, value_name = "SECONDS", value_parser = enclose_common::cli::seconds)]
     pub max_age: Option<f64>,
     /// Override any scenario field by its TOML path (repeatable; after --duration and the

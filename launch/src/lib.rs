@@ -61,18 +61,20 @@ pub struct Setup {
     pub hosts: Option<hosts::Hosts>,
 }
 
-/// A note when the link's round trip (both ways at their longest, and in real time half
-/// a hold of the agents' slack) leaves no room under `[safety] max_age`: most readings
-/// will then be stale: certified at their own age, so more cautiously than planned.
+/// A note when the round trip the agents will plan for leaves no room under `[safety]
+/// max_age`: the way out at its longest (`delay + jitter`), the way back as they bound it
+/// (the smoothed delay and four mean deviations, about `delay + 2 jitter` for a uniform
+/// jitter) and in real time half a hold of slack. Many readings will then be stale:
+/// certified at their own age, so more cautiously than planned.
 fn link_advisory(spec: &LinkSpec, scenario: &Scenario, clock: Clock) -> Option<String> {
     let slack = if clock == Clock::Lockstep { 0.0 } else { 0.5 * scenario.hold() };
-    let round_trip = 2.0 * (spec.delay_ms + spec.jitter_ms) * 1e-3 + slack;
+    let planned_ms = 2.0 * spec.delay_ms + 3.0 * spec.jitter_ms;
+    let round_trip = planned_ms * 1e-3 + slack;
     let max_age = scenario.safety.max_age;
     (scenario.safety.enabled && round_trip >= max_age).then(|| {
         let real_time = if slack > 0.0 { format!(" and half a {} s hold of real-time slack", scenario.hold()) } else { String::new() };
         format!(
-            "--link {spec}: a round trip of up to {:.1} ms{real_time} is not less than safety.max_age = {max_age} s, so most readings will be stale: each command is certified at its reading's own age, more cautiously than the scenario plans for; raise --max-age to plan for the link",
-            2.0 * (spec.delay_ms + spec.jitter_ms)
+            "--link {spec}: the agents plan for a round trip of up to {planned_ms:.1} ms (the delay both ways, three jitters){real_time}, not less than safety.max_age = {max_age} s, so many readings will be stale: each command is certified at its reading's own age, more cautiously than the scenario plans for; raise --max-age to plan for the link"
         )
     })
 }
@@ -451,14 +453,16 @@ mod tests {
     fn a_link_whose_round_trip_reaches_max_age_is_noted_naming_both() {
         let s = enclose_truth::scenario::paper_section4();
         let link = |text: &str| LinkSpec::parse(text).unwrap();
-        // 2 x (5 + 2) = 14 ms under the paper scenario's 15 ms: fine in lockstep, not with
-        // real time's half a hold of slack (a 1e-2 s control period).
-        assert_eq!(link_advisory(&link("delay=5,jitter=2"), &s, Clock::Lockstep), None);
+        // 2 x 2 + 3 x 1 = 7 ms under the paper scenario's 15 ms: fine in lockstep, not
+        // with real time's half a hold of slack at a 1e-2 s control period and 5 ms more.
+        assert_eq!(link_advisory(&link("delay=2,jitter=1"), &s, Clock::Lockstep), None);
+        assert!(link_advisory(&link("delay=5,jitter=2"), &s, Clock::Lockstep).is_some(), "2 x 5 + 3 x 2 = 16 ms");
         let mut sampled = s.clone();
         sampled.control_period = Some(0.01);
         let real_time = Clock::Realtime { speed: 4.0, answer: Default::default() };
-        let note = link_advisory(&link("delay=5,jitter=2"), &sampled, real_time).expect("a note");
-        assert!(note.contains("--link delay=5") && note.contains("safety.max_age = 0.015") && note.contains("--max-age"), "{note}");
+        assert_eq!(link_advisory(&link("delay=2,jitter=1"), &sampled, real_time), None, "7 + 5 ms");
+        let note = link_advisory(&link("delay=4,jitter=1"), &sampled, real_time).expect("11 + 5 ms: a note");
+        assert!(note.contains("--link delay=4") && note.contains("safety.max_age = 0.015") && note.contains("--max-age"), "{note}");
         assert!(link_advisory(&link("delay=10,jitter=3"), &s, Clock::Lockstep).is_some());
         let mut off = s.clone();
         off.safety.enabled = false;

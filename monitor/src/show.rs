@@ -233,10 +233,11 @@ fn fallback_lines(s: &mut String, v: &Summary) {
     let _ = writeln!(
         s,
         "safety filter: changed {} robot-steps (escapes found by the search {}, braked {}, of which on stale readings {}, input limits {}){largest}; sampled-data guard {}; proximity overflow {}",
-        sf.filter_steps, sf.search_steps, sf.brake_steps, sf.stale_brake_steps, sf.limit_steps, sf.guard_steps, sf.proximity_overflow_steps
+        sf.filter_steps, sf.search_steps, sf.brake_steps, sf.stale_steps, sf.limit_steps, sf.guard_steps, sf.proximity_overflow_steps
     );
-    if sf.stale_steps > 0 {
-        let _ = writeln!(s, "  stale readings (older than max_age when their command started, certified at their own age): {} robot-steps", sf.stale_steps);
+    if sf.stale_reading_steps > 0 {
+        let _ =
+            writeln!(s, "  stale readings (older than max_age when their command started, certified at their own age): {} robot-steps", sf.stale_reading_steps);
     }
 }
 
@@ -346,8 +347,8 @@ mod tests {
         s.safety.filter_steps = 7;
         s.safety.search_steps = 2;
         s.safety.brake_steps = 1;
-        s.safety.stale_steps = 3;
-        s.safety.stale_brake_steps = 1;
+        s.safety.stale_reading_steps = 3;
+        s.safety.stale_steps = 1;
         s.safety.max_change = Extreme { value: 0.5, t: 1.0, robot: 3 };
         shown_from_file(&s)
     }

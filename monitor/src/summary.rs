@@ -128,13 +128,15 @@ pub struct Safety {
     pub guard_steps: u64,
     /// More discs were in proximity range than a reading carries.
     pub proximity_overflow_steps: u64,
-    /// Robot-steps whose command answered a reading older than `[safety] max_age` (status
-    /// bit `SAFETY_STALE`), certified at its own age.
+    /// Of the braked steps, those on a reading older than `[safety] max_age` (status bits
+    /// `SAFETY_STALE` and `SAFETY_BRAKED`).
     #[serde(default)]
     pub stale_steps: u64,
-    /// Of the braked steps, those on such a stale reading.
+    /// Robot-steps whose command answered such a stale reading, certified at its own age
+    /// (braked or not; summaries before 2026-12-25 have none: their agents braked on
+    /// every stale reading).
     #[serde(default)]
-    pub stale_brake_steps: u64,
+    pub stale_reading_steps: u64,
     /// Of the changed steps, those whose command the filter's search of the whole
     /// command set found after its first solve found nothing (status bit
     /// `SAFETY_SEARCHED`): without the search these would have braked.
@@ -153,7 +155,7 @@ impl Default for Safety {
             guard_steps: 0,
             proximity_overflow_steps: 0,
             stale_steps: 0,
-            stale_brake_steps: 0,
+            stale_reading_steps: 0,
             search_steps: 0,
             max_change: Extreme { value: 0.0, t: f64::NAN, robot: 0 },
         }
@@ -169,8 +171,8 @@ impl Safety {
         self.limit_steps += has(SAFETY_LIMITED);
         self.guard_steps += has(GUARDED);
         self.proximity_overflow_steps += has(PROXIMITY_OVERFLOW);
-        self.stale_steps += has(SAFETY_STALE);
-        self.stale_brake_steps += has(SAFETY_STALE) & has(SAFETY_BRAKED);
+        self.stale_steps += has(SAFETY_STALE) & has(SAFETY_BRAKED);
+        self.stale_reading_steps += has(SAFETY_STALE);
         self.search_steps += has(SAFETY_SEARCHED);
         if change > self.max_change.value {
             self.max_change = Extreme { value: change, t, robot };

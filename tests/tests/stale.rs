@@ -124,8 +124,8 @@ fn readings_older_than_max_age_are_certified_at_their_own_age_and_counted() {
     let mut s = sampled(ring_scenario(20), 0.05, 5.0, 0.06);
     s.duration = 3.0;
     let v = run(&s, Some(link("delay=50")));
-    assert!(v.safety.stale_steps > 0, "{:?}", v.safety);
-    assert!(v.safety.stale_brake_steps <= v.safety.brake_steps.min(v.safety.stale_steps), "{:?}", v.safety);
+    assert!(v.safety.stale_reading_steps > 0, "{:?}", v.safety);
+    assert!(v.safety.stale_steps < v.safety.stale_reading_steps, "not every stale reading is a brake: {:?}", v.safety);
     assert_no_contact(&v, "stale readings");
 }
 
@@ -143,8 +143,8 @@ fn a_robot_on_stale_readings_keeps_clear_of_the_target_that_does_not_give_way() 
     s.duration = 20.0;
     let v = run(&s, Some(link("delay=10,jitter=3")));
     assert_no_contact(&v, "stale readings near the target");
-    assert!(v.safety.stale_steps > 5 * 180_000, "nearly every robot-step answers a stale reading: {:?}", v.safety);
-    assert!(v.safety.stale_brake_steps * 10 < v.safety.stale_steps, "a stale reading is not a brake: {:?}", v.safety);
+    assert!(v.safety.stale_reading_steps > 5 * 180_000, "nearly every robot-step answers a stale reading: {:?}", v.safety);
+    assert!(v.safety.stale_steps * 10 < v.safety.stale_reading_steps, "a stale reading is not a brake: {:?}", v.safety);
 }
 
 /// Section IV with one more obstacle.

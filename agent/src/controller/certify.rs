@@ -55,31 +55,32 @@ pub(crate) struct Plan {
     pub uncertifiable: bool,
 }
 
-/// The largest of the last [`DELAYS_KEPT`] values pushed, kept as they come and
-/// recomputed only when it leaves the window (once per step would cost as much as the
-/// filter).
+/// The largest of the last [`DELAYS_KEPT`] values pushed: a monotonic queue of the values
+/// that may yet be the largest (each larger than every later one), so a push costs
+/// O(1) amortised however the values fall or rise.
 #[derive(Debug, Clone)]
 struct RecentMax {
-    kept: VecDeque<f64>,
-    largest: f64,
+    /// (push number, value), values decreasing from the front.
+    candidates: VecDeque<(u64, f64)>,
+    pushed: u64,
 }
 
 impl RecentMax {
     fn new() -> Self {
-        Self { kept: VecDeque::with_capacity(DELAYS_KEPT), largest: 0.0 }
+        Self { candidates: VecDeque::new(), pushed: 0 }
     }
 
-    /// Pushes `x` (>= 0) and returns the largest kept.
+    /// Pushes `x` (>= 0) and returns the largest of the last [`DELAYS_KEPT`].
     fn push(&mut self, x: f64) -> f64 {
-        if self.kept.len() == DELAYS_KEPT {
-            let gone = self.kept.pop_front().unwrap_or(0.0);
-            if gone >= self.largest && self.largest > 0.0 {
-                self.largest = self.kept.iter().cloned().fold(0.0, f64::max);
-            }
+        while self.candidates.back().is_some_and(|&(_, y)| y <= x) {
+            self.candidates.pop_back();
         }
-        self.kept.push_back(x);
-        self.largest = self.largest.max(x);
-        self.largest
+        self.candidates.push_back((self.pushed, x));
+        self.pushed += 1;
+        while self.candidates.front().is_some_and(|&(k, _)| k + (DELAYS_KEPT as u64) < self.pushed) {
+            self.candidates.pop_front();
+        }
+        self.candidates.front().map_or(x, |&(_, y)| y)
     }
 }
 
@@ -137,12 +138,17 @@ impl AgePlanner {
     /// The longest a command may be in force (world steps): the largest age certified
     /// plus the hold.
     pub fn longest(&self) -> u64 {
-        self.steps(self.limit) + self.hold_steps
+        self.within(self.limit) + self.hold_steps
     }
 
     /// Whole world steps covering `seconds` (a hair of rounding is no step).
     fn steps(&self, seconds: f64) -> u64 {
         (seconds / self.dt - 1e-6).ceil().max(0.0) as u64
+    }
+
+    /// Whole world steps within `seconds` (a hair of rounding short is a step).
+    fn within(&self, seconds: f64) -> u64 {
+        (seconds / self.dt + 1e-6).floor().max(0.0) as u64
     }
 
     /// The plan for the command answering `reading` as the agent answers at `now`
@@ -163,12 +169,12 @@ impl AgePlanner {
         let age_steps = self.steps(own + back + slack);
         let age = age_steps as f64 * self.dt;
         let stale = age > self.max_age + 1e-9;
-        let uncertifiable = age_steps > self.steps(self.limit);
+        let uncertifiable = age_steps > self.within(self.limit);
         // The next command answers a reading one hold later at an age of up to `oldest`
         // (and real time's slack), so it may start `oldest - own + slack` after this one's
         // hold: within what `max_age` leaves (a stale command: nothing, as a longer window
         // leaves a robot less speed against what may come from beyond the range).
-        let budget = self.steps(self.max_age).saturating_sub(age_steps);
+        let budget = self.within(self.max_age).saturating_sub(age_steps);
         let extra_steps = self.steps(oldest - own + slack).min(budget);
         let start_by = reading.step + age_steps;
         let certificate = Certificate { start_by, valid_until: start_by + self.hold_steps + extra_steps };
@@ -213,8 +219,8 @@ mod tests {
             assert!(arrives <= plan.certificate.start_by, "reading {k}: the command would be late: {plan:?}");
             assert!(!plan.stale, "reading {k}: {plan:?}");
             if k > 100 {
-                // Not needlessly old: no deviation exceeds the 2 ms jitter, so the way back
-                // taken is at most the mean 5 ms and four times that, 13 ms.
+                // Not needlessly old: the way back taken stays under the 7 ms largest delay
+                // and three times the 2 ms jitter, 13 ms.
                 assert!(plan.age <= up + 13e-3 + 1e-9, "reading {k}: {plan:?}");
             }
         }
@@ -240,8 +246,9 @@ mod tests {
         // Then it is forgotten: 5 ms each way (the smoothed bound has long settled).
         let plan = plan_at(&mut p, 1123, 5);
         assert_eq!(plan.certificate.start_by, 1123 * 10 + 5 + 5);
-        // 60 ms there and as much back is within the 200 ms planned for; 150 ms is not,
-        // and beyond what the filter can certify anything at (the limit, here max_age).
+        // 60 ms there and 67 ms back (the smoothed bound jumps) is within the 200 ms planned
+        // for; 150 ms there is not, and beyond what anything is certified at (the limit,
+        // here max_age).
         assert!(!plan_at(&mut p, 1124, 60).stale);
         let plan = plan_at(&mut p, 1125, 150);
         assert!(plan.stale && plan.uncertifiable, "{plan:?}");
@@ -264,18 +271,22 @@ mod tests {
     #[test]
     fn a_stale_reading_is_certified_at_its_own_age_up_to_the_limit() {
         let mut p = AgePlanner::new(1e-3, 10, 0.015, Clock::Lockstep).with_limit(0.0375);
-        // 0.0375 s rounds up to 38 steps, so the limit admits 38.
-        assert_eq!(p.longest(), 38 + 10);
-        // A steady link of 12 ms each way: 24 ms old at the start, stale, certified.
+        // 0.0375 s holds 37 whole steps: the limit admits 37.
+        assert_eq!(p.longest(), 37 + 10);
+        // A link of 14 and 12 ms in turn: the last reading 12 ms old, the way back 14 ms or
+        // the smoothed 13 ms and four deviations of about 1 ms: about 29 ms at the start,
+        // stale, certified; in force for its hold, though the next may come 2 ms older.
         let mut plan = None;
         for k in 0..200u64 {
-            let t = k as f64 * 0.01;
-            plan = Some(p.plan(&reading(k * 10, t, t + 0.012), t + 0.012));
+            let (t, up) = (k as f64 * 0.01, if k % 2 == 0 { 0.014 } else { 0.012 });
+            plan = Some(p.plan(&reading(k * 10, t, t + up), t + up));
         }
         let plan = plan.unwrap();
         assert!(plan.stale && !plan.uncertifiable, "{plan:?}");
-        assert_eq!(plan.certificate.start_by, 1990 + 24);
-        // 20 ms each way: 40 ms, older than the filter can certify anything at.
+        let age = plan.certificate.start_by - 1990;
+        assert!((12 + 14..=12 + 18).contains(&age), "{plan:?}");
+        assert_eq!(plan.certificate.valid_until, plan.certificate.start_by + 10, "{plan:?}");
+        // 20 ms there and its bound back (21 ms): 41 ms, older than anything is certified at.
         let plan = p.plan(&reading(2000, 2.0, 2.02), 2.02);
         assert!(plan.stale && plan.uncertifiable, "{plan:?}");
         // A limit below max_age is max_age.
@@ -286,15 +297,18 @@ mod tests {
     fn the_largest_recent_delay_is_the_largest_of_those_kept() {
         let mut p = RecentMax::new();
         let mut seen = Vec::new();
-        // A delay pattern with repeated and departing maxima.
-        for k in 0..200u64 {
-            let up = ((k * 37 % 23) as f64 + if k % 50 == 7 { 40.0 } else { 0.0 }) * 1e-3;
-            let t = k as f64 * 1e-3;
-            seen.push((t + up) - t);
-            let got = p.push((t + up) - t);
+        // Falling runs (a queue draining: the largest leaves at every push), repeated
+        // values, rises and spikes, over several windows.
+        for k in 0..5000u64 {
+            let phase = k % 1500;
+            let base = if phase < 700 { (1500 - phase) as f64 } else { (k * 37 % 23) as f64 };
+            let up = (base + if k % 50 == 7 { 4000.0 } else { 0.0 }) * 1e-5;
+            seen.push(up);
+            let got = p.push(up);
             let want = seen.iter().rev().take(DELAYS_KEPT).cloned().fold(0.0, f64::max);
             assert_eq!(got, want, "reading {k}");
         }
+        assert!(p.candidates.len() <= DELAYS_KEPT);
     }
 
     #[test]

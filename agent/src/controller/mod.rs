@@ -614,16 +614,27 @@ mod tests {
         let mut r = reading(5, 5.0, 0.0, 1.0);
         let free = Controller::new(&s).step(&r);
         let pdot = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, free.v, free.omega);
-        // A disc 0.5 m beyond the safety distance, ahead; handed over 10 ms after it was
-        // sensed: with as much back and the bound's margin, older than 15 ms.
-        let gap = 0.5;
+        // A disc 0.2 m beyond the safety distance, ahead: read fresh, the leader's command
+        // keeps clear of it unchanged.
+        let gap = 0.2;
         let ahead = pdot / pdot.norm() * (1.0 + s.safety.distance + gap);
         r.proximity[0] = SensedDisc { offset: ahead.into(), radius: 0.5 };
         r.proximity_count = 1;
+        let mut c = Controller::new(&s);
+        let fresh = c.step(&r);
+        assert_eq!(fresh.diagnostics.status & status::SAFETY_CHANGED, 0, "{fresh:?}");
+        // The next reading handed over 10 ms after it was sensed: with the bound on the
+        // way back (11.25 ms, from two readings) 30 ms old, beyond 15 ms. The disc may come
+        // 0.12 m closer by the command's expiry: the filter slows the robot down, it does
+        // not brake.
+        r.step += s.period_steps.max(1);
+        r.time += s.step;
         r.sent_time = r.time + 0.01;
-        let out = Controller::new(&s).step(&r);
+        let out = c.step(&r);
         assert_ne!(out.diagnostics.status & status::SAFETY_STALE, 0, "{out:?}");
+        assert_ne!(out.diagnostics.status & status::SAFETY_AVOIDED, 0, "{out:?}");
         assert_eq!(out.diagnostics.status & status::SAFETY_BRAKED, 0, "{out:?}");
+        assert_eq!(out.certificate.start_by - r.step, 3, "{out:?}");
         let moved = enclose_common::math::geometry::input_map(r.heading, s.sensor_offset, out.v, out.omega);
         assert!(moved.norm() > 0.0, "{out:?}");
         // Certified over its whole window (the (0, A + H) corner of (B)): started at once

@@ -96,10 +96,6 @@ struct Sent {
     omega: f64,
 }
 
-/// Commands remembered as possibly in force (the newest; older ones have expired long
-/// before under any age the filter accepts).
-const SENT_KEPT: usize = 64;
-
 /// One robot's safety layer: its filter, the commands it sent that may still be in
 /// force, and its scratch space.
 #[derive(Debug, Clone)]
@@ -249,9 +245,10 @@ impl SafetyLayer {
         // Nothing was commanded before the run's first reading: an agent that answers it
         // is no successor (the robots await their first command standing still).
         self.known_from.get_or_insert(if step == 0 { 0 } else { step + self.longest });
-        if self.sent.len() == SENT_KEPT {
-            self.sent.pop_front();
-        }
+        // Every command that may still be in force is kept, however old its reading (a
+        // stale one's may be in force up to `longest` steps after it): only an expired one
+        // goes, as no later reading can see it in force.
+        self.sent.retain(|c| c.until > step);
         let speed = (v * v + (self.params.offset * omega).powi(2)).sqrt();
         self.sent.push_back(Sent { until: certificate.valid_until, speed, turn: omega.abs(), v, omega });
     }

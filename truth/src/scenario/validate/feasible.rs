@@ -137,7 +137,7 @@ fn check_reach(c: &mut Checker, s: &Scenario) {
             "safety.speed_bound",
             bound,
             format!(
-                "a disc at this speed covers {reach:.4} m over a command's longest window (max_age {} s + hold {} s), not less than rate * (proximity_range - distance) = {room:.4} m: the proximity sensor could not see it coming (lengthen safety.proximity_range, shorten the hold or max_age, or lower the bound)",
+                "a disc at this speed covers {reach:.4} m over the window a command is planned for (max_age {} s + hold {} s), not less than rate * (proximity_range - distance) = {room:.4} m: the proximity sensor could not see it coming (lengthen safety.proximity_range, shorten the hold or max_age, or lower the bound)",
                 k.max_age,
                 s.hold()
             ),
