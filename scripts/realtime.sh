@@ -41,7 +41,7 @@ if l:
     p = lambda d: f'{d["sent"]} sent, {d["lost"]} lost, delay mean {d["delay_ms_mean"]:.2f} / max {d["delay_ms_max"]:.2f} ms'
     print(f'    link: readings {p(l["readings"])}; commands {p(l["commands"])}')
 f, o = s["safety"], s["fallbacks"]
-print(f'    safety filter: changed {f["filter_steps"]}, braked {f["brake_steps"]}; stale readings {f.get("stale_steps", 0)} (braked {f.get("stale_brake_steps", 0)}); world brakes {o["world_stop_steps"]} robot-steps in {len(o["outages"])} outages')
+print(f'    safety filter: changed {f["filter_steps"]}, braked {f["brake_steps"]}; stale readings {f.get("stale_reading_steps", 0)} (braked {f.get("stale_steps", 0)}); world brakes {o["world_stop_steps"]} robot-steps in {len(o["outages"])} outages')
 print(f'    fingerprint {s["fingerprint"][:16]}')
 PY
 }
