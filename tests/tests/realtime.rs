@@ -136,6 +136,26 @@ fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
     }
 }
 
+/// The guide's real-time run over a 5 ms link, for 20 s: until 2026-12-25 nearly every
+/// reading was planned older than `max_age`, the agents braked on each, and from about
+/// t = 16 s the target ran into robot 1. No contact, whatever the machine's timing (how
+/// many readings come stale is the machine's; keeping clear is not).
+#[test]
+fn a_real_time_run_over_a_delayed_link_keeps_the_target_clear_of_the_robots() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cmd = Command::new(bin("enclose-launch"));
+    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run("rt-stale"), "--link", "delay=5,jitter=2"])
+        .args(["--duration", "20", "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
+        .arg(dir.path());
+    let out = run_bounded(&mut cmd, Duration::from_secs(180));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
+    let s = typed_summary(dir.path());
+    assert_eq!(s.steps, 200_000, "the whole run");
+    assert_eq!(s.violations.collisions(), 0, "{:?} {:?}", s.violations, s.contacts);
+    assert_eq!(s.violations.collision_between_steps, 0, "{:?}", s.contacts);
+    assert!(s.between_steps.intervals > 0, "the monitor checked between the steps");
+}
+
 #[test]
 fn real_time_refuses_what_it_cannot_keep() {
     for (extra, says) in [(&["--in-process"][..], "needs the distributed mode"), (&["--chaos", "kill-every=1"][..], "cannot be combined with --chaos")] {
