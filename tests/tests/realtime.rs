@@ -110,16 +110,23 @@ fn agents_answering_each_reading_run_without_a_timer() {
     assert!(stdout.contains("(control period 0.01 s, agents answering each reading as it arrives)"), "{stdout}");
 }
 
-#[test]
-fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
+/// Section IV with the sampled law in real time at speed 4 over `--link delay=5,jitter=2`
+/// for `duration` simulated s (run name prefix `name`), ended with a verdict: its summary.
+fn sampled_over_a_5_ms_link(name: &str, duration: f64) -> enclose_monitor::summary::Summary {
     let dir = tempfile::tempdir().unwrap();
     let mut cmd = Command::new(bin("enclose-launch"));
-    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run("rt-link"), "--link", "delay=5,jitter=2"])
-        .args(["--duration", "2", "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
+    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run(name), "--link", "delay=5,jitter=2"])
+        .args(["--duration", &duration.to_string(), "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
         .arg(dir.path());
-    let out = run_bounded(&mut cmd, Duration::from_secs(120));
+    // The run takes duration / 4 of wall time, and start-up.
+    let out = run_bounded(&mut cmd, Duration::from_secs(120) + Duration::from_secs_f64(duration));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    let s = typed_summary(dir.path());
+    typed_summary(dir.path())
+}
+
+#[test]
+fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
+    let s = sampled_over_a_5_ms_link("rt-link", 2.0);
     let l = s.link.as_ref().expect("link");
     assert_eq!(l.readings.sent, 5 * 201, "every reading of every control instant went onto the link");
     assert_eq!(l.readings.lost, 0);
@@ -142,14 +149,7 @@ fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
 /// many readings come stale is the machine's; keeping clear is not).
 #[test]
 fn a_real_time_run_over_a_delayed_link_keeps_the_target_clear_of_the_robots() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut cmd = Command::new(bin("enclose-launch"));
-    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run("rt-stale"), "--link", "delay=5,jitter=2"])
-        .args(["--duration", "20", "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
-        .arg(dir.path());
-    let out = run_bounded(&mut cmd, Duration::from_secs(180));
-    assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
-    let s = typed_summary(dir.path());
+    let s = sampled_over_a_5_ms_link("rt-stale", 20.0);
     assert_eq!(s.steps, 200_000, "the whole run");
     assert_eq!(s.violations.collisions(), 0, "{:?} {:?}", s.violations, s.contacts);
     assert_eq!(s.violations.collision_between_steps, 0, "{:?}", s.contacts);
