@@ -72,6 +72,10 @@ steady() {
   rm -f "$out/$name/status"
   "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1 &
   local pid=$!
+  # Were bench.sh itself stopped while it measures, the run (whose duration is a bound
+  # no row reaches) must not outlive it: interrupted as below.
+  trap "kill -INT $pid 2> /dev/null" EXIT
+  trap "kill -INT $pid 2> /dev/null; exit 130" INT TERM HUP
   python3 "$repo/scripts/lib/steady.py" "$out/$name/status" $pid "$warm" 8 $([ $perf_ok = 1 ] && echo perf) > "$out/$name.steady"
   kill -INT $pid 2> /dev/null
   # Bounded: an interrupted run stops within seconds; one that does not is killed.
@@ -84,6 +88,7 @@ steady() {
   [ $tries -lt 300 ] || { echo "bench.sh: $name did not stop within 60 s of SIGINT; killing it" >&2; kill -KILL $pid; }
   wait $pid
   echo $? > "$out/$name.status"
+  trap - EXIT INT TERM HUP
 }
 
 echo "== 2. lockstep by robot count (distributed: steady state; in-process: two durations, per step = their difference)"

@@ -74,17 +74,21 @@ def usage(root):
 def main():
     status, pid, warm, window = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
     perf = len(sys.argv) > 5 and sys.argv[5] == "perf"
+    which = f"run {pid} ({status})"
     deadline = time.monotonic() + 300
     while (step(status) or 0) < warm:
         if not alive(pid):
-            return {"error": "the run ended before its steady state"}
+            return {"error": f"{which} ended before its steady state ({warm} steps)"}
         if time.monotonic() > deadline:
-            return {"error": f"no {warm} steps within 300 s"}
+            return {"error": f"{which}: no {warm} steps within 300 s"}
         time.sleep(0.2)
     s1, t1, (c1, x1) = step(status), time.monotonic(), usage(pid)
     syscalls = None
     if perf:
-        out = subprocess.run(["perf", "stat", "-a", "-x,", "-e", "raw_syscalls:sys_enter", "sleep", str(window)], capture_output=True, text=True)
+        try:
+            out = subprocess.run(["perf", "stat", "-a", "-x,", "-e", "raw_syscalls:sys_enter", "sleep", str(window)], capture_output=True, text=True, timeout=window + 30)
+        except subprocess.TimeoutExpired:
+            return {"error": f"{which}: perf stat did not end within {window + 30:.0f} s"}
         for line in out.stderr.splitlines():
             f = line.split(",")
             if len(f) > 2 and f[2] == "raw_syscalls:sys_enter" and f[0].isdigit():
@@ -93,10 +97,10 @@ def main():
         time.sleep(window)
     s2, t2, (c2, x2) = step(status), time.monotonic(), usage(pid)
     if not alive(pid):
-        return {"error": "the run ended within the window"}
+        return {"error": f"{which} ended within the {window:.0f} s window"}
     steps = s2 - s1
     if steps <= 0:
-        return {"error": "no step within the window"}
+        return {"error": f"{which}: no step within the {window:.0f} s window"}
     return {
         "steps": steps,
         "seconds": t2 - t1,
