@@ -221,9 +221,8 @@ struct Timer {
     overruns: u64,
 }
 
-/// Where in its period the timer aims to tick after a reading arrives (a quarter: clear
-/// of the world's publish jitter, 0.5 ms at p99 here).
-const PHASE_TARGET: f64 = 0.25;
+/// Where in its period the timer aims to tick after a reading arrives.
+const PHASE_TARGET: f64 = enclose_common::clock::TIMER_PHASE;
 /// Share of the phase error corrected per tick (at most a quarter period a tick).
 const PHASE_GAIN: f64 = 0.3;
 

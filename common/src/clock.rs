@@ -19,6 +19,14 @@ pub enum Clock {
     Realtime { speed: f64, answer: Answer },
 }
 
+/// Slack (a share of the hold) an agent adds to a reading's planned age in real time:
+/// the transit, its own work and the world's lateness, which its clock cannot tell.
+pub const REALTIME_SLACK: f64 = 0.5;
+
+/// Where in its period an agent's own timer (`answer=timer`) aims to tick after a reading
+/// arrives: a quarter, clear of the world's publish jitter (0.5 ms at p99 here).
+pub const TIMER_PHASE: f64 = 0.25;
+
 /// When an agent answers in real time (`--clock realtime,answer=...`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

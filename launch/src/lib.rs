@@ -18,7 +18,7 @@ pub mod supervise;
 use anyhow::Context;
 use cli::{Args, CpuChoice};
 use enclose_bus::TruthKey;
-use enclose_common::clock::Clock;
+use enclose_common::clock::{Answer, Clock, REALTIME_SLACK, TIMER_PHASE};
 use enclose_monitor::{Monitor, OutputRates};
 use enclose_truth::link::LinkSpec;
 use enclose_truth::scenario::Scenario;
@@ -64,15 +64,21 @@ pub struct Setup {
 /// A note when the round trip the agents will plan for leaves no room under `[safety]
 /// max_age`: the way out at its longest (`delay + jitter`), the way back as they bound it
 /// (the smoothed delay and four mean deviations, about `delay + 2 jitter` for a uniform
-/// jitter) and in real time half a hold of slack. Many readings will then be stale:
-/// certified at their own age, so more cautiously than planned.
+/// jitter) and in real time the agents' slack ([`REALTIME_SLACK`] of a hold) and, on
+/// their timers, its phase after the readings ([`TIMER_PHASE`] of a hold). Many readings
+/// will then be stale: certified at their own age, so more cautiously than planned.
 fn link_advisory(spec: &LinkSpec, scenario: &Scenario, clock: Clock) -> Option<String> {
-    let slack = if clock == Clock::Lockstep { 0.0 } else { 0.5 * scenario.hold() };
+    let wait = match clock.answer() {
+        None => 0.0,
+        Some(Answer::Reading) => REALTIME_SLACK,
+        Some(Answer::Timer) => REALTIME_SLACK + TIMER_PHASE,
+    };
+    let slack = wait * scenario.hold();
     let planned_ms = 2.0 * spec.delay_ms + 3.0 * spec.jitter_ms;
     let round_trip = planned_ms * 1e-3 + slack;
     let max_age = scenario.safety.max_age;
     (scenario.safety.enabled && round_trip >= max_age).then(|| {
-        let real_time = if slack > 0.0 { format!(" and half a {} s hold of real-time slack", scenario.hold()) } else { String::new() };
+        let real_time = if slack > 0.0 { format!(" and {:.1} ms of the agents' real-time slack and timer phase", slack * 1e3) } else { String::new() };
         format!(
             "--link {spec}: the agents plan for a round trip of up to {planned_ms:.1} ms (the delay both ways, three jitters){real_time}, not less than safety.max_age = {max_age} s, so many readings will be stale: each command is certified at its reading's own age, more cautiously than the scenario plans for; raise --max-age to plan for the link"
         )
@@ -134,7 +140,7 @@ impl Setup {
         if let Some(spec) = args.link {
             spec.check(n).map_err(bad)?;
             if let Some(advice) = link_advisory(&spec, &scenario, args.clock) {
-                let _ = std::io::Write::write_all(&mut std::io::stderr(), format!("enclose-launch: note: {advice}\n").as_bytes());
+                enclose_common::errln!("enclose-launch: note: {advice}");
             }
             if let Some(c) = args.chaos.filter(|c| matches!(c.target, chaos::Target::World | chaos::Target::Any)) {
                 let target = if c.target == chaos::Target::World { "world" } else { "any" };
@@ -453,15 +459,19 @@ mod tests {
     fn a_link_whose_round_trip_reaches_max_age_is_noted_naming_both() {
         let s = enclose_truth::scenario::paper_section4();
         let link = |text: &str| LinkSpec::parse(text).unwrap();
-        // 2 x 2 + 3 x 1 = 7 ms under the paper scenario's 15 ms: fine in lockstep, not
-        // with real time's half a hold of slack at a 1e-2 s control period and 5 ms more.
+        // 2 x 2 + 3 x 1 = 7 ms under the paper scenario's 15 ms: fine in lockstep; in real
+        // time at a 1e-2 s control period 5 ms more of slack answering each reading, and
+        // 2.5 ms more of timer phase on the agents' timers.
         assert_eq!(link_advisory(&link("delay=2,jitter=1"), &s, Clock::Lockstep), None);
         assert!(link_advisory(&link("delay=5,jitter=2"), &s, Clock::Lockstep).is_some(), "2 x 5 + 3 x 2 = 16 ms");
         let mut sampled = s.clone();
         sampled.control_period = Some(0.01);
         let real_time = Clock::Realtime { speed: 4.0, answer: Default::default() };
-        assert_eq!(link_advisory(&link("delay=2,jitter=1"), &sampled, real_time), None, "7 + 5 ms");
-        let note = link_advisory(&link("delay=4,jitter=1"), &sampled, real_time).expect("11 + 5 ms: a note");
+        let reading = Clock::Realtime { speed: 4.0, answer: Answer::Reading };
+        assert_eq!(link_advisory(&link("delay=2,jitter=1"), &sampled, reading), None, "7 + 5 ms");
+        assert_eq!(link_advisory(&link("delay=3,jitter=1"), &sampled, reading), None, "9 + 5 ms");
+        assert!(link_advisory(&link("delay=3,jitter=1"), &sampled, real_time).is_some(), "9 + 7.5 ms");
+        let note = link_advisory(&link("delay=4,jitter=1"), &sampled, real_time).expect("11 + 7.5 ms: a note");
         assert!(note.contains("--link delay=4") && note.contains("safety.max_age = 0.015") && note.contains("--max-age"), "{note}");
         assert!(link_advisory(&link("delay=10,jitter=3"), &s, Clock::Lockstep).is_some());
         let mut off = s.clone();

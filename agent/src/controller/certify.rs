@@ -12,7 +12,9 @@
 //! work, the world's lateness); the agent's own wait for its timer is part of its
 //! reading's age, not of the way back. The command states the latest step it may start
 //! at and the step it expires at ([`Certificate`]); the world refuses it later and
-//! brakes the robot when it expires, so a wrong guess costs a brake, never a collision.
+//! brakes the robot when it expires, so a wrong guess costs a brake, never a command
+//! acting outside its certificate (a braked robot is still no escape from a body that
+//! does not give way, the target's or an obstacle's: the guess should be generous).
 //!
 //! A reading older than `[safety] max_age` (what validation checked the range for) is
 //! *stale*: flagged, and certified at its own age for as long as the filter can certify
@@ -22,7 +24,7 @@
 //!
 //! [`FilterParams::oldest_certifiable`]: enclose_common::safety::FilterParams::oldest_certifiable
 
-use enclose_common::clock::Clock;
+use enclose_common::clock::{Clock, REALTIME_SLACK};
 use enclose_common::msg::world_to_agent::SensorReading;
 use enclose_common::safety::Certificate;
 use std::collections::VecDeque;
@@ -31,10 +33,6 @@ use std::collections::VecDeque;
 /// and independent, the next one exceeds the largest of the last N with chance
 /// `1 / (N + 1)` (32 readings left 3% of the commands late on a jittered link).
 const DELAYS_KEPT: usize = 1023;
-
-/// Slack for the scheduling of real time (a share of the hold): the agent's clock and the
-/// world's wake-ups jitter by a fraction of a period.
-const REALTIME_SLACK: f64 = 0.5;
 
 /// The window a command answering one reading is planned and certified for.
 #[derive(Debug, Clone, Copy, PartialEq)]
