@@ -43,8 +43,8 @@ pub struct RecordWriter {
 pub enum RecordError {
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
-    #[error("{path}: not a record file of this version of enclose (bad magic: its first 8 bytes are not ENCLREC4; a record of another version cannot be read by this one)")]
-    Magic { path: String },
+    #[error("{path}: not a record file of this version of enclose (bad magic: its first 8 bytes are {found:?}, not {:?}; a record of another version cannot be read by this one)", String::from_utf8_lossy(MAGIC))]
+    Magic { path: String, found: String },
     #[error("{path}: entry {index}: {source}")]
     Decode { path: String, index: usize, source: CodecError },
 }
@@ -77,7 +77,11 @@ impl RecordWriter {
         } else {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
-                "not a record file of this version (bad magic: its first 8 bytes are not ENCLREC4)",
+                format!(
+                    "not a record file of this version (bad magic: its first 8 bytes are {:?}, not {:?})",
+                    String::from_utf8_lossy(&bytes[..bytes.len().min(MAGIC.len())]),
+                    String::from_utf8_lossy(MAGIC)
+                ),
             ));
         };
         if keep < bytes.len() {
@@ -134,7 +138,8 @@ pub fn read_record(path: &Path) -> Result<Record, RecordError> {
     let mut bytes = Vec::new();
     File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(io)?;
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
-        return Err(RecordError::Magic { path: path.display().to_string() });
+        let found = String::from_utf8_lossy(&bytes[..bytes.len().min(MAGIC.len())]).into_owned();
+        return Err(RecordError::Magic { path: path.display().to_string(), found });
     }
     let mut at = MAGIC.len();
     let mut entries = Vec::new();
@@ -202,12 +207,12 @@ mod tests {
         assert_eq!(read_record(&path).unwrap().entries, vec![Entry::Resumed { step: 1 }]);
         std::fs::write(&path, b"not a record at all").unwrap();
         let err = RecordWriter::open(&path).err().expect("refused");
-        assert!(err.to_string().contains("bad magic"), "{err}");
+        assert!(err.to_string().contains(r#"bad magic: its first 8 bytes are "not a re", not "ENCLREC4""#), "{err}");
         assert_eq!(std::fs::read(&path).unwrap(), b"not a record at all", "left as it was");
         // A record of the layout before (ENCLREC3) is refused by name, not misread.
         std::fs::write(&path, b"ENCLREC3\x04\x00\x00\x00abcd").unwrap();
         let err = read_record(&path).expect_err("refused");
-        assert!(err.to_string().contains("not a record file of this version"), "{err}");
+        assert!(err.to_string().contains("not a record file of this version") && err.to_string().contains(r#""ENCLREC3", not "ENCLREC4""#), "{err}");
     }
 
     #[test]
