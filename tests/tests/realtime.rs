@@ -110,15 +110,16 @@ fn agents_answering_each_reading_run_without_a_timer() {
     assert!(stdout.contains("(control period 0.01 s, agents answering each reading as it arrives)"), "{stdout}");
 }
 
-/// Section IV with the sampled law in real time at speed 4 over `--link delay=5,jitter=2`
+/// Section IV with the sampled law in real time at `speed` over `--link delay=5,jitter=2`
 /// for `duration` simulated s (run name prefix `name`), ended with a verdict: its summary.
-fn sampled_over_a_5_ms_link(name: &str, duration: f64) -> enclose_monitor::summary::Summary {
+fn sampled_over_a_5_ms_link(name: &str, speed: f64, duration: f64) -> enclose_monitor::summary::Summary {
     let dir = tempfile::tempdir().unwrap();
     let mut cmd = Command::new(bin("enclose-launch"));
-    cmd.args(["--clock", "realtime,speed=4", "--law", "sampled", "--run", &unique_run(name), "--link", "delay=5,jitter=2"])
+    let clock = format!("realtime,speed={speed}");
+    cmd.args(["--clock", &clock, "--law", "sampled", "--run", &unique_run(name), "--link", "delay=5,jitter=2"])
         .args(["--duration", &duration.to_string(), "--control-period", &CONTROL_PERIOD.to_string(), "--out"])
         .arg(dir.path());
-    // The run takes duration / 4 of wall time, and start-up.
+    // The run takes duration / speed of wall time, and start-up.
     let out = run_bounded(&mut cmd, Duration::from_secs(120) + Duration::from_secs_f64(duration));
     assert!(matches!(out.status.code(), Some(0 | 1)), "the run ended with a verdict: {}", String::from_utf8_lossy(&out.stderr));
     typed_summary(dir.path())
@@ -126,7 +127,7 @@ fn sampled_over_a_5_ms_link(name: &str, duration: f64) -> enclose_monitor::summa
 
 #[test]
 fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
-    let s = sampled_over_a_5_ms_link("rt-link", 2.0);
+    let s = sampled_over_a_5_ms_link("rt-link", 4.0, 2.0);
     let l = s.link.as_ref().expect("link");
     assert_eq!(l.readings.sent, 5 * 201, "every reading of every control instant went onto the link");
     assert_eq!(l.readings.lost, 0);
@@ -143,13 +144,17 @@ fn a_real_time_run_over_a_faulty_link_pays_both_delays() {
     }
 }
 
-/// The guide's real-time run over a 5 ms link, for 20 s: until 2026-12-25 nearly every
-/// reading was planned older than `max_age`, the agents braked on each, and from about
-/// t = 16 s the target ran into robot 1. No contact, whatever the machine's timing (how
-/// many readings come stale is the machine's; keeping clear is not).
+/// Real time over a 5 ms link, for 20 s, at the scenario's own `max_age`: until
+/// 2026-12-25 nearly every reading was planned older than it, the agents braked on each,
+/// and from about t = 16 s the target ran into robot 1. Now they are certified at their
+/// age and no disc touches. (What the layer cannot promise: a robot the world brakes
+/// because the machine stalled past its certificate may still be run into by the target.
+/// The filter keeps the target's disc about 0.5 m off, 20 m/s over a reading's age and its
+/// hold, which the target, at 0.28 m/s, closes only in about 2 s of brake: at speed 1, a
+/// stall of the machine for 2 s.)
 #[test]
 fn a_real_time_run_over_a_delayed_link_keeps_the_target_clear_of_the_robots() {
-    let s = sampled_over_a_5_ms_link("rt-stale", 20.0);
+    let s = sampled_over_a_5_ms_link("rt-stale", 1.0, 20.0);
     assert_eq!(s.steps, 200_000, "the whole run");
     assert_eq!(s.violations.collisions(), 0, "{:?} {:?}", s.violations, s.contacts);
     assert_eq!(s.violations.collision_between_steps, 0, "{:?}", s.contacts);

@@ -126,6 +126,7 @@ fn readings_older_than_max_age_are_certified_at_their_own_age_and_counted() {
     let v = run(&s, Some(link("delay=50")));
     assert!(v.safety.stale_reading_steps > 0, "{:?}", v.safety);
     assert!(v.safety.stale_steps < v.safety.stale_reading_steps, "not every stale reading is a brake: {:?}", v.safety);
+    assert!(v.safety.stale_steps <= v.safety.brake_steps, "{:?}", v.safety);
     assert_no_contact(&v, "stale readings");
 }
 
