@@ -30,11 +30,12 @@ pub struct SensorReading {
     pub step: u64,
     /// Simulated time `t_k` (s) the reading was sampled at.
     pub time: f64,
-    /// Simulated time the world handed the reading to the link (s): `time`, later by a
-    /// link delay. An agent answering at once (lockstep) answers at this time.
+    /// Simulated time the reading reached the agent (s), its receipt stamp: `time`, later
+    /// by a link's delay. An agent answering at once (lockstep) answers at this time.
     pub sent_time: f64,
     /// Wall clock when the world published this reading (ns since the Unix epoch; 0 when
-    /// not stamped, as in-process). For timing only: no law reads it.
+    /// not stamped, as in-process). No law reads it; in real time the agent's clock does
+    /// (`sent_time` plus the wall time since, scaled by the clock's speed).
     pub published_ns: u64,
     /// Own heading `theta_i` from the compass (rad, unwrapped).
     pub heading: f64,
