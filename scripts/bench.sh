@@ -72,11 +72,14 @@ steady() {
   rm -f "$out/$name/status"
   "$bin/enclose-launch" "$@" --cpus "$cpus" --out "$out/$name" --run "bench-$name" > "$out/$name.log" 2>&1 &
   local pid=$!
+  python3 "$repo/scripts/lib/steady.py" "$out/$name/status" $pid "$warm" 8 $([ $perf_ok = 1 ] && echo perf) > "$out/$name.steady" &
+  local measure=$!
   # Were bench.sh itself stopped while it measures, the run (whose duration is a bound
-  # no row reaches) must not outlive it: interrupted as below.
+  # no row reaches) must not outlive it: interrupted as below. (The measurement runs in
+  # the background so that a signal is taken at once, not after it.)
   trap "kill -INT $pid 2> /dev/null" EXIT
-  trap "kill -INT $pid 2> /dev/null; exit 130" INT TERM HUP
-  python3 "$repo/scripts/lib/steady.py" "$out/$name/status" $pid "$warm" 8 $([ $perf_ok = 1 ] && echo perf) > "$out/$name.steady"
+  trap "kill $measure 2> /dev/null; kill -INT $pid 2> /dev/null; exit 130" INT TERM HUP
+  wait $measure
   kill -INT $pid 2> /dev/null
   # Bounded: an interrupted run stops within seconds; one that does not is killed.
   local tries=0
